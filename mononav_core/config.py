@@ -1,0 +1,290 @@
+"""YAML config -> validated run description, in two phases.
+
+Phase 1: each plugin section (``vehicle``, ``depth``, ``map``, ``planner``) names its plugin
+with ``type``; the name is resolved through the registry (unknown names list the installed
+ones and suggest the closest). Phase 2: the rest of the section is validated by that plugin's
+own ``Params`` model, so third-party plugins get the same validation as first-party ones.
+The other sections (``run``, ``retarget``, ``output``, ``seed``) have core models.
+
+Every error is a :class:`ConfigError` with ONE line: ``FILE: dotted.key: what was expected``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+import yaml
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+
+from .errors import ConfigError, PluginError
+from .plugins import SECTION_KIND, PluginRegistry, unknown_name_message
+
+PLUGIN_SECTIONS = ("vehicle", "depth", "map", "planner")
+
+
+def _resolve_config_path(value: Path, info: ValidationInfo) -> Path:
+    base = (info.context or {}).get("config_dir")
+    value = Path(value).expanduser()
+    if base is not None and not value.is_absolute():
+        value = (Path(base) / value).resolve()
+    return value
+
+
+# A path parameter: relative paths resolve against the config file's folder.
+ConfigPath = Annotated[Path, AfterValidator(_resolve_config_path)]
+
+
+def _finite_vector3(v):
+    if v is None:
+        return v
+    if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
+        raise ValueError("expected three finite numbers [x, y, z] in metres")
+    return [float(x) for x in v]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RunSettings(Strict):
+    """``run:`` section: what the navigation loop does and when it stops."""
+
+    goal_m: Union[Annotated[list[float], AfterValidator(_finite_vector3)], Literal["vehicle"], None] = Field(
+        "vehicle",
+        description="Goal in the world frame [x, y, z] m; 'vehicle' takes the vehicle's default goal; null explores.",
+    )
+    goal_tolerance_m: float = Field(1.0, gt=0, description="Goal reached within this distance (the original used 1.0 m).")
+    warm_start_plans: int = Field(
+        3, ge=0, description="Straight plans flown before planning (the paper flew 3: the narrow view needs earlier frames)."
+    )
+    max_time_s: float = Field(120.0, gt=0, description="Time limit on the vehicle clock.")
+    max_replans: Optional[int] = Field(None, ge=1, description="Stop after this many replans (timeout).")
+    replan_period_s: Optional[float] = Field(
+        None, gt=0, description="Replan after this long even if the plan is not finished (null: when it has been flown)."
+    )
+    hover_before_land_s: float = Field(0.5, ge=0)
+
+
+class RetargetSettings(Strict):
+    """``retarget:`` section: how vehicle frames become the depth estimator's views."""
+
+    camera: Union[Literal["auto"], str, dict] = Field(
+        "auto", description="'auto' (the estimator's input camera), a named camera (kinect), or a camera dict."
+    )
+    views_yaw_deg: list[float] = Field(
+        [0.0], min_length=1, description="One virtual view per yaw (deg, positive = left of the camera axis)."
+    )
+    views_pitch_deg: float = Field(0.0, description="Pitch of every view (deg, positive = up).")
+    interpolation: Literal["linear", "nearest", "area"] = "linear"
+
+
+class OutputSettings(Strict):
+    """``output:`` section: the run folder."""
+
+    dir: ConfigPath = Field(Path("runs"), description="Parent folder of run folders (relative to the config file).")
+    record_frames: bool = Field(True, description="Write frames and poses in the MonoNav dataset layout.")
+    record_views: bool = Field(False, description="Also write retargeted views and depth (kinect-* folders).")
+    save_map: bool = True
+    plot: bool = True
+    progress: Literal["auto", "on", "off"] = "auto"
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    section: str
+    kind: str
+    name: str
+    cls: type
+    params: BaseModel
+
+    def dump(self) -> dict:
+        return {"type": self.name, **self.params.model_dump(mode="json")}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A validated config: plugin specs plus the core sections."""
+
+    source: str
+    config_dir: Path
+    seed: int
+    components: dict[str, ComponentSpec]
+    run: RunSettings
+    retarget: RetargetSettings
+    output: OutputSettings
+    raw: dict = field(default_factory=dict)
+
+    def dump(self) -> dict:
+        """The fully resolved config (defaults filled in), ready for YAML."""
+        out: dict[str, Any] = {"seed": self.seed}
+        for section in PLUGIN_SECTIONS:
+            out[section] = self.components[section].dump()
+        out["retarget"] = self.retarget.model_dump(mode="json")
+        out["run"] = self.run.model_dump(mode="json")
+        out["output"] = self.output.model_dump(mode="json")
+        return out
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.dump(), sort_keys=False)
+
+
+TOP_LEVEL = {"seed", "run", "retarget", "output", *PLUGIN_SECTIONS}
+
+
+def load_yaml(path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}{where}: invalid YAML ({problem})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections at the top level, got {type(data).__name__}")
+    return data
+
+
+def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> dict:
+    """Apply ``a.b.c=value`` overrides (value parsed as YAML) to a nested dict copy."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. planner.min_clearance_m=0.3")
+        key, _, text = item.partition("=")
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise ConfigError(f"{source} {item!r}: empty key")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            value = text
+        node = data
+        for p in parts[:-1]:
+            if node.get(p) is None:
+                node[p] = {}
+            if not isinstance(node[p], dict):
+                raise ConfigError(f"{source} {item!r}: {p!r} is not a section")
+            node = node[p]
+        node[parts[-1]] = value
+    return data
+
+
+def _suggest(word: str, options) -> str:
+    close = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _describe_error(err: dict, model: type[BaseModel]) -> tuple[str, str]:
+    """(dotted location inside the model, what was expected) for one pydantic error."""
+    loc = [str(p) for p in err.get("loc", ())]
+    etype = err.get("type", "")
+    if etype == "extra_forbidden":
+        # Suggest among the fields of the (possibly nested) model at that location.
+        fields = _fields_at(model, loc[:-1])
+        expected = f"unknown key{_suggest(loc[-1], fields)} (allowed: {', '.join(sorted(fields))})"
+        return ".".join(loc), expected
+    msg = err.get("msg", "invalid value")
+    # Unions produce one error per branch; drop the branch tags from the location.
+    loc = [p for p in loc if not (p.startswith("list[") or p.startswith("literal[") or p in ("function-after[_finite_vector3(), list[float]]",))]
+    if "input" in err and etype not in ("missing",):
+        shown = repr(err["input"])
+        if len(shown) > 60:
+            shown = shown[:57] + "..."
+        msg = f"{msg}, got {shown}"
+    return ".".join(loc), msg
+
+
+def _fields_at(model: type[BaseModel], loc: list[str]) -> list[str]:
+    current = model
+    for part in loc:
+        f = getattr(current, "model_fields", {}).get(part)
+        ann = getattr(f, "annotation", None)
+        if ann is None or not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return list(getattr(current, "model_fields", {}))
+        current = ann
+    return list(getattr(current, "model_fields", {}))
+
+
+def validate_model(model: type[BaseModel], data: dict, where: str, config_dir: Path) -> BaseModel:
+    """Validate ``data`` against ``model``; raise a one-line ConfigError at ``where``."""
+    try:
+        return model.model_validate(data, context={"config_dir": config_dir})
+    except ValidationError as exc:
+        errors = exc.errors()
+        # Report the first error, preferring one that is not a union-branch duplicate.
+        key, expected = _describe_error(errors[0], model)
+        dotted = f"{where}.{key}" if key else where
+        more = f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+        raise ConfigError(f"{dotted}: {expected}{more}") from None
+
+
+def resolve_config(
+    data: dict,
+    registry: PluginRegistry,
+    source: str = "<config>",
+    config_dir: Optional[Path] = None,
+) -> RunConfig:
+    """Two-phase validation of a config dict. Errors are prefixed with ``source``."""
+    config_dir = Path(config_dir) if config_dir is not None else Path.cwd()
+    try:
+        for key in data:
+            if key not in TOP_LEVEL:
+                raise ConfigError(f"{key}: unknown section{_suggest(key, TOP_LEVEL)} (allowed: {', '.join(sorted(TOP_LEVEL))})")
+        seed = data.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"seed: expected a non-negative integer, got {seed!r}")
+        components = {}
+        for section in PLUGIN_SECTIONS:
+            components[section] = _resolve_component(section, data.get(section), registry, config_dir)
+        run = validate_model(RunSettings, data.get("run") or {}, "run", config_dir)
+        retarget = validate_model(RetargetSettings, data.get("retarget") or {}, "retarget", config_dir)
+        output = validate_model(OutputSettings, data.get("output") or {}, "output", config_dir)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data)
+
+
+def _resolve_component(section: str, body, registry: PluginRegistry, config_dir: Path) -> ComponentSpec:
+    kind = SECTION_KIND[section]
+    if body is None:
+        raise ConfigError(f"{section}: missing section; expected {{type: NAME, ...}} with NAME one of {registry.names(kind)}")
+    if isinstance(body, str):
+        body = {"type": body}
+    if not isinstance(body, dict):
+        raise ConfigError(f"{section}: expected a mapping with a 'type' key, got {type(body).__name__}")
+    body = dict(body)
+    name = body.pop("type", None)
+    if name is None:
+        raise ConfigError(f"{section}.type: missing; expected one of {registry.names(kind)}")
+    if str(name) not in registry.names(kind):
+        raise ConfigError(f"{section}.type: {unknown_name_message(kind, name, registry.names(kind))}")
+    try:
+        cls = registry.load(kind, str(name))
+    except PluginError as exc:
+        raise ConfigError(f"{section}.type: {exc}") from None
+    params = validate_model(cls.Params, body, section, config_dir)
+    return ComponentSpec(section, kind, str(name), cls, params)
+
+
+def load_config(path, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> RunConfig:
+    """Read, override and validate a YAML config file."""
+    path = Path(path)
+    data = load_yaml(path)
+    try:
+        data = apply_overrides(data, overrides or [])
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return resolve_config(data, registry, source=str(path), config_dir=path.resolve().parent)

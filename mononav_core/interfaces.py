@@ -1,0 +1,231 @@
+"""The four plugin kinds: depth estimators, map backends, planners, vehicles.
+
+Every component class declares ``Params``, a pydantic model of its config parameters (unknown
+keys forbidden), and is built as ``cls(params, context)``. Components may declare
+capabilities they ``require`` and vehicles the ones they ``provide``; the loop and the
+combination tests use them to refuse combinations that cannot work (e.g. the oracle depth
+estimator needs ``ground_truth``, which only the simulator provides).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar, Optional, Sequence
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from .camera import CameraModel, PinholeCamera
+from .types import DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, VehicleState, View
+
+GROUND_TRUTH = "ground_truth"
+
+
+class Params(BaseModel):
+    """Base of every component's parameter model: unknown keys are errors, never ignored."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+@dataclass(frozen=True)
+class Context:
+    """What every component gets besides its params.
+
+    ``seed``: the run's seed (derive your own RNG from it, never use global state).
+    ``config_dir``: folder of the config file; relative paths in params resolve against it.
+    ``output_dir``: the run folder when there is one.
+    """
+
+    seed: int = 0
+    config_dir: Path = field(default_factory=Path.cwd)
+    output_dir: Optional[Path] = None
+
+    def resolve_path(self, path) -> Path:
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else (self.config_dir / p)
+
+    def rng(self, salt: str) -> np.random.Generator:
+        """A generator seeded from the run seed and a component-specific salt."""
+        salt_value = int.from_bytes(salt.encode()[:8].ljust(8, b"\0"), "little")
+        return np.random.default_rng([self.seed, salt_value])
+
+
+class Component(abc.ABC):
+    """Common base: parameters, capabilities, lifecycle."""
+
+    Params: ClassVar[type[Params]] = Params
+    requires: ClassVar[frozenset[str]] = frozenset()
+    provides: ClassVar[frozenset[str]] = frozenset()
+
+    def __init__(self, params: Optional[BaseModel] = None, context: Optional[Context] = None):
+        self.params = params if params is not None else self.Params()
+        self.context = context if context is not None else Context()
+
+    def close(self) -> None:
+        """Release resources (devices, threads, files). Safe to call twice."""
+
+
+class DepthEstimator(Component):
+    """Turns a view into metric depth.
+
+    ``input_camera``: the pinhole camera the estimator wants its views in (for a learned model,
+    the camera its training data came from), or None to take the vehicle camera undistorted.
+    ``history_frames``: how many earlier views of the same view slot ``estimate`` wants.
+    """
+
+    history_frames: ClassVar[int] = 0
+
+    @property
+    def input_camera(self) -> Optional[PinholeCamera]:
+        return None
+
+    @abc.abstractmethod
+    def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:
+        """Metric z-depth of ``view`` in ``view.camera`` (NaN where there is no estimate)."""
+
+
+class MapBackend(Component):
+    """A 3D map fused from depth images, answering planner queries in the world frame.
+
+    ``clearance(points)`` is the distance (m) from each point to the nearest occupied cell,
+    capped at ``max_clearance_m``; with ``unknown_policy == "occupied"`` unseen space counts as
+    occupied. Query cost must not grow with the map size.
+    """
+
+    @property
+    @abc.abstractmethod
+    def max_clearance_m(self) -> float:
+        """Largest clearance this map resolves; larger distances are reported as this value."""
+
+    @property
+    def unknown_policy(self) -> str:
+        """'free' or 'occupied': how unseen space counts in ``clearance``."""
+        return "free"
+
+    @abc.abstractmethod
+    def integrate(self, depth: DepthImage, T_world_camera: np.ndarray, color: Optional[np.ndarray] = None) -> None:
+        """Fuse one depth image seen from ``T_world_camera``; invalid pixels are ignored."""
+
+    @abc.abstractmethod
+    def clearance(self, points_world_m: np.ndarray) -> np.ndarray:
+        """(N, 3) world points -> (N,) float64 distances to the nearest occupied cell (m)."""
+
+    @abc.abstractmethod
+    def known(self, points_world_m: np.ndarray) -> np.ndarray:
+        """(N, 3) world points -> (N,) bool: True where the space has been observed."""
+
+    @abc.abstractmethod
+    def occupied_points(self) -> np.ndarray:
+        """(M, 3) world centres of the occupied cells."""
+
+    @property
+    def voxel_size_m(self) -> float:
+        return 0.05
+
+    @abc.abstractmethod
+    def save(self, path: Path) -> Path:
+        """Write the backend's own file; returns the path written."""
+
+    @classmethod
+    @abc.abstractmethod
+    def load(cls, path: Path, context: Optional[Context] = None) -> "MapBackend":
+        """Read a file written by ``save``; queries on the result equal the saved map's."""
+
+    @abc.abstractmethod
+    def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
+        """Write a PLY point cloud (and a mesh where the backend has one); returns the files."""
+
+    @abc.abstractmethod
+    def stats(self) -> dict:
+        """Statistics for the run summary: at least ``occupied_cells`` and ``bytes``."""
+
+
+class Planner(Component):
+    """Chooses what to fly next.
+
+    ``plan(state, goal, map)``: ``goal_world_m`` is a (3,) world point or None (undirected
+    exploration). Returns a :class:`Plan` or a :class:`Stop` with the reason.
+    """
+
+    @abc.abstractmethod
+    def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend) -> Plan | Stop:
+        """The next plan from ``state`` (estimated) using ``map``."""
+
+    def straight_plan(self, state: VehicleState) -> Plan:
+        """A plan that flies straight ahead, used for the warm start. Planners may override."""
+        raise NotImplementedError(f"{type(self).__name__} has no straight plan; set run.warm_start_plans: 0")
+
+    @property
+    def required_clearance_m(self) -> float:
+        """The clearance the planner asks the map for (checked against ``map.max_clearance_m``)."""
+        return 0.0
+
+
+class Vehicle(Component):
+    """A robot (or simulator, or recording) that observes and flies setpoints.
+
+    The loop calls: ``start()`` (connect, take off), then repeatedly ``observe()`` and
+    ``apply(setpoint)``; ``hover()`` and ``land()`` at the end; ``close()`` always.
+    ``apply`` returns once the setpoint has been flown for its duration on the vehicle's clock
+    (simulated or wall). ``clock_s()`` is that clock.
+    """
+
+    @property
+    @abc.abstractmethod
+    def camera(self) -> CameraModel:
+        """The vehicle camera model (the images ``observe`` returns)."""
+
+    @property
+    def T_body_camera(self) -> np.ndarray:
+        from .frames import T_BODY_CAMERA_FORWARD
+
+        return T_BODY_CAMERA_FORWARD
+
+    @property
+    def default_goal_world_m(self) -> Optional[np.ndarray]:
+        """A goal the vehicle suggests (a simulated world's), used when the run config has none."""
+        return None
+
+    @property
+    def is_simulated(self) -> bool:
+        """True when ``clock_s`` is simulated (no wall-clock waiting)."""
+        return False
+
+    @property
+    def commands_ignored(self) -> bool:
+        """True for playback vehicles whose motion does not depend on setpoints."""
+        return False
+
+    @abc.abstractmethod
+    def start(self) -> VehicleState:
+        """Connect, take off to the flight height; returns the state after takeoff."""
+
+    @abc.abstractmethod
+    def observe(self) -> Observation:
+        """The current state and the newest frame since the last call (``frame`` None if none)."""
+
+    @abc.abstractmethod
+    def apply(self, setpoint: Setpoint) -> StepEvents:
+        """Fly ``setpoint`` for ``setpoint.duration_s``; report collisions and forced landings."""
+
+    @abc.abstractmethod
+    def hover(self, duration_s: float = 0.5) -> None:
+        """Hold position."""
+
+    @abc.abstractmethod
+    def land(self) -> None:
+        """Descend and stop the motors."""
+
+    @abc.abstractmethod
+    def clock_s(self) -> float:
+        """Vehicle time in seconds."""
+
+    def ground_truth_summary(self) -> dict:
+        """Evaluation figures only a vehicle with ground truth knows (true path, clearance)."""
+        return {}
+
+    def finished(self) -> bool:
+        """True when the vehicle has nothing more to give (end of a recording)."""
+        return False

@@ -1,0 +1,1 @@
+"""MonoNav first-party depth plugins (registered through entry points in pyproject.toml)."""

@@ -1,0 +1,1 @@
+"""MonoNav first-party planners plugins (registered through entry points in pyproject.toml)."""

@@ -1,0 +1,1 @@
+"""MonoNav first-party vehicles plugins (registered through entry points in pyproject.toml)."""
