@@ -79,7 +79,9 @@ class PluginRegistry:
         self._infos: dict[tuple[str, str], PluginInfo] = {}
         self._classes: dict[tuple[str, str], object] = {}
         groups = {group_of(k): k for k in KINDS} | {HOOK_GROUP: "hooks"}
-        eps = entry_points if entry_points is not None else md.entry_points()
+        if entry_points is None:
+            entry_points = [ep for group in groups for ep in md.entry_points(group=group)]
+        eps = entry_points
         for ep in eps:
             kind = groups.get(ep.group)
             if kind is None:
