@@ -222,9 +222,22 @@ class Vehicle(Component):
     def clock_s(self) -> float:
         """Vehicle time in seconds."""
 
+    def true_state(self) -> Optional[VehicleState]:
+        """Ground-truth state (simulator only); None when the vehicle does not know it."""
+        return None
+
     def ground_truth_summary(self) -> dict:
-        """Evaluation figures only a vehicle with ground truth knows (true path, clearance)."""
+        """Evaluation figures only a vehicle with ground truth knows.
+
+        Keys (all optional): ``min_clearance_m`` (true clearance of the body centre to the world
+        along the flown path, float), ``collision_point_world_m`` (list of 3 floats or None),
+        ``true_distance_m`` (length of the true path).
+        """
         return {}
+
+    def validate_goal(self, goal_world_m: np.ndarray) -> None:
+        """Raise ValueError with a clear message when the goal cannot be reached (e.g. inside a
+        wall of a simulated world). Default: any goal is accepted."""
 
     def finished(self) -> bool:
         """True when the vehicle has nothing more to give (end of a recording)."""

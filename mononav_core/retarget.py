@@ -92,6 +92,24 @@ class Retargeter:
         flags = self._interpolation if interpolation is None else interpolation
         return cv2.remap(image, table.map1, table.map2, flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
+    def remap_depth(self, depth_source_m: np.ndarray, view_index: int = 0) -> np.ndarray:
+        """Ground-truth z-depth of the source camera -> z-depth in view ``view_index``.
+
+        Nearest-neighbour sampling (no blending across depth edges); the source z-depth is
+        lifted to 3D along its pixel ray and re-measured along the rotated view's optical axis.
+        """
+        rays = self.source.ray_directions()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            points = rays * (depth_source_m / rays[..., 2])[..., None]
+        points = np.where(np.isfinite(points), points, np.nan).astype(np.float32)
+        sampled = self.remap(points, view_index, interpolation=cv2.INTER_NEAREST)
+        table = self.tables[view_index]
+        # cv2.remap writes 0 outside the source image: mark those as no ground truth.
+        outside = ~np.isfinite(table.map_x)
+        z_view = sampled @ table.T_camera_view[:3, 2].astype(np.float32)
+        z_view[outside | ~(z_view > 0)] = np.nan
+        return z_view.astype(np.float32)
+
     def views(self, frame: Frame) -> list[View]:
         img = frame.image
         if img.shape[:2] != self.source.shape:
