@@ -1,0 +1,292 @@
+"""The MonoNav dataset layout: read and write.
+
+Layout (facts from shared/datasets/mononav-demo-hallway/README.md, the original release)::
+
+    crazyflie-rgb-images/crazyflie_frame-NNNNNN.rgb.jpg     raw camera image, BGR JPEG
+    crazyflie-poses/crazyflie_frame-NNNNNN.pose.txt         4x4 camera -> RDF world, whitespace separated
+    intrinsics.json                                         raw camera calibration
+    kinect-rgb-images/kinect_frame-NNNNNN.rgb.jpg           derived: image retargeted to the Kinect camera
+    kinect-depth-images/kinect_frame-NNNNNN.depth.npy       derived: uint16 millimetres, 0 = no depth
+
+Two optional files of ours, absent from the original release:
+``crazyflie-timestamps.txt`` (``NNNNNN seconds`` per line; without it frames are spaced
+``frame_period_s`` apart) and ``kinect-intrinsics.json`` (the camera of the kinect-* folders when
+it is not the Kinect default).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from ..camera import KINECT, CameraModel, PinholeCamera, load_intrinsics_json, save_intrinsics_json
+from ..errors import InputError
+from ..frames import T_world_camera_to_mononav_pose, mononav_pose_to_T_world_camera
+from ..geometry import is_rigid
+from .recording import RecordedFrame, Recording, image_is_readable, skip_or_raise
+
+RGB_DIR = "crazyflie-rgb-images"
+POSE_DIR = "crazyflie-poses"
+KINECT_RGB_DIR = "kinect-rgb-images"
+KINECT_DEPTH_DIR = "kinect-depth-images"
+INTRINSICS = "intrinsics.json"
+KINECT_INTRINSICS = "kinect-intrinsics.json"
+TIMESTAMPS = "crazyflie-timestamps.txt"
+DEFAULT_FRAME_PERIOD_S = 0.1  # assumed spacing when a recording has no timestamps file
+DEPTH_SCALE_MM = 1000.0
+POSE_TOLERANCE = 1e-4  # poses are written with ~16 digits; allow float32 round-off from other tools
+
+_RGB_NAME = re.compile(r"^crazyflie_frame-(\d+)\.rgb\.jpg$")
+_POSE_NAME = re.compile(r"^crazyflie_frame-(\d+)\.pose\.txt$")
+_KINECT_RGB_NAME = re.compile(r"^kinect_frame-(\d+)\.rgb\.jpg$")
+_KINECT_DEPTH_NAME = re.compile(r"^kinect_frame-(\d+)\.depth\.npy$")
+
+
+def frame_stem(prefix: str, index: int) -> str:
+    return f"{prefix}_frame-{int(index):06d}"
+
+
+def is_mononav_folder(folder) -> bool:
+    folder = Path(folder)
+    return (folder / RGB_DIR).is_dir() or (folder / POSE_DIR).is_dir()
+
+
+# -- writing ---------------------------------------------------------------------------------------
+
+
+def _write_jpeg(path: Path, image_rgb: np.ndarray, quality: int) -> None:
+    image_rgb = np.asarray(image_rgb)
+    if image_rgb.ndim != 3 or image_rgb.shape[2] != 3 or image_rgb.dtype != np.uint8:
+        raise ValueError(f"{path.name}: expected an HxWx3 uint8 RGB image, got {image_rgb.dtype} {image_rgb.shape}")
+    ok = cv2.imwrite(str(path), cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise InputError(f"{path}: could not write image")
+
+
+def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
+    """float metres (NaN / <= 0 = none) -> uint16 millimetres (0 = none), clipped at 65.535 m."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    mm = np.where(valid, np.round(d * DEPTH_SCALE_MM), 0.0)
+    return np.clip(mm, 0, np.iinfo(np.uint16).max).astype(np.uint16)
+
+
+class MonoNavWriter:
+    """Writes frames, poses, intrinsics and the derived kinect-* folders of one recording."""
+
+    def __init__(self, folder, jpeg_quality: int = 95):
+        self.folder = Path(folder)
+        self.jpeg_quality = int(jpeg_quality)
+        self._made: set[str] = set()
+
+    def _dir(self, name: str) -> Path:
+        path = self.folder / name
+        if name not in self._made:
+            path.mkdir(parents=True, exist_ok=True)
+            self._made.add(name)
+        return path
+
+    def write_frame(self, index: int, image_rgb: np.ndarray, T_world_camera: np.ndarray, timestamp_s: Optional[float] = None) -> None:
+        """The raw image (BGR JPEG) and its pose (MonoNav RDF world) for frame ``index``."""
+        T = np.asarray(T_world_camera, dtype=np.float64)
+        if T.shape != (4, 4) or not is_rigid(T, POSE_TOLERANCE):
+            raise ValueError(f"frame {index}: T_world_camera must be a 4x4 rigid transform")
+        _write_jpeg(self._dir(RGB_DIR) / f"{frame_stem('crazyflie', index)}.rgb.jpg", image_rgb, self.jpeg_quality)
+        pose = T_world_camera_to_mononav_pose(T)
+        np.savetxt(self._dir(POSE_DIR) / f"{frame_stem('crazyflie', index)}.pose.txt", pose, fmt="%.18e")
+        if timestamp_s is not None:
+            with open(self.folder / TIMESTAMPS, "a") as f:
+                f.write(f"{int(index):06d} {float(timestamp_s):.6f}\n")
+
+    def write_intrinsics(self, camera: CameraModel, rms: Optional[float] = None) -> Path:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / INTRINSICS
+        save_intrinsics_json(camera, path, rms=rms)
+        return path
+
+    def write_kinect(self, index: int, image_rgb: np.ndarray, depth_m: Optional[np.ndarray], camera: Optional[PinholeCamera] = None) -> None:
+        """The retargeted image and its depth (uint16 mm, 0 = none) for frame ``index``.
+
+        ``camera``: the camera of both (default the Kinect one); another camera is stored in
+        kinect-intrinsics.json so the folders stay readable.
+        """
+        if image_rgb is not None:
+            _write_jpeg(self._dir(KINECT_RGB_DIR) / f"{frame_stem('kinect', index)}.rgb.jpg", image_rgb, self.jpeg_quality)
+        if depth_m is not None:
+            np.save(self._dir(KINECT_DEPTH_DIR) / f"{frame_stem('kinect', index)}.depth.npy", depth_to_millimetres(depth_m))
+        if camera is not None and camera.pinhole() != KINECT and not (self.folder / KINECT_INTRINSICS).exists():
+            save_intrinsics_json(camera.pinhole(), self.folder / KINECT_INTRINSICS)
+
+
+# -- reading ---------------------------------------------------------------------------------------
+
+
+def read_pose_file(path: Path) -> np.ndarray:
+    """A 4x4 pose file; InputError naming the file and line when malformed."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read pose file ({exc.strerror or exc})") from None
+    rows = []
+    for line_number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        parts = line.split()
+        try:
+            values = [float(v) for v in parts]
+        except ValueError:
+            raise InputError(f"{path}:{line_number}: expected 4 numbers, got {line.strip()[:60]!r}") from None
+        if len(values) != 4:
+            raise InputError(f"{path}:{line_number}: expected 4 numbers, got {len(values)}")
+        if not all(np.isfinite(values)):
+            raise InputError(f"{path}:{line_number}: NaN or inf in pose")
+        rows.append(values)
+        if len(rows) > 4:
+            raise InputError(f"{path}:{line_number}: expected a 4x4 matrix, found a fifth row")
+    if len(rows) != 4:
+        raise InputError(f"{path}: expected a 4x4 matrix (4 rows), got {len(rows)} rows")
+    pose = np.array(rows)
+    if not np.allclose(pose[3], (0, 0, 0, 1), atol=POSE_TOLERANCE):
+        raise InputError(f"{path}:4: last row must be 0 0 0 1, got {' '.join(f'{v:g}' for v in pose[3])}")
+    if not is_rigid(pose, POSE_TOLERANCE):
+        raise InputError(f"{path}: rotation part is not orthonormal with determinant +1")
+    return pose
+
+
+def read_depth_mm_npy(path: Path) -> np.ndarray:
+    """A kinect-depth .npy (uint16 mm, 0 = none) as float32 metres with NaN = none."""
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: unreadable depth file ({exc})") from None
+    if data.ndim != 2 or not np.issubdtype(data.dtype, np.integer):
+        raise InputError(f"{path}: expected a 2-D integer array of millimetres, got {data.dtype} {data.shape}")
+    depth = data.astype(np.float32) / np.float32(DEPTH_SCALE_MM)
+    depth[data <= 0] = np.nan
+    return depth
+
+
+def _index_files(folder: Path, pattern: re.Pattern, lenient: bool, skipped: list[str]) -> dict[int, Path]:
+    out: dict[int, Path] = {}
+    if not folder.is_dir():
+        return out
+    for path in sorted(folder.iterdir()):
+        m = pattern.match(path.name)
+        if m is None:
+            continue
+        out[int(m.group(1))] = path
+    return out
+
+
+def _read_timestamps(path: Path, lenient: bool, skipped: list[str]) -> dict[int, float]:
+    out: dict[int, float] = {}
+    if not path.exists():
+        return out
+    for line_number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        parts = line.split()
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            out[int(parts[0])] = float(parts[1])
+        except ValueError:
+            skip_or_raise(f"{path}:{line_number}: expected 'INDEX SECONDS', got {line.strip()[:60]!r}", lenient, skipped)
+    return out
+
+
+def read_mononav(
+    folder,
+    lenient: bool = False,
+    camera: Optional[CameraModel] = None,
+    frame_period_s: float = DEFAULT_FRAME_PERIOD_S,
+    check_images: Optional[bool] = None,
+) -> Recording:
+    """Read a MonoNav-layout folder.
+
+    Poses are read and checked now; images load lazily (``RecordedFrame.load_image``).
+    ``lenient``: frames with a missing or malformed file are skipped with a warning (and, since
+    a skip must happen before playback, every image gets a cheap decode check) instead of
+    raising InputError. ``camera`` overrides intrinsics.json.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: dataset folder not found")
+    if not (folder / RGB_DIR).is_dir():
+        raise InputError(f"{folder}: not a MonoNav dataset (no {RGB_DIR}/ folder)")
+    if not (folder / POSE_DIR).is_dir():
+        raise InputError(f"{folder}: MonoNav dataset without poses (no {POSE_DIR}/ folder)")
+    if camera is None:
+        intrinsics = folder / INTRINSICS
+        if not intrinsics.exists():
+            raise InputError(f"{intrinsics}: missing (the raw camera calibration; write one with `mononav calibrate`)")
+        try:
+            camera = load_intrinsics_json(intrinsics)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+    skipped: list[str] = []
+    images = _index_files(folder / RGB_DIR, _RGB_NAME, lenient, skipped)
+    poses = _index_files(folder / POSE_DIR, _POSE_NAME, lenient, skipped)
+    if not images:
+        raise InputError(f"{folder / RGB_DIR}: no crazyflie_frame-NNNNNN.rgb.jpg images")
+    depths = _index_files(folder / KINECT_DEPTH_DIR, _KINECT_DEPTH_NAME, lenient, skipped)
+    kinect_images = _index_files(folder / KINECT_RGB_DIR, _KINECT_RGB_NAME, lenient, skipped)
+    depth_camera = None
+    if depths:
+        kinect_json = folder / KINECT_INTRINSICS
+        try:
+            depth_camera = load_intrinsics_json(kinect_json).pinhole() if kinect_json.exists() else KINECT
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+    timestamps = _read_timestamps(folder / TIMESTAMPS, lenient, skipped)
+    check = lenient if check_images is None else check_images
+
+    frames = []
+    for index in sorted(set(images) | set(poses)):
+        if index not in images:
+            skip_or_raise(f"{poses[index]}: pose without image (expected {folder / RGB_DIR / (frame_stem('crazyflie', index) + '.rgb.jpg')})", lenient, skipped)
+            continue
+        if index not in poses:
+            skip_or_raise(f"{images[index]}: image without pose (expected {folder / POSE_DIR / (frame_stem('crazyflie', index) + '.pose.txt')})", lenient, skipped)
+            continue
+        try:
+            pose = read_pose_file(poses[index])
+        except InputError as exc:
+            skip_or_raise(str(exc), lenient, skipped)
+            continue
+        if check and not image_is_readable(images[index]):
+            skip_or_raise(f"{images[index]}: unreadable image (not a valid JPEG)", lenient, skipped)
+            continue
+        depth_path = depths.get(index)
+        kinect_image = kinect_images.get(index)
+        if depth_path is not None and kinect_image is None:
+            # Depth alone is still usable for fusion with the raw image retargeted again.
+            kinect_image = None
+        frames.append(
+            RecordedFrame(
+                index=index,
+                timestamp_s=timestamps.get(index, index * frame_period_s),
+                T_world_camera=mononav_pose_to_T_world_camera(pose),
+                image_path=images[index],
+                depth_path=depth_path,
+                depth_image_path=kinect_image,
+                depth_reader=read_depth_mm_npy,
+            )
+        )
+    if not frames:
+        raise InputError(f"{folder}: no usable frames" + (f" ({len(skipped)} skipped)" if skipped else ""))
+    gaps = [b for a, b in zip(frames, frames[1:]) if b.index != a.index + 1]
+    info = {"index_gaps": [g.index for g in gaps]} if gaps else {}
+    return Recording(
+        path=folder,
+        format="mononav",
+        camera=camera,
+        frames=tuple(frames),
+        depth_camera=depth_camera,
+        skipped=tuple(skipped),
+        info=info,
+    )

@@ -1,0 +1,127 @@
+"""A recording read from disk: frames, poses and optional depth, loaded lazily.
+
+Shared by every dataset layout (MonoNav, TUM RGB-D). Poses are already converted to our
+convention (``T_world_camera``: optical RDF camera -> z-up world); images load as HxWx3 uint8
+RGB and depth as HxW float32 metres with NaN for "no depth".
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator, Optional
+
+import cv2
+import numpy as np
+
+from ..camera import CameraModel, PinholeCamera
+from ..errors import InputError
+
+
+class DatasetWarning(UserWarning):
+    """A problem in a recording that lenient reading skipped."""
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """An image file as HxWx3 uint8 RGB, or InputError naming the file."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        if not Path(path).exists():
+            raise InputError(f"{path}: image file missing")
+        raise InputError(f"{path}: unreadable image (not a valid JPEG/PNG file)")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def image_is_readable(path: Path) -> bool:
+    """Cheap decode check (reduced-size decode) used by lenient reading."""
+    return cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_8) is not None
+
+
+@dataclass(frozen=True)
+class RecordedFrame:
+    """One recorded camera frame.
+
+    ``image_path``: the raw image in ``Recording.camera``. ``depth_path`` / ``depth_image_path``:
+    a depth image and the colour image that matches it pixel for pixel, both in
+    ``Recording.depth_camera`` (for the MonoNav layout the kinect-* folders, for TUM the
+    registered depth and the same RGB image). ``T_world_camera``: pose of the optical camera.
+    """
+
+    index: int
+    timestamp_s: float
+    T_world_camera: np.ndarray
+    image_path: Path
+    depth_path: Optional[Path] = None
+    depth_image_path: Optional[Path] = None
+    depth_reader: Optional[Callable[[Path], np.ndarray]] = field(default=None, repr=False, compare=False)
+
+    @property
+    def has_depth(self) -> bool:
+        return self.depth_path is not None
+
+    def load_image(self) -> np.ndarray:
+        return read_rgb(self.image_path)
+
+    def load_depth_image(self) -> np.ndarray:
+        """The colour image in the depth camera (RGB)."""
+        if self.depth_image_path is None:
+            raise InputError(f"frame {self.index}: the recording has no image matching its depth")
+        return read_rgb(self.depth_image_path)
+
+    def load_depth(self) -> Optional[np.ndarray]:
+        """HxW float32 metres (NaN = no depth), or None when the frame has no depth."""
+        if self.depth_path is None or self.depth_reader is None:
+            return None
+        return self.depth_reader(self.depth_path)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recorded sequence. ``frames`` are sorted by timestamp (MonoNav: by index).
+
+    ``camera``: the camera of the raw images. ``depth_camera``: the pinhole camera of the
+    depth images (None when there is no depth). ``skipped``: messages for everything lenient
+    reading dropped.
+    """
+
+    path: Path
+    format: str
+    camera: CameraModel
+    frames: tuple[RecordedFrame, ...]
+    depth_camera: Optional[PinholeCamera] = None
+    skipped: tuple[str, ...] = ()
+    info: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __iter__(self) -> Iterator[RecordedFrame]:
+        return iter(self.frames)
+
+    def __getitem__(self, i: int) -> RecordedFrame:
+        return self.frames[i]
+
+    @property
+    def has_depth(self) -> bool:
+        return self.depth_camera is not None and any(f.has_depth for f in self.frames)
+
+    def positions_world_m(self) -> np.ndarray:
+        """(N, 3) camera positions in the world frame."""
+        return np.array([f.T_world_camera[:3, 3] for f in self.frames]).reshape(-1, 3)
+
+    def select(self, start: int = 0, stop: Optional[int] = None, stride: int = 1) -> "Recording":
+        """A sub-sequence by position in ``frames`` (python slice semantics)."""
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
+        from dataclasses import replace
+
+        return replace(self, frames=tuple(self.frames[start:stop:stride]))
+
+
+def skip_or_raise(message: str, lenient: bool, skipped: list[str]) -> None:
+    """Lenient reading records and warns; strict reading raises InputError."""
+    if not lenient:
+        raise InputError(message)
+    skipped.append(message)
+    warnings.warn(f"skipped: {message}", DatasetWarning, stacklevel=3)
