@@ -80,7 +80,7 @@ class RecordedFrame:
 class Recording:
     """A recorded sequence. ``frames`` are sorted by timestamp (MonoNav: by index).
 
-    ``camera``: the camera of the raw images. ``depth_camera``: the pinhole camera of the
+    ``camera``: the camera of the raw images. ``depth_camera``: the camera of the
     depth images (None when there is no depth). ``skipped``: messages for everything lenient
     reading dropped.
     """
@@ -89,7 +89,7 @@ class Recording:
     format: str
     camera: CameraModel
     frames: tuple[RecordedFrame, ...]
-    depth_camera: Optional[PinholeCamera] = None
+    depth_camera: Optional[CameraModel] = None
     skipped: tuple[str, ...] = ()
     info: dict = field(default_factory=dict)
 

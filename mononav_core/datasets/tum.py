@@ -1,0 +1,228 @@
+"""Reading the TUM RGB-D benchmark layout.
+
+Facts from the benchmark's file-format page (Sturm et al., IROS 2012):
+- ``rgb.txt`` / ``depth.txt``: ``timestamp filename`` per line, ``#`` comments;
+- ``groundtruth.txt``: ``timestamp tx ty tz qx qy qz qw``, the pose of the colour camera's
+  optical centre (optical frame, as OpenCV) in the motion-capture world;
+- depth PNGs are 16-bit, 5000 units per metre, 0 = no depth, registered to the colour image;
+- colour and depth are not captured at the same instants, so frames are associated by nearest
+  timestamp within a maximum difference (the benchmark's associate.py uses 0.02 s).
+
+World frame. The motion-capture world is arbitrary (its z is not guaranteed to be up). With
+``world="first_camera"`` (the default) we re-anchor it: our world's origin is the first frame's
+camera, x along that camera's optical axis, y to its left, z along its up (-y optical). So z is
+"up" only as far as the first camera was level; heights are relative to the first camera.
+With ``world="tum"`` the mocap world is kept as is (z not up in general).
+
+Camera. Unless ``camera`` is given or the folder holds an ``intrinsics.json``, the benchmark's
+recommended "ROS default" intrinsics are used (fx = fy = 525, cx 319.5, cy 239.5), the ones the
+pre-registered depth images fit without undistortion.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from ..camera import KINECT, CameraModel, load_intrinsics_json
+from ..errors import InputError
+from ..frames import T_BODY_CAMERA_FORWARD
+from ..geometry import invert, make_transform
+from .recording import RecordedFrame, Recording, image_is_readable, skip_or_raise
+
+DEPTH_SCALE = 5000.0  # TUM depth PNG units per metre
+DEFAULT_MAX_DIFFERENCE_S = 0.02
+WORLD_MODES = ("first_camera", "tum")
+
+
+def is_tum_folder(folder) -> bool:
+    return (Path(folder) / "rgb.txt").is_file()
+
+
+def _read_list(path: Path, columns: int, lenient: bool, skipped: list[str]) -> list[tuple[float, list[str]]]:
+    """Rows of ``timestamp value...`` with ``columns`` values; file:line errors."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    rows = []
+    for line_number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        parts = stripped.replace(",", " ").split()
+        try:
+            if len(parts) != columns + 1:
+                raise ValueError(f"expected {columns + 1} fields, got {len(parts)}")
+            stamp = float(parts[0])
+            if not np.isfinite(stamp):
+                raise ValueError("timestamp is not finite")
+        except ValueError as exc:
+            skip_or_raise(f"{path}:{line_number}: {exc} in {stripped[:60]!r}", lenient, skipped)
+            continue
+        rows.append((stamp, parts[1:]))
+    return rows
+
+
+def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np.ndarray, np.ndarray, Rotation]:
+    rows = _read_list(path, 7, lenient, skipped)
+    stamps, positions, quats = [], [], []
+    for line_number, (stamp, values) in enumerate(rows, start=1):
+        try:
+            v = np.array([float(x) for x in values])
+            if not np.all(np.isfinite(v)):
+                raise ValueError("NaN or inf")
+            q = v[3:]
+            if abs(np.linalg.norm(q) - 1.0) > 1e-2:
+                raise ValueError(f"quaternion (qx qy qz qw) not unit length (norm {np.linalg.norm(q):.4f})")
+        except ValueError as exc:
+            skip_or_raise(f"{path}: pose at t={stamp:.6f}: {exc}", lenient, skipped)
+            continue
+        stamps.append(stamp)
+        positions.append(v[:3])
+        quats.append(q / np.linalg.norm(q))
+    if not stamps:
+        raise InputError(f"{path}: no poses (expected lines 'timestamp tx ty tz qx qy qz qw')")
+    order = np.argsort(stamps)
+    stamps = np.asarray(stamps)[order]
+    keep = np.concatenate([[True], np.diff(stamps) > 0])  # Slerp needs strictly increasing times
+    return stamps[keep], np.asarray(positions)[order][keep], Rotation.from_quat(np.asarray(quats)[order][keep])
+
+
+def _nearest(sorted_stamps: np.ndarray, t: float) -> int:
+    i = int(np.searchsorted(sorted_stamps, t))
+    candidates = [j for j in (i - 1, i) if 0 <= j < len(sorted_stamps)]
+    return min(candidates, key=lambda j: abs(sorted_stamps[j] - t))
+
+
+def read_depth_png(path: Path) -> np.ndarray:
+    """A TUM depth PNG (uint16, 5000 per metre, 0 = none) as float32 metres, NaN = none."""
+    data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if data is None:
+        if not Path(path).exists():
+            raise InputError(f"{path}: depth image missing")
+        raise InputError(f"{path}: unreadable depth image (expected a 16-bit PNG)")
+    if data.ndim != 2 or data.dtype != np.uint16:
+        raise InputError(f"{path}: expected a single-channel 16-bit depth PNG, got {data.dtype} {data.shape}")
+    depth = data.astype(np.float32) / np.float32(DEPTH_SCALE)
+    depth[data == 0] = np.nan
+    return depth
+
+
+def read_tum(
+    folder,
+    lenient: bool = False,
+    camera: Optional[CameraModel] = None,
+    max_difference_s: float = DEFAULT_MAX_DIFFERENCE_S,
+    world: str = "first_camera",
+    check_images: Optional[bool] = None,
+) -> Recording:
+    """Read a TUM RGB-D sequence folder (rgb.txt, depth.txt, groundtruth.txt).
+
+    Each colour frame is associated with the nearest depth image and gets its pose interpolated
+    (linear position, slerp rotation) between the ground-truth samples around it; a frame is
+    dropped when no depth image or no ground-truth sample lies within ``max_difference_s``
+    (counted in ``info``). Without depth.txt the frames have no depth.
+    """
+    folder = Path(folder)
+    if world not in WORLD_MODES:
+        raise ValueError(f"world must be one of {WORLD_MODES}, got {world!r}")
+    if not folder.is_dir():
+        raise InputError(f"{folder}: dataset folder not found")
+    if not (folder / "rgb.txt").is_file():
+        raise InputError(f"{folder}: not a TUM RGB-D folder (no rgb.txt)")
+    if not (folder / "groundtruth.txt").is_file():
+        raise InputError(f"{folder / 'groundtruth.txt'}: missing (poses are required)")
+    if camera is None:
+        intrinsics = folder / "intrinsics.json"
+        try:
+            camera = load_intrinsics_json(intrinsics) if intrinsics.exists() else KINECT
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+    skipped: list[str] = []
+    rgb = _read_list(folder / "rgb.txt", 1, lenient, skipped)
+    has_depth_list = (folder / "depth.txt").is_file()
+    depth = _read_list(folder / "depth.txt", 1, lenient, skipped) if has_depth_list else []
+    gt_stamps, gt_positions, gt_rotations = _read_groundtruth(folder / "groundtruth.txt", lenient, skipped)
+    slerp = Slerp(gt_stamps, gt_rotations) if len(gt_stamps) > 1 else None
+    depth.sort(key=lambda r: r[0])
+    depth_stamps = np.array([r[0] for r in depth])
+    check = lenient if check_images is None else check_images
+
+    frames = []
+    no_pose = no_depth = 0
+    T_tum_cam0_inv = None
+    for stamp, (name,) in sorted(rgb, key=lambda r: r[0]):
+        image_path = folder / name
+        if not image_path.is_file():
+            skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {image_path} missing", lenient, skipped)
+            continue
+        if check and not image_is_readable(image_path):
+            skip_or_raise(f"{image_path}: unreadable image", lenient, skipped)
+            continue
+        # Pose: interpolate between bracketing samples, each within max_difference_s.
+        i = int(np.searchsorted(gt_stamps, stamp))
+        if 0 < i < len(gt_stamps) and stamp - gt_stamps[i - 1] <= max_difference_s and gt_stamps[i] - stamp <= max_difference_s:
+            a, b = gt_stamps[i - 1], gt_stamps[i]
+            w = (stamp - a) / (b - a)
+            position = (1 - w) * gt_positions[i - 1] + w * gt_positions[i]
+            rotation = slerp([stamp]).as_matrix()[0]
+        else:
+            j = _nearest(gt_stamps, stamp)
+            if abs(gt_stamps[j] - stamp) > max_difference_s:
+                no_pose += 1
+                continue
+            position, rotation = gt_positions[j], gt_rotations[j].as_matrix()
+        T_tum_camera = make_transform(rotation, position)
+        depth_path = None
+        if len(depth_stamps):
+            k = _nearest(depth_stamps, stamp)
+            if abs(depth_stamps[k] - stamp) <= max_difference_s:
+                depth_path = folder / depth[k][1][0]
+                if not depth_path.is_file():
+                    skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth_path} missing", lenient, skipped)
+                    continue
+            else:
+                no_depth += 1
+                if has_depth_list:
+                    continue
+        if world == "first_camera":
+            if T_tum_cam0_inv is None:
+                T_tum_cam0_inv = invert(T_tum_camera)
+            T_world_camera = T_BODY_CAMERA_FORWARD @ T_tum_cam0_inv @ T_tum_camera
+        else:
+            T_world_camera = T_tum_camera
+        frames.append(
+            RecordedFrame(
+                index=len(frames),
+                timestamp_s=stamp,
+                T_world_camera=T_world_camera,
+                image_path=image_path,
+                depth_path=depth_path,
+                depth_image_path=image_path if depth_path is not None else None,
+                depth_reader=read_depth_png,
+            )
+        )
+    if not frames:
+        raise InputError(
+            f"{folder}: no frame could be associated ({no_pose} without a pose and {no_depth} without depth "
+            f"within {max_difference_s} s)"
+        )
+    t0 = frames[0].timestamp_s
+    from dataclasses import replace
+
+    frames = [replace(f, timestamp_s=f.timestamp_s - t0) for f in frames]
+    depth_camera = camera if any(f.has_depth for f in frames) else None
+    return Recording(
+        path=folder,
+        format="tum",
+        camera=camera,
+        frames=tuple(frames),
+        depth_camera=depth_camera,
+        skipped=tuple(skipped),
+        info={"time_origin_s": t0, "dropped_no_pose": no_pose, "dropped_no_depth": no_depth, "world": world},
+    )
