@@ -1,0 +1,203 @@
+"""The ``dataset`` vehicle: plays a recording (MonoNav layout or TUM RGB-D) back.
+
+Frames and poses come from files; setpoints are ignored (``commands_ignored``): every
+``apply`` just moves on to the next recorded frame and its timestamp, and ``finished()``
+turns True once the last frame has been observed and flown past. The vehicle clock is the
+recording's time (starting at 0 s).
+
+Ground truth: when the recording has depth *in the camera of the images played*, every
+observation carries ``GroundTruth(depth_m=...)`` (``render_depth`` is None); the loop then puts
+that depth into each view with ``Retargeter.remap_depth``. TUM depth is registered to the
+colour camera, so TUM recordings have it; MonoNav recordings have it with ``images: kinect``
+(the derived kinect-rgb-images / kinect-depth-images pair, both in the Kinect camera).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from mononav_core.camera import CameraModel, load_intrinsics_json
+from mononav_core.config import ConfigPath
+from mononav_core.datasets import read_recording
+from mononav_core.errors import InputError
+from mononav_core.geometry import invert
+from mononav_core.interfaces import GROUND_TRUTH, Params, Vehicle
+from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
+
+
+class DatasetParams(Params):
+    path: ConfigPath = Field(description="Recording folder (MonoNav layout or TUM RGB-D), relative to the config file.")
+    format: Literal["auto", "mononav", "tum"] = Field("auto", description="Layout; 'auto' looks at the folder.")
+    lenient: bool = Field(False, description="Skip frames with missing or malformed files (with a warning) instead of failing.")
+    images: Literal["raw", "kinect"] = Field(
+        "raw",
+        description="'raw': the recorded camera images; 'kinect': the images matching the recorded depth "
+        "(MonoNav kinect-rgb-images; for TUM the same as raw).",
+    )
+    intrinsics: Optional[ConfigPath] = Field(None, description="An intrinsics.json overriding the recording's camera.")
+    start: int = Field(0, ge=0, description="First frame played (position in the recording).")
+    stop: Optional[int] = Field(None, ge=1, description="Play frames before this position (null: to the end).")
+    stride: int = Field(1, ge=1, description="Play every stride-th frame.")
+    frame_period_s: float = Field(0.1, gt=0, description="MonoNav recordings without timestamps: assumed frame spacing.")
+    tum_max_difference_s: float = Field(0.02, gt=0, description="TUM: largest rgb/depth/pose timestamp difference to associate.")
+    tum_world: Literal["first_camera", "tum"] = Field(
+        "first_camera", description="TUM: re-anchor the world at the first camera (z = its up), or keep the mocap world."
+    )
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.stop is not None and self.stop <= self.start:
+            raise ValueError(f"stop ({self.stop}) must be greater than start ({self.start})")
+        return self
+
+
+class DatasetVehicle(Vehicle):
+    """Plays recorded frames and poses; see the module docstring."""
+
+    Params = DatasetParams
+    provides = frozenset({GROUND_TRUTH})  # per instance: only when the recording has matching depth
+
+    def __init__(self, params=None, context=None):
+        super().__init__(params, context)
+        p = self.params
+        kwargs = {}
+        if p.intrinsics is not None:
+            try:
+                kwargs["camera"] = load_intrinsics_json(p.intrinsics)
+            except ValueError as exc:
+                raise InputError(str(exc)) from None
+        fmt = p.format
+        if fmt == "auto":
+            from mononav_core.datasets import detect_format
+
+            fmt = detect_format(p.path)
+        if fmt == "mononav":
+            kwargs["frame_period_s"] = p.frame_period_s
+        else:
+            kwargs.update(max_difference_s=p.tum_max_difference_s, world=p.tum_world)
+        recording = read_recording(p.path, format=fmt, lenient=p.lenient, **kwargs)
+        recording = recording.select(p.start, p.stop, p.stride)
+        if not len(recording):
+            raise InputError(f"{p.path}: no frames in the range start={p.start} stop={p.stop} stride={p.stride}")
+        self.recording = recording
+        if p.images == "kinect":
+            missing = [f for f in recording.frames if f.depth_image_path is None]
+            if missing:
+                raise InputError(
+                    f"{p.path}: images: kinect needs the recorded depth and its images for every frame; "
+                    f"frame {missing[0].index} has none (run `mononav reconstruct` to derive them)"
+                )
+            self._camera = recording.depth_camera
+        else:
+            self._camera = recording.camera
+        # Depth is ground truth for the played images only when it is in their camera.
+        self._depth_matches = recording.has_depth and (p.images == "kinect" or recording.format == "tum")
+        if not self._depth_matches:
+            self.provides = frozenset()
+        self._T_camera_body = invert(self.T_body_camera)
+        self._cursor = 0
+        self._delivered = -1
+
+    # -- properties --------------------------------------------------------------------------
+    @property
+    def camera(self) -> CameraModel:
+        return self._camera
+
+    @property
+    def is_simulated(self) -> bool:
+        return True
+
+    @property
+    def commands_ignored(self) -> bool:
+        return True
+
+    @property
+    def default_goal_world_m(self) -> Optional[np.ndarray]:
+        """The recording's last body position: where the recorded flight went."""
+        return self._T_world_body(len(self.recording) - 1)[:3, 3].copy()
+
+    # -- playback -------------------------------------------------------------------------------
+    def _T_world_body(self, i: int) -> np.ndarray:
+        return self.recording.frames[i].T_world_camera @ self._T_camera_body
+
+    def _state(self, i: int) -> VehicleState:
+        frames = self.recording.frames
+        T_world_body = self._T_world_body(i)
+        velocity_body = np.zeros(3)
+        yaw_rate = 0.0
+        # Finite differences over the neighbouring frames give the recorded motion.
+        j = i + 1 if i + 1 < len(frames) else i - 1
+        if j >= 0 and j != i:
+            dt = frames[j].timestamp_s - frames[i].timestamp_s
+            if dt != 0:
+                T_j = self._T_world_body(j)
+                velocity_body = T_world_body[:3, :3].T @ (T_j[:3, 3] - T_world_body[:3, 3]) / dt
+                R_rel = T_world_body[:3, :3].T @ T_j[:3, :3]
+                yaw_rate = float(np.arctan2(R_rel[1, 0], R_rel[0, 0]) / dt)
+        return VehicleState(
+            time_s=float(frames[i].timestamp_s),
+            T_world_body=T_world_body,
+            velocity_body_m_s=velocity_body,
+            yaw_rate_rad_s=yaw_rate,
+        )
+
+    def _current(self) -> int:
+        return min(self._cursor, len(self.recording) - 1)
+
+    def start(self) -> VehicleState:
+        self._cursor = 0
+        self._delivered = -1
+        return self._state(0)
+
+    def observe(self) -> Observation:
+        i = self._current()
+        state = self._state(i)
+        if self._cursor >= len(self.recording) or self._delivered == i:
+            return Observation(state=state)
+        rec = self.recording.frames[i]
+        use_kinect = self.params.images == "kinect"
+        image = rec.load_depth_image() if use_kinect else rec.load_image()
+        if image.shape[:2] != self._camera.shape:
+            raise InputError(
+                f"{rec.depth_image_path if use_kinect else rec.image_path}: image is "
+                f"{image.shape[1]}x{image.shape[0]}, the camera is {self._camera.width}x{self._camera.height}"
+            )
+        frame = Frame(image=image, camera=self._camera, timestamp_s=rec.timestamp_s, T_world_camera=rec.T_world_camera, index=rec.index)
+        ground_truth = None
+        if self._depth_matches and rec.has_depth:
+            depth = rec.load_depth()
+            if depth.shape != self._camera.shape:
+                raise InputError(f"{rec.depth_path}: depth is {depth.shape[1]}x{depth.shape[0]}, the camera is {self._camera.width}x{self._camera.height}")
+            ground_truth = GroundTruth(T_world_body=state.T_world_body, T_world_camera=rec.T_world_camera, depth_m=depth)
+        self._delivered = i
+        return Observation(state=state, frame=frame, ground_truth=ground_truth)
+
+    def apply(self, setpoint: Setpoint) -> StepEvents:
+        """Ignores the setpoint and moves on to the next recorded frame."""
+        if self._cursor < len(self.recording):
+            self._cursor += 1
+        return StepEvents()
+
+    def hover(self, duration_s: float = 0.5) -> None:
+        pass
+
+    def land(self) -> None:
+        pass
+
+    def clock_s(self) -> float:
+        return float(self.recording.frames[self._current()].timestamp_s)
+
+    def true_state(self) -> Optional[VehicleState]:
+        # TUM poses come from motion capture: ground truth. MonoNav poses are the vehicle's estimate.
+        return self._state(self._current()) if self.recording.format == "tum" else None
+
+    def finished(self) -> bool:
+        return self._cursor >= len(self.recording)
+
+    @property
+    def frames_played(self) -> int:
+        return self._delivered + 1
