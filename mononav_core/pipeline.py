@@ -1,0 +1,134 @@
+"""Per-frame perception pipeline: retarget -> estimate depth per view -> integrate into the map.
+
+Shared by the navigation loop, ``reconstruct``, ``replay`` and ``eval-depth``, so every entry
+point processes frames the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from .camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict
+from .config import RetargetSettings
+from .errors import ConfigError, MonoNavError
+from .geometry import check_rigid
+from .interfaces import GROUND_TRUTH, DepthEstimator, MapBackend
+from .retarget import Retargeter
+from .types import DepthImage, Observation, View
+
+
+class PluginFailure(MonoNavError):
+    """A plugin raised or broke its contract mid-run; the message names the plugin."""
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One processed frame: the observation, its views and their depth (index-aligned)."""
+
+    observation: Observation
+    views: tuple[View, ...]
+    depths: tuple[DepthImage, ...]
+    timings_ms: dict = field(default_factory=dict)
+
+
+def resolve_view_camera(settings: RetargetSettings, depth: DepthEstimator, vehicle_camera: CameraModel) -> PinholeCamera:
+    """The pinhole camera views are rendered in: the config's, else the estimator's, else the
+    vehicle camera without distortion."""
+    cam = settings.camera
+    if isinstance(cam, dict):
+        try:
+            return camera_from_dict(cam).pinhole()
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"retarget.camera: {exc}") from None
+    if cam != "auto":
+        if cam not in NAMED_CAMERAS:
+            raise ConfigError(f"retarget.camera: unknown camera {cam!r}; expected 'auto', a camera dict or one of {sorted(NAMED_CAMERAS)}")
+        return NAMED_CAMERAS[cam].pinhole()
+    wanted = depth.input_camera
+    return wanted if wanted is not None else vehicle_camera.pinhole()
+
+
+class FramePipeline:
+    """Turns observations into fused depth, keeping each view slot's history for the estimator."""
+
+    def __init__(
+        self,
+        vehicle_camera: CameraModel,
+        depth: DepthEstimator,
+        map: Optional[MapBackend],
+        settings: RetargetSettings,
+        ground_truth_views: bool = False,
+        names: Optional[dict] = None,
+    ):
+        self.depth = depth
+        self.map = map
+        self.names = names or {}
+        self.view_camera = resolve_view_camera(settings, depth, vehicle_camera)
+        self.retargeter = Retargeter(
+            vehicle_camera, self.view_camera, settings.views_yaw_deg, settings.views_pitch_deg, settings.interpolation
+        )
+        self.attach_ground_truth = ground_truth_views or GROUND_TRUTH in depth.requires
+        slots = len(self.retargeter.tables)
+        self._history = [deque(maxlen=max(0, depth.history_frames)) for _ in range(slots)]
+        self.frames = 0
+
+    def _with_ground_truth(self, view: View, observation: Observation) -> View:
+        gt = observation.ground_truth
+        if gt is None:
+            return view
+        if gt.render_depth is not None:
+            depth = gt.render_depth(view.camera, gt.T_world_camera @ view.T_camera_view)
+        elif gt.depth_m is not None:
+            depth = self.retargeter.remap_depth(gt.depth_m, view.view_index)
+        else:
+            return view
+        return replace(view, ground_truth_depth_m=np.asarray(depth, dtype=np.float32))
+
+    def process(self, observation: Observation) -> Optional[FrameRecord]:
+        frame = observation.frame
+        if frame is None:
+            return None
+        timings = {}
+        t0 = time.perf_counter()
+        check_rigid(frame.T_world_camera, f"frame {frame.index} pose")
+        views = self.retargeter.views(frame)
+        if self.attach_ground_truth:
+            views = [self._with_ground_truth(v, observation) for v in views]
+        timings["retarget_ms"] = (time.perf_counter() - t0) * 1e3
+        depths = []
+        t_depth = t_integrate = 0.0
+        depth_name = self.names.get("depth", type(self.depth).__name__)
+        for view, history in zip(views, self._history):
+            t1 = time.perf_counter()
+            try:
+                depth = self.depth.estimate(view, tuple(history))
+            except MonoNavError:
+                raise
+            except Exception as exc:
+                raise PluginFailure(f"depth plugin {depth_name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
+            if not isinstance(depth, DepthImage) or depth.depth_m.shape != view.camera.shape:
+                raise PluginFailure(
+                    f"depth plugin {depth_name!r} returned {type(depth).__name__} "
+                    f"{getattr(getattr(depth, 'depth_m', None), 'shape', '')}; expected a DepthImage of shape {view.camera.shape}"
+                )
+            t2 = time.perf_counter()
+            if self.map is not None and np.any(depth.valid):
+                try:
+                    self.map.integrate(depth, view.T_world_camera, view.image)
+                except Exception as exc:
+                    name = self.names.get("map", type(self.map).__name__)
+                    raise PluginFailure(f"map plugin {name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
+            t3 = time.perf_counter()
+            t_depth += t2 - t1
+            t_integrate += t3 - t2
+            history.append(view)
+            depths.append(depth)
+        timings["depth_ms"] = t_depth * 1e3
+        timings["integrate_ms"] = t_integrate * 1e3
+        self.frames += 1
+        return FrameRecord(observation, tuple(views), tuple(depths), timings)
