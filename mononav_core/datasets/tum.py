@@ -99,6 +99,27 @@ def _nearest(sorted_stamps: np.ndarray, t: float) -> int:
     return min(candidates, key=lambda j: abs(sorted_stamps[j] - t))
 
 
+def associate_one_to_one(a_stamps: np.ndarray, b_stamps: np.ndarray, max_difference_s: float) -> dict[int, int]:
+    """Pairs (index in a -> index in b) by increasing time difference, each used at most once.
+
+    The benchmark's associate.py matches this way, so one depth image never serves two colour
+    frames. Only the two neighbours in time of each ``a`` are candidates.
+    """
+    candidates = []
+    for i, t in enumerate(a_stamps):
+        k = int(np.searchsorted(b_stamps, t))
+        for j in (k - 1, k):
+            if 0 <= j < len(b_stamps) and abs(b_stamps[j] - t) <= max_difference_s:
+                candidates.append((abs(b_stamps[j] - t), i, j))
+    pairs: dict[int, int] = {}
+    used: set[int] = set()
+    for _, i, j in sorted(candidates):
+        if i not in pairs and j not in used:
+            pairs[i] = j
+            used.add(j)
+    return pairs
+
+
 def read_depth_png(path: Path) -> np.ndarray:
     """A TUM depth PNG (uint16, 5000 per metre, 0 = none) as float32 metres, NaN = none."""
     data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
@@ -123,7 +144,7 @@ def read_tum(
 ) -> Recording:
     """Read a TUM RGB-D sequence folder (rgb.txt, depth.txt, groundtruth.txt).
 
-    Each colour frame is associated with the nearest depth image and gets its pose interpolated
+    Each colour frame is associated with a depth image (nearest in time, one to one) and gets its pose interpolated
     (linear position, slerp rotation) between the ground-truth samples around it; a frame is
     dropped when no depth image or no ground-truth sample lies within ``max_difference_s``
     (counted in ``info``). Without depth.txt the frames have no depth.
@@ -153,10 +174,12 @@ def read_tum(
     depth_stamps = np.array([r[0] for r in depth])
     check = lenient if check_images is None else check_images
 
+    rgb.sort(key=lambda r: r[0])
+    depth_of = associate_one_to_one(np.array([r[0] for r in rgb]), depth_stamps, max_difference_s)
     frames = []
     no_pose = no_depth = 0
     T_tum_cam0_inv = None
-    for stamp, (name,) in sorted(rgb, key=lambda r: r[0]):
+    for n, (stamp, (name,)) in enumerate(rgb):
         image_path = folder / name
         if not image_path.is_file():
             skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {image_path} missing", lenient, skipped)
@@ -179,17 +202,15 @@ def read_tum(
             position, rotation = gt_positions[j], gt_rotations[j].as_matrix()
         T_tum_camera = make_transform(rotation, position)
         depth_path = None
-        if len(depth_stamps):
-            k = _nearest(depth_stamps, stamp)
-            if abs(depth_stamps[k] - stamp) <= max_difference_s:
-                depth_path = folder / depth[k][1][0]
-                if not depth_path.is_file():
-                    skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth_path} missing", lenient, skipped)
-                    continue
-            else:
+        if has_depth_list:
+            k = depth_of.get(n)
+            if k is None:
                 no_depth += 1
-                if has_depth_list:
-                    continue
+                continue
+            depth_path = folder / depth[k][1][0]
+            if not depth_path.is_file():
+                skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth_path} missing", lenient, skipped)
+                continue
         if world == "first_camera":
             if T_tum_cam0_inv is None:
                 T_tum_cam0_inv = invert(T_tum_camera)
