@@ -66,6 +66,13 @@ class Component(abc.ABC):
     def close(self) -> None:
         """Release resources (devices, threads, files). Safe to call twice."""
 
+    @classmethod
+    def combination_test_params(cls) -> "dict | str":
+        """Params for a short, hardware-free episode in the cross-plugin combination tests, or a
+        string saying why this plugin cannot take part (needs a robot, downloaded weights, ...).
+        The default, ``{}``, means the defaults work."""
+        return {}
+
 
 class DepthEstimator(Component):
     """Turns a view into metric depth.

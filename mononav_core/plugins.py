@@ -11,7 +11,10 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.metadata as md
+import importlib.machinery
 import importlib.util
+import sys
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Iterable, Optional
 
@@ -50,11 +53,33 @@ class PluginInfo:
 
     def locate_problem(self) -> Optional[str]:
         """Why the module cannot be found, without executing it (None when it can be)."""
+        # Top level through every finder (editable installs add their own), then the files of
+        # each submodule on disk: nothing is executed.
+        parts = self.module.split(".")
         try:
-            spec = importlib.util.find_spec(self.module)
+            spec = sys.modules[parts[0]].__spec__ if parts[0] in sys.modules else importlib.util.find_spec(parts[0])
         except (ImportError, ValueError) as exc:
             return f"{type(exc).__name__}: {exc}"
-        return None if spec is not None else f"module {self.module!r} not found"
+        if spec is None:
+            return f"module {parts[0]!r} not found"
+        search = list(spec.submodule_search_locations or [])
+        for depth, part in enumerate(parts[1:], start=1):
+            name = ".".join(parts[: depth + 1])
+            if not search:
+                return f"module {'.'.join(parts[:depth])!r} is not a package"
+            found, next_search = False, []
+            for loc in search:
+                base = Path(loc) / part
+                if base.is_dir():
+                    found, next_search = True, [str(base)]
+                    break
+                if any(Path(str(base) + suffix).exists() for suffix in importlib.machinery.all_suffixes()):
+                    found, next_search = True, []
+                    break
+            if not found:
+                return f"module {name!r} not found"
+            search = next_search
+        return None
 
     def describe(self) -> str:
         return f"entry point {self.name!r} = {self.value!r} of distribution {self.distribution} {self.version}"
