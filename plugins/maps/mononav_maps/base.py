@@ -1,0 +1,125 @@
+"""What the two voxel maps share: parameters, the height band, and the planner queries.
+
+Both maps keep their cells on the grid ``cell * voxel_size_m`` (cell centres), keep a
+:class:`~mononav_maps.clearance.ClearanceField` up to date from the cells whose obstacle state
+changed, and bring it up to date lazily (``_sync``) before answering a query, so integrating a
+frame stays cheap and a burst of frames between two plans is processed once.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from mononav_core.interfaces import Context, MapBackend, Params
+
+from .blockstore import cells_of_points
+from .clearance import ClearanceField
+from .inputs import check_points
+
+
+class VoxelMapParams(Params):
+    """Parameters common to the voxel maps (the obstacle height band is in world z, floor at 0).
+
+    The default band 0.10-2.20 m leaves out the floor (z = 0) and the 2.5-3 m ceilings of the
+    simulated hallways, as the original MonoNav's height filter did.
+    """
+
+    voxel_size_m: float = Field(0.05, gt=0.0, le=1.0, description="edge of a cell (m)")
+    max_clearance_m: float = Field(1.0, gt=0.0, le=5.0, description="distances above this are reported as this")
+    unknown: Literal["free", "occupied"] = Field("free", description="how unseen space counts in clearance")
+    obstacle_min_z_m: float = Field(0.10, description="cells below this height are never obstacles (floor)")
+    obstacle_max_z_m: float = Field(2.20, description="cells above this height are never obstacles (ceiling)")
+    depth_max_m: float = Field(7.0, gt=0.0, description="depth beyond this is dropped")
+    window_frames: Optional[int] = Field(None, ge=1, description="only the last N frames count (None: all)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.obstacle_min_z_m < self.obstacle_max_z_m:
+            raise ValueError(
+                f"obstacle_min_z_m ({self.obstacle_min_z_m}) must be below obstacle_max_z_m ({self.obstacle_max_z_m})"
+            )
+        if self.max_clearance_m < self.voxel_size_m:
+            raise ValueError(f"max_clearance_m ({self.max_clearance_m}) must be at least voxel_size_m ({self.voxel_size_m})")
+        return self
+
+
+class VoxelMap(MapBackend):
+    """Base of the voxel maps: queries through the incremental clearance field."""
+
+    Params = VoxelMapParams
+
+    def __init__(self, params: Optional[VoxelMapParams] = None, context: Optional[Context] = None):
+        super().__init__(params, context)
+        p = self.params
+        v = p.voxel_size_m
+        self._band_cells = (int(math.ceil(p.obstacle_min_z_m / v - 1e-9)), int(math.floor(p.obstacle_max_z_m / v + 1e-9)))
+        self._field = ClearanceField(v, p.max_clearance_m, self._band_cells)
+        self._frames_integrated = 0
+
+    # -- MapBackend properties ----------------------------------------------------------------
+    @property
+    def max_clearance_m(self) -> float:
+        return float(self.params.max_clearance_m)
+
+    @property
+    def unknown_policy(self) -> str:
+        return self.params.unknown
+
+    @property
+    def voxel_size_m(self) -> float:
+        return float(self.params.voxel_size_m)
+
+    # -- what subclasses provide --------------------------------------------------------------
+    @abc.abstractmethod
+    def _sync(self) -> None:
+        """Bring the derived state (occupancy, clearance field) up to date with the frames."""
+
+    @abc.abstractmethod
+    def _known_cells(self, cells: np.ndarray) -> np.ndarray:
+        """(N, 3) cells -> (N,) bool observed."""
+
+    @abc.abstractmethod
+    def _occupied_cells(self) -> np.ndarray:
+        """(M, 3) int64 occupied cells (inside the band)."""
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _band_mask(self, lo_z: int, n_z: int) -> np.ndarray:
+        z = np.arange(lo_z, lo_z + n_z)
+        return (z >= self._band_cells[0]) & (z <= self._band_cells[1])
+
+    def _in_band(self, cells: np.ndarray) -> np.ndarray:
+        return (cells[:, 2] >= self._band_cells[0]) & (cells[:, 2] <= self._band_cells[1])
+
+    # -- queries ----------------------------------------------------------------------------------
+    def clearance(self, points_world_m: np.ndarray) -> np.ndarray:
+        p = check_points(points_world_m, "clearance")
+        self._sync()
+        d = self._field.distance(p)
+        if self.unknown_policy == "occupied":
+            d[~self._known_cells(cells_of_points(p, self.voxel_size_m))] = 0.0
+        return d
+
+    def known(self, points_world_m: np.ndarray) -> np.ndarray:
+        p = check_points(points_world_m, "known")
+        self._sync()
+        return self._known_cells(cells_of_points(p, self.voxel_size_m))
+
+    def occupied_points(self) -> np.ndarray:
+        self._sync()
+        return self._occupied_cells().astype(np.float64) * self.voxel_size_m
+
+    def _common_stats(self) -> dict:
+        return {
+            "frames_integrated": int(self._frames_integrated),
+            "window_frames": self.params.window_frames,
+            "clearance_blocks": len(self._field.store),
+            "clearance_bytes": int(self._field.nbytes),
+            "voxel_size_m": self.voxel_size_m,
+            "max_clearance_m": self.max_clearance_m,
+            "unknown": self.unknown_policy,
+        }

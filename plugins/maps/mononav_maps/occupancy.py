@@ -1,0 +1,267 @@
+"""A 3D probabilistic occupancy grid (log-odds, clamped) with free-space carving.
+
+Each frame casts rays through every ``ray_stride_px``-th pixel: the cell at the measured depth
+gets the hit update, the cells the ray crosses before it the miss update, and cells no ray
+reached stay unknown. Log-odds are stored as integers in units of 1/1000 so that the sliding
+window can subtract a frame's contribution exactly. Defaults of the hit/miss/clamp
+probabilities are OctoMap's (Hornung et al., Autonomous Robots 2013): 0.7, 0.4, 0.12, 0.97.
+
+Sliding window (``window_frames: N``): each frame's hit and free cells are kept; when a frame
+leaves the window its updates are subtracted (cost: one frame's cells, memory: N frames' cells).
+Without a window, clamping is applied at every update (OctoMap's rule, so the map can change
+its mind); with a window, the exact window sum is kept and clamped when read, which gives the
+same occupied/free decision since the threshold lies inside the clamp range.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from mononav_core.interfaces import Context
+from mononav_core.plyio import write_ply_points
+
+from .base import VoxelMap, VoxelMapParams
+from .blockstore import BlockStore, cells_of_points, unpack
+from .inputs import check_frame
+from .plymesh import height_colors, write_cubes_ply
+from .rays import hit_and_free_cells
+
+_SCALE = 1000  # log-odds units per stored integer
+_FORMAT = "mononav-occupancy-v1"
+_BLOCK = 8
+
+
+def _logodds(p: float) -> int:
+    return int(round(math.log(p / (1.0 - p)) * _SCALE))
+
+
+class MapFullError(RuntimeError):
+    """The map reached its configured block limit and its policy is ``on_full: error``."""
+
+
+class OccupancyParams(VoxelMapParams):
+    ray_stride_px: int = Field(8, ge=1, le=64, description="cast a ray through every n-th pixel in x and y")
+    hit_probability: float = Field(0.7, gt=0.5, lt=1.0)
+    miss_probability: float = Field(0.4, gt=0.0, lt=0.5)
+    clamp_min_probability: float = Field(0.12, gt=0.0, lt=0.5)
+    clamp_max_probability: float = Field(0.97, gt=0.5, lt=1.0)
+    occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
+    max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
+    on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
+
+    @model_validator(mode="after")
+    def _check_probabilities(self):
+        if not self.clamp_min_probability < self.occupied_probability < self.clamp_max_probability:
+            raise ValueError("occupied_probability must lie between clamp_min_probability and clamp_max_probability")
+        return self
+
+
+class OccupancyMap(VoxelMap):
+    """Probabilistic occupancy with explored/unexplored space; see the module docstring."""
+
+    Params = OccupancyParams
+
+    def __init__(self, params: Optional[OccupancyParams] = None, context: Optional[Context] = None):
+        super().__init__(params, context)
+        p = self.params
+        self._l_hit = _logodds(p.hit_probability)
+        self._l_miss = _logodds(p.miss_probability)
+        self._l_min = _logodds(p.clamp_min_probability)
+        self._l_max = _logodds(p.clamp_max_probability)
+        self._l_occ = _logodds(p.occupied_probability)
+        self._store = BlockStore(_BLOCK, {"logodds": (np.int32, 0), "count": (np.int32, 0)})
+        self._window: deque = deque()  # (frame index, hit keys, free keys)
+
+    # -- integration ------------------------------------------------------------------------------
+    def integrate(self, depth, T_world_camera, color=None) -> None:
+        frame = check_frame(depth, T_world_camera, color, self.params.depth_max_m)
+        hits, free = hit_and_free_cells(frame, self.params.ray_stride_px, self.voxel_size_m)
+        cells = unpack(np.concatenate([hits, free]))
+        self._make_room(cells)  # may raise MapFullError before anything changed
+        index = self._frames_integrated + 1
+        delta = np.concatenate([np.full(len(hits), self._l_hit), np.full(len(free), self._l_miss)]).astype(np.int32)
+        self._apply(cells, delta, +1, index, born_before=None)
+        self._frames_integrated = index
+        if self.params.window_frames is not None:
+            self._window.append((index, hits, free))
+            while len(self._window) > self.params.window_frames:
+                old_index, old_hits, old_free = self._window.popleft()
+                old_cells = unpack(np.concatenate([old_hits, old_free]))
+                old_delta = np.concatenate([np.full(len(old_hits), self._l_hit), np.full(len(old_free), self._l_miss)])
+                self._apply(old_cells, -old_delta.astype(np.int32), -1, None, born_before=old_index)
+
+    def _make_room(self, cells: np.ndarray) -> None:
+        missing = self._store.missing_blocks(cells)
+        excess = len(self._store) + len(missing) - self.params.max_blocks
+        if excess <= 0:
+            return
+        if self.params.on_full == "error" or len(missing) > self.params.max_blocks:
+            raise MapFullError(
+                f"occupancy map full: {len(self._store)} blocks + {len(missing)} new > max_blocks "
+                f"{self.params.max_blocks} (raise map max_blocks or set on_full: evict)"
+            )
+        blocks, _ = self._store.split(cells)
+        victims = self._store.oldest_blocks(excess, np.unique(blocks, axis=0))
+        self._field.mark_dirty_blocks(victims, _BLOCK)
+        self._store.remove_blocks(victims)
+
+    def _apply(self, cells, delta, count_delta, stamp, born_before) -> None:
+        """Add ``delta`` log-odds and ``count_delta`` observations to ``cells`` (unique)."""
+        if not len(cells):
+            return
+        store = self._store
+        if count_delta > 0:
+            slots, local = store.locate(cells, create=True, stamp=stamp)
+        else:
+            # Removing an old frame: skip blocks evicted (and maybe re-created) since it was added.
+            slots, local = store.locate(cells)
+            keep = slots >= 0
+            keep[keep] = store.born[slots[keep]] <= born_before
+            slots, local, cells, delta = slots[keep], local[keep], cells[keep], delta[keep]
+        lo_pool, n_pool = store.pool["logodds"], store.pool["count"]
+        idx = (slots, local[:, 0], local[:, 1], local[:, 2])
+        old_l, old_n = lo_pool[idx], n_pool[idx]
+        new_l = old_l + delta
+        if self.params.window_frames is None:
+            np.clip(new_l, self._l_min, self._l_max, out=new_l)
+        new_n = np.maximum(old_n + count_delta, 0)
+        lo_pool[idx], n_pool[idx] = new_l, new_n
+        changed = ((old_n > 0) & (old_l > self._l_occ)) != ((new_n > 0) & (new_l > self._l_occ))
+        if self.unknown_policy == "occupied":
+            changed |= (old_n > 0) != (new_n > 0)
+        changed &= self._in_band(cells)
+        self._field.mark_dirty(cells[changed])
+        if count_delta < 0:
+            touched = np.unique(slots)
+            empty = n_pool[touched].reshape(len(touched), -1).max(axis=1) == 0
+            if empty.any():
+                store.remove_blocks(store.coords_of_slots(touched[empty]))
+
+    # -- queries ---------------------------------------------------------------------------------
+    def _sync(self) -> None:
+        if self._field.pending:
+            self._field.update(self._obstacle_region)
+
+    def _obstacle_region(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
+        count = self._store.region("count", lo, shape)
+        occupied = (count > 0) & (self._store.region("logodds", lo, shape) > self._l_occ)
+        if self.unknown_policy == "occupied":
+            occupied |= count == 0
+        occupied &= self._band_mask(int(lo[2]), int(shape[2]))[None, None, :]
+        return occupied
+
+    def _known_cells(self, cells: np.ndarray) -> np.ndarray:
+        return self._store.get("count", cells) > 0
+
+    def _occupied_cells(self) -> np.ndarray:
+        coords = self._store.block_coords()
+        if not len(coords):
+            return np.zeros((0, 3), dtype=np.int64)
+        slots = self._store.slots_of_blocks(coords)
+        mask = (self._store.pool["count"][slots] > 0) & (self._store.pool["logodds"][slots] > self._l_occ)
+        b, x, y, z = np.nonzero(mask)
+        cells = coords[b] * _BLOCK + np.stack([x, y, z], axis=1)
+        return cells[self._in_band(cells)]
+
+    def probability(self, points_world_m: np.ndarray) -> np.ndarray:
+        """Occupancy probability at world points (0.5 where unknown)."""
+        cells = cells_of_points(np.asarray(points_world_m, dtype=np.float64).reshape(-1, 3), self.voxel_size_m)
+        l = np.clip(self._store.get("logodds", cells), self._l_min, self._l_max) / _SCALE
+        return 1.0 / (1.0 + np.exp(-l))
+
+    # -- building maps directly -------------------------------------------------------------------
+    @classmethod
+    def from_occupied_points(cls, occupied_world_m: np.ndarray, params: Optional[OccupancyParams] = None,
+                             context: Optional[Context] = None, known_box=None) -> "OccupancyMap":
+        """A map whose occupied cells are the cells of ``occupied_world_m`` (no frames needed).
+
+        For planner tests and benchmarks: ``known_box=(lo_xyz, hi_xyz)`` also marks every cell of
+        that box as observed (free unless occupied), for ``unknown: occupied``. Building 1e6
+        occupied cells takes seconds (the clearance field is computed on the first query).
+        """
+        m = cls(params, context)
+        occupied = np.unique(cells_of_points(np.asarray(occupied_world_m, dtype=np.float64).reshape(-1, 3), m.voxel_size_m), axis=0)
+        store = m._store
+        if known_box is not None:
+            lo = np.floor(np.asarray(known_box[0], dtype=np.float64) / m.voxel_size_m + 0.5).astype(np.int64)
+            hi = np.floor(np.asarray(known_box[1], dtype=np.float64) / m.voxel_size_m + 0.5).astype(np.int64)
+            axes = [np.arange(a, b + 1) for a, b in zip(lo, hi)]
+            box = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+            slots, local = store.locate(box, create=True, stamp=0)
+            store.pool["logodds"][slots, local[:, 0], local[:, 1], local[:, 2]] = m._l_min
+            store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
+            if m.unknown_policy == "occupied":
+                m._field.mark_dirty(box[m._in_band(box)])
+        slots, local = store.locate(occupied, create=True, stamp=0)
+        store.pool["logodds"][slots, local[:, 0], local[:, 1], local[:, 2]] = m._l_max
+        store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
+        m._field.mark_dirty(occupied[m._in_band(occupied)])
+        if len(store) > m.params.max_blocks:
+            raise MapFullError(f"from_occupied_points: {len(store)} blocks exceed max_blocks {m.params.max_blocks}")
+        return m
+
+    # -- files -----------------------------------------------------------------------------------
+    def save(self, path: Path) -> Path:
+        path = Path(path)
+        self._sync()
+        arrays = {"format": np.array(_FORMAT), "params": np.array(self.params.model_dump_json()),
+                  "frames_integrated": np.array(self._frames_integrated)}
+        arrays.update(self._store.to_arrays("cells_"))
+        arrays.update(self._field.store.to_arrays("distance_"))
+        arrays["window_index"] = np.array([w[0] for w in self._window], dtype=np.int64)
+        for i, (_, hits, free) in enumerate(self._window):
+            arrays[f"window_hits_{i}"] = hits
+            arrays[f"window_free_{i}"] = free
+        with open(path, "wb") as f:  # np.savez would append .npz to a name without it
+            np.savez_compressed(f, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: Path, context: Optional[Context] = None) -> "OccupancyMap":
+        path = Path(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+            fmt = str(data["format"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"{path}: not an occupancy map file ({exc})") from None
+        if fmt != _FORMAT:
+            raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
+        params = cls.Params(**json.loads(str(data["params"])))
+        m = cls(params, context)
+        m._frames_integrated = int(data["frames_integrated"])
+        m._store.load_arrays(data, "cells_")
+        m._field.store.load_arrays(data, "distance_")
+        for i, index in enumerate(data["window_index"].tolist()):
+            m._window.append((int(index), data[f"window_hits_{i}"], data[f"window_free_{i}"]))
+        return m
+
+    def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        points = self.occupied_points()
+        colors = height_colors(points[:, 2], self.params.obstacle_min_z_m, self.params.obstacle_max_z_m)
+        return [
+            write_ply_points(folder / f"{stem}_occupied.ply", points, colors),
+            write_cubes_ply(folder / f"{stem}_cubes.ply", points, self.voxel_size_m, colors),
+        ]
+
+    def stats(self) -> dict:
+        self._sync()
+        window_bytes = sum(h.nbytes + f.nbytes for _, h, f in self._window)
+        out = {
+            "backend": "occupancy",
+            "occupied_cells": int(len(self._occupied_cells())),
+            "known_cells": int(np.count_nonzero(self._store.pool["count"][self._store.slots_of_blocks(self._store.block_coords())] > 0)) if len(self._store) else 0,
+            "blocks": len(self._store),
+            "max_blocks": self.params.max_blocks,
+            "bytes": int(self._store.nbytes + self._field.nbytes + window_bytes),
+        }
+        out.update(self._common_stats())
+        return out
