@@ -1,0 +1,238 @@
+"""``multiview``: weight-free metric depth by plane-sweep multi-view stereo on the CPU.
+
+The current view is the reference; up to ``source_views`` earlier views of the same view slot,
+chosen by baseline and viewing angle (mvs_sources), are warped onto fronto-parallel planes of
+the reference camera at depths uniform in inverse depth, and compared with zero-mean NCC over
+a window (mvs_cost). The least aggregated cost gives the depth (refined by a parabola); a pixel
+keeps it only if every test passes (mvs_validity), otherwise it is NaN:
+
+- texture: the reference window's intensity standard deviation reaches ``min_texture_std``;
+- match quality: the best NCC reaches ``min_ncc``;
+- uniqueness: the best cost is below ``uniqueness_ratio`` times the best other local minimum;
+- range: the best hypothesis is not at either end of [min_depth_m, max_depth_m];
+- parallax: in at least one source a one-pixel matching error moves the depth by at most
+  ``max_relative_error_per_px`` (fails near the focus of expansion and under pure rotation);
+- agreement: every source with enough parallax at that pixel, matched on its own, finds the
+  same depth within ``agreement_tolerance`` (a wrong pose of one source makes it disagree).
+
+Poses are the odometry estimates carried by the views; they are used as given, and errors in
+them show up as failed tests (fewer valid pixels), not as guessed depth.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from mononav_core.camera import PinholeCamera
+from mononav_core.geometry import is_rigid
+from mononav_core.interfaces import DepthEstimator, Params
+from mononav_core.types import DepthImage, View
+
+from .mvs_cost import ReferenceStatistics, inverse_depth_hypotheses, plane_sweep_homographies, to_gray, zncc_cost_volume
+from .mvs_sources import SourceChoice, choose_sources
+from .mvs_validity import parallax_gain_and_visibility, source_projection_terms, visible_hypothesis_range, winner
+
+
+class InputCameraParams(BaseModel):
+    """A pinhole camera to ask the retargeting step for (instead of the vehicle camera's own)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    width: int = Field(gt=0)
+    height: int = Field(gt=0)
+    fx: float = Field(gt=0, description="Focal length in pixels.")
+    fy: Optional[float] = Field(None, gt=0, description="Defaults to fx.")
+    cx: Optional[float] = Field(None, description="Defaults to the image centre (width - 1) / 2.")
+    cy: Optional[float] = Field(None, description="Defaults to the image centre (height - 1) / 2.")
+
+    def camera(self) -> PinholeCamera:
+        return PinholeCamera(
+            self.width,
+            self.height,
+            self.fx,
+            self.fy if self.fy is not None else self.fx,
+            self.cx if self.cx is not None else (self.width - 1) / 2.0,
+            self.cy if self.cy is not None else (self.height - 1) / 2.0,
+        )
+
+
+class MultiViewParams(Params):
+    resolution: tuple[int, int] = Field(
+        (320, 240), description="[width, height] the stereo runs at; views of another size are resampled."
+    )
+    input_camera: Optional[InputCameraParams] = Field(
+        None, description="Pinhole camera wanted from the retargeting step; null = the vehicle camera undistorted."
+    )
+    min_depth_m: float = Field(0.3, gt=0, description="Nearest depth hypothesis (m).")
+    max_depth_m: float = Field(7.0, gt=0, description="Farthest depth hypothesis (m).")
+    hypotheses: int = Field(64, ge=8, le=512, description="Depth planes, uniform in inverse depth.")
+    history_frames: int = Field(8, ge=1, le=64, description="Earlier views of the same slot to keep for source choice.")
+    source_views: int = Field(2, ge=1, le=8, description="Sources matched against the reference view.")
+    min_baseline_m: float = Field(0.05, gt=0, description="Sources closer than this to the reference are skipped.")
+    max_baseline_m: float = Field(1.2, gt=0, description="Sources farther than this are skipped.")
+    target_baseline_m: float = Field(0.3, gt=0, description="Preferred baseline (sources closest to it in log scale win).")
+    max_view_angle_deg: float = Field(25.0, gt=0, le=90, description="Sources rotated more than this are skipped.")
+    window_px: int = Field(7, ge=3, le=31, description="Side of the NCC window (odd, pixels at the stereo resolution).")
+    presmooth_sigma_px: float = Field(0.8, ge=0, description="Gaussian blur before matching (sensor noise, aliasing); 0 = none.")
+    min_texture_std: float = Field(0.012, ge=0, description="Least intensity std in the window (intensities in [0, 1]).")
+    min_ncc: float = Field(0.6, ge=-1, le=1, description="Least zero-mean NCC of the best match.")
+    uniqueness_ratio: float = Field(
+        0.8, gt=0, le=1, description="Best cost must be below this times the best other local minimum's cost."
+    )
+    max_relative_error_per_px: float = Field(
+        0.15, gt=0, description="Largest relative depth change a one-pixel matching error may cause (parallax test)."
+    )
+    require_agreement: bool = Field(True, description="Sources with parallax must agree on the depth, each matched alone.")
+    agreement_tolerance: float = Field(0.1, gt=0, description="Relative depth tolerance of the agreement test.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.min_depth_m >= self.max_depth_m:
+            raise ValueError(f"min_depth_m ({self.min_depth_m}) must be below max_depth_m ({self.max_depth_m})")
+        if self.min_baseline_m >= self.max_baseline_m:
+            raise ValueError(f"min_baseline_m ({self.min_baseline_m}) must be below max_baseline_m ({self.max_baseline_m})")
+        if self.window_px % 2 == 0:
+            raise ValueError(f"window_px must be odd, got {self.window_px}")
+        w, h = self.resolution
+        if w < 16 or h < 16:
+            raise ValueError(f"resolution must be at least [16, 16], got [{w}, {h}]")
+        return self
+
+
+class MultiViewStereoDepth(DepthEstimator):
+    """Plane-sweep multi-view stereo from the view history and its (estimated) poses."""
+
+    Params = MultiViewParams
+    history_frames = 8  # the default of MultiViewParams.history_frames; instances use their params
+
+    def __init__(self, params: Optional[MultiViewParams] = None, context=None):
+        super().__init__(params, context)
+        p: MultiViewParams = self.params
+        self.history_frames = p.history_frames
+        self.depths_m = inverse_depth_hypotheses(p.min_depth_m, p.max_depth_m, p.hypotheses)
+        self.inverse_depths = 1.0 / self.depths_m
+        self.last_diagnostics: dict = {}
+
+    @property
+    def input_camera(self) -> Optional[PinholeCamera]:
+        c = self.params.input_camera
+        return None if c is None else c.camera()
+
+    # -- preparation ---------------------------------------------------------------------------
+    def _compute_camera(self, camera: PinholeCamera) -> PinholeCamera:
+        w, h = self.params.resolution
+        return camera if camera.shape == (h, w) else camera.scaled(w, h)
+
+    def _gray(self, view: View, camera: PinholeCamera) -> np.ndarray:
+        img = view.image
+        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            raise ValueError(f"frame {view.frame_index}: expected an HxWx3 uint8 RGB image, got {img.dtype} {img.shape}")
+        if img.shape[:2] != view.camera.shape:
+            raise ValueError(
+                f"frame {view.frame_index}: image of shape {img.shape[:2]} does not match its camera {view.camera.shape}"
+            )
+        gray = to_gray(img)
+        if gray.shape != camera.shape:
+            gray = cv2.resize(gray, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+        sigma = self.params.presmooth_sigma_px
+        if sigma > 0:
+            gray = cv2.GaussianBlur(gray, (0, 0), sigma)
+        return gray
+
+    # -- estimation ----------------------------------------------------------------------------
+    def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:
+        p: MultiViewParams = self.params
+        self.last_diagnostics = {"sources": [], "valid_fraction": 0.0}
+        if not history or not is_rigid(view.T_world_camera):
+            return DepthImage.invalid(view.camera)
+        sources = choose_sources(
+            view,
+            list(history)[-p.history_frames :],
+            p.source_views,
+            p.min_baseline_m,
+            p.max_baseline_m,
+            p.target_baseline_m,
+            p.max_view_angle_deg,
+        )
+        self.last_diagnostics["sources"] = [
+            {"frame_index": s.view.frame_index, "baseline_m": round(s.baseline_m, 4), "angle_deg": round(s.view_angle_deg, 3)}
+            for s in sources
+        ]
+        if not sources:
+            return DepthImage.invalid(view.camera)
+
+        ref_camera = self._compute_camera(view.camera)
+        ref = ReferenceStatistics(self._gray(view, ref_camera), p.window_px)
+        depth = self._stereo(ref, ref_camera, sources)
+        if depth.shape != view.camera.shape:
+            # Nearest keeps NaN holes crisp (no blending of a depth with 'no estimate').
+            depth = cv2.resize(depth, (view.camera.width, view.camera.height), interpolation=cv2.INTER_NEAREST)
+        out = DepthImage(depth.astype(np.float32), view.camera)
+        self.last_diagnostics["valid_fraction"] = float(out.valid.mean())
+        return out
+
+    def _stereo(self, ref: ReferenceStatistics, ref_camera: PinholeCamera, sources: list[SourceChoice]) -> np.ndarray:
+        p: MultiViewParams = self.params
+        n = len(self.depths_m)
+        h, w = ref_camera.shape
+        margin = p.window_px // 2
+        volumes, geometry = [], []
+        several = len(sources) > 1
+        sums = (np.zeros((n, h, w), np.float32), np.zeros((n, h, w), np.float32)) if several else None
+        for src in sources:
+            src_camera = self._compute_camera(src.view.camera)
+            a, b = source_projection_terms(ref_camera, src_camera, src.T_source_reference)
+            first, last = visible_hypothesis_range(a, b, self.inverse_depths, src_camera, margin)
+            H = plane_sweep_homographies(ref_camera, src_camera, src.T_source_reference, self.depths_m)
+            volumes.append(zncc_cost_volume(ref, self._gray(src.view, src_camera), H, first, last, sums))
+            geometry.append((src_camera, a, b))
+        aggregated = _mean_of_measured(*sums) if several else volumes[0]
+        best = winner(aggregated, self.inverse_depths)
+        with np.errstate(divide="ignore"):
+            depth = np.where(best.inverse_depth > 0, 1.0 / best.inverse_depth, np.nan)
+
+        textured = ref.std >= p.min_texture_std
+        matched = best.cost <= (1.0 - p.min_ncc)
+        unique = best.cost < p.uniqueness_ratio * best.second_cost
+        in_range = best.interior
+
+        # Parallax and agreement, per source, at the aggregated depth.
+        gain_needed = 1.0 / p.max_relative_error_per_px
+        with_parallax = np.zeros((h, w), dtype=np.int32)
+        disagreeing = np.zeros((h, w), dtype=np.int32)
+        for cost, (src_camera, a, b) in zip(volumes, geometry):
+            gain, _seen = parallax_gain_and_visibility(a, b, np.nan_to_num(depth, nan=1.0), src_camera, margin)
+            has_parallax = gain >= gain_needed
+            with_parallax += has_parallax
+            if p.require_agreement and len(volumes) > 1:
+                own = winner(cost, self.inverse_depths, with_second=False)
+                rel = np.abs(own.inverse_depth - best.inverse_depth) / np.maximum(best.inverse_depth, 1e-6)
+                agrees = own.interior & (rel <= p.agreement_tolerance)
+                disagreeing += has_parallax & ~agrees
+        parallax = with_parallax > 0
+        agreement = disagreeing == 0
+
+        valid = textured & matched & unique & in_range & parallax & agreement & np.isfinite(depth)
+        total_px = float(h * w)
+        self.last_diagnostics.update(
+            {
+                "fail_texture": round(float((~textured).sum()) / total_px, 4),
+                "fail_match": round(float((~matched).sum()) / total_px, 4),
+                "fail_unique": round(float((~unique).sum()) / total_px, 4),
+                "fail_range": round(float((~in_range).sum()) / total_px, 4),
+                "fail_parallax": round(float((~parallax).sum()) / total_px, 4),
+                "fail_agreement": round(float((~agreement).sum()) / total_px, 4),
+            }
+        )
+        return np.where(valid, depth, np.nan).astype(np.float32)
+
+
+def _mean_of_measured(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Per-hypothesis mean cost over the sources that measured it (inf where none did); in place."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total /= count
+    total[count == 0] = np.inf
+    return total
