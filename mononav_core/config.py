@@ -81,6 +81,20 @@ class RetargetSettings(Strict):
     views_pitch_deg: float = Field(0.0, description="Pitch of every view (deg, positive = up).")
     interpolation: Literal["linear", "nearest", "area"] = "linear"
 
+    @field_validator("camera")
+    @classmethod
+    def _known_camera(cls, value):
+        from .camera import NAMED_CAMERAS, camera_from_dict
+
+        if isinstance(value, dict):
+            try:
+                camera_from_dict(value)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"not a camera ({exc}); expected e.g. {{model: pinhole, width: 640, height: 480, fx: 525, fy: 525, cx: 319.5, cy: 239.5}}") from None
+        elif value != "auto" and value not in NAMED_CAMERAS:
+            raise ValueError(f"unknown camera {value!r}{_suggest(value, [*NAMED_CAMERAS, 'auto'])} expected 'auto', a camera mapping or one of {sorted(NAMED_CAMERAS)}")
+        return value
+
 
 class OutputSettings(Strict):
     """``output:`` section: the run folder."""
@@ -196,7 +210,7 @@ def _describe_error(err: dict, model: type[BaseModel]) -> tuple[str, str]:
         fields = _fields_at(model, loc[:-1])
         expected = f"unknown key{_suggest(loc[-1], fields)} (allowed: {', '.join(sorted(fields))})"
         return ".".join(loc), expected
-    msg = err.get("msg", "invalid value")
+    msg = err.get("msg", "invalid value").removeprefix("Value error, ")
     # Unions produce one error per branch; drop the branch tags from the location.
     loc = [p for p in loc if not (p.startswith("list[") or p.startswith("literal[") or p in ("function-after[_finite_vector3(), list[float]]",))]
     if "input" in err and etype not in ("missing",):
@@ -223,11 +237,12 @@ def validate_model(model: type[BaseModel], data: dict, where: str, config_dir: P
     try:
         return model.model_validate(data, context={"config_dir": config_dir})
     except ValidationError as exc:
-        errors = exc.errors()
-        # Report the first error, preferring one that is not a union-branch duplicate.
-        key, expected = _describe_error(errors[0], model)
+        described = [_describe_error(e, model) for e in exc.errors()]
+        key, expected = described[0]
+        # A union reports one error per branch at the same key: count other keys only.
+        others = len({k for k, _ in described if k != key})
         dotted = f"{where}.{key}" if key else where
-        more = f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+        more = f" (and {others} more error{'s' if others > 1 else ''})" if others else ""
         raise ConfigError(f"{dotted}: {expected}{more}") from None
 
 
