@@ -1,0 +1,123 @@
+"""The live camera: an OpenCV capture read in its own thread, keeping only the newest frame.
+
+Analog FPV receivers show up as USB video devices that buffer frames; reading continuously and
+keeping the last one (the original's "bufferless" VideoCapture) means the pipeline always gets
+the most recent image, stamped with the host clock when it was read. A video file plays at its
+own frame rate, as a live camera would deliver it, and simply stops at its end (which the
+camera-timeout monitor then reports).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional, Union
+
+import numpy as np
+
+from .errors import CrazyflieError
+
+
+@dataclass(frozen=True)
+class CapturedFrame:
+    """``image``: HxWx3 uint8 RGB; ``time_s``: host (vehicle) clock at capture; ``index``: 0, 1, ..."""
+
+    image: np.ndarray
+    time_s: float
+    index: int
+
+
+class FrameSource:
+    """``source``: a device index, a video file path or a stream URL."""
+
+    def __init__(self, source: Union[int, str], clock: Callable[[], float],
+                 width: Optional[int] = None, height: Optional[int] = None):
+        self.source = source
+        self._clock = clock
+        self._width = width
+        self._height = height
+        self._is_file = isinstance(source, str) and "://" not in source
+        self._cap = None
+        self._latest: Optional[CapturedFrame] = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self.ended = False
+        self.error: Optional[str] = None
+
+    def start(self) -> None:
+        import cv2
+
+        if self._is_file and not os.path.isfile(self.source):
+            raise CrazyflieError(f"vehicle.camera_source: no such video file {self.source}")
+        cap = cv2.VideoCapture(self.source)
+        if not cap.isOpened():
+            raise CrazyflieError(
+                f"vehicle.camera_source: cannot open {self.source!r} "
+                "(for a USB receiver try device indices 0, 1, 2; check permissions on /dev/video*)"
+            )
+        if not self._is_file:
+            cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
+            if self._width:
+                cap.set(cv2.CAP_PROP_FRAME_WIDTH, self._width)
+            if self._height:
+                cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self._height)
+        fps = cap.get(cv2.CAP_PROP_FPS) if self._is_file else 0.0
+        self._frame_period_s = 1.0 / fps if fps and 0 < fps < 1000 else (1.0 / 30.0 if self._is_file else 0.0)
+        self._cap = cap
+        self._thread = threading.Thread(target=self._run, name="CrazyflieCamera", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import cv2
+
+        index = 0
+        next_time = time.monotonic()
+        while not self._stop.is_set():
+            ok, bgr = self._cap.read()
+            if not ok or bgr is None:
+                if self._is_file:
+                    self.ended = True
+                    return
+                self._stop.wait(0.005)  # a live device hiccup: keep trying; the timeout monitor decides
+                continue
+            stamp = self._clock()
+            if bgr.ndim == 2:
+                rgb = cv2.cvtColor(bgr, cv2.COLOR_GRAY2RGB)
+            else:
+                rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            with self._lock:
+                self._latest = CapturedFrame(rgb, stamp, index)
+            index += 1
+            if self._frame_period_s:
+                next_time += self._frame_period_s
+                self._stop.wait(max(0.0, next_time - time.monotonic()))
+
+    def latest(self) -> Optional[CapturedFrame]:
+        with self._lock:
+            return self._latest
+
+    def wait_first(self, timeout_s: float) -> CapturedFrame:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            frame = self.latest()
+            if frame is not None:
+                return frame
+            if self.ended:
+                break
+            time.sleep(0.005)
+        raise CrazyflieError(
+            f"vehicle.camera_source {self.source!r} delivered no frame within {timeout_s:g} s "
+            "(is the video receiver on and tuned to the camera's channel?)"
+        )
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None

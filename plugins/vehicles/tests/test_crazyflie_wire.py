@@ -1,0 +1,200 @@
+"""The Crazyflie vehicle through cflib's own link layer, checked on the bytes the fake firmware decodes."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cflib")
+pytest.importorskip("cv2")
+
+
+def _support():
+    name = "crazyflie_test_support"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+support = _support()
+fake = support.fake
+
+from mononav_core.frames import crazyflie_state_to_T_world_body  # noqa: E402
+from mononav_core.types import Setpoint  # noqa: E402
+from mononav_vehicles.crazyflie.errors import CrazyflieError  # noqa: E402
+
+
+@pytest.fixture
+def firmware(request):
+    protocol = getattr(request, "param", 10)
+    fw = fake.FakeFirmware(name=f"{request.node.name}-{protocol}", protocol_version=protocol)
+    fake.register(fw)
+    yield fw
+    fake.unregister(fw)
+
+
+def _gaps(packets):
+    t = np.array([p.time_s for p in packets])
+    return np.diff(t)
+
+
+def test_takeoff_and_landing_ramps_on_the_wire(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, height_m=0.6, land_duration_s=0.5)
+    try:
+        state = vehicle.start()
+        # The estimator was reset through the param port, 1 then 0, before any setpoint.
+        writes = [r.values for r in firmware.packets("param_write") if r.values[0] == "kalman.resetEstimation"]
+        assert writes[:2] == [("kalman.resetEstimation", 1), ("kalman.resetEstimation", 0)]
+        first_hover = firmware.packets("hover")[0].time_s
+        assert all(r.time_s < first_hover for r in firmware.packets("param_write"))
+        # Both log blocks were created with the variables the vehicle needs.
+        created = {names for _, names in (r.values for r in firmware.packets("log_create"))}
+        assert ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.roll",
+                "stateEstimate.pitch", "stateEstimate.yaw") in created
+        assert ("pm.vbat", "kalman.varPX", "kalman.varPY", "kalman.varPZ") in created
+        takeoff = firmware.packets("hover")
+        heights = np.array([r.values[3] for r in takeoff])
+        assert heights[0] < 0.15, "the ramp starts near the floor"
+        assert np.all(np.diff(heights) >= -1e-6), "the takeoff ramp never goes down"
+        assert heights[-1] == pytest.approx(0.6)
+        assert np.all(np.array([r.values[:3] for r in takeoff])[:, :3] == 0.0)
+        assert state.height_m == pytest.approx(0.6, abs=0.05)  # the fake climbed on those setpoints
+        t_land = time.monotonic()
+        vehicle.land()
+        landing = support.hover_packets(firmware, t_land)
+        z = np.array([r.values[3] for r in landing])
+        assert z[0] > 0.45 and z[-1] < 0.1 and len(z) >= 6
+        assert np.all(np.diff(z) <= 1e-6), "the landing ramp never goes up"
+        stops = firmware.packets("stop")
+        assert len(stops) == 1 and stops[0].time_s >= landing[-1].time_s
+    finally:
+        vehicle.close()
+    n_hover = len(firmware.packets("hover"))
+    time.sleep(0.1)
+    assert len(firmware.packets("hover")) == n_hover, "nothing is sent after the stop setpoint"
+
+
+@pytest.mark.parametrize("firmware", [7, 10], indirect=True)
+def test_yaw_rate_sign_and_gains_reach_the_firmware(tmp_path, firmware):
+    """Positive (left) yaw rate arrives as a counter-clockwise attitudeRate.yaw on both packet types."""
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, yvel_gain=0.015, yawrate_gain=1.25)
+    try:
+        vehicle.start()
+        t0 = time.monotonic()
+        events = vehicle.apply(Setpoint(0.3, 0.0, 0.5, 0.5, 0.4))
+        assert not events.must_land, events.message
+        flown = support.hover_packets(firmware, t0 + 0.05)
+        vx, vy, yaw_ccw_deg_s, z, kind = flown[len(flown) // 2].values
+        assert kind == (5 if firmware.protocol_version <= 8 else 10)
+        assert vx == pytest.approx(0.3)
+        assert yaw_ccw_deg_s == pytest.approx(math.degrees(0.5) * 1.25, rel=1e-5)
+        assert vy == pytest.approx(0.015 * math.degrees(0.5), rel=1e-5)  # toward the turn (left)
+        assert z == pytest.approx(0.5)
+        obs = vehicle.observe()
+        assert obs.state.yaw_rad > 0.1, "the fake turned left, and the logged yaw says so"
+    finally:
+        vehicle.close()
+
+
+def test_setpoint_stream_survives_a_slow_depth_plugin(tmp_path, firmware):
+    """Setpoints keep flowing at the configured rate while the loop is busy between apply() calls."""
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, setpoint_rate_hz=20.0, hold_last_setpoint_s=0.2)
+    try:
+        vehicle.start()
+        t0 = time.monotonic()
+        slow_s = 0.6  # longer than the firmware's 0.5 s commander watchdog
+        for _ in range(2):
+            vehicle.observe()
+            vehicle.apply(Setpoint(0.4, 0.0, 0.0, 0.5, 0.1))
+            time.sleep(slow_s)  # a slow depth estimate
+        t1 = time.monotonic()
+        flown = support.hover_packets(firmware, t0)
+        flown = [r for r in flown if r.time_s <= t1]
+        gaps = _gaps(flown)
+        assert len(flown) >= 0.8 * 20.0 * (t1 - t0)
+        assert np.median(gaps) == pytest.approx(0.05, abs=0.02)
+        assert gaps.max() < 0.3, f"the stream stalled for {gaps.max():.3f} s"
+        # The setpoint was held for its duration + hold_last_setpoint_s, then the vehicle hovered.
+        after_first = [r for r in flown if r.time_s > t0 + 0.1 + 0.2 + 0.1 and r.time_s < t0 + slow_s]
+        assert after_first and all(r.values[0] == 0.0 for r in after_first)
+        assert any(r.values[0] == pytest.approx(0.4) for r in flown)
+    finally:
+        vehicle.close()
+
+
+def test_fly_false_sends_no_motor_setpoints(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, fly=False)
+    try:
+        vehicle.start()
+        for _ in range(3):
+            obs = vehicle.observe()
+            events = vehicle.apply(Setpoint(0.5, 0.0, 0.3, 0.5, 0.05))
+            assert not events.must_land, events.message
+        assert obs.state.T_world_body.shape == (4, 4)
+        vehicle.hover(0.05)
+        vehicle.land()
+    finally:
+        vehicle.close()
+    assert firmware.packets("hover") == []
+    assert firmware.packets("stop") == []
+    assert all(r.values[3] == 0 for r in firmware.packets("rpyt")), "only cflib's thrust-0 disconnect packet"
+    assert firmware.packets("param_write"), "the estimator was still reset"
+
+
+def test_frames_carry_the_body_pose_at_capture_time(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri)
+    try:
+        vehicle.start()
+        vehicle.apply(Setpoint(0.5, 0.0, 0.4, 0.5, 0.2))
+        frames = []
+        for _ in range(40):
+            obs = vehicle.observe()
+            if obs.frame is not None:
+                frames.append(obs.frame)
+                if len(frames) == 3:
+                    break
+            time.sleep(0.02)
+        assert [f.index for f in frames] == [0, 1, 2]
+        frame = frames[-1]
+        assert frame.image.shape == (support.HEIGHT, support.WIDTH, 3) and frame.image.dtype == np.uint8
+        assert frame.image[0, 0, 0] == pytest.approx(255, abs=8), "BGR red -> RGB channel 0"
+        history = vehicle._link.history
+        expected = history.T_world_body_at(frame.timestamp_s) @ vehicle.T_body_camera
+        np.testing.assert_allclose(frame.T_world_camera, expected, atol=1e-9)
+        # And the state pose is exactly the one frame-conversion module's answer for the logged values.
+        latest = history.latest()
+        np.testing.assert_allclose(
+            obs.state.T_world_body,
+            crazyflie_state_to_T_world_body(latest.x_m, latest.y_m, latest.z_m, latest.roll_deg,
+                                            latest.pitch_deg, latest.yaw_deg),
+        )
+        # The camera looks along the body's forward axis: optical z = body x.
+        np.testing.assert_allclose(frame.T_world_camera[:3, 2], expected[:3, 2])
+    finally:
+        vehicle.close()
+
+
+def test_estimator_that_never_settles_gives_a_clear_error(tmp_path, firmware):
+    firmware.variance_settles = False
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, estimator_settle_timeout_s=0.4)
+    t0 = time.monotonic()
+    with pytest.raises(CrazyflieError, match="Kalman estimator did not settle within 0.4 s"):
+        vehicle.start()
+    assert time.monotonic() - t0 < 3.0
+    assert firmware.packets("hover") == [], "no takeoff without a settled estimate"
+
+
+def test_unreachable_crazyflie_gives_a_clear_error(tmp_path):
+    fake.register(fake.FakeFirmware(name="placeholder"))  # the fake driver is installed, nobody at this URI
+    vehicle = support.build_vehicle(tmp_path, "fake://nobody-here", connect_timeout_s=0.5)
+    with pytest.raises(CrazyflieError, match="fake://nobody-here"):
+        vehicle.start()
