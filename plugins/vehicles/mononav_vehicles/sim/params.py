@@ -1,0 +1,256 @@
+"""Config parameters of the simulator vehicle (``vehicle: {type: sim, ...}``).
+
+Nested sections: ``world`` (the scene), ``camera`` (intrinsics, rate, latency, artifacts),
+``dynamics`` (the hover-setpoint response), ``odometry`` (the drift of the estimate). The
+numbers chosen as defaults and their sources are listed in docs/simulator.md.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+
+from mononav_core.camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict, load_intrinsics_json
+from mononav_core.config import ConfigPath
+from mononav_core.interfaces import Params
+
+WORLD_FAMILIES = (
+    "straight-hallway",
+    "t-intersection",
+    "left-turn",
+    "right-turn",
+    "curved-hallway",
+    "open-hall-columns",
+    "dead-end",
+)
+MESH_SUFFIXES = (".ply", ".obj", ".stl")
+
+XY = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+def _finite(values, name: str):
+    if not all(math.isfinite(float(v)) for v in values):
+        raise ValueError(f"{name} must be finite numbers")
+    return [float(v) for v in values]
+
+
+class BoxObstacle(Params):
+    """A box standing on the floor (a cabinet, a crate)."""
+
+    kind: Literal["box"]
+    center_xy_m: XY
+    size_m: Annotated[list[float], Field(min_length=3, max_length=3)] = Field(
+        [0.5, 0.5, 1.0], description="[length, width, height] before the yaw rotation."
+    )
+    yaw_deg: float = 0.0
+    bottom_m: float = Field(0.0, ge=0, description="Height of the box's underside (0: on the floor).")
+
+    @field_validator("size_m")
+    @classmethod
+    def _positive(cls, v):
+        if not all(s > 0 for s in v):
+            raise ValueError("box sizes must be positive [length, width, height] in metres")
+        return _finite(v, "size_m")
+
+
+class ColumnObstacle(Params):
+    """A floor-to-ceiling round column."""
+
+    kind: Literal["column"]
+    center_xy_m: XY
+    radius_m: float = Field(0.2, gt=0)
+
+
+class DoorFrameObstacle(Params):
+    """A door frame across a hallway: two posts and a lintel around an opening."""
+
+    kind: Literal["door-frame"]
+    center_xy_m: XY
+    yaw_deg: float = Field(0.0, description="Direction of travel through the door (0: along world x).")
+    opening_width_m: float = Field(0.9, gt=0)
+    opening_height_m: float = Field(2.0, gt=0)
+    span_m: Optional[float] = Field(None, gt=0, description="Total width of the wall the door is in (default: the hallway width).")
+    depth_m: float = Field(0.12, gt=0, description="Thickness of the frame along the direction of travel.")
+
+
+Obstacle = Annotated[Union[BoxObstacle, ColumnObstacle, DoorFrameObstacle], Field(discriminator="kind")]
+
+
+class WorldParams(Params):
+    """``vehicle.world``: a procedural family or a mesh file."""
+
+    family: Literal[WORLD_FAMILIES] = Field("t-intersection", description="Procedural world family.")
+    mesh_path: Optional[ConfigPath] = Field(None, description="A PLY/OBJ/STL mesh used as the world instead of a family.")
+    mesh_up_axis: Literal["z", "y"] = Field("z", description="Up axis of the mesh file (many OBJ exports are y-up).")
+    width_m: float = Field(2.5, gt=0, description="Hallway width (the paper's hallways: 2.5 m).")
+    length_m: Optional[float] = Field(None, gt=0, description="Main corridor length from the start (default per family).")
+    branch_length_m: float = Field(6.5, gt=0, description="Length of the side arms of turns and T-intersections.")
+    height_m: float = Field(2.6, gt=0, description="Floor to ceiling.")
+    curve_radius_m: float = Field(6.0, gt=0, description="Centre-line radius of the curved hallway.")
+    curve_angle_deg: float = Field(90.0, gt=0, le=270, description="How far the curved hallway turns (left).")
+    hall_size_m: XY = Field([16.0, 14.0], description="[length, width] of the open hall.")
+    columns: int = Field(10, ge=0, description="Number of seeded columns in the open hall.")
+    column_radius_m: float = Field(0.2, gt=0)
+    obstacles: list[Obstacle] = Field([], description="Explicit obstacles (box, column, door-frame).")
+    random_obstacles: int = Field(0, ge=0, description="Seeded random boxes/columns along the main corridor.")
+    mirror: bool = Field(False, description="Mirror the world left-right (y -> -y).")
+    start_xy_m: Optional[XY] = Field(None, description="Start position (default: the family's, or [0, 0] for a mesh).")
+    start_yaw_deg: float = 0.0
+    goal_m: Optional[Annotated[list[float], Field(min_length=3, max_length=3)]] = Field(
+        None, description="Override the world's default goal (the run config's run.goal_m wins over both)."
+    )
+    texture: Literal["textured", "white-walls"] = Field("textured", description="Surface look; white-walls is low texture.")
+    seed: Optional[int] = Field(None, ge=0, description="World seed (default: the run seed).")
+
+    @field_validator("hall_size_m")
+    @classmethod
+    def _hall(cls, v):
+        if not all(s > 0 for s in v):
+            raise ValueError("hall size must be positive [length, width] in metres")
+        return _finite(v, "hall_size_m")
+
+    @field_validator("start_xy_m", "goal_m")
+    @classmethod
+    def _finite_xy(cls, v):
+        return None if v is None else _finite(v, "position")
+
+    @field_validator("mesh_path")
+    @classmethod
+    def _mesh(cls, v: Optional[Path]):
+        if v is None:
+            return v
+        if v.suffix.lower() not in MESH_SUFFIXES:
+            raise ValueError(f"{v}: expected a triangle mesh file ending in {', '.join(MESH_SUFFIXES)}")
+        if not v.is_file():
+            raise ValueError(f"{v}: mesh file not found")
+        return v
+
+
+class ArtifactParams(Params):
+    """Analog video-link artifacts (the paper names them as the cause of phantom obstacles)."""
+
+    noise_std: float = Field(2.0, ge=0, description="Gaussian pixel noise (0-255 units); mild sensor noise by default.")
+    blobs_per_frame: float = Field(0.0, ge=0, description="Mean number of discoloured blobs per frame (Poisson).")
+    blob_radius_px: Annotated[list[float], Field(min_length=2, max_length=2)] = [15.0, 70.0]
+    overexposure_probability: float = Field(0.0, ge=0, le=1, description="Chance that a frame is overexposed.")
+    overexposure_gain: float = Field(2.2, ge=1, description="Brightness gain of an overexposed frame.")
+    line_glitch_probability: float = Field(0.0, ge=0, le=1, description="Chance of a band of shifted lines (sync loss).")
+
+
+def resolve_camera(spec, config_dir: Optional[Path] = None) -> CameraModel:
+    """A camera from a name (``wolfwhoop-wt05``, ``kinect``), a dict, or an intrinsics.json path."""
+    if isinstance(spec, PinholeCamera):
+        return spec
+    if isinstance(spec, dict):
+        return camera_from_dict(spec)
+    if isinstance(spec, str):
+        if spec in NAMED_CAMERAS:
+            return NAMED_CAMERAS[spec]
+        if spec.endswith(".json"):
+            p = Path(spec).expanduser()
+            if not p.is_absolute() and config_dir is not None:
+                p = Path(config_dir) / p
+            return load_intrinsics_json(p)
+        raise ValueError(f"unknown camera {spec!r}; expected one of {sorted(NAMED_CAMERAS)}, a camera dict or an intrinsics.json path")
+    raise ValueError(f"expected a camera name, dict or intrinsics.json path, got {type(spec).__name__}")
+
+
+class CameraParams(Params):
+    """``vehicle.camera``."""
+
+    intrinsics: Union[str, dict] = Field(
+        "wolfwhoop-wt05", description="Named camera, camera dict ({model: radtan, width: ...}) or intrinsics.json path."
+    )
+    render_size: Optional[XY] = Field(
+        None, description="[width, height] to ray-cast at (upsampled to the camera size); default: the camera size."
+    )
+    frame_rate_hz: float = Field(4.0, gt=0, le=120, description="Frames per second (the paper: 3-4 Hz).")
+    latency_s: float = Field(0.12, ge=0, le=5, description="Capture-to-delivery delay (the paper measured 0.12 s).")
+    pitch_down_deg: float = Field(0.0, ge=-90, le=90, description="Camera mount tilt (positive: looking down).")
+    artifacts: ArtifactParams = ArtifactParams()
+
+    @field_validator("intrinsics")
+    @classmethod
+    def _camera(cls, v, info: ValidationInfo):
+        config_dir = (info.context or {}).get("config_dir")
+        try:
+            camera = resolve_camera(v, config_dir)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(str(exc)) from None
+        if isinstance(v, str) and v.endswith(".json"):
+            return camera.to_dict()  # store the numbers so the resolved config is self-contained
+        return v
+
+    @field_validator("render_size")
+    @classmethod
+    def _size(cls, v):
+        if v is not None and not all(float(s).is_integer() and s >= 8 for s in v):
+            raise ValueError("render_size must be two integers >= 8 [width, height]")
+        return v
+
+    def camera(self) -> CameraModel:
+        return resolve_camera(self.intrinsics)
+
+
+class DynamicsParams(Params):
+    """``vehicle.dynamics``: first-order tracking of the hover setpoint, with limits.
+
+    A time constant of 0 means the quantity follows its command within one physics step.
+    """
+
+    velocity_time_constant_s: float = Field(0.25, ge=0)
+    yaw_rate_time_constant_s: float = Field(0.1, ge=0)
+    height_time_constant_s: float = Field(0.35, ge=0)
+    max_speed_m_s: float = Field(1.5, gt=0, description="Limit on the horizontal speed command.")
+    max_yaw_rate_deg_s: float = Field(180.0, gt=0)
+    max_vertical_speed_m_s: float = Field(0.6, gt=0)
+    min_height_m: float = Field(0.1, ge=0)
+    max_height_m: float = Field(2.5, gt=0)
+    tilt_with_acceleration: bool = Field(True, description="Roll/pitch the body (and camera) as a quadrotor must to accelerate.")
+    max_tilt_deg: float = Field(25.0, gt=0, le=60)
+
+
+class OdometryParams(Params):
+    """``vehicle.odometry``: drift of the reported pose (optical-flow + gyro style).
+
+    Defaults drift about 3 % of the distance flown and a few degrees of yaw per minute; see
+    docs/simulator.md. ``enabled: false`` reports the true pose.
+    """
+
+    enabled: bool = True
+    velocity_scale_error_std: float = Field(0.03, ge=0, description="Per-run scale error of each flow velocity axis.")
+    velocity_noise_density_m_s: float = Field(0.02, ge=0, description="White velocity noise, m/s per sqrt(Hz).")
+    yaw_rate_bias_std_deg_s: float = Field(0.05, ge=0, description="Per-run gyro bias (deg/s).")
+    yaw_rate_noise_density_deg_s: float = Field(0.1, ge=0, description="White yaw-rate noise, deg/s per sqrt(Hz).")
+    height_noise_std_m: float = Field(0.005, ge=0, description="Range-sensor height noise per sample.")
+
+
+class SimParams(Params):
+    """``vehicle: {type: sim, ...}``."""
+
+    world: WorldParams = WorldParams()
+    camera: CameraParams = CameraParams()
+    dynamics: DynamicsParams = DynamicsParams()
+    odometry: OdometryParams = OdometryParams()
+    body_radius_m: float = Field(0.07, gt=0, le=1.0, description="Collision sphere (Crazyflie 2.1 with propellers).")
+    physics_step_s: float = Field(0.01, gt=0, le=0.1)
+    takeoff_height_m: float = Field(0.4, gt=0, description="Flight height after start() (the paper's goal height: 0.4 m).")
+
+    @model_validator(mode="after")
+    def _fits(self):
+        r = self.body_radius_m
+        w = self.world
+        if w.mesh_path is None:
+            if w.width_m <= 2 * r + 0.05:
+                raise ValueError(f"world.width_m {w.width_m} m leaves no room for a body of radius {r} m")
+            if not (r < self.takeoff_height_m < w.height_m - r):
+                raise ValueError(
+                    f"takeoff_height_m {self.takeoff_height_m} m must lie between the body radius {r} m and "
+                    f"the ceiling minus it ({w.height_m - r:.2f} m)"
+                )
+        if self.dynamics.min_height_m >= self.dynamics.max_height_m:
+            raise ValueError("dynamics.min_height_m must be below dynamics.max_height_m")
+        return self

@@ -1,0 +1,223 @@
+"""Ray-cast camera images of a world: exact z-depth and procedurally textured, shaded RGB.
+
+Every pixel is cast along its own ray of the (distorted) camera model, so the image *is*
+the distorted image, with no resampling. Rays are computed once per camera and cached.
+Textures are functions of the hit point's world coordinates (value noise, tiles, panels),
+so they are consistent between views, which multi-view and learned estimators need.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import cv2
+import numpy as np
+
+from mononav_core.camera import CameraModel
+
+from .scene import WorldScene
+from .worlds import CEILING, FLOOR, OBSTACLE, WALL
+
+_LIGHT = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0])
+_AMBIENT = 0.42
+
+
+TEXEL_M = 0.01
+TILE_TEXELS = 1024  # textures repeat every 10.24 m; each surface starts at its own random offset
+
+
+def _hash01(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
+    """Deterministic pseudo-random values in [0, 1) on an integer lattice."""
+    h = (ix.astype(np.int64) * 374761393 + iy.astype(np.int64) * 668265263 + salt * 2246822519) & 0xFFFFFFFF
+    h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
+    h = h ^ (h >> 16)
+    return (h & 0xFFFF).astype(np.float32) / 65536.0
+
+
+def periodic_value_noise(cells: int, salt: int, size: int = TILE_TEXELS) -> np.ndarray:
+    """A size x size tile of smooth value noise with ``cells`` lattice cells per side; it wraps."""
+    x = (np.arange(size, dtype=np.float64) + 0.5) * cells / size
+    ix = np.floor(x)
+    f = x - ix
+    f = f * f * (3 - 2 * f)
+    i0 = ix.astype(np.int64) % cells
+    i1 = (i0 + 1) % cells
+    X0, Y0 = np.meshgrid(i0, i0)
+    X1, Y1 = np.meshgrid(i1, i1)
+    FX, FY = np.meshgrid(f, f)
+    a, b = _hash01(X0, Y0, salt), _hash01(X1, Y0, salt)
+    c, d = _hash01(X0, Y1, salt), _hash01(X1, Y1, salt)
+    return ((a + (b - a) * FX) * (1 - FY) + (c + (d - c) * FX) * FY).astype(np.float32)
+
+
+def _grid(size: int, period: int, line: int) -> np.ndarray:
+    """1 on the joints of a square grid (tiles, panels) of ``period`` texels, else 0."""
+    k = np.arange(size) % period
+    on = (k < line // 2 + 1) | (k >= period - line // 2)
+    return (on[None, :] | on[:, None]).astype(np.float32)
+
+
+def _tile_ids(size: int, period: int, salt: int) -> np.ndarray:
+    k = np.arange(size) // period
+    X, Y = np.meshgrid(k, k)
+    return _hash01(X, Y, salt)
+
+
+class SurfaceTextures:
+    """Albedo (RGB in [0, 1]) of hit points from material, surface and world position.
+
+    The patterns (floor tiles, wall noise, ceiling panels, obstacle checkers) are baked once
+    into wrapping tiles at 1 cm per texel and sampled bilinearly per pixel.
+    """
+
+    def __init__(self, style: str, seed: int, n_surfaces: int):
+        self.style = style
+        white = style == "white-walls"
+        salt = int(seed) % 1_000_003
+        n = TILE_TEXELS
+        rng = np.random.default_rng([seed, 0x7E47])
+        contrast = 0.35 if white else 1.0
+        floor = 0.45 + contrast * (0.25 * _tile_ids(n, 64, salt + 1) + 0.18 * periodic_value_noise(160, salt + 2) - 0.2)
+        floor -= 0.25 * contrast * _grid(n, 64, 2)
+        if white:
+            wall = 0.9 + 0.015 * periodic_value_noise(10, salt + 3)
+        else:
+            wall = (
+                0.55
+                + 0.25 * periodic_value_noise(10, salt + 3)
+                + 0.16 * periodic_value_noise(40, salt + 4)
+                + 0.08 * periodic_value_noise(160, salt + 5)
+            )
+        ceiling = 0.85 - (0.03 if white else 0.25) * _grid(n, 64, 3)
+        if not white:
+            ceiling = ceiling + 0.08 * periodic_value_noise(32, salt + 6)
+        checker = ((np.arange(n)[:, None] // 16 + np.arange(n)[None, :] // 16) % 2).astype(np.float32)
+        obstacle = 0.6 + 0.2 * checker + 0.2 * periodic_value_noise(80, salt + 7)
+        # One atlas of the four tiles, each with a 1-texel wrapped border so that bilinear
+        # sampling never blends two materials: a single cv2.remap textures the whole image.
+        padded = [np.pad(np.asarray(t, np.float32), 1, mode="wrap") for t in (floor, wall, ceiling, obstacle)]
+        self.atlas = np.ascontiguousarray(np.hstack(padded))
+        m = max(n_surfaces, 1)
+        self.n_surfaces = m
+        self.offset_texels = rng.uniform(0, n, (m, 2)).astype(np.float32)
+        wall_tint = np.clip(rng.normal([0.80, 0.76, 0.68], 0.07, (m, 3)), 0.3, 1.0)
+        if white:
+            wall_tint[:] = 0.97
+        colors = np.empty((4, m, 3), np.float32)
+        colors[FLOOR] = (0.92, 0.85, 0.75)
+        colors[WALL] = wall_tint
+        colors[CEILING] = (0.95, 0.95, 0.93)
+        colors[OBSTACLE] = rng.uniform(0.15, 0.9, (m, 3))
+        self.colors = colors.reshape(-1, 3)
+
+    def albedo(self, material, surface, p, n) -> np.ndarray:
+        """(N, 3) float32 albedo of hit points ``p`` with camera-facing normals ``n``."""
+        count = len(p)
+        surface = surface % self.n_surfaces
+        vertical = np.abs(n[:, 2]) < 0.7
+        # Surface coordinates: the two world axes across the dominant normal direction.
+        along = np.where(np.abs(n[:, 0]) < np.abs(n[:, 1]), p[:, 0], p[:, 1])
+        u = np.where(vertical, along, p[:, 0])
+        v = np.where(vertical, p[:, 2], p[:, 1])
+        # Vertical faces of floor/ceiling slabs (and of scanned meshes) look like walls.
+        mat = np.where(vertical & (material != OBSTACLE), WALL, material).astype(np.int32)
+        off = self.offset_texels[surface]
+        tu = np.mod(u * (1.0 / TEXEL_M) + off[:, 0], TILE_TEXELS) + (mat * (TILE_TEXELS + 2) + 1)
+        tv = np.mod(v * (1.0 / TEXEL_M) + off[:, 1], TILE_TEXELS) + 1
+        w = 1024
+        rows = -(-count // w)
+        pad = rows * w - count
+        # cv2.remap limits map sizes to < 32767 per side: lay the points out in rows.
+        mu = np.pad(tu.astype(np.float32), (0, pad)).reshape(rows, w)
+        mv = np.pad(tv.astype(np.float32), (0, pad)).reshape(rows, w)
+        g = cv2.remap(self.atlas, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:count]
+        g = np.where((mat == WALL) & (p[:, 2] < 0.1), np.float32(0.35), g)  # dark skirting board
+        return g[:, None] * self.colors[mat * self.n_surfaces + surface]
+
+
+class Renderer:
+    """Renders depth and RGB of a :class:`WorldScene` for any camera at any pose."""
+
+    def __init__(self, scene: WorldScene, texture_style: str = "textured", seed: int = 0):
+        self.scene = scene
+        world = scene.world
+        self.material = world.material
+        self.surface = world.surface_id
+        self.textures = SurfaceTextures(texture_style, seed, int(world.surface_id.max()) + 1)
+        self._rays: dict[CameraModel, np.ndarray] = {}
+        self.timing_s: dict[str, float] = defaultdict(float)
+        self.rays_cast = 0
+
+    def rays_of(self, camera: CameraModel) -> np.ndarray:
+        """(3, H*W) float32 unit rays of the camera (optical frame), cached per camera.
+
+        Stored transposed: R @ rays (3x3 by 3xN) is ~40x faster in numpy than rays @ R.T.
+        """
+        rays = self._rays.get(camera)
+        if rays is None:
+            rays = np.ascontiguousarray(camera.ray_directions().reshape(-1, 3).T, dtype=np.float32)
+            self._rays[camera] = rays
+        return rays
+
+    def _cast(self, camera, T_world_camera, full: bool):
+        t0 = time.perf_counter()
+        rays_c = self.rays_of(camera)
+        T = np.asarray(T_world_camera, dtype=np.float32)
+        buf = np.empty((rays_c.shape[1], 6), np.float32)
+        buf[:, :3] = T[:3, 3]
+        buf[:, 3:] = (T[:3, :3] @ rays_c).T
+        out = self.scene.cast(buf) if full else {"t_hit": self.scene.cast_depth(buf)}
+        self.rays_cast += rays_c.shape[1]
+        self.timing_s["raycast"] += time.perf_counter() - t0
+        return rays_c, buf, out
+
+    def depth(self, camera: CameraModel, T_world_camera: np.ndarray) -> np.ndarray:
+        """HxW float32 z-depth (m) seen by ``camera`` at ``T_world_camera``; NaN where nothing is hit."""
+        rays_c, _, out = self._cast(camera, T_world_camera, full=False)
+        z = out["t_hit"] * rays_c[2]  # unit rays: z-depth = distance * cos(angle to the axis)
+        z[~np.isfinite(z)] = np.nan
+        return z.reshape(camera.shape).astype(np.float32, copy=False)
+
+    def render(self, camera: CameraModel, T_world_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(HxWx3 uint8 RGB, HxW float32 z-depth) of ``camera`` at ``T_world_camera``."""
+        rays_c, buf, out = self._cast(camera, T_world_camera, full=True)
+        t0 = time.perf_counter()
+        t = out["t_hit"]
+        depth = t * rays_c[2]
+        hit = np.isfinite(t)
+        everywhere = bool(hit.all())
+        rgb = np.zeros((len(t), 3), np.float32)
+        if not everywhere:
+            depth[~hit] = np.nan
+        if hit.any():
+            sel = slice(None) if everywhere else hit  # skip the gathers in closed worlds
+            d = buf[sel, 3:]
+            th = t[sel]
+            p = buf[sel, :3] + d * th[:, None]
+            prim = out["primitive_ids"][sel]
+            n = out["primitive_normals"][sel]
+            cos_view = n[:, 0] * d[:, 0] + n[:, 1] * d[:, 1] + n[:, 2] * d[:, 2]
+            # Face the normal towards the camera (mesh files may have any winding).
+            n = n * np.where(cos_view > 0, -1.0, 1.0).astype(np.float32)[:, None]
+            albedo = self.textures.albedo(self.material[prim], self.surface[prim], p, n)
+            L = _LIGHT.astype(np.float32)
+            sun = np.clip(n[:, 0] * L[0] + n[:, 1] * L[1] + n[:, 2] * L[2], 0, 1)
+            light = _AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
+            light /= 1.0 + (th * (1.0 / 14.0)) ** 2  # dimmer far away, a depth cue of real corridors
+            albedo *= (255.0 * light)[:, None]
+            rgb[sel] = albedo
+        image = np.clip(rgb + 0.5, 0, 255).astype(np.uint8).reshape(camera.height, camera.width, 3)
+        self.timing_s["shade"] += time.perf_counter() - t0
+        return image, depth.reshape(camera.shape).astype(np.float32, copy=False)
+
+    def render_resized(self, camera: CameraModel, render_camera: CameraModel, T_world_camera) -> tuple[np.ndarray, np.ndarray]:
+        """Render at ``render_camera`` (a scaled copy of ``camera``) and resize to ``camera``."""
+        if render_camera == camera:
+            return self.render(camera, T_world_camera)
+        image, depth = self.render(render_camera, T_world_camera)
+        t0 = time.perf_counter()
+        image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_LINEAR)
+        depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
+        self.timing_s["shade"] += time.perf_counter() - t0
+        return image, depth
