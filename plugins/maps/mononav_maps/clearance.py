@@ -30,7 +30,7 @@ class ClearanceField:
     """
 
     def __init__(self, voxel_size_m: float, max_clearance_m: float, z_cells: tuple[int, int],
-                 block_size: int = 8, tile_blocks: int = 8):
+                 block_size: int = 8, tile_blocks: int = 12):
         self.voxel_size_m = float(voxel_size_m)
         self.max_clearance_m = float(max_clearance_m)
         self.radius_cells = int(math.ceil(max_clearance_m / voxel_size_m))

@@ -1,0 +1,339 @@
+"""TSDF map on Open3D's tensor VoxelBlockGrid, with the original MonoNav's defaults and
+obstacle filter.
+
+Defaults (the original's): voxel 3/64 m, blocks of 16^3 voxels, truncation 8 voxels, depth_max
+7 m, weight threshold 3.0. A voxel is an obstacle when tsdf < 0, weight > threshold (strictly,
+as Open3D compares) and its centre lies in the height band. ``known`` is True for voxels with a
+measurement (weight > 0): a TSDF keeps only the truncation band around surfaces, so it cannot
+tell free space from unseen space and ``unknown: occupied`` is refused (use ``occupancy``).
+
+Memory: Open3D allocates ``block_count`` blocks up front (reported as ``preallocated_bytes``);
+on CPU its hash map would silently grow past that, so the limit is enforced here before each
+integration: ``on_full: evict`` drops the least recently touched blocks (they become unknown),
+``on_full: error`` raises :class:`MapFullError` with the map unchanged.
+
+Sliding window (``window_frames: N``): the last N validated frames are kept; when a frame leaves
+the window the grid is rebuilt from the retained frames at the next query (N integrations per
+rebuild, once per query however many frames arrived; memory N depth+colour images).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import deque
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from mononav_core.geometry import invert
+from mononav_core.interfaces import Context
+from mononav_core.open3d_loader import import_open3d
+from mononav_core.plyio import write_ply_points
+
+from .base import VoxelMap, VoxelMapParams
+from .blockstore import BlockStore, pack, unpack
+from .inputs import CheckedFrame, check_frame
+from .occupancy import MapFullError
+
+_FORMAT = "mononav-tsdf-v1"
+_KNOWN, _OCCUPIED = np.uint8(1), np.uint8(2)
+
+
+class TSDFParams(VoxelMapParams):
+    voxel_size_m: float = Field(3.0 / 64.0, gt=0.0, le=1.0, description="voxel edge (m); original 3/64")
+    trunc_voxels: float = Field(8.0, gt=0.0, description="truncation distance in voxels")
+    weight_threshold: float = Field(3.0, ge=0.0, description="obstacles need weight > this")
+    block_resolution: int = Field(16, ge=2, le=64, description="voxels per block edge")
+    block_count: int = Field(4000, ge=1, description="blocks Open3D preallocates; the memory limit")
+    on_full: Literal["evict", "error"] = Field("evict", description="at block_count: drop the least recently touched blocks, or raise")
+    device: str = Field("CPU:0", description="Open3D device, CPU:0 or CUDA:0")
+    color: bool = Field(True, description="store colour (for the exported mesh); costs 12 bytes per voxel")
+
+    @field_validator("unknown")
+    @classmethod
+    def _free_only(cls, v):
+        if v != "free":
+            raise ValueError(
+                "tsdf keeps only the truncation band around surfaces and cannot tell free from unseen "
+                "space; use map type 'occupancy' for unknown: occupied"
+            )
+        return v
+
+    @field_validator("device")
+    @classmethod
+    def _device(cls, v):
+        if not re.fullmatch(r"(CPU|CUDA):\d+", v):
+            raise ValueError(f"device must look like 'CPU:0' or 'CUDA:0', got {v!r}")
+        return v
+
+
+class TSDFMap(VoxelMap):
+    """Open3D TSDF fusion; see the module docstring."""
+
+    Params = TSDFParams
+
+    def __init__(self, params: Optional[TSDFParams] = None, context: Optional[Context] = None):
+        super().__init__(params, context)
+        p = self.params
+        o3d = import_open3d()
+        self._o3d, self._o3c = o3d, o3d.core
+        if p.device.startswith("CUDA") and not o3d.core.cuda.is_available():
+            raise ValueError(f"tsdf device {p.device}: this Open3D build or machine has no CUDA; use CPU:0")
+        self._device = o3d.core.Device(p.device)
+        self._attrs = ("tsdf", "weight", "color") if p.color else ("tsdf", "weight")
+        self._channels = {"tsdf": 1, "weight": 1, "color": 3}
+        self._vbg = self._new_grid()
+        res = p.block_resolution
+        self._mirror = BlockStore(res, {"flags": (np.uint8, 0)})
+        self._touched = np.zeros(p.block_count, dtype=np.int64)  # buffer index -> last frame index
+        self._dirty: list[np.ndarray] = []  # packed block coords whose voxels changed
+        self._retained: deque[CheckedFrame] = deque()
+        self._rebuild_pending = False
+        self._trunc = float(p.trunc_voxels)
+        self._K_cache: dict = {}
+
+    def _new_grid(self):
+        o3c, p = self._o3c, self.params
+        return self._o3d.t.geometry.VoxelBlockGrid(
+            attr_names=self._attrs,
+            attr_dtypes=tuple(o3c.float32 for _ in self._attrs),
+            attr_channels=tuple(self._channels[a] for a in self._attrs),
+            voxel_size=p.voxel_size_m,
+            block_resolution=p.block_resolution,
+            block_count=p.block_count,
+            device=self._device,
+        )
+
+    # -- integration --------------------------------------------------------------------------------
+    def integrate(self, depth, T_world_camera, color=None) -> None:
+        frame = check_frame(depth, T_world_camera, color, self.params.depth_max_m)
+        if self.params.window_frames is not None:
+            if not self._rebuild_pending:
+                self._integrate_frame(frame, self._frames_integrated + 1)  # may raise: map unchanged
+            self._retained.append(frame)
+            if len(self._retained) > self.params.window_frames:
+                self._retained.popleft()
+                self._rebuild_pending = True
+        else:
+            self._integrate_frame(frame, self._frames_integrated + 1)
+        self._frames_integrated += 1
+
+    def _tensors(self, frame: CheckedFrame):
+        o3c, dev = self._o3c, self._device
+        cam = frame.camera
+        key = (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+        if key not in self._K_cache:
+            self._K_cache[key] = o3c.Tensor(cam.K, o3c.float64)
+        depth = self._o3d.t.geometry.Image(o3c.Tensor(frame.depth_m)).to(dev)
+        extrinsic = o3c.Tensor(invert(frame.T_world_camera), o3c.float64)  # Open3D wants world -> camera
+        return depth, self._K_cache[key], extrinsic
+
+    def _integrate_frame(self, frame: CheckedFrame, index: int) -> None:
+        if not frame.valid.any():
+            return  # nothing measured: Open3D would refuse an image that touches no block
+        o3c, p, hm = self._o3c, self.params, self._vbg.hashmap()
+        depth, K, extrinsic = self._tensors(frame)
+        blocks = self._vbg.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
+        buf, found = hm.find(blocks)
+        n_new = int(blocks.shape[0]) - int(found.to(o3c.int64).sum().item())
+        excess = hm.size() + n_new - p.block_count
+        if excess > 0:
+            if p.on_full == "error" or n_new > p.block_count:
+                raise MapFullError(
+                    f"tsdf map full: {hm.size()} blocks + {n_new} new > block_count {p.block_count} "
+                    f"(raise map block_count or set on_full: evict)"
+                )
+            self._evict(excess, buf[found].to(o3c.int64).cpu().numpy())
+        if "color" in self._attrs:
+            rgb = frame.color if frame.color is not None else np.full(frame.depth_m.shape + (3,), 128, np.uint8)
+            color_img = self._o3d.t.geometry.Image(o3c.Tensor(rgb.astype(np.float32) / 255.0)).to(self._device)
+            self._vbg.integrate(blocks, depth, color_img, K, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
+        else:
+            self._vbg.integrate(blocks, depth, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
+        buf, _ = hm.find(blocks)
+        self._touched[buf.to(o3c.int64).cpu().numpy()] = index
+        self._dirty.append(pack(blocks.cpu().numpy().astype(np.int64)))
+
+    def _evict(self, count: int, protected_buf: np.ndarray) -> None:
+        o3c, hm = self._o3c, self._vbg.hashmap()
+        active = hm.active_buf_indices().to(o3c.int64).cpu().numpy()
+        candidates = active[~np.isin(active, protected_buf)]
+        victims = candidates[np.argsort(self._touched[candidates], kind="stable")[:count]]
+        self._erase_buffers(victims)
+
+    def _erase_buffers(self, buf_indices: np.ndarray) -> None:
+        """Erase blocks by buffer index, zeroing their voxels first (Open3D reuses buffers as they are)."""
+        if not len(buf_indices):
+            return
+        o3c, hm = self._o3c, self._vbg.hashmap()
+        idx = o3c.Tensor(np.asarray(buf_indices, dtype=np.int64)).to(self._device)
+        keys = hm.key_tensor()[idx]
+        for name in self._attrs:
+            attr = self._vbg.attribute(name)
+            attr[idx] = o3c.Tensor.zeros((len(buf_indices),) + tuple(attr.shape[1:]), o3c.float32, self._device)
+        self._touched[np.asarray(buf_indices)] = 0
+        self._dirty.append(pack(keys.cpu().numpy().astype(np.int64)))
+        hm.erase(keys)
+
+    def _rebuild(self) -> None:
+        hm = self._vbg.hashmap()
+        self._erase_buffers(hm.active_buf_indices().to(self._o3c.int64).cpu().numpy())
+        first = self._frames_integrated - len(self._retained) + 1
+        for i, frame in enumerate(self._retained):
+            self._integrate_frame(frame, first + i)
+        self._rebuild_pending = False
+
+    # -- derived state -------------------------------------------------------------------------------
+    def _sync(self) -> None:
+        if self._rebuild_pending:
+            self._rebuild()
+        if self._dirty:
+            coords = unpack(np.unique(np.concatenate(self._dirty)))
+            self._dirty = []
+            self._refresh_mirror(coords)
+        if self._field.pending:
+            self._field.update(self._obstacle_region)
+
+    def _block_flags(self, buf: np.ndarray, coords: np.ndarray) -> np.ndarray:
+        """(n, R, R, R) uint8 flags indexed [x, y, z] for blocks at buffer indices ``buf``."""
+        o3c, p = self._o3c, self.params
+        idx = o3c.Tensor(buf.astype(np.int64)).to(self._device)
+        tsdf = self._vbg.attribute("tsdf")[idx].cpu().numpy()[..., 0]
+        weight = self._vbg.attribute("weight")[idx].cpu().numpy()[..., 0]
+        # Open3D lays a block out with x fastest: [z, y, x]; ours is [x, y, z].
+        tsdf, weight = tsdf.transpose(0, 3, 2, 1), weight.transpose(0, 3, 2, 1)
+        R = p.block_resolution
+        z_cells = coords[:, 2, None] * R + np.arange(R)[None, :]
+        band = (z_cells >= self._band_cells[0]) & (z_cells <= self._band_cells[1])
+        occupied = (tsdf < 0) & (weight > p.weight_threshold) & band[:, None, None, :]
+        return np.where(weight > 0, _KNOWN, 0).astype(np.uint8) | np.where(occupied, _OCCUPIED, 0).astype(np.uint8)
+
+    def _refresh_mirror(self, coords: np.ndarray) -> None:
+        """Re-read the changed blocks from Open3D into the flag mirror; report obstacle changes."""
+        o3c, R = self._o3c, self.params.block_resolution
+        buf, found = self._vbg.hashmap().find(o3c.Tensor(coords.astype(np.int32)).to(self._device))
+        buf, found = buf.to(o3c.int64).cpu().numpy(), found.cpu().numpy().astype(bool)
+        new = np.zeros((len(coords), R, R, R), dtype=np.uint8)
+        if found.any():
+            new[found] = self._block_flags(buf[found], coords[found])
+        slots = self._mirror.slots_of_blocks(coords)
+        old = np.zeros_like(new)
+        old[slots >= 0] = self._mirror.pool["flags"][slots[slots >= 0]]
+        b, x, y, z = np.nonzero((old ^ new) & _OCCUPIED)
+        if len(b):
+            self._field.mark_dirty(coords[b] * R + np.stack([x, y, z], axis=1))
+        nonempty = new.reshape(len(coords), -1).any(axis=1)
+        self._mirror.remove_blocks(coords[~nonempty & (slots >= 0)])
+        if nonempty.any():
+            keep = self._mirror.ensure_blocks(coords[nonempty])
+            self._mirror.pool["flags"][keep] = new[nonempty]
+
+    def _obstacle_region(self, lo, shape) -> np.ndarray:
+        return (self._mirror.region("flags", lo, shape) & _OCCUPIED) > 0
+
+    def _known_cells(self, cells: np.ndarray) -> np.ndarray:
+        return (self._mirror.get("flags", cells) & _KNOWN) > 0
+
+    def _occupied_cells(self) -> np.ndarray:
+        return self._mirror.nonzero_cells("flags", lambda f: (f & _OCCUPIED) > 0)
+
+    # -- files -----------------------------------------------------------------------------------------
+    def save(self, path: Path) -> Path:
+        path = Path(path)
+        self._sync()
+        o3c, hm = self._o3c, self._vbg.hashmap()
+        buf = hm.active_buf_indices().to(o3c.int64)
+        arrays = {"format": np.array(_FORMAT), "params": np.array(self.params.model_dump_json()),
+                  "frames_integrated": np.array(self._frames_integrated),
+                  "block_keys": hm.key_tensor()[buf].cpu().numpy(),
+                  "block_touched": self._touched[buf.cpu().numpy()]}
+        for name in self._attrs:
+            arrays[f"attr_{name}"] = self._vbg.attribute(name)[buf].cpu().numpy()
+        arrays.update(self._mirror.to_arrays("mirror_"))
+        arrays.update(self._field.store.to_arrays("distance_"))
+        for i, f in enumerate(self._retained):
+            arrays[f"window_depth_{i}"] = f.depth_m
+            arrays[f"window_pose_{i}"] = f.T_world_camera
+            arrays[f"window_camera_{i}"] = np.array(json.dumps(f.camera.to_dict()))
+            if f.color is not None:
+                arrays[f"window_color_{i}"] = f.color
+        arrays["window_count"] = np.array(len(self._retained))
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: Path, context: Optional[Context] = None) -> "TSDFMap":
+        from mononav_core.camera import camera_from_dict
+
+        path = Path(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+            fmt = str(data["format"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"{path}: not a tsdf map file ({exc})") from None
+        if fmt != _FORMAT:
+            raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
+        m = cls(cls.Params(**json.loads(str(data["params"]))), context)
+        o3c = m._o3c
+        m._frames_integrated = int(data["frames_integrated"])
+        keys = data["block_keys"]
+        if len(keys):
+            buf, _ = m._vbg.hashmap().activate(o3c.Tensor(keys.astype(np.int32)).to(m._device))
+            idx = buf.to(o3c.int64)
+            for name in m._attrs:
+                m._vbg.attribute(name)[idx] = o3c.Tensor(data[f"attr_{name}"]).to(m._device)
+            m._touched[idx.cpu().numpy()] = data["block_touched"]
+        m._mirror.load_arrays(data, "mirror_")
+        m._field.store.load_arrays(data, "distance_")
+        for i in range(int(data["window_count"])):
+            color = data[f"window_color_{i}"] if f"window_color_{i}" in data else None
+            camera = camera_from_dict(json.loads(str(data[f"window_camera_{i}"])))
+            m._retained.append(CheckedFrame(data[f"window_depth_{i}"], camera, data[f"window_pose_{i}"], color))
+        return m
+
+    def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self._sync()
+        out = [write_ply_points(folder / f"{stem}_occupied.ply", self.occupied_points())]
+        if self._vbg.hashmap().size() > 0:
+            w = self.params.weight_threshold
+            pcd = self._vbg.extract_point_cloud(w)
+            if len(pcd.point.positions) > 0:
+                path = folder / f"{stem}_surface.ply"
+                self._o3d.t.io.write_point_cloud(str(path), pcd)
+                out.append(path)
+                mesh = self._vbg.extract_triangle_mesh(w)
+                path = folder / f"{stem}_mesh.ply"
+                self._o3d.t.io.write_triangle_mesh(str(path), mesh)
+                out.append(path)
+        return out
+
+    @property
+    def preallocated_bytes(self) -> int:
+        p = self.params
+        per_voxel = 4 * sum(self._channels[a] for a in self._attrs)
+        return int(p.block_count * p.block_resolution**3 * per_voxel)
+
+    def stats(self) -> dict:
+        self._sync()
+        hm = self._vbg.hashmap()
+        out = {
+            "backend": "tsdf",
+            "occupied_cells": int(len(self._occupied_cells())),
+            "known_cells": int(len(self._mirror.nonzero_cells("flags", lambda f: (f & _KNOWN) > 0))),
+            "active_blocks": int(hm.size()),
+            "block_count": int(self.params.block_count),
+            "preallocated_bytes": self.preallocated_bytes,
+            "bytes": int(self.preallocated_bytes + self._mirror.nbytes + self._field.nbytes),
+            "device": self.params.device,
+        }
+        out.update(self._common_stats())
+        return out
+
+    def close(self) -> None:
+        self._retained.clear()
