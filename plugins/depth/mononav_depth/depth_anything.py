@@ -1,0 +1,52 @@
+"""``depth-anything``: Depth Anything V2 metric depth through transformers.
+
+The default checkpoint is the indoor metric model (fine-tuned on Hypersim, depth up to 20 m).
+The DPT image processor resizes to a multiple of the 14-pixel patch keeping the aspect ratio;
+the prediction is resized back to the view with torch. The views use the Kinect camera by
+default, like ZoeD_N; set ``input_camera`` to render them in another pinhole camera.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from pydantic import Field
+
+from .transformers_runtime import TransformersDepthEstimator, TransformersParams, load_pretrained, resize_depth
+
+
+class DepthAnythingEstimator(TransformersDepthEstimator):
+    """Depth Anything V2 metric (indoor by default)."""
+
+    name: ClassVar[str] = "depth-anything"
+
+    class Params(TransformersParams):
+        checkpoint: str = Field(
+            "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf", min_length=1,
+            description="Hub id of a Depth Anything V2 metric checkpoint, or a local folder.",
+        )
+
+    def _load(self):
+        from transformers import AutoModelForDepthEstimation
+        from transformers.models.dpt.image_processing_pil_dpt import DPTImageProcessorPil
+
+        model, processor = load_pretrained(
+            AutoModelForDepthEstimation, DPTImageProcessorPil, self.params.checkpoint, self.context, self.dtype
+        )
+        kind = getattr(model.config, "depth_estimation_type", None)
+        if kind != "metric":
+            from mononav_core.errors import InputError
+
+            raise InputError(
+                f"depth-anything: checkpoint {self.params.checkpoint!r} predicts {kind or 'unknown'} depth; "
+                f"a metric checkpoint is needed (e.g. depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf)"
+            )
+        return model, processor
+
+    def _predict(self, image: np.ndarray):
+        torch = self.torch
+        h, w = image.shape[:2]
+        with torch.inference_mode():
+            depth = self.model(pixel_values=self._pixel_values(image)).predicted_depth
+        return resize_depth(depth[0].to(torch.float32), (h, w))

@@ -1,0 +1,169 @@
+"""``oracle``: ground-truth depth, exact or with a ZoeDepth-like error model.
+
+It needs ``ground_truth`` (only the simulator, or a dataset with depth, provides it): the
+pipeline fills ``view.ground_truth_depth_m`` with exact z-depth in the view camera.
+
+Noise profile ``zoedepth`` works in log depth, per view, seeded from the run seed, the frame
+index and the view index (the same view always gets the same error)::
+
+    log d = log d_ref + b (log g - log d_ref)      range compression (near too far, far too near)
+          + s                                      per-frame scale error, s ~ N(mu_s, sigma_s)
+          + D(u, v)                                smooth low-frequency distortion (a coarse
+                                                   random grid, bicubically upsampled)
+          + n(u, v)                                per-pixel noise, n ~ N(0, sigma_n)
+          + sum_k a_k w_k(u, v)                    outlier blobs: Poisson count, soft discs,
+                                                   log factors a_k ~ N(mu_a, sigma_a)
+
+then clipped to the model's output range (ZoeD_N's metric bins span 0.001-10 m: transformers'
+ZoeDepthConfig bin_configurations). The constants below were fitted (bench/calibrate_oracle.py)
+so the metrics against ground truth land near the MonoNav paper's Table 1 for ZoeDepth on the
+MAV camera (delta1 0.62, delta2 0.85, delta3 0.95, REL 0.48, RMSE 1.05 m, log10 0.11,
+PCD 0.41 m) on corridor views; the tests state the tolerance.
+
+Limitation: errors are independent from frame to frame, while a real network's error on a
+scene persists over consecutive frames, so fusion averages the oracle's error out faster.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Literal, Optional, Sequence
+
+import cv2
+import numpy as np
+from pydantic import AfterValidator, Field
+
+
+from mononav_core.camera import PinholeCamera
+from mononav_core.errors import InputError
+from mononav_core.interfaces import GROUND_TRUTH, Context, DepthEstimator, Params
+from mononav_core.types import DepthImage, View
+
+from .common import CameraSpec, check_view_image, resolve_input_camera, validate_camera_spec
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """Parameters of the log-depth error model (see the module docstring)."""
+
+    reference_depth_m: float = 2.5
+    compression: float = 1.0  # b: 1 keeps the depth range, < 1 compresses it
+    scale_log_mean: float = 0.0
+    scale_log_sigma: float = 0.0
+    distortion_log_sigma: float = 0.0
+    distortion_grid: tuple[int, int] = (3, 4)  # rows, columns of the coarse random grid
+    pixel_log_sigma: float = 0.0
+    blobs_per_view: float = 0.0  # Poisson mean
+    blob_radius_range: tuple[float, float] = (0.08, 0.2)  # share of the image diagonal
+    blob_log_mean: float = 0.0
+    blob_log_sigma: float = 0.0
+    min_depth_m: float = 1e-3
+    max_depth_m: float = float("inf")
+
+    def apply(self, ground_truth_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Corrupted copy of ``ground_truth_m`` (HxW float32, NaN stays NaN)."""
+        g = np.asarray(ground_truth_m, dtype=np.float64)
+        h, w = g.shape
+        valid = np.isfinite(g) & (g > 0)
+        log_ref = np.log(self.reference_depth_m)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            log_d = log_ref + self.compression * (np.log(np.where(valid, g, 1.0)) - log_ref)
+        # Draw every random number in a fixed order so a profile is reproducible.
+        log_d += rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
+        if self.distortion_log_sigma > 0:
+            gh, gw = self.distortion_grid
+            grid = rng.normal(0.0, self.distortion_log_sigma, size=(gh, gw)).astype(np.float32)
+            log_d += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
+        if self.pixel_log_sigma > 0:
+            log_d += rng.normal(0.0, self.pixel_log_sigma, size=(h, w))
+        if self.blobs_per_view > 0:
+            log_d += self._blobs(h, w, rng)
+        d = np.exp(log_d)
+        d = np.clip(d, self.min_depth_m, self.max_depth_m)
+        d[~valid] = np.nan
+        return d.astype(np.float32)
+
+    def _blobs(self, h: int, w: int, rng: np.random.Generator) -> np.ndarray:
+        out = np.zeros((h, w))
+        count = int(rng.poisson(self.blobs_per_view))
+        if count == 0:
+            return out
+        diag = float(np.hypot(h, w))
+        ys, xs = np.mgrid[0:h, 0:w]
+        for _ in range(count):
+            cy, cx = rng.uniform(0, h), rng.uniform(0, w)
+            radius = rng.uniform(*self.blob_radius_range) * diag
+            amplitude = rng.normal(self.blob_log_mean, self.blob_log_sigma)
+            r = np.hypot(ys - cy, xs - cx) / radius
+            # A disc with a soft rim (weight 1 inside 0.7 r, falling to 0 at r).
+            weight = np.clip((1.0 - r) / 0.3, 0.0, 1.0)
+            out += amplitude * weight
+        return out
+
+
+NO_NOISE = ErrorModel()
+
+# Fitted by bench/calibrate_oracle.py on mononav_core.testing.depth.hallway_depth_set (Kinect views).
+ZOEDEPTH_PROFILE = ErrorModel(
+    reference_depth_m=2.5,
+    compression=0.7,
+    scale_log_mean=0.05,
+    scale_log_sigma=0.15,
+    distortion_log_sigma=0.12,
+    distortion_grid=(3, 4),
+    pixel_log_sigma=0.06,
+    blobs_per_view=1.5,
+    blob_radius_range=(0.06, 0.16),
+    blob_log_mean=0.6,
+    blob_log_sigma=0.35,
+    min_depth_m=1e-3,
+    max_depth_m=10.0,
+)
+
+PROFILES = {"none": NO_NOISE, "zoedepth": ZOEDEPTH_PROFILE}
+
+
+class OracleDepth(DepthEstimator):
+    """Ground-truth depth of the view, optionally corrupted like ZoeDepth's (``noise: zoedepth``)."""
+
+    requires = frozenset({GROUND_TRUTH})
+
+    class Params(Params):
+        noise: Literal["none", "zoedepth"] = Field(
+            "zoedepth", description="Error profile: 'none' (exact) or 'zoedepth' (calibrated to the paper's Table 1)."
+        )
+        input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
+            "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
+        )
+
+    def __init__(self, params: Optional[Params] = None, context: Optional[Context] = None):
+        super().__init__(params, context)
+        self._camera = resolve_input_camera(self.params.input_camera)
+        self.error_model = PROFILES[self.params.noise]
+        # One base seed from the run seed; each view derives its own generator from it.
+        self._base_seed = int(self.context.rng("oracle-depth").integers(0, 2**63 - 1))
+
+    @property
+    def input_camera(self) -> PinholeCamera:
+        return self._camera
+
+    def rng_for(self, view: View) -> np.random.Generator:
+        return np.random.default_rng([self._base_seed, int(view.frame_index), int(view.view_index)])
+
+    def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:
+        check_view_image(view, "oracle depth")
+        gt = view.ground_truth_depth_m
+        if gt is None:
+            raise InputError(
+                "oracle depth: the view carries no ground-truth depth; the oracle needs a vehicle that "
+                "provides ground_truth (the simulator, or a dataset with depth)"
+            )
+        gt = np.asarray(gt)
+        if gt.shape != view.camera.shape:
+            raise InputError(f"oracle depth: ground-truth depth of shape {gt.shape} does not match the view camera {view.camera.shape}")
+        if self.params.noise == "none":
+            depth = gt.astype(np.float32, copy=True)
+            depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
+        else:
+            depth = self.error_model.apply(gt, self.rng_for(view))
+        return DepthImage(depth, view.camera)
