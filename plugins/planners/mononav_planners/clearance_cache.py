@@ -1,0 +1,96 @@
+"""Fast, exact state validity (clearance >= c) for sampling planners.
+
+OMPL asks about one state at a time, and a single-point map query costs far more than a point
+in a batched one (a KD-tree query: ~70 us alone vs ~1 us batched). So clearances are computed
+lazily on a grid, one block of nodes per batched map call, and a state is decided from its
+nearest node without losing exactness:
+
+* the clearance of a map whose unknown space is free is a (capped) distance, hence 1-Lipschitz:
+  at distance r from a node with value g it lies in [g - r, g + r]. ``g - r >= c`` proves the
+  state valid, ``g + r < c`` proves it invalid; only states in the band between are asked
+  from the map directly;
+* when unknown space counts as occupied, clearance drops to 0 in unseen space and is not
+  Lipschitz there, so the bound is used only from nodes in known space, a "valid" verdict also
+  asks ``map.known`` for the state itself, and nodes in unknown space fall back to a direct query.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+
+class ClearanceValidity:
+    """``is_valid(q)`` for planning coordinates ``q`` (dims,), mapped to world points by ``to_world``."""
+
+    def __init__(
+        self,
+        map_backend,
+        min_clearance_m: float,
+        lower: np.ndarray,
+        spacing_m: float,
+        to_world: Callable[[np.ndarray], np.ndarray],
+        block: int | None = None,
+    ):
+        self.map = map_backend
+        self.c = float(min_clearance_m)
+        self.lower = np.asarray(lower, dtype=np.float64)
+        self._lower_list = [float(v) for v in self.lower]
+        self.dims = len(self.lower)
+        self.h = float(spacing_m)
+        self.to_world = to_world
+        self.block = block or (16 if self.dims == 2 else 8)
+        self.unknown_occupied = getattr(map_backend, "unknown_policy", "free") == "occupied"
+        self._blocks: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self.direct_queries = 0
+        self.nodes_computed = 0
+
+    def clearance_ok(self, q: np.ndarray) -> np.ndarray:
+        """Batched direct test of (N, dims) points."""
+        return np.asarray(self.map.clearance(self.to_world(q)), dtype=np.float64) >= self.c
+
+    def _block_values(self, key: tuple) -> tuple[np.ndarray, np.ndarray]:
+        found = self._blocks.get(key)
+        if found is not None:
+            return found
+        base = np.asarray(key) * self.block
+        local = np.stack(np.meshgrid(*[np.arange(self.block)] * self.dims, indexing="ij"), axis=-1).reshape(-1, self.dims)
+        nodes = self.lower + (base + local) * self.h
+        world = self.to_world(nodes)
+        values = np.asarray(self.map.clearance(world), dtype=np.float64).reshape((self.block,) * self.dims)
+        if self.unknown_occupied:
+            known = np.asarray(self.map.known(world), dtype=bool).reshape((self.block,) * self.dims)
+        else:
+            known = np.ones((self.block,) * self.dims, dtype=bool)
+        self.nodes_computed += len(nodes)
+        self._blocks[key] = (values, known)
+        return values, known
+
+    def _direct(self, q: np.ndarray) -> bool:
+        self.direct_queries += 1
+        return bool(self.clearance_ok(q[None])[0])
+
+    def __call__(self, q) -> bool:
+        """Validity of one state ``q`` (a sequence of dims floats). Plain Python arithmetic: this
+        runs once per OMPL state check, where numpy's per-call overhead would dominate."""
+        lower, h, block = self._lower_list, self.h, self.block
+        index = [int(round((q[i] - lower[i]) / h)) for i in range(self.dims)]
+        if min(index) < 0:  # outside the grid (not expected inside the search box)
+            return self._direct(np.asarray(q, dtype=np.float64))
+        key = tuple(i // block for i in index)
+        values, known = self._block_values(key)
+        local = tuple(i % block for i in index)
+        if not known[local]:
+            return self._direct(np.asarray(q, dtype=np.float64))
+        g = float(values[local])
+        r = math.sqrt(sum((q[i] - (lower[i] + index[i] * h)) ** 2 for i in range(self.dims)))
+        if g + r < self.c:
+            return False
+        if g - r >= self.c:
+            if self.unknown_occupied:
+                point = np.asarray(q, dtype=np.float64)[None]
+                return bool(np.asarray(self.map.known(self.to_world(point)), dtype=bool)[0])
+            return True
+        return self._direct(np.asarray(q, dtype=np.float64))
