@@ -1,0 +1,159 @@
+"""Forced landings: low battery, geofence, camera timeout, lost link, silent state stream."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cflib")
+pytest.importorskip("cv2")
+
+
+def _support():
+    name = "crazyflie_test_support"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+support = _support()
+fake = support.fake
+
+from mononav_core.types import Setpoint  # noqa: E402
+from mononav_vehicles.crazyflie.safety import BatteryMonitor, Geofence, staleness  # noqa: E402
+
+
+@pytest.fixture
+def firmware(request):
+    fw = fake.FakeFirmware(name=request.node.name)
+    fake.register(fw)
+    yield fw
+    fake.unregister(fw)
+
+
+def _fly_until_must_land(vehicle, setpoint, limit_s=3.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < limit_s:
+        vehicle.observe()
+        events = vehicle.apply(setpoint)
+        if events.must_land:
+            return events
+    raise AssertionError(f"no forced landing within {limit_s} s")
+
+
+def _assert_hovered_then_landed(firmware, vehicle, since_s):
+    """After the event: zero-velocity setpoints, then a descending ramp and the stop setpoint."""
+    t_land = time.monotonic()
+    vehicle.hover(0.1)
+    vehicle.land()
+    after = support.hover_packets(firmware, since_s)
+    assert after and all(r.values[0] == 0.0 and r.values[2] == 0.0 for r in after if r.time_s > since_s + 0.06)
+    landing = support.hover_packets(firmware, t_land + 0.1)
+    assert landing[-1].values[3] < 0.2
+    assert len(firmware.packets("stop")) == 1
+
+
+def test_low_battery_lands(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, battery_min_v=3.1, battery_low_duration_s=0.2)
+    try:
+        vehicle.start()
+        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.1))
+        assert not events.must_land
+        firmware.vbat_v = 3.0  # arrives through pm.vbat in the health log block
+        t_low = time.monotonic()
+        events = _fly_until_must_land(vehicle, Setpoint(0.3, 0.0, 0.0, 0.5, 0.05))
+        assert "battery low: 3.00 V" in events.message
+        assert time.monotonic() - t_low >= 0.2, "the low voltage has to last battery_low_duration_s"
+        # Latched: every later step says the same.
+        assert vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.05)).message == events.message
+        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+    finally:
+        vehicle.close()
+
+
+def test_brief_voltage_sag_is_ignored():
+    monitor = BatteryMonitor(3.1, 0.5)
+    assert monitor.update(3.0, 0.0) is None
+    assert monitor.update(3.0, 0.4) is None
+    assert monitor.update(3.3, 0.45) is None  # recovered
+    assert monitor.update(3.0, 0.8) is None
+    assert "battery low" in monitor.update(3.0, 1.31)
+    assert BatteryMonitor(0.0, 0.0).update(1.0, 5.0) is None  # disabled
+
+
+def test_geofence_exit_lands(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, geofence_min_m=[-1.0, -1.0, 0.0],
+                                    geofence_max_m=[0.3, 1.0, 1.5])
+    try:
+        vehicle.start()
+        events = _fly_until_must_land(vehicle, Setpoint(1.0, 0.0, 0.0, 0.5, 0.05))
+        assert events.message.startswith("geofence exit: estimate (")
+        x = vehicle.observe().state.position_m[0]
+        assert 0.3 < x < 0.5, "caught right after crossing x = 0.3 m"
+        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+    finally:
+        vehicle.close()
+
+
+def test_geofence_box_checks():
+    fence = Geofence([-1, -2, 0], [5, 2, 2])
+    assert fence.check(np.array([0.0, 0.0, 1.0])) is None
+    assert "outside" in fence.check(np.array([0.0, 2.5, 1.0]))
+    assert "outside" in fence.check(np.array([0.0, 0.0, -0.1]))
+    assert Geofence(None, None).check(np.array([1e3, 1e3, 1e3])) is None
+
+
+def test_camera_timeout_hovers_and_lands(tmp_path, firmware):
+    video = support.write_video(tmp_path / "short.avi", frames=12, fps=30.0)  # 0.4 s of video
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, camera_source=str(video), camera_timeout_s=0.3,
+                                    takeoff_duration_s=0.1, takeoff_hold_s=0.0)
+    try:
+        vehicle.start()
+        events = _fly_until_must_land(vehicle, Setpoint(0.3, 0.0, 0.0, 0.5, 0.05))
+        assert events.message.startswith("camera timeout: nothing new for")
+        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+    finally:
+        vehicle.close()
+
+
+def test_lost_link_stops_commanding_and_reports(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri)
+    try:
+        vehicle.start()
+        vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.1))
+        firmware.drop_link("Too many packets lost!")
+        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.2))
+        assert events.must_land and "lost link to fake://" in events.message
+        assert "Too many packets lost!" in events.message
+        n = len(firmware.packets("hover"))
+        vehicle.hover(0.1)
+        vehicle.land()
+        assert len(firmware.packets("hover")) == n, "no commands once the link is gone"
+    finally:
+        vehicle.close()
+
+
+def test_silent_state_stream_is_a_lost_link(tmp_path, firmware):
+    vehicle = support.build_vehicle(tmp_path, firmware.uri, state_timeout_s=0.2)
+    try:
+        vehicle.start()
+        firmware.paused_logging = True
+        events = _fly_until_must_land(vehicle, Setpoint(0.3, 0.0, 0.0, 0.5, 0.05))
+        assert events.message.startswith("state estimate timeout")
+    finally:
+        vehicle.close()
+    assert len(firmware.packets("stop")) == 1, "close() landed the vehicle that was still flying"
+
+
+def test_staleness_counts_from_the_flight_start_when_nothing_came():
+    assert staleness("camera", None, 10.0, 10.5, 1.0) is None
+    assert staleness("camera", None, 10.0, 11.5, 1.0).startswith("camera timeout")
+    assert staleness("camera", 11.2, 10.0, 11.5, 1.0) is None
