@@ -12,8 +12,11 @@ keeps it only if every test passes (mvs_validity), otherwise it is NaN:
 - range: the best hypothesis is not at either end of [min_depth_m, max_depth_m];
 - parallax: in at least one source a one-pixel matching error moves the depth by at most
   ``max_relative_error_per_px`` (fails near the focus of expansion and under pure rotation);
-- agreement: every source with enough parallax at that pixel, matched on its own, finds the
-  same depth within ``agreement_tolerance`` (a wrong pose of one source makes it disagree).
+- agreement (with two or more sources): ``min_confirming_sources`` sources with parallax,
+  each matched on its own, put their match within ``agreement_px`` of the chosen depth's
+  projection, and no source objects: none
+  has a good match of its own at another depth, and none that sees the point at the chosen
+  depth with parallax fails to confirm it (a wrong pose of one source makes it object).
 
 Poses are the odometry estimates carried by the views; they are used as given, and errors in
 them show up as failed tests (fewer valid pixels), not as guessed depth.
@@ -34,7 +37,13 @@ from mononav_core.types import DepthImage, View
 
 from .mvs_cost import ReferenceStatistics, inverse_depth_hypotheses, plane_sweep_homographies, to_gray, zncc_cost_volume
 from .mvs_sources import SourceChoice, choose_sources
-from .mvs_validity import parallax_gain_and_visibility, source_projection_terms, visible_hypothesis_range, winner
+from .mvs_validity import (
+    parallax_gain_and_visibility,
+    source_pixel_distance,
+    source_projection_terms,
+    visible_hypothesis_range,
+    winner,
+)
 
 
 class InputCameraParams(BaseModel):
@@ -86,7 +95,12 @@ class MultiViewParams(Params):
         0.15, gt=0, description="Largest relative depth change a one-pixel matching error may cause (parallax test)."
     )
     require_agreement: bool = Field(True, description="Sources with parallax must agree on the depth, each matched alone.")
-    agreement_tolerance: float = Field(0.1, gt=0, description="Relative depth tolerance of the agreement test.")
+    agreement_px: float = Field(
+        1.0, gt=0, description="Agreement test: largest distance (pixels in the source) between a source's own match and the chosen depth's."
+    )
+    min_confirming_sources: int = Field(
+        2, ge=1, description="Sources that must confirm a depth (capped at the number chosen for the frame)."
+    )
 
     @model_validator(mode="after")
     def _check(self):
@@ -126,15 +140,22 @@ class MultiViewStereoDepth(DepthEstimator):
         w, h = self.params.resolution
         return camera if camera.shape == (h, w) else camera.scaled(w, h)
 
-    def _gray(self, view: View, camera: PinholeCamera) -> np.ndarray:
+    @staticmethod
+    def _check_image(view: View) -> None:
         img = view.image
-        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-            raise ValueError(f"frame {view.frame_index}: expected an HxWx3 uint8 RGB image, got {img.dtype} {img.shape}")
+        if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            raise ValueError(
+                f"frame {view.frame_index}: expected an HxWx3 uint8 RGB image, got dtype "
+                f"{getattr(img, 'dtype', type(img).__name__)} shape {getattr(img, 'shape', '?')}"
+            )
         if img.shape[:2] != view.camera.shape:
             raise ValueError(
                 f"frame {view.frame_index}: image of shape {img.shape[:2]} does not match its camera {view.camera.shape}"
             )
-        gray = to_gray(img)
+
+    def _gray(self, view: View, camera: PinholeCamera) -> np.ndarray:
+        self._check_image(view)
+        gray = to_gray(view.image)
         if gray.shape != camera.shape:
             gray = cv2.resize(gray, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
         sigma = self.params.presmooth_sigma_px
@@ -146,6 +167,7 @@ class MultiViewStereoDepth(DepthEstimator):
     def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:
         p: MultiViewParams = self.params
         self.last_diagnostics = {"sources": [], "valid_fraction": 0.0}
+        self._check_image(view)
         if not history or not is_rigid(view.T_world_camera):
             return DepthImage.invalid(view.camera)
         sources = choose_sources(
@@ -199,21 +221,37 @@ class MultiViewStereoDepth(DepthEstimator):
         unique = best.cost < p.uniqueness_ratio * best.second_cost
         in_range = best.interior
 
-        # Parallax and agreement, per source, at the aggregated depth.
+        # Parallax and agreement, per source, at the aggregated depth. Each source is also matched
+        # on its own; it "agrees" when its own good match lands within ``agreement_px`` of where
+        # the chosen depth projects in it (in pixels, so a source with little parallax cannot
+        # contradict what it cannot resolve). It "confirms" when it agrees with at least half
+        # the parallax the parallax test asks for, and "objects" when its own good match lands
+        # elsewhere, or when it sees the point at the chosen depth with full parallax yet does
+        # not agree. A pixel needs ``min_confirming_sources`` confirmations and no objection: a
+        # point only one source sees (image borders) cannot be cross-checked, so a wrong pose
+        # there would go unnoticed.
         gain_needed = 1.0 / p.max_relative_error_per_px
-        with_parallax = np.zeros((h, w), dtype=np.int32)
-        disagreeing = np.zeros((h, w), dtype=np.int32)
+        max_cost = 1.0 - p.min_ncc
+        check = p.require_agreement and len(volumes) > 1
+        chosen_depth = np.nan_to_num(depth, nan=1.0)
+        with_parallax = np.zeros((h, w), dtype=bool)
+        confirmations = np.zeros((h, w), dtype=np.int32)
+        objected = np.zeros((h, w), dtype=bool)
         for cost, (src_camera, a, b) in zip(volumes, geometry):
-            gain, _seen = parallax_gain_and_visibility(a, b, np.nan_to_num(depth, nan=1.0), src_camera, margin)
+            gain, seen = parallax_gain_and_visibility(a, b, chosen_depth, src_camera, margin)
             has_parallax = gain >= gain_needed
-            with_parallax += has_parallax
-            if p.require_agreement and len(volumes) > 1:
+            with_parallax |= has_parallax
+            if check:
                 own = winner(cost, self.inverse_depths, with_second=False)
-                rel = np.abs(own.inverse_depth - best.inverse_depth) / np.maximum(best.inverse_depth, 1e-6)
-                agrees = own.interior & (rel <= p.agreement_tolerance)
-                disagreeing += has_parallax & ~agrees
-        parallax = with_parallax > 0
-        agreement = disagreeing == 0
+                good = own.interior & (own.cost <= max_cost)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    shift = source_pixel_distance(a, b, chosen_depth, 1.0 / own.inverse_depth)
+                agrees = good & (shift <= p.agreement_px)
+                confirmations += agrees & (gain >= 0.5 * gain_needed)
+                objected |= (good & ~agrees) | (seen & has_parallax & ~agrees)
+        parallax = with_parallax
+        needed = min(p.min_confirming_sources, len(volumes))
+        agreement = ((confirmations >= needed) & ~objected) if check else np.ones((h, w), dtype=bool)
 
         valid = textured & matched & unique & in_range & parallax & agreement & np.isfinite(depth)
         total_px = float(h * w)

@@ -167,3 +167,12 @@ def parallax_gain_and_visibility(
     )
     gain = np.where(seen & np.isfinite(gain), gain, 0.0)
     return gain, seen
+
+
+def source_pixel_distance(a: np.ndarray, b: np.ndarray, depth_a_m: np.ndarray, depth_b_m: np.ndarray) -> np.ndarray:
+    """Distance (pixels) in the source between the projections of two depths along each reference ray."""
+    pa = depth_a_m[..., None] * a + b
+    pb = depth_b_m[..., None] * a + b
+    du = pa[..., 0] / pa[..., 2] - pb[..., 0] / pb[..., 2]
+    dv = pa[..., 1] / pa[..., 2] - pb[..., 1] / pb[..., 2]
+    return np.where(np.isfinite(du) & np.isfinite(dv), np.hypot(du, dv), np.inf)
