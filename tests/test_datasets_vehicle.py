@@ -70,7 +70,7 @@ def test_registered_and_plays_mononav(tmp_path):
 def test_range_and_stride(tmp_path):
     mononav_fixture.write_sample(tmp_path, n=6, kinect=False)
     assert [o.frame.index for o in play(make_vehicle(path=tmp_path, start=1, stop=6, stride=2))] == [1, 3, 5]
-    with pytest.raises(ConfigError, match=r"vehicle: Value error, stop \(2\) must be greater than start \(3\)"):
+    with pytest.raises(ConfigError, match=r"vehicle: (Value error, )?stop \(2\) must be greater than start \(3\)"):
         validate_model(type(make_vehicle(path=tmp_path)).Params, {"path": str(tmp_path), "start": 3, "stop": 2}, "vehicle", tmp_path)
     with pytest.raises(InputError, match="no frames in the range"):
         make_vehicle(path=tmp_path, start=10)

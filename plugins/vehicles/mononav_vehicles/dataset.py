@@ -24,6 +24,7 @@ from mononav_core.camera import CameraModel, load_intrinsics_json
 from mononav_core.config import ConfigPath
 from mononav_core.datasets import read_recording
 from mononav_core.errors import InputError
+from mononav_core.frames import camera_mount
 from mononav_core.geometry import invert
 from mononav_core.interfaces import GROUND_TRUTH, Params, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
@@ -44,6 +45,9 @@ class DatasetParams(Params):
     stride: int = Field(1, ge=1, description="Play every stride-th frame.")
     frame_period_s: float = Field(0.1, gt=0, description="MonoNav recordings without timestamps: assumed frame spacing.")
     tum_max_difference_s: float = Field(0.02, gt=0, description="TUM: largest rgb/depth/pose timestamp difference to associate.")
+    camera_pitch_down_deg: float = Field(
+        0.0, ge=-90, le=90, description="Camera mount tilt (positive: looking down); body poses are derived from camera poses with it."
+    )
     tum_world: Literal["first_camera", "tum"] = Field(
         "first_camera", description="TUM: re-anchor the world at the first camera (z = its up), or keep the mocap world."
     )
@@ -98,7 +102,8 @@ class DatasetVehicle(Vehicle):
         self._depth_matches = recording.has_depth and (p.images == "kinect" or recording.format == "tum")
         if not self._depth_matches:
             self.provides = frozenset()
-        self._T_camera_body = invert(self.T_body_camera)
+        self._T_body_camera = camera_mount(np.radians(p.camera_pitch_down_deg))
+        self._T_camera_body = invert(self._T_body_camera)
         self._cursor = 0
         self._delivered = -1
 
@@ -106,6 +111,10 @@ class DatasetVehicle(Vehicle):
     @property
     def camera(self) -> CameraModel:
         return self._camera
+
+    @property
+    def T_body_camera(self) -> np.ndarray:
+        return self._T_body_camera
 
     @property
     def is_simulated(self) -> bool:
