@@ -379,8 +379,10 @@ class CrazyflieVehicle(Vehicle):
         with self._lock:
             self._manual = None
         self._set_ramp(self._commanded_height(), 0.0, self.params.land_duration_s)
-        self._wait(self.params.land_duration_s)
-        streamer.stop_motors()
+        try:
+            self._wait(self.params.land_duration_s)
+        finally:  # also when a second Ctrl-C interrupts the descent: motors off, never left hovering
+            streamer.stop_motors()
 
     def close(self) -> None:
         if self._closed:

@@ -1,0 +1,81 @@
+"""A whole `mononav run` episode on the Crazyflie vehicle over the fake radio, with a slow depth plugin."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cflib")
+pytest.importorskip("cv2")
+
+from mononav_core.config import resolve_config  # noqa: E402
+from mononav_core.frames import T_world_camera_to_mononav_pose  # noqa: E402
+from mononav_core.interfaces import DepthEstimator  # noqa: E402
+from mononav_core.plugins import PluginRegistry  # noqa: E402
+from mononav_core.runner import execute_run  # noqa: E402
+from mononav_core.types import DepthImage  # noqa: E402
+
+
+def _support():
+    name = "crazyflie_test_support"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+support = _support()
+
+
+class SlowFarDepth(DepthEstimator):
+    """Everything 4 m away, after 0.3 s of 'inference' (a CPU depth network is slower still)."""
+
+    def estimate(self, view, history=()):
+        time.sleep(0.3)
+        return DepthImage(np.full(view.camera.shape, 4.0, np.float32), view.camera)
+
+
+def test_run_episode_records_the_flight_and_keeps_streaming(tmp_path):
+    fw = support.fake.FakeFirmware(name="episode")
+    support.fake.register(fw)
+    try:
+        registry = PluginRegistry()
+        registry.register("depth", "slow-far", SlowFarDepth)
+        data = {
+            "vehicle": {"type": "crazyflie", **support.fast_params(tmp_path, fw.uri, height_m=0.5)},
+            "depth": {"type": "slow-far"},
+            "map": {"type": "occupancy"},
+            "planner": {"type": "primitives", "height_m": 0.5},
+            "run": {"goal_m": [5.0, 0.0, 0.5], "warm_start_plans": 1, "max_time_s": 2.0, "hover_before_land_s": 0.1},
+        }
+        config = resolve_config(data, registry, source="<crazyflie-episode>", config_dir=tmp_path)
+        t0 = time.monotonic()
+        summary, _ = execute_run(config, registry, output_dir=tmp_path / "run", load_installed_hooks=False)
+        t1 = time.monotonic()
+    finally:
+        support.fake.unregister(fw)
+    assert summary["outcome"] == "timeout", summary["reason"]
+    assert summary["distance_m"] > 0.3, "the planner's setpoints were flown"
+    # The commander never paused for the 0.3 s depth estimates.
+    flown = [r for r in fw.packets("hover") if t0 < r.time_s < t1]
+    gaps = np.diff([r.time_s for r in flown])
+    assert gaps.max() < 0.25, f"setpoint stream stalled for {gaps.max():.3f} s"
+    assert len(fw.packets("stop")) == 1, "landed and stopped the motors"
+    # The run folder holds the MonoNav dataset layout with the frames' poses.
+    run = tmp_path / "run"
+    assert json.loads((run / "summary.json").read_text())["plugins"]["vehicle"] == "crazyflie"
+    poses = sorted((run / "recording" / "crazyflie-poses").glob("*.pose.txt"))
+    images = sorted((run / "recording" / "crazyflie-rgb-images").glob("*.jpg"))
+    assert len(poses) == len(images) == summary["frames"] >= 3
+    last = np.loadtxt(poses[-1])
+    T_world_camera = np.linalg.inv(T_world_camera_to_mononav_pose(np.eye(4))) @ last
+    assert T_world_camera[2, 3] == pytest.approx(0.5, abs=0.05), "frames recorded at the flight height"
+    assert T_world_camera[0, 3] > 0.1, "and moving forward"
