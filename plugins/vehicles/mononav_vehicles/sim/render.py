@@ -23,8 +23,8 @@ _LIGHT = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0])
 _AMBIENT = 0.42
 
 
-TEXEL_M = 0.01
-TILE_TEXELS = 1024  # textures repeat every 10.24 m; each surface starts at its own random offset
+TEXEL_M = 0.02
+TILE_TEXELS = 512  # textures repeat every 10.24 m; each surface starts at its own random offset
 
 
 def _hash01(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
@@ -36,19 +36,20 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
 
 
 def periodic_value_noise(cells: int, salt: int, size: int = TILE_TEXELS) -> np.ndarray:
-    """A size x size tile of smooth value noise with ``cells`` lattice cells per side; it wraps."""
-    x = (np.arange(size, dtype=np.float64) + 0.5) * cells / size
-    ix = np.floor(x)
-    f = x - ix
-    f = f * f * (3 - 2 * f)
-    i0 = ix.astype(np.int64) % cells
-    i1 = (i0 + 1) % cells
-    X0, Y0 = np.meshgrid(i0, i0)
-    X1, Y1 = np.meshgrid(i1, i1)
-    FX, FY = np.meshgrid(f, f)
-    a, b = _hash01(X0, Y0, salt), _hash01(X1, Y0, salt)
-    c, d = _hash01(X0, Y1, salt), _hash01(X1, Y1, salt)
-    return ((a + (b - a) * FX) * (1 - FY) + (c + (d - c) * FX) * FY).astype(np.float32)
+    """A size x size tile of smooth value noise with ``cells`` lattice cells per side; it wraps.
+
+    Random lattice values, wrap-padded and upsampled with bicubic interpolation (an integer
+    factor keeps the result periodic).
+    """
+    if size % cells:
+        raise ValueError(f"noise cells {cells} must divide the tile size {size}")
+    k = np.arange(cells)
+    lattice = _hash01(*np.meshgrid(k, k), salt)
+    pad = 2
+    factor = size // cells
+    big = cv2.resize(np.pad(lattice, pad, mode="wrap"), None, fx=factor, fy=factor, interpolation=cv2.INTER_CUBIC)
+    out = big[pad * factor : pad * factor + size, pad * factor : pad * factor + size]
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
 def _grid(size: int, period: int, line: int) -> np.ndarray:
@@ -68,7 +69,7 @@ class SurfaceTextures:
     """Albedo (RGB in [0, 1]) of hit points from material, surface and world position.
 
     The patterns (floor tiles, wall noise, ceiling panels, obstacle checkers) are baked once
-    into wrapping tiles at 1 cm per texel and sampled bilinearly per pixel.
+    into wrapping tiles at 2 cm per texel and sampled bilinearly per pixel.
     """
 
     def __init__(self, style: str, seed: int, n_surfaces: int):
@@ -78,22 +79,22 @@ class SurfaceTextures:
         n = TILE_TEXELS
         rng = np.random.default_rng([seed, 0x7E47])
         contrast = 0.35 if white else 1.0
-        floor = 0.45 + contrast * (0.25 * _tile_ids(n, 64, salt + 1) + 0.18 * periodic_value_noise(160, salt + 2) - 0.2)
-        floor -= 0.25 * contrast * _grid(n, 64, 2)
+        floor = 0.45 + contrast * (0.25 * _tile_ids(n, 32, salt + 1) + 0.18 * periodic_value_noise(128, salt + 2) - 0.2)
+        floor -= 0.25 * contrast * _grid(n, 32, 1)
         if white:
-            wall = 0.9 + 0.015 * periodic_value_noise(10, salt + 3)
+            wall = 0.9 + 0.015 * periodic_value_noise(8, salt + 3)
         else:
             wall = (
                 0.55
-                + 0.25 * periodic_value_noise(10, salt + 3)
-                + 0.16 * periodic_value_noise(40, salt + 4)
-                + 0.08 * periodic_value_noise(160, salt + 5)
+                + 0.25 * periodic_value_noise(8, salt + 3)
+                + 0.16 * periodic_value_noise(32, salt + 4)
+                + 0.08 * periodic_value_noise(128, salt + 5)
             )
-        ceiling = 0.85 - (0.03 if white else 0.25) * _grid(n, 64, 3)
+        ceiling = 0.85 - (0.03 if white else 0.25) * _grid(n, 32, 2)
         if not white:
             ceiling = ceiling + 0.08 * periodic_value_noise(32, salt + 6)
-        checker = ((np.arange(n)[:, None] // 16 + np.arange(n)[None, :] // 16) % 2).astype(np.float32)
-        obstacle = 0.6 + 0.2 * checker + 0.2 * periodic_value_noise(80, salt + 7)
+        checker = ((np.arange(n)[:, None] // 8 + np.arange(n)[None, :] // 8) % 2).astype(np.float32)
+        obstacle = 0.6 + 0.2 * checker + 0.2 * periodic_value_noise(64, salt + 7)
         # One atlas of the four tiles, each with a 1-texel wrapped border so that bilinear
         # sampling never blends two materials: a single cv2.remap textures the whole image.
         padded = [np.pad(np.asarray(t, np.float32), 1, mode="wrap") for t in (floor, wall, ceiling, obstacle)]
