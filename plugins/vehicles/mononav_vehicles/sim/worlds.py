@@ -228,7 +228,7 @@ def _open_hall(b, p: WorldParams, L, rng):
         if len(placed) >= p.columns:
             break
         c = np.array([rng.uniform(x0 + 1.0, x1 - 1.0), rng.uniform(y0 + 1.0, y1 - 1.0)])
-        if any(np.linalg.norm(c - k) < 1.2 + r for k in keep_clear):
+        if any(np.linalg.norm(c - k) < 2.0 + r for k in keep_clear):
             continue
         if any(np.linalg.norm(c - q) < 1.0 + 2 * r for q in placed):
             continue
