@@ -90,6 +90,8 @@ def assert_same(a: dict, b: dict, compare_bytes: bool = True) -> None:
 
 class MapBackendContract:
     frames_for_confidence: int = 1
+    clearance_tolerance_voxels: float = 1.0
+    camera: PinholeCamera = CAMERA  # a backend may need finer images (see its test module)
     carves_free_space: bool = True
     supports_unknown_occupied: bool = True
 
@@ -100,7 +102,7 @@ class MapBackendContract:
     # -- helpers ---------------------------------------------------------------------------------
     def fuse_room(self, map_):
         for T in room_views():
-            depth = DepthImage(box_room_depth(CAMERA, T), CAMERA)
+            depth = DepthImage(box_room_depth(self.camera, T), self.camera)
             for _ in range(self.frames_for_confidence):
                 map_.integrate(depth, T)
         return map_
@@ -149,7 +151,7 @@ class MapBackendContract:
         expected = np.minimum(wall_distance_inside(pts), m.max_clearance_m)
         got = m.clearance(pts)
         assert got.shape == (500,) and got.dtype == np.float64
-        np.testing.assert_allclose(got, expected, atol=v + 1e-9)
+        np.testing.assert_allclose(got, expected, atol=self.clearance_tolerance_voxels * v + 1e-9)
         assert np.all(got <= m.max_clearance_m)
         centre = np.array([[0.47, 0.015, 1.2]])  # 2 m from every wall: capped
         assert m.clearance(centre)[0] == pytest.approx(m.max_clearance_m)

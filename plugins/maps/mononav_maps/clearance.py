@@ -133,7 +133,9 @@ class ClearanceField:
         cells = (base[:, None, :] + corners[None]).reshape(-1, 3)
         values = self.distance_at_cells(cells).reshape(-1, 8)
         w = np.where(corners[None, :, :] == 1, frac[:, None, :], 1.0 - frac[:, None, :]).prod(axis=2)
-        return np.minimum((values * w).sum(axis=1), self.max_clearance_m)
+        interpolated = np.minimum((values * w).sum(axis=1), self.max_clearance_m)
+        # Keep the cap exact where no obstacle is near (the weights' sum may round below 1).
+        return np.where(values.min(axis=1) >= np.float32(self.max_clearance_m), self.max_clearance_m, interpolated)
 
     @property
     def nbytes(self) -> int:
