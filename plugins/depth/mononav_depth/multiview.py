@@ -35,14 +35,22 @@ from mononav_core.geometry import is_rigid
 from mononav_core.interfaces import DepthEstimator, Params
 from mononav_core.types import DepthImage, View
 
-from .mvs_cost import ReferenceStatistics, inverse_depth_hypotheses, plane_sweep_homographies, to_gray, zncc_cost_volume
+from .mvs_cost import (
+    ReferenceStatistics,
+    ZnccSweep,
+    inverse_depth_hypotheses,
+    mean_of_measured,
+    plane_sweep_homographies,
+    to_gray,
+)
 from .mvs_sources import SourceChoice, choose_sources
 from .mvs_validity import (
     parallax_gain_and_visibility,
     source_pixel_distance,
     source_projection_terms,
+    StreamingWinner,
     visible_hypothesis_range,
-    winner,
+    volume_gather,
 )
 
 
@@ -201,18 +209,29 @@ class MultiViewStereoDepth(DepthEstimator):
         n = len(self.depths_m)
         h, w = ref_camera.shape
         margin = p.window_px // 2
-        volumes, geometry = [], []
-        several = len(sources) > 1
-        sums = (np.zeros((n, h, w), np.float32), np.zeros((n, h, w), np.float32)) if several else None
+        sweeps, geometry = [], []
         for src in sources:
             src_camera = self._compute_camera(src.view.camera)
             a, b = source_projection_terms(ref_camera, src_camera, src.T_source_reference)
             first, last = visible_hypothesis_range(a, b, self.inverse_depths, src_camera, margin)
             H = plane_sweep_homographies(ref_camera, src_camera, src.T_source_reference, self.depths_m)
-            volumes.append(zncc_cost_volume(ref, self._gray(src.view, src_camera), H, first, last, sums))
+            sweeps.append(ZnccSweep(ref, self._gray(src.view, src_camera), H, first, last))
             geometry.append((src_camera, a, b))
-        aggregated = _mean_of_measured(*sums) if several else volumes[0]
-        best = winner(aggregated, self.inverse_depths)
+        check = p.require_agreement and len(sweeps) > 1
+
+        # Plane by plane, while each is in cache: every source's cost (kept for the neighbour
+        # look-ups and the per-source winners) and their mean, streamed into the winners.
+        volumes = [np.empty((n, h, w), dtype=np.float32) for _ in sweeps]
+        overall = StreamingWinner((h, w), with_second=True)
+        own = [StreamingWinner((h, w), with_second=False) for _ in sweeps] if check else []
+        for k in range(n):
+            planes = [sweep.plane(k, volume[k]) for sweep, volume in zip(sweeps, volumes)]
+            overall.push(mean_of_measured(planes))
+            for tracker, plane in zip(own, planes):
+                tracker.push(plane)
+        gathers = [volume_gather(v) for v in volumes]
+        best = overall.finish(lambda kk: mean_of_measured([g(kk) for g in gathers]), self.inverse_depths)
+        own_best = [t.finish(g, self.inverse_depths) for t, g in zip(own, gathers)]
         with np.errstate(divide="ignore"):
             depth = np.where(best.inverse_depth > 0, 1.0 / best.inverse_depth, np.nan)
 
@@ -232,25 +251,24 @@ class MultiViewStereoDepth(DepthEstimator):
         # there would go unnoticed.
         gain_needed = 1.0 / p.max_relative_error_per_px
         max_cost = 1.0 - p.min_ncc
-        check = p.require_agreement and len(volumes) > 1
         chosen_depth = np.nan_to_num(depth, nan=1.0)
         with_parallax = np.zeros((h, w), dtype=bool)
         confirmations = np.zeros((h, w), dtype=np.int32)
         objected = np.zeros((h, w), dtype=bool)
-        for cost, (src_camera, a, b) in zip(volumes, geometry):
+        for i, (src_camera, a, b) in enumerate(geometry):
             gain, seen = parallax_gain_and_visibility(a, b, chosen_depth, src_camera, margin)
             has_parallax = gain >= gain_needed
             with_parallax |= has_parallax
             if check:
-                own = winner(cost, self.inverse_depths, with_second=False)
-                good = own.interior & (own.cost <= max_cost)
+                mine = own_best[i]
+                good = mine.interior & (mine.cost <= max_cost)
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    shift = source_pixel_distance(a, b, chosen_depth, 1.0 / own.inverse_depth)
+                    shift = source_pixel_distance(a, b, chosen_depth, 1.0 / mine.inverse_depth)
                 agrees = good & (shift <= p.agreement_px)
                 confirmations += agrees & (gain >= 0.5 * gain_needed)
                 objected |= (good & ~agrees) | (seen & has_parallax & ~agrees)
         parallax = with_parallax
-        needed = min(p.min_confirming_sources, len(volumes))
+        needed = min(p.min_confirming_sources, len(sweeps))
         agreement = ((confirmations >= needed) & ~objected) if check else np.ones((h, w), dtype=bool)
 
         valid = textured & matched & unique & in_range & parallax & agreement & np.isfinite(depth)
@@ -266,11 +284,3 @@ class MultiViewStereoDepth(DepthEstimator):
             }
         )
         return np.where(valid, depth, np.nan).astype(np.float32)
-
-
-def _mean_of_measured(total: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Per-hypothesis mean cost over the sources that measured it (inf where none did); in place."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        total /= count
-    total[count == 0] = np.inf
-    return total

@@ -61,39 +61,90 @@ class ReferenceStatistics:
         return cv2.boxFilter(image, -1, self.window, normalize=True, borderType=cv2.BORDER_REFLECT)
 
 
-def zncc_cost_volume(
-    ref: ReferenceStatistics,
-    source_gray: np.ndarray,
-    homographies: np.ndarray,
-    visible_first: np.ndarray,
-    visible_last: np.ndarray,
-    sum_into: tuple[np.ndarray, np.ndarray] | None = None,
-) -> np.ndarray:
-    """(N, H, W) float32 cost 1 - ZNCC in [0, 2] per depth plane; inf where the source does not see.
+class ZnccSweep:
+    """Cost planes 1 - ZNCC in [0, 2] of one source against the reference, one hypothesis at a time.
 
     ``visible_first``/``visible_last`` (HxW int) bound the hypotheses at which each reference
     pixel's window lies inside the source image (see ``mvs_validity.visible_hypothesis_range``);
     outside them the cost is inf (no measurement), so a match can never be made against the
-    replicated border. ``sum_into=(total, count)``: (N, H, W) float32 arrays to which the
-    measured costs and their count are added while each plane is still in cache.
+    replicated border. The per-plane arithmetic uses cv2 calls into preallocated buffers: on
+    these small images numpy's per-call overhead and temporaries cost more than the maths.
     """
-    h, w = ref.gray.shape
-    n = len(homographies)
-    cost = np.empty((n, h, w), dtype=np.float32)
-    inv_std_ref = 1.0 / np.maximum(ref.std, np.float32(1e-6))
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    for k in range(n):
-        warped = cv2.warpPerspective(source_gray, homographies[k], (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
-        # One 3-channel box filter instead of three single-channel ones.
-        mean_s, mean_ss, mean_rs = cv2.split(ref.box(cv2.merge([warped, warped * warped, warped * ref.gray])))
-        var_s = np.maximum(mean_ss - mean_s * mean_s, _VARIANCE_FLOOR)
-        ncc = (mean_rs - ref.mean * mean_s) * inv_std_ref / np.sqrt(var_s)
-        c = cost[k]
-        np.subtract(1.0, np.clip(ncc, -1.0, 1.0), out=c)
-        unseen = (visible_first > k) | (visible_last < k)
-        if sum_into is not None:
-            seen = ~unseen
-            sum_into[0][k] += np.where(seen, c, np.float32(0.0))
-            sum_into[1][k] += seen
-        c[unseen] = np.inf
-    return cost
+
+    def __init__(
+        self,
+        ref: ReferenceStatistics,
+        source_gray: np.ndarray,
+        homographies: np.ndarray,
+        visible_first: np.ndarray,
+        visible_last: np.ndarray,
+    ):
+        self.ref = ref
+        self.source_gray = source_gray
+        self.homographies = homographies
+        self.visible_first = visible_first
+        self.visible_last = visible_last
+        h, w = ref.gray.shape
+        self._inv_std_ref = (1.0 / np.maximum(ref.std, np.float32(1e-6))).astype(np.float32)
+        self._buffers = [np.empty((h, w), np.float32) for _ in range(7)]
+
+    def __len__(self) -> int:
+        return len(self.homographies)
+
+    def plane(self, k: int, out: np.ndarray) -> np.ndarray:
+        """Write the cost of hypothesis ``k`` into ``out`` (HxW float32) and return it."""
+        ref = self.ref
+        h, w = ref.gray.shape
+        warped, squared, product, mean_s, mean_ss, mean_rs, scratch = self._buffers
+        win, border = ref.window, cv2.BORDER_REFLECT
+        cv2.warpPerspective(
+            self.source_gray, self.homographies[k], (w, h), dst=warped,
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE,
+        )
+        cv2.multiply(warped, warped, dst=squared)
+        cv2.multiply(warped, ref.gray, dst=product)
+        cv2.boxFilter(warped, -1, win, dst=mean_s, borderType=border)
+        cv2.boxFilter(squared, -1, win, dst=mean_ss, borderType=border)
+        cv2.boxFilter(product, -1, win, dst=mean_rs, borderType=border)
+        # std_s = sqrt(max(E[s^2] - E[s]^2, floor)); cov = E[rs] - E[r] E[s]; ncc = cov / (std_r std_s)
+        cv2.multiply(mean_s, mean_s, dst=scratch)
+        cv2.subtract(mean_ss, scratch, dst=mean_ss)
+        cv2.max(mean_ss, _VARIANCE_FLOOR, dst=mean_ss)
+        cv2.sqrt(mean_ss, dst=mean_ss)
+        cv2.multiply(ref.mean, mean_s, dst=scratch)
+        cv2.subtract(mean_rs, scratch, dst=mean_rs)
+        cv2.multiply(mean_rs, self._inv_std_ref, dst=mean_rs)
+        cv2.divide(mean_rs, mean_ss, dst=mean_rs)
+        cv2.subtract(1.0, mean_rs, dst=out)
+        np.clip(out, 0.0, 2.0, out=out)
+        out[(self.visible_first > k) | (self.visible_last < k)] = np.inf
+        return out
+
+    def volume(self) -> np.ndarray:
+        """All planes: (N, H, W) float32."""
+        h, w = self.ref.gray.shape
+        cost = np.empty((len(self), h, w), dtype=np.float32)
+        for k in range(len(self)):
+            self.plane(k, cost[k])
+        return cost
+
+
+def mean_of_measured(costs: list[np.ndarray]) -> np.ndarray:
+    """Elementwise mean over the arrays that measured a value (inf = not measured; inf where none did)."""
+    if len(costs) == 1:
+        return costs[0]
+    if len(costs) == 2:
+        # inf + x = inf: where both measured the mean, elsewhere the one that did (or inf).
+        a, b = costs
+        both = a + b
+        return np.where(np.isfinite(both), both * np.float32(0.5), np.minimum(a, b))
+    total = np.zeros_like(costs[0])
+    count = np.zeros(costs[0].shape, dtype=np.float32)
+    for v in costs:
+        measured = np.isfinite(v)
+        count += measured
+        total += np.where(measured, v, np.float32(0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total /= count
+    total[count == 0] = np.inf
+    return total

@@ -34,58 +34,96 @@ class Winner:
     interior: np.ndarray
 
 
-def winner(cost: np.ndarray, inverse_depths: np.ndarray, with_second: bool = True, support: int = 3) -> Winner:
-    """Winner-take-all over axis 0 of an (N, H, W) cost volume (inf = no measurement).
+class StreamingWinner:
+    """Winner-take-all over cost planes pushed one at a time, in hypothesis order.
 
-    One pass over the hypotheses keeps the two lowest local minima per pixel (a local minimum
-    is not above either neighbour and strictly below one; the ends count when the curve
-    rises from them). ``support``: hypotheses that must be measured on each side of the
-    winner, so a curve cut off by the source's image border (the true match outside it) does
-    not "win" at the edge of what is seen. ``with_second=False`` skips the second minimum
-    (``second_cost`` is then inf) and takes the plain least cost.
+    Keeps the two lowest local minima per pixel (a local minimum is below the previous
+    hypothesis and not above the next, so the leftmost point of a plateau counts; the ends
+    count when the curve rises from them). A plane's local-minimum test needs the next plane,
+    so each plane is judged when the next one arrives (and the last one in ``finish``).
+    ``with_second=False`` keeps only the plain least cost (``second_cost`` is then inf).
+    Pushed planes must stay unchanged until the next push.
     """
+
+    def __init__(self, shape: tuple[int, int], with_second: bool = True):
+        inf = np.float32(np.inf)
+        self.with_second = with_second
+        self.best = np.full(shape, inf, dtype=np.float32)
+        self.second = np.full(shape, inf, dtype=np.float32)
+        self.index = np.zeros(shape, dtype=np.uint16)
+        self._larger = np.empty(shape, dtype=np.float32)
+        self._inf_plane = np.full(shape, inf, dtype=np.float32)
+        self._prev = self._inf_plane
+        self._current: np.ndarray | None = None
+        self._k = -1
+
+    def push(self, plane: np.ndarray) -> None:
+        if not self.with_second:
+            self._k += 1
+            self.index[np.less(plane, self.best)] = self._k
+            np.minimum(self.best, plane, out=self.best)
+            return
+        if self._current is not None:
+            self._judge(plane)
+        self._current = plane
+        self._k += 1
+
+    def _judge(self, nxt: np.ndarray) -> None:
+        c = self._current
+        candidate = np.where(np.less(c, self._prev) & np.less_equal(c, nxt), c, np.float32(np.inf))
+        # Branch-free running top two: second = min(second, max(best, x)), best = min(best, x).
+        np.maximum(self.best, candidate, out=self._larger)
+        np.minimum(self.second, self._larger, out=self.second)
+        self.index[np.less(candidate, self.best)] = self._k
+        np.minimum(self.best, candidate, out=self.best)
+        self._prev = c
+
+    def finish(self, gather, inverse_depths: np.ndarray, support: int = 3) -> "Winner":
+        """The result; ``gather(k)`` returns the cost at hypotheses ``k`` (flat, one per pixel).
+
+        ``support``: hypotheses that must be measured on each side of the winner, so a curve cut
+        off by the source's image border (the true match outside it) does not "win" at the edge
+        of what is seen. The winner is refined by a parabola through its neighbours.
+        """
+        if self.with_second and self._current is not None:
+            self._judge(self._inf_plane)
+            self._current = None
+        n = len(inverse_depths)
+        h, w = self.best.shape
+        k = self.index.ravel().astype(np.intp)
+        c0 = self.best.ravel()
+        interior = (k >= support) & (k < n - support) & np.isfinite(c0)
+        for j in range(1, support + 1):
+            interior &= np.isfinite(gather(np.clip(k - j, 0, n - 1))) & np.isfinite(gather(np.clip(k + j, 0, n - 1)))
+        c_minus, c_plus = gather(np.clip(k - 1, 0, n - 1)), gather(np.clip(k + 1, 0, n - 1))
+        # Parabola through (k-1, k, k+1): vertex offset in hypothesis steps, within half a step.
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            curvature = c_minus - 2.0 * c0 + c_plus
+            offset = np.where(interior & (curvature > 1e-9), 0.5 * (c_minus - c_plus) / curvature, 0.0)
+        offset = np.clip(np.nan_to_num(offset), -0.5, 0.5)
+        step = (inverse_depths[-1] - inverse_depths[0]) / (n - 1)
+        inv = (inverse_depths[k] + offset * step).reshape(h, w).astype(np.float32)
+        return Winner(k.reshape(h, w), inv, self.best, self.second, interior.reshape(h, w))
+
+
+def volume_gather(cost: np.ndarray):
+    """``gather(k)`` for :meth:`StreamingWinner.finish` reading an (N, H, W) volume."""
     n, h, w = cost.shape
-    inf = np.float32(np.inf)
-    best = np.full((h, w), inf, dtype=np.float32)
-    second = np.full((h, w), inf, dtype=np.float32)
-    index = np.zeros((h, w), dtype=np.uint16)
-    larger = np.empty((h, w), dtype=np.float32)
-    for k in range(n):
-        ck = cost[k]
-        if with_second:
-            # Local minimum: below the previous hypothesis, not above the next (the leftmost
-            # point of a plateau counts). Out-of-range neighbours count as inf.
-            is_min = np.ones((h, w), dtype=bool) if k == 0 else np.less(ck, cost[k - 1])
-            if k + 1 < n:
-                is_min &= np.less_equal(ck, cost[k + 1])
-            candidate = np.where(is_min, ck, inf)
-            # Branch-free running top two: second = min(second, max(best, x)), best = min(best, x).
-            np.maximum(best, candidate, out=larger)
-            np.minimum(second, larger, out=second)
-        else:
-            candidate = ck
-        index[np.less(candidate, best)] = k
-        np.minimum(best, candidate, out=best)
-    index = index.astype(np.intp)
+    flat = cost.ravel()
+    pixels = np.arange(h * w)
 
-    flat = cost.reshape(n, -1)
-    k = index.ravel()
-    pixels = np.arange(k.size)
-    interior = (k >= support) & (k < n - support) & np.isfinite(best.ravel())
-    for j in range(1, support + 1):
-        interior &= np.isfinite(flat[np.clip(k - j, 0, n - 1), pixels]) & np.isfinite(flat[np.clip(k + j, 0, n - 1), pixels])
-    c_minus = flat[np.clip(k - 1, 0, n - 1), pixels]
-    c_plus = flat[np.clip(k + 1, 0, n - 1), pixels]
-    c0 = best.ravel()
+    def gather(k: np.ndarray) -> np.ndarray:
+        return flat[k * (h * w) + pixels]
 
-    # Parabola through (k-1, k, k+1): vertex offset in hypothesis steps, within half a step.
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        curvature = c_minus - 2.0 * c0 + c_plus
-        offset = np.where(interior & (curvature > 1e-9), 0.5 * (c_minus - c_plus) / curvature, 0.0)
-    offset = np.clip(np.nan_to_num(offset), -0.5, 0.5)
-    step = (inverse_depths[-1] - inverse_depths[0]) / (n - 1)
-    inv = (inverse_depths[k] + offset * step).reshape(h, w).astype(np.float32)
-    return Winner(index, inv, best, second, interior.reshape(h, w))
+    return gather
+
+
+def winner(cost: np.ndarray, inverse_depths: np.ndarray, with_second: bool = True, support: int = 3) -> Winner:
+    """Winner-take-all over axis 0 of an (N, H, W) cost volume (inf = no measurement)."""
+    tracker = StreamingWinner(cost.shape[1:], with_second)
+    for plane in cost:
+        tracker.push(plane)
+    return tracker.finish(volume_gather(cost), inverse_depths, support)
 
 
 def visible_hypothesis_range(

@@ -1,0 +1,109 @@
+"""Speed of the ``multiview`` depth estimator at 320x240, against the bare plane-sweep warps.
+
+    python bench/bench_multiview.py                 # default params, 2 sources, 64 planes
+    python bench/bench_multiview.py --repeats 10 --set hypotheses=48 --set source_views=1
+
+The scene is the analytic textured hallway of mononav_depth.mvs_synthetic seen while flying
+forward 0.1 m per frame. The baseline, measured in the same process, is the irreducible part
+of a plane sweep: one cv2.warpPerspective per plane and source, with nothing else; the ratio
+says how much the cost, the aggregation and the validity tests add on top. The machine is
+shared: the load average is printed with the figures (the time is the best of the repeats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import cv2
+import numpy as np
+
+from mononav_core.camera import PinholeCamera
+from mononav_core.frames import T_BODY_CAMERA_FORWARD
+from mononav_core.geometry import pose_2d
+from mononav_core.types import View
+from mononav_depth.multiview import MultiViewParams, MultiViewStereoDepth
+from mononav_depth.mvs_cost import inverse_depth_hypotheses, plane_sweep_homographies
+from mononav_depth.mvs_sources import choose_sources
+from mononav_depth.mvs_synthetic import hallway_planes, render
+
+
+def parse_value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False}.get(text.lower(), text)
+
+
+def make_views(camera: PinholeCamera, count: int):
+    planes = hallway_planes()
+    views, truths = [], []
+    for i in range(count):
+        T = pose_2d(0.1 * i, 0.02 * np.sin(i), 1.2, 0.01 * np.cos(i)) @ T_BODY_CAMERA_FORWARD
+        image, depth = render(camera, T, planes)
+        views.append(View(image, camera, T, 0.25 * i, frame_index=i))
+        truths.append(depth)
+    return views, truths
+
+
+def best_time(fn, repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a MultiViewParams override")
+    args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        overrides[key] = parse_value(value)
+    params = MultiViewParams(**overrides)
+    w, h = params.resolution
+    camera = PinholeCamera(w, h, w / 2.0, w / 2.0, (w - 1) / 2.0, (h - 1) / 2.0)  # 90 deg horizontal
+    views, truths = make_views(camera, params.history_frames + 1)
+    ref, history, gt = views[-1], views[:-1], truths[-1]
+    est = MultiViewStereoDepth(params)
+
+    # Baseline: the warps alone, for the same sources and planes.
+    sources = choose_sources(ref, history, params.source_views, params.min_baseline_m, params.max_baseline_m,
+                             params.target_baseline_m, params.max_view_angle_deg)
+    depths = inverse_depth_hypotheses(params.min_depth_m, params.max_depth_m, params.hypotheses)
+    gray = cv2.cvtColor(ref.image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    homographies = [plane_sweep_homographies(camera, camera, s.T_source_reference, depths) for s in sources]
+
+    def warps_only():
+        for Hs in homographies:
+            for H in Hs:
+                cv2.warpPerspective(gray, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+
+    est.estimate(ref, history)  # warm-up (ray tables, allocator)
+    t_estimate = best_time(lambda: est.estimate(ref, history), args.repeats)
+    t_warps = best_time(warps_only, args.repeats)
+    depth = est.estimate(ref, history).depth_m
+    ok = np.isfinite(depth) & np.isfinite(gt)
+    ratio = np.maximum(depth[ok] / gt[ok], gt[ok] / depth[ok])
+    load1, load5, _ = os.getloadavg()
+    print(f"resolution {w}x{h}, hypotheses {params.hypotheses}, sources used {len(sources)}, cores {os.cpu_count()}, "
+          f"cv2 threads {cv2.getNumThreads()}")
+    print(f"load average (1 min, 5 min): {load1:.2f}, {load5:.2f}")
+    print(f"multiview estimate: {t_estimate * 1e3:.1f} ms  -> {1.0 / t_estimate:.2f} frames/s (best of {args.repeats})")
+    print(f"baseline, warps only ({len(sources) * params.hypotheses} warpPerspective): {t_warps * 1e3:.1f} ms; "
+          f"estimate / baseline = {t_estimate / t_warps:.2f}")
+    print(f"valid share {np.isfinite(depth).mean():.3f}; over valid pixels delta1 {np.mean(ratio < 1.25):.3f}, "
+          f"abs rel {np.mean(np.abs(depth[ok] - gt[ok]) / gt[ok]):.3f}")
+    print(f"target >= 2 frames/s: {'met' if 1.0 / t_estimate >= 2.0 else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
