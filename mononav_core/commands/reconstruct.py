@@ -1,0 +1,275 @@
+"""``mononav reconstruct DATASET``: the original's estimate_depth + fuse_depth in one command.
+
+The recording is played by the ``dataset`` vehicle and every frame goes through the same
+:class:`mononav_core.pipeline.FramePipeline` as a live run (retarget -> depth -> integrate),
+with the depth plugin, map backend and retargeting of a config. Outputs (in ``--output``,
+default the dataset folder itself, as the original wrote its derived folders beside the raw
+ones): the map backend's file, its PLY exports, ``top_down.png`` with the camera path,
+``reconstruct.json`` (figures) and ``config.yaml``, and the derived ``kinect-rgb-images`` /
+``kinect-depth-images`` folders (view and depth of the un-rotated view).
+
+``--use-recorded-depth`` fuses the recording's own depth (MonoNav kinect-depth-images or TUM
+depth) instead of estimating it: it selects the internal ``recorded`` depth estimator, which
+returns the ground-truth depth the pipeline puts into each view.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..interfaces import GROUND_TRUTH, DepthEstimator, Params
+from ..types import DepthImage, Setpoint, View
+
+RECORDED_DEPTH = "recorded"
+# Used when no --config is given: weight-free depth, the original's TSDF and planner, and the
+# Kinect view camera the original retargeted to.
+DEFAULT_CONFIG = {
+    "depth": {"type": "multiview"},
+    "map": {"type": "tsdf"},
+    "planner": {"type": "primitives"},
+    "retarget": {"camera": "kinect"},
+}
+_IGNORED_SETPOINT = Setpoint(0.0, 0.0, 0.0, 0.0, 0.0)  # the dataset vehicle ignores commands
+
+
+class RecordedDepth(DepthEstimator):
+    """The recording's own depth, as the pipeline put it into the view (``ground_truth_depth_m``)."""
+
+    Params = Params
+    requires = frozenset({GROUND_TRUTH})
+
+    def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:
+        if view.ground_truth_depth_m is None:
+            raise InputError(f"frame {view.frame_index}: the recording has no depth for this frame")
+        return DepthImage(np.asarray(view.ground_truth_depth_m, dtype=np.float32), view.camera)
+
+
+def registry_with_recorded_depth(registry=None):
+    from ..plugins import PluginRegistry
+
+    registry = registry if registry is not None else PluginRegistry()
+    registry.register("depth", RECORDED_DEPTH, RecordedDepth, distribution="mononav (built in)")
+    return registry
+
+
+def recording_config(
+    dataset,
+    config_path: Optional[Path],
+    overrides: Sequence[str],
+    registry,
+    vehicle: Optional[dict] = None,
+    use_recorded_depth: bool = False,
+    base: Optional[dict] = None,
+    source: str = "<defaults>",
+    config_dir: Optional[Path] = None,
+):
+    """A validated config whose vehicle plays ``dataset``.
+
+    The config comes from ``config_path``, else ``base``, else :data:`DEFAULT_CONFIG`; its
+    vehicle section is replaced by the ``dataset`` vehicle (keeping its keys if it already was
+    one), then ``--set`` overrides apply (so ``vehicle.stride=2`` works).
+    """
+    from ..config import apply_overrides, load_yaml, resolve_config
+
+    if config_path is not None:
+        data = load_yaml(config_path)
+        source, config_dir = str(config_path), Path(config_path).resolve().parent
+    else:
+        data = copy.deepcopy(base if base is not None else DEFAULT_CONFIG)
+        config_dir = Path(config_dir) if config_dir is not None else Path.cwd()
+    old = data.get("vehicle")
+    section = dict(old) if isinstance(old, dict) and old.get("type") == "dataset" else {"type": "dataset"}
+    section["path"] = str(Path(dataset).resolve())
+    section.update(vehicle or {})
+    data["vehicle"] = section
+    if use_recorded_depth:
+        data["depth"] = {"type": RECORDED_DEPTH}
+    try:
+        data = apply_overrides(data, list(overrides or []))
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return resolve_config(data, registry, source=source, config_dir=config_dir)
+
+
+def vehicle_overrides(args, use_recorded_depth: bool) -> dict:
+    """Dataset-vehicle keys from command-line options."""
+    out = {}
+    if getattr(args, "format", None) and args.format != "auto":
+        out["format"] = args.format
+    if getattr(args, "lenient", False):
+        out["lenient"] = True
+    if getattr(args, "stride", None):
+        out["stride"] = args.stride
+    if getattr(args, "max_frames", None):
+        out["stop"] = args.max_frames
+    return out
+
+
+def check_writable(folder: Path, what: str = "--output") -> None:
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        raise InputError(f"{folder}: cannot write there (read-only); choose another folder with {what}")
+
+
+def identity_view_index(pipeline) -> Optional[int]:
+    """The view whose pose is the frame's (the one the MonoNav kinect-* folders hold), if any."""
+    for i, table in enumerate(pipeline.retargeter.tables):
+        if np.allclose(table.T_camera_view, np.eye(4), atol=1e-12):
+            return i
+    return None
+
+
+def reconstruct(config, output: Path, progress: bool = False, write_derived: bool = True, stream=None) -> dict:
+    """Fuse every frame of the config's dataset vehicle; write the outputs; return the figures."""
+    from ..datasets.mononav import MonoNavWriter
+    from ..loop import StageTimer, build_components
+    from ..pipeline import FramePipeline
+
+    output = Path(output)
+    check_writable(output)
+    output.mkdir(parents=True, exist_ok=True)
+    components = build_components(config, output)
+    try:
+        vehicle = components.vehicle
+        recording = getattr(vehicle, "recording", None)
+        if components.names["depth"] == RECORDED_DEPTH and not (recording is not None and GROUND_TRUTH in vehicle.provides):
+            raise InputError(
+                f"{config.components['vehicle'].params.path}: --use-recorded-depth needs depth in the camera of the "
+                "played images (TUM depth, or MonoNav kinect-depth-images with vehicle.images=kinect)"
+            )
+        pipeline = FramePipeline(vehicle.camera, components.depth, components.map, config.retarget, names=components.names)
+        derived_view = identity_view_index(pipeline) if write_derived else None
+        writer = MonoNavWriter(output) if derived_view is not None else None
+        if write_derived and derived_view is None:
+            print("mononav: warning: no un-rotated view (retarget.views_yaw_deg has no 0 at pitch 0): kinect-* folders not written",
+                  file=stream or sys.stderr)
+        timer = StageTimer()
+        positions, valid_fractions, frame_indices = [], [], []
+        total = len(recording) if recording is not None else None
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="frame", desc="reconstruct", disable=not progress, file=stream or sys.stderr)
+        vehicle.start()
+        while not vehicle.finished():
+            observation = vehicle.observe()
+            record = pipeline.process(observation)
+            if record is not None:
+                frame = observation.frame
+                timer.add(record.timings_ms)
+                positions.append(frame.T_world_camera[:3, 3].copy())
+                frame_indices.append(frame.index)
+                valid_fractions.append(float(np.mean([d.valid.mean() for d in record.depths])))
+                if writer is not None:
+                    view, depth = record.views[derived_view], record.depths[derived_view]
+                    writer.write_kinect(frame.index, view.image, depth.depth_m, camera=view.camera)
+                bar.update(1)
+            vehicle.apply(_IGNORED_SETPOINT)
+        bar.close()
+        path = np.array(positions).reshape(-1, 3)
+        map_ = components.map
+        artifacts = {"map": str(map_.save(output / "map")), "ply": [str(p) for p in map_.export_ply(output, "map")]}
+        from ..plotting import plot_top_down
+
+        occupied = map_.occupied_points()
+        plot_top_down(output / "top_down.png", occupied, {"camera path": path}, path[0] if len(path) else None, None,
+                      title=f"{Path(str(config.components['vehicle'].params.path)).name}: {len(path)} frames, "
+                            f"{components.names['depth']} depth, {components.names['map']} map")
+        artifacts["top_down"] = str(output / "top_down.png")
+        if writer is not None:
+            artifacts["derived"] = [str(output / "kinect-rgb-images"), str(output / "kinect-depth-images")]
+        (output / "config.yaml").write_text(config.to_yaml())
+        summary = {
+            "dataset": str(config.components["vehicle"].params.path),
+            "format": recording.format if recording is not None else None,
+            "frames": len(path),
+            "frame_indices": [int(i) for i in frame_indices],
+            "skipped": list(recording.skipped) if recording is not None else [],
+            "plugins": dict(components.names),
+            "view_camera": pipeline.view_camera.to_dict(),
+            "views_per_frame": len(pipeline.retargeter.tables),
+            "valid_depth_fraction_mean": round(float(np.mean(valid_fractions)), 4) if valid_fractions else None,
+            "path_length_m": round(float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))), 4) if len(path) > 1 else 0.0,
+            "occupied_points": int(len(occupied)),
+            "map": map_.stats(),
+            "timings_ms": timer.means(),
+            "field_of_view": pipeline.retargeter.field_of_view_report(),
+            "artifacts": artifacts,
+        }
+        (output / "reconstruct.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        return summary
+    finally:
+        components.close()
+
+
+def _json_default(value):
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def add_dataset_arguments(p) -> None:
+    p.add_argument("--config", type=Path, help="YAML config (depth, map, planner, retarget); its vehicle is replaced by the dataset")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. map.voxel_size_m=0.05 or vehicle.stride=2 (repeatable)")
+    p.add_argument("--format", choices=["auto", "mononav", "tum"], default="auto", help="dataset layout (default: detect)")
+    p.add_argument("--lenient", action="store_true", help="skip frames with missing or malformed files (with a warning)")
+    p.add_argument("--stride", type=int, help="use every N-th frame")
+    p.add_argument("--max-frames", type=int, help="use at most this many frames (from the start)")
+
+
+def run_reconstruct(args) -> int:
+    dataset = Path(args.dataset)
+    if not dataset.is_dir():
+        raise InputError(f"{dataset}: dataset folder not found")
+    if args.stride is not None and args.stride < 1:
+        raise InputError(f"--stride: expected a positive integer, got {args.stride}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError(f"--max-frames: expected a positive integer, got {args.max_frames}")
+    registry = registry_with_recorded_depth()
+    vehicle = vehicle_overrides(args, args.use_recorded_depth)
+    if args.use_recorded_depth:
+        from ..datasets import detect_format
+
+        fmt = args.format if args.format != "auto" else detect_format(dataset)
+        if fmt == "mononav":
+            vehicle["images"] = "kinect"  # the MonoNav depth is in the kinect camera, with its own images
+    config = recording_config(dataset, args.config, args.overrides, registry, vehicle, args.use_recorded_depth)
+    output = Path(args.output) if args.output else dataset
+    progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+    write_derived = not args.no_derived and not (args.use_recorded_depth and output.resolve() == dataset.resolve())
+    summary = reconstruct(config, output, progress=progress, write_derived=write_derived)
+    print(
+        f"frames={summary['frames']} depth={summary['plugins']['depth']} map={summary['plugins']['map']} "
+        f"valid_depth={summary['valid_depth_fraction_mean']} occupied_points={summary['occupied_points']} "
+        f"path_length_m={summary['path_length_m']}"
+    )
+    print(f"outputs: {output}")
+    return 0
+
+
+def add_command(subparsers) -> None:
+    p = subparsers.add_parser(
+        "reconstruct",
+        help="estimate depth and fuse a recorded dataset into a map (MonoNav or TUM RGB-D layout)",
+        description="Retarget, estimate depth and fuse every frame of a recording; write the map, PLY, a top-down PNG and the kinect-* folders.",
+    )
+    p.add_argument("dataset", help="recording folder (MonoNav layout, a run's recording/ folder, or TUM RGB-D)")
+    add_dataset_arguments(p)
+    p.add_argument("--output", type=Path, help="output folder (default: the dataset folder, beside the raw folders)")
+    p.add_argument("--use-recorded-depth", action="store_true", help="fuse the recording's own depth instead of estimating it")
+    p.add_argument("--no-derived", action="store_true", help="do not write the kinect-rgb-images / kinect-depth-images folders")
+    p.set_defaults(func=run_reconstruct)

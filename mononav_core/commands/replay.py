@@ -1,0 +1,339 @@
+"""``mononav replay RUN_OR_DATASET``: the planner over a recorded flight, drawn frame by frame.
+
+The recording (a run folder's ``recording/`` or any dataset) is played by the ``dataset``
+vehicle. At every recorded pose the configured planner plans over the map and the step is
+drawn from above: the map, the path so far, every candidate (feasible / infeasible), the
+chosen primitive or the planner's path, and the goal. PNG frames and an MP4 (imageio-ffmpeg)
+are written headless; ``replay.csv`` / ``replay.json`` hold the choices.
+
+Map modes:
+- ``incremental`` (default): frames are fused as they come (the same FramePipeline as a live
+  run), so each step sees the map the live run had at that frame and the choices can be
+  compared with the run's;
+- ``final``: the map is loaded (``--map FILE``, or the run folder's saved map) or, without
+  one, rebuilt from the whole recording first; every pose is then planned over the finished
+  map (what the original's simulate.py showed).
+
+The goal: the config's ``run.goal_m``; for a run folder whose config says ``vehicle``, the goal
+the live run used (from its summary.json); for a plain dataset, the recording's last position.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import textwrap
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..errors import InputError, MonoNavError
+from ..types import Plan, Stop
+from .reconstruct import (
+    _IGNORED_SETPOINT,
+    _json_default,
+    add_dataset_arguments,
+    check_writable,
+    recording_config,
+    registry_with_recorded_depth,
+    vehicle_overrides,
+)
+
+CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "result", "chosen_index",
+               "feasible", "candidates", "reason"]
+
+
+def find_run(folder: Path) -> Optional[dict]:
+    """{'recording', 'config', 'summary'} when ``folder`` is a run folder, else None."""
+    folder = Path(folder)
+    recording = folder / "recording"
+    if (folder / "config.yaml").is_file() and recording.is_dir():
+        summary = {}
+        if (folder / "summary.json").is_file():
+            try:
+                summary = json.loads((folder / "summary.json").read_text())
+            except json.JSONDecodeError as exc:
+                raise InputError(f"{folder / 'summary.json'}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+        return {"recording": recording, "config": folder / "config.yaml", "summary": summary}
+    return None
+
+
+class ReplayDrawer:
+    """Draws one replay step into a fixed-size figure (fixed limits so the video does not jump)."""
+
+    def __init__(self, extent_xy: tuple[np.ndarray, np.ndarray], size_px: int = 800):
+        import matplotlib
+
+        matplotlib.use("Agg", force=True)
+        import matplotlib.pyplot as plt
+
+        self.plt = plt
+        self.fig, self.ax = plt.subplots(figsize=(size_px / 100, size_px / 100), dpi=100)
+        self.lo, self.hi = extent_xy
+
+    def draw(self, occupied, path, state, goal, result, title: str) -> np.ndarray:
+        from ..plotting import draw_top_down
+
+        ax = self.ax
+        ax.clear()
+        draw_top_down(ax, np.zeros((0, 3)), {"recorded path": path}, path[0] if len(path) else None, goal)
+        occ = np.asarray(occupied, dtype=float).reshape(-1, 3)
+        if len(occ) > 60_000:  # thin for drawing only
+            occ = occ[np.random.default_rng(0).choice(len(occ), 60_000, replace=False)]
+        if len(occ):  # above the candidates, so the obstacles that block them stay visible
+            ax.scatter(occ[:, 0], occ[:, 1], c=occ[:, 2], s=4, cmap="viridis", marker="s", linewidths=0, zorder=4, label="occupied")
+        candidates = getattr(result, "candidates", None)
+        feasible = getattr(result, "feasible", None)
+        chosen = result.chosen_index if isinstance(result, Plan) else None
+        if candidates is not None:
+            cands = np.asarray(candidates, dtype=float)
+            ok = np.asarray(feasible, dtype=bool) if feasible is not None else np.ones(len(cands), bool)
+            for k, c in enumerate(cands):
+                if k != chosen:
+                    ax.plot(c[:, 0], c[:, 1], "-", color="tab:green" if ok[k] else "tab:red", lw=0.9, alpha=0.8)
+            ax.plot([], [], "-", color="tab:green", label="feasible")
+            ax.plot([], [], "-", color="tab:red", label="infeasible")
+        if isinstance(result, Plan):
+            if chosen is not None and candidates is not None:
+                c = np.asarray(candidates, dtype=float)[chosen]
+                ax.plot(c[:, 0], c[:, 1], "-", color="tab:blue", lw=3, label=f"chosen #{chosen}")
+            else:
+                p = np.asarray(result.path_world_m, dtype=float).reshape(-1, 3)
+                ax.plot(p[:, 0], p[:, 1], "-", color="tab:blue", lw=3, label="planned path")
+        p, yaw = state.position_m, state.yaw_rad
+        ax.arrow(p[0], p[1], 0.4 * np.cos(yaw), 0.4 * np.sin(yaw), width=0.04, color="black", zorder=5)
+        ax.set_xlim(self.lo[0], self.hi[0])
+        ax.set_ylim(self.lo[1], self.hi[1])
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_title(textwrap.fill(title, 90), fontsize=9, color="tab:red" if isinstance(result, Stop) else "black")
+        ax.legend(loc="upper left", fontsize=7)
+        self.fig.canvas.draw()
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        self.plt.close(self.fig)
+
+
+def _extent(positions: np.ndarray, goal, margin_m: float = 2.5):
+    pts = positions[:, :2]
+    if goal is not None:
+        pts = np.vstack([pts, np.asarray(goal)[None, :2]])
+    lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
+    centre, half = (lo + hi) / 2, max(hi - lo) / 2  # square, to match the square figure
+    return centre - half, centre + half
+
+
+def replay(
+    config,
+    output: Path,
+    mode: str = "incremental",
+    map_file: Optional[Path] = None,
+    goal_world_m=None,
+    draw: bool = True,
+    video: bool = True,
+    fps: float = 5.0,
+    every: int = 1,
+    progress: bool = False,
+    stream=None,
+) -> dict:
+    """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames."""
+    from tqdm import tqdm
+
+    from ..loop import build_components
+    from ..pipeline import FramePipeline, PluginFailure
+
+    if mode not in ("incremental", "final"):
+        raise ValueError(f"mode must be incremental or final, got {mode!r}")
+    output = Path(output)
+    check_writable(output)
+    output.mkdir(parents=True, exist_ok=True)
+    components = build_components(config, output)
+    drawer = writer = None
+    try:
+        vehicle, planner = components.vehicle, components.planner
+        recording = vehicle.recording
+        map_ = components.map
+        map_source = "incremental"
+        pipeline = FramePipeline(vehicle.camera, components.depth, map_, config.retarget, names=components.names)
+        if mode == "final":
+            if map_file is not None:
+                try:
+                    map_ = config.components["map"].cls.load(Path(map_file), components.map.context)
+                except (OSError, ValueError) as exc:
+                    raise InputError(f"{map_file}: cannot load as a {components.names['map']} map ({exc})") from None
+                map_source = str(map_file)
+            else:
+                bar = tqdm(total=len(recording), unit="frame", desc="rebuild map", disable=not progress, file=stream or sys.stderr)
+                vehicle.start()
+                while not vehicle.finished():
+                    if pipeline.process(vehicle.observe()) is not None:
+                        bar.update(1)
+                    vehicle.apply(_IGNORED_SETPOINT)
+                bar.close()
+                map_source = "rebuilt from the recording"
+        if goal_world_m is None:
+            goal = config.run.goal_m
+            goal_world_m = vehicle.default_goal_world_m if goal == "vehicle" else (None if goal is None else np.asarray(goal, float))
+        goal_world_m = None if goal_world_m is None else np.asarray(goal_world_m, dtype=float)
+        if draw:
+            drawer = ReplayDrawer(_extent(recording.positions_world_m(), goal_world_m))
+            (output / "frames").mkdir(exist_ok=True)
+            if video:
+                import imageio.v2 as imageio
+
+                writer = imageio.get_writer(str(output / "replay.mp4"), fps=fps, codec="libx264", quality=7, macro_block_size=16)
+        rows, choices = [], {}
+        path = []
+        csv_file = open(output / "replay.csv", "w", newline="")
+        log = csv.writer(csv_file)
+        log.writerow(CSV_COLUMNS)
+        bar = tqdm(total=len(recording), unit="step", desc="replay", disable=not progress, file=stream or sys.stderr)
+        planner_name = components.names["planner"]
+        step = 0
+        try:
+            vehicle.start()
+            while not vehicle.finished():
+                observation = vehicle.observe()
+                frame = observation.frame
+                if frame is None:
+                    vehicle.apply(_IGNORED_SETPOINT)
+                    continue
+                if mode == "incremental":
+                    pipeline.process(observation)
+                state = observation.state
+                path.append(state.position_m.copy())
+                try:
+                    result = planner.plan(state, goal_world_m, map_)
+                except MonoNavError:
+                    raise
+                except Exception as exc:
+                    raise PluginFailure(f"planner plugin {planner_name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
+                if not isinstance(result, (Plan, Stop)):
+                    raise PluginFailure(f"planner plugin {planner_name!r} returned {type(result).__name__}, expected Plan or Stop")
+                feasible = getattr(result, "feasible", None)
+                candidates = getattr(result, "candidates", None)
+                chosen = result.chosen_index if isinstance(result, Plan) else None
+                reason = result.reason if isinstance(result, Stop) else ""
+                row = [step, frame.index, round(state.time_s, 4), *np.round(state.position_m, 4), round(state.yaw_rad, 4),
+                       "plan" if isinstance(result, Plan) else "stop", "" if chosen is None else int(chosen),
+                       "" if feasible is None else int(np.sum(feasible)), "" if candidates is None else int(len(candidates)), reason]
+                log.writerow(row)
+                rows.append(dict(zip(CSV_COLUMNS, row)))
+                choices[int(frame.index)] = None if chosen is None else int(chosen)
+                if drawer is not None and step % every == 0:
+                    what = f"chosen #{chosen}" if chosen is not None else ("path" if isinstance(result, Plan) else f"STOP: {reason}")
+                    n_ok = "" if feasible is None else f", {int(np.sum(feasible))}/{len(feasible)} feasible"
+                    image = drawer.draw(map_.occupied_points(), np.array(path), state, goal_world_m, result,
+                                        f"frame {frame.index}  t={state.time_s:.1f}s  {planner_name}: {what}{n_ok}")
+                    import imageio.v2 as imageio
+
+                    imageio.imwrite(output / "frames" / f"replay-{frame.index:06d}.png", image)
+                    if writer is not None:
+                        writer.append_data(image)
+                step += 1
+                bar.update(1)
+                vehicle.apply(_IGNORED_SETPOINT)
+        finally:
+            csv_file.close()
+            bar.close()
+        plans = [r for r in rows if r["result"] == "plan"]
+        chosen_counts: dict[str, int] = {}
+        for r in plans:
+            key = str(r["chosen_index"]) if r["chosen_index"] != "" else "path"
+            chosen_counts[key] = chosen_counts.get(key, 0) + 1
+        summary = {
+            "dataset": str(config.components["vehicle"].params.path),
+            "mode": mode,
+            "map_source": map_source,
+            "steps": len(rows),
+            "plans": len(plans),
+            "stops": len(rows) - len(plans),
+            "chosen_counts": dict(sorted(chosen_counts.items())),
+            "choices_by_frame": {str(k): v for k, v in choices.items()},
+            "goal_world_m": None if goal_world_m is None else [round(float(v), 4) for v in goal_world_m],
+            "plugins": dict(components.names),
+            "map": map_.stats(),
+            "outputs": {
+                "csv": str(output / "replay.csv"),
+                "frames": str(output / "frames") if draw else None,
+                "video": str(output / "replay.mp4") if writer is not None else None,
+            },
+        }
+        (output / "replay.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        (output / "config.yaml").write_text(config.to_yaml())
+        return summary
+    finally:
+        if writer is not None:
+            writer.close()
+        if drawer is not None:
+            drawer.close()
+        components.close()
+
+
+def run_replay(args) -> int:
+    source = Path(args.source)
+    if not source.is_dir():
+        raise InputError(f"{source}: run or dataset folder not found")
+    for name in ("stride", "max_frames", "every"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise InputError(f"--{name.replace('_', '-')}: expected a positive integer, got {value}")
+    if args.fps <= 0:
+        raise InputError(f"--fps: expected a positive number, got {args.fps}")
+    registry = registry_with_recorded_depth()
+    run = find_run(source)
+    dataset = run["recording"] if run else source
+    vehicle = vehicle_overrides(args, args.use_recorded_depth)
+    if args.use_recorded_depth:
+        from ..datasets import detect_format
+
+        if (args.format if args.format != "auto" else detect_format(dataset)) == "mononav":
+            vehicle["images"] = "kinect"
+    base = None
+    if run and args.config is None:
+        from ..config import load_yaml
+
+        base = load_yaml(run["config"])
+    config = recording_config(dataset, args.config, args.overrides, registry, vehicle, args.use_recorded_depth,
+                              base=base, source=str(run["config"]) if base is not None else "<defaults>",
+                              config_dir=source if base is not None else None)
+    goal = None
+    if run and config.run.goal_m == "vehicle" and run["summary"].get("goal_world_m") is not None:
+        goal = np.asarray(run["summary"]["goal_world_m"], dtype=float)  # the live run's goal
+    map_file = Path(args.map) if args.map else None
+    mode = "final" if (args.final_map or map_file is not None) else "incremental"
+    if mode == "final" and map_file is None and run and args.use_run_map:
+        saved = run["summary"].get("artifacts", {}).get("map")
+        if not saved:
+            raise InputError(f"{source / 'summary.json'}: the run saved no map (artifacts.map missing)")
+        map_file = Path(saved)
+    output = Path(args.output) if args.output else source / "replay"
+    progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+    summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
+                     video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress)
+    print(f"steps={summary['steps']} plans={summary['plans']} stops={summary['stops']} mode={mode} "
+          f"map={summary['map_source']} chosen={summary['chosen_counts']}")
+    print(f"outputs: {output}")
+    return 0
+
+
+def add_command(subparsers) -> None:
+    p = subparsers.add_parser(
+        "replay",
+        help="run the planner at every pose of a recorded run or dataset; draw PNG frames and an MP4",
+        description="Step through recorded poses, plan at each, and draw candidates and choices over the map (headless).",
+    )
+    p.add_argument("source", metavar="RUN_OR_DATASET", help="a run folder (with recording/) or a dataset folder")
+    add_dataset_arguments(p)
+    p.add_argument("--output", type=Path, help="output folder (default: RUN_OR_DATASET/replay)")
+    p.add_argument("--use-recorded-depth", action="store_true", help="fuse the recording's own depth instead of estimating it")
+    p.add_argument("--final-map", action="store_true", help="plan over the finished map (rebuilt first unless --map / --use-run-map)")
+    p.add_argument("--map", help="a saved map file of the configured backend (implies --final-map)")
+    p.add_argument("--use-run-map", action="store_true", help="with --final-map on a run folder: load the map the run saved")
+    p.add_argument("--every", type=int, help="draw every N-th step (default every step)")
+    p.add_argument("--fps", type=float, default=5.0, help="video frame rate (default 5)")
+    p.add_argument("--no-video", action="store_true", help="PNG frames only")
+    p.add_argument("--no-draw", action="store_true", help="no pictures: replay.csv / replay.json only")
+    p.set_defaults(func=run_replay)
