@@ -47,7 +47,7 @@ def test_side_wall_depth_in_the_distorted_camera():
 
 def test_rendered_points_lie_on_the_world_surfaces():
     """Depth per pixel along the camera model's own (distorted) rays lands on the mesh."""
-    v = make()
+    v = make(camera={"render_scale": 1.0})
     v.start()
     obs = v.observe()
     assert obs.frame is not None
@@ -143,12 +143,17 @@ def test_analog_artifacts_change_frames_deterministically():
     assert np.mean(np.abs(frames[1].astype(int) - frames[0])) > 10
 
 
-def test_render_size_renders_smaller_and_upsamples():
-    v = make(camera={"render_size": [80, 60]})
-    v.start()
-    f = v.observe().frame
-    assert f.image.shape == (120, 160, 3)
-    assert v.renderer.rays_cast == 80 * 60
+def test_render_scale_renders_smaller_and_upsamples():
+    full = make(camera={"render_scale": 1.0, "artifacts": {"noise_std": 0.0}})
+    half = make(camera={"render_scale": 0.5, "artifacts": {"noise_std": 0.0}})
+    images = []
+    for v in (full, half):
+        v.start()
+        f = v.observe().frame
+        assert f.image.shape == (120, 160, 3)
+        images.append(f.image.astype(float))
+    assert half.renderer.rays_cast == 80 * 60 and full.renderer.rays_cast == 160 * 120
+    assert np.mean(np.abs(images[0] - images[1])) < 8  # the same view, only softer
 
 
 def test_render_depth_any_pinhole_any_pose():

@@ -164,8 +164,15 @@ class CameraParams(Params):
     intrinsics: Union[str, dict] = Field(
         "wolfwhoop-wt05", description="Named camera, camera dict ({model: radtan, width: ...}) or intrinsics.json path."
     )
-    render_size: Optional[XY] = Field(
-        None, description="[width, height] to ray-cast at (upsampled to the camera size); default: the camera size."
+    render_scale: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description=(
+            "The RGB image is ray-cast at this fraction of the camera size, then bilinearly upsampled "
+            "(0.5: 320x240 rays for a 640x480 camera, the soft look of an analog feed, 4x fewer rays); "
+            "1: every camera pixel is ray-cast."
+        ),
     )
     frame_rate_hz: float = Field(4.0, gt=0, le=120, description="Frames per second (the paper: 3-4 Hz).")
     latency_s: float = Field(0.12, ge=0, le=5, description="Capture-to-delivery delay (the paper measured 0.12 s).")
@@ -182,13 +189,6 @@ class CameraParams(Params):
             raise ValueError(str(exc)) from None
         if isinstance(v, str) and v.endswith(".json"):
             return camera.to_dict()  # store the numbers so the resolved config is self-contained
-        return v
-
-    @field_validator("render_size")
-    @classmethod
-    def _size(cls, v):
-        if v is not None and not all(float(s).is_integer() and s >= 8 for s in v):
-            raise ValueError("render_size must be two integers >= 8 [width, height]")
         return v
 
     def camera(self) -> CameraModel:

@@ -112,29 +112,49 @@ class SurfaceTextures:
         colors[OBSTACLE] = rng.uniform(0.15, 0.9, (m, 3))
         self.colors = colors.reshape(-1, 3)
 
-    def albedo(self, material, surface, p, n) -> np.ndarray:
-        """(N, 3) float32 albedo of hit points ``p`` with camera-facing normals ``n``."""
-        count = len(p)
+    def primitive_tables(self, material: np.ndarray, surface: np.ndarray, normals: np.ndarray) -> dict:
+        """Per-triangle constants of the texturing, so that per pixel only a gather is left.
+
+        ``u_is_x``/``v_is_z``: which world axes span the triangle's texture plane (the two
+        across its dominant normal direction); ``base_u``/``base_v``: its atlas offsets
+        (material tile + the surface's random start); ``color``: RGB tint; ``skirting``: walls
+        get a dark band below 0.1 m.
+        """
         surface = surface % self.n_surfaces
+        n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         vertical = np.abs(n[:, 2]) < 0.7
-        # Surface coordinates: the two world axes across the dominant normal direction.
-        along = np.where(np.abs(n[:, 0]) < np.abs(n[:, 1]), p[:, 0], p[:, 1])
-        u = np.where(vertical, along, p[:, 0])
-        v = np.where(vertical, p[:, 2], p[:, 1])
         # Vertical faces of floor/ceiling slabs (and of scanned meshes) look like walls.
-        mat = np.where(vertical & (material != OBSTACLE), WALL, material).astype(np.int32)
+        mat = np.where(vertical & (material != OBSTACLE), WALL, material).astype(np.int64)
         off = self.offset_texels[surface]
-        tu = np.mod(u * (1.0 / TEXEL_M) + off[:, 0], TILE_TEXELS) + (mat * (TILE_TEXELS + 2) + 1)
-        tv = np.mod(v * (1.0 / TEXEL_M) + off[:, 1], TILE_TEXELS) + 1
+        return {
+            "u_is_x": ~vertical | (np.abs(n[:, 0]) < np.abs(n[:, 1])),
+            "v_is_z": vertical,
+            "base_u": (off[:, 0]).astype(np.float32),
+            "tile_u": (mat * (TILE_TEXELS + 2) + 1).astype(np.float32),
+            "base_v": (off[:, 1]).astype(np.float32),
+            "color": self.colors[mat * self.n_surfaces + surface].astype(np.float32),
+            "skirting": mat == WALL,
+        }
+
+    def sample(self, tables: dict, prim: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(N,) gray texture value at hit points ``p`` (N, 3) on triangles ``prim``."""
+        count = len(p)
+        inv = np.float32(1.0 / TEXEL_M)
+        u = np.where(tables["u_is_x"][prim], p[:, 0], p[:, 1]) * inv + tables["base_u"][prim]
+        v = np.where(tables["v_is_z"][prim], p[:, 2], p[:, 1]) * inv + tables["base_v"][prim]
+        u = np.mod(u, np.float32(TILE_TEXELS), out=u) + tables["tile_u"][prim]
+        v = np.mod(v, np.float32(TILE_TEXELS), out=v) + np.float32(1.0)
         w = 1024
         rows = -(-count // w)
         pad = rows * w - count
         # cv2.remap limits map sizes to < 32767 per side: lay the points out in rows.
-        mu = np.pad(tu.astype(np.float32), (0, pad)).reshape(rows, w)
-        mv = np.pad(tv.astype(np.float32), (0, pad)).reshape(rows, w)
-        g = cv2.remap(self.atlas, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:count]
-        g = np.where((mat == WALL) & (p[:, 2] < 0.1), np.float32(0.35), g)  # dark skirting board
-        return g[:, None] * self.colors[mat * self.n_surfaces + surface]
+        if pad:
+            u, v = np.pad(u, (0, pad)), np.pad(v, (0, pad))
+        g = cv2.remap(self.atlas, u.reshape(rows, w), v.reshape(rows, w), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        g = g.ravel()[:count]
+        skirting = tables["skirting"][prim] & (p[:, 2] < 0.1)
+        g[skirting] = 0.35
+        return g
 
 
 class Renderer:
@@ -146,6 +166,15 @@ class Renderer:
         self.material = world.material
         self.surface = world.surface_id
         self.textures = SurfaceTextures(texture_style, seed, int(world.surface_id.max()) + 1)
+        v = world.vertices_m.astype(np.float64)
+        f = world.triangles
+        normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        self.tables = self.textures.primitive_tables(world.material, world.surface_id, normals)
+        unit = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        # Light from the ceiling, for each side of each triangle (which side the camera sees
+        # is decided per pixel).
+        self.sun_front = np.clip(unit @ _LIGHT, 0, 1).astype(np.float32)
+        self.sun_back = np.clip(-unit @ _LIGHT, 0, 1).astype(np.float32)
         self._rays: dict[CameraModel, np.ndarray] = {}
         self.timing_s: dict[str, float] = defaultdict(float)
         self.rays_cast = 0
@@ -195,20 +224,17 @@ class Renderer:
             sel = slice(None) if everywhere else hit  # skip the gathers in closed worlds
             d = buf[sel, 3:]
             th = t[sel]
-            p = buf[sel, :3] + d * th[:, None]
-            prim = out["primitive_ids"][sel]
-            n = out["primitive_normals"][sel]
-            cos_view = n[:, 0] * d[:, 0] + n[:, 1] * d[:, 1] + n[:, 2] * d[:, 2]
-            # Face the normal towards the camera (mesh files may have any winding).
-            n = n * np.where(cos_view > 0, -1.0, 1.0).astype(np.float32)[:, None]
-            albedo = self.textures.albedo(self.material[prim], self.surface[prim], p, n)
-            L = _LIGHT.astype(np.float32)
-            sun = np.clip(n[:, 0] * L[0] + n[:, 1] * L[1] + n[:, 2] * L[2], 0, 1)
+            p = d * th[:, None]
+            p += buf[0, :3]
+            prim = out["primitive_ids"][sel].astype(np.intp)
+            cos_view = np.einsum("ij,ij->i", out["primitive_normals"][sel], d)
+            sun = np.where(cos_view < 0, self.sun_front[prim], self.sun_back[prim])
             light = _AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
-            light /= 1.0 + (th * (1.0 / 14.0)) ** 2  # dimmer far away, a depth cue of real corridors
-            albedo *= (255.0 * light)[:, None]
-            rgb[sel] = albedo
-        image = np.clip(rgb + 0.5, 0, 255).astype(np.uint8).reshape(camera.height, camera.width, 3)
+            light *= 255.0 / (1.0 + (th * (1.0 / 14.0)) ** 2)  # dimmer far away, a depth cue of real corridors
+            light *= self.textures.sample(self.tables, prim, p)
+            rgb[sel] = self.tables["color"][prim] * light[:, None]
+        # convertScaleAbs rounds and saturates to uint8 in one pass (values are never negative)
+        image = cv2.convertScaleAbs(rgb.reshape(camera.height, camera.width, 3))
         self.timing_s["shade"] += time.perf_counter() - t0
         return image, depth.reshape(camera.shape).astype(np.float32, copy=False)
 

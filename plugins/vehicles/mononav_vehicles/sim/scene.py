@@ -39,7 +39,7 @@ class WorldScene:
     def cast(self, rays: np.ndarray) -> dict:
         """(..., 6) float32 rays [origin, unit direction] -> dict of numpy arrays
         ``t_hit`` (..., inf on a miss), ``primitive_ids`` (...), ``primitive_normals`` (..., 3)."""
-        out = self._scene.cast_rays(self._o3d.core.Tensor(np.ascontiguousarray(rays, dtype=np.float32)))
+        out = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
         return {
             "t_hit": out["t_hit"].numpy(),
             "primitive_ids": out["primitive_ids"].numpy(),
@@ -48,7 +48,7 @@ class WorldScene:
 
     def cast_depth(self, rays: np.ndarray) -> np.ndarray:
         """Hit distance only (inf on a miss)."""
-        out = self._scene.cast_rays(self._o3d.core.Tensor(np.ascontiguousarray(rays, dtype=np.float32)))
+        out = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
         return out["t_hit"].numpy()
 
     def closest(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

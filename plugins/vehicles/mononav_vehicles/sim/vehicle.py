@@ -64,8 +64,9 @@ class SimVehicle(Vehicle):
             raise ConfigError(f"vehicle.world: {exc}") from None
         self.scene = WorldScene(self.world)
         self._camera = p.camera.camera()
-        if p.camera.render_size is not None:
-            w, h = (int(v) for v in p.camera.render_size)
+        scale = p.camera.render_scale
+        if scale < 1:
+            w, h = max(8, round(self._camera.width * scale)), max(8, round(self._camera.height * scale))
             self._render_camera = self._camera.scaled(w, h)
         else:
             self._render_camera = self._camera

@@ -1,0 +1,142 @@
+"""Simulator speed: simulated seconds per wall-clock second for the default `sim` config.
+
+Drives SimVehicle the way the navigation loop does (observe, then apply one setpoint) with the
+default parameters (t-intersection world, Wolfwhoop 640x480 fish-eye at 4 Hz, 0.12 s latency,
+drifting odometry), and per delivered frame one ground-truth depth render of a 640x480 Kinect
+view (what the oracle depth estimator asks for). Prints the real-time factor and where the
+time goes, plus a baseline measured in this process: a bare Open3D cast_rays of the same
+640x480 rays, so render figures can be read independently of the machine's load.
+
+    python bench/bench_sim.py [--sim-seconds 20] [--setpoint-s 0.1] [--no-oracle]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+import numpy as np
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sim-seconds", type=float, default=20.0, help="simulated flight time (default 20 s)")
+    ap.add_argument("--setpoint-s", type=float, default=0.1, help="duration of each setpoint (default 0.1 s)")
+    ap.add_argument("--no-oracle", action="store_true", help="skip the per-frame Kinect ground-truth render")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--full-res", action="store_true", help="ray-cast every camera pixel (camera.render_scale: 1)")
+    args = ap.parse_args()
+
+    from mononav_core.camera import KINECT
+    from mononav_core.interfaces import Context
+    from mononav_core.types import Setpoint
+    from mononav_vehicles.sim import SimVehicle
+
+    t_build = time.perf_counter()
+    params = SimVehicle.Params.model_validate({"camera": {"render_scale": 1.0}} if args.full_res else {})
+    vehicle = SimVehicle(params, Context(seed=args.seed))
+    build_s = time.perf_counter() - t_build
+    cam = vehicle.camera
+    # Warm the per-camera ray caches (done once per run, not per frame), then time the flight.
+    t_warm = time.perf_counter()
+    vehicle.renderer.rays_of(vehicle._render_camera)
+    vehicle.renderer.rays_of(KINECT)
+    warm_s = time.perf_counter() - t_warm
+    vehicle.start()
+    vehicle.observe()
+    for key in list(vehicle.timing_s):
+        vehicle.timing_s[key] = 0.0
+    for key in list(vehicle.renderer.timing_s):
+        vehicle.renderer.timing_s[key] = 0.0
+    frames0 = vehicle.frames_rendered
+
+    sim0 = vehicle.clock_s()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    oracle_s, loop_s, steps, frames = 0.0, 0.0, 0, 0
+    while vehicle.clock_s() - sim0 < args.sim_seconds - 1e-9:
+        t = vehicle.clock_s() - sim0
+        t0 = time.perf_counter()
+        obs = vehicle.observe()
+        if obs.frame is not None:
+            frames += 1
+            if not args.no_oracle:
+                t1 = time.perf_counter()
+                obs.ground_truth.render_depth(KINECT, obs.ground_truth.T_world_camera)
+                oracle_s += time.perf_counter() - t1
+        # A gentle weave down the main corridor (yaw +-0.19 rad, +-0.12 m sideways), slowing
+        # before the crossing corridor's far wall.
+        speed = 0.5 if t < 14.0 else 0.15
+        events = vehicle.apply(Setpoint(speed, 0.0, 0.15 * math.cos(0.8 * t), 0.4, args.setpoint_s))
+        steps += 1
+        loop_s += time.perf_counter() - t0
+        if events.collision:
+            print(f"note: collision at t={vehicle.clock_s():.2f} s ({events.message}); the timing covers the flight so far")
+            break
+    wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
+    sim = vehicle.clock_s() - sim0
+
+    # Baseline in this process: a bare cast_rays of one 640x480 (Kinect view) ray set, same pose.
+    o3d = vehicle.scene._o3d
+    T = obs.ground_truth.T_world_camera.astype(np.float32)
+    rays_c = vehicle.renderer.rays_of(KINECT)
+    buf = np.empty((rays_c.shape[1], 6), np.float32)
+    buf[:, :3] = T[:3, 3]
+    buf[:, 3:] = (T[:3, :3] @ rays_c).T
+    tensor = o3d.core.Tensor(buf)
+    vehicle.scene._scene.cast_rays(tensor)
+    n_base = 10
+    tb = time.perf_counter()
+    for _ in range(n_base):
+        vehicle.scene._scene.cast_rays(tensor)
+    bare_ms = (time.perf_counter() - tb) / n_base * 1000
+
+    timing = dict(vehicle.timing_s)
+    rt = dict(vehicle.renderer.timing_s)
+    rendered = vehicle.frames_rendered - frames0
+    accounted = sum(timing.values())
+    rc = vehicle._render_camera
+    print(f"simulator benchmark: {'full-resolution' if args.full_res else 'default'} sim config ({vehicle.world.name}, "
+          f"{cam.width}x{cam.height} {cam.model} camera ray-cast at {rc.width}x{rc.height}, "
+          f"{vehicle.params.camera.frame_rate_hz:g} Hz, physics {vehicle.params.physics_step_s * 1000:g} ms), "
+          f"oracle Kinect 640x480 view per frame: {'no' if args.no_oracle else 'yes'}")
+    try:
+        load = os.getloadavg()
+        print(f"machine: {os.cpu_count()} cpus, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (shared machines slow everything down)")
+    except OSError:
+        pass
+    print(f"setup: build {build_s:.2f} s, ray tables {warm_s:.2f} s (once per camera)")
+    print(f"flight: {sim:.2f} s simulated in {wall:.2f} s wall ({cpu:.2f} s CPU), {steps} setpoints, {frames} frames")
+    print(f"REAL-TIME FACTOR: {sim / wall:.2f}x (simulated s per wall s; goal >= 3x)")
+    print(f"  per CPU-second: {sim / max(cpu, 1e-9):.2f} simulated s")
+    print("where the wall time goes:")
+    rows = [
+        ("render RGB frames (ray cast + shade)", timing.get("render", 0.0)),
+        ("  of which ray casting", rt.get("raycast", 0.0) - timing.get("render_depth", 0.0)),
+        ("  of which texturing/shading", rt.get("shade", 0.0)),
+        ("analog artifacts", timing.get("artifacts", 0.0)),
+        ("oracle depth renders (Kinect view)", timing.get("render_depth", 0.0)),
+        ("physics (dynamics integration)", timing.get("physics", 0.0)),
+        ("collision + clearance queries", timing.get("collision", 0.0)),
+        ("odometry + frame schedule", timing.get("odometry_and_schedule", 0.0)),
+        ("other (observe/apply overhead)", loop_s - accounted),
+    ]
+    for name, s in rows:
+        print(f"  {name:<40s} {s:7.2f} s  {100 * s / max(wall, 1e-9):5.1f} %")
+    if rendered:
+        per_frame = timing.get("render", 0.0) / rendered * 1000
+        print(f"per frame: RGB render {per_frame:.1f} ms, oracle depth "
+              f"{timing.get('render_depth', 0.0) / max(frames, 1) * 1000:.1f} ms")
+        print(f"baseline (same process): bare Open3D cast_rays of {rays_c.shape[1]} rays = {bare_ms:.1f} ms; "
+              f"an RGB frame costs {per_frame / bare_ms:.2f}x that")
+        casts = (rc.width * rc.height) / (640 * 480) + (0 if args.no_oracle else 1)
+        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): "
+              f"{sim / (frames * casts * bare_ms / 1000):.2f}x")
+    vehicle.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
