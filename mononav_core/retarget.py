@@ -20,8 +20,9 @@ import numpy as np
 
 from .camera import CameraModel, PinholeCamera
 from .geometry import make_transform, rotation_x, rotation_y
-from .types import Frame, View
+from .types import DepthImage, Frame, View
 
+# cv2.remap has no area filter; "area" is accepted for configs and samples bilinearly.
 _INTERPOLATION = {"linear": cv2.INTER_LINEAR, "nearest": cv2.INTER_NEAREST, "area": cv2.INTER_LINEAR}
 
 
@@ -66,8 +67,28 @@ def build_remap(source: CameraModel, target: PinholeCamera, R_camera_view: np.nd
     return RemapTable(map1, map2, map_x, map_y, make_transform(R_camera_view))
 
 
+def _union_length(intervals: list[tuple[float, float]]) -> float:
+    """Total length covered by closed intervals (overlaps counted once)."""
+    total, end = 0.0, -np.inf
+    for lo, hi in sorted(intervals):
+        if hi <= end:
+            continue
+        total += hi - max(lo, end)
+        end = hi
+    return total
+
+
 class Retargeter:
-    """Turns a vehicle :class:`Frame` into one :class:`View` per configured virtual view."""
+    """Turns a vehicle :class:`Frame` into one :class:`View` per configured virtual view.
+
+    ``tables[i]`` holds view ``i``'s remap table; target pixels whose ray leaves the source
+    image are black in the view and ``valid_mask(i)`` is False there: depth estimated on them
+    is not a measurement (``mask_uncovered`` sets it to NaN).
+
+    A frame whose image size differs from the source camera's is resampled as the original
+    did (camera matrix scaled to the image size, distortion coefficients unchanged); those
+    tables are built once per size.
+    """
 
     def __init__(
         self,
@@ -77,20 +98,53 @@ class Retargeter:
         pitch_deg: float = 0.0,
         interpolation: str = "linear",
     ):
-        if not isinstance(target, PinholeCamera) or type(target) is not PinholeCamera:
+        if type(target) is not PinholeCamera:
             target = target.pinhole()
+        if interpolation not in _INTERPOLATION:
+            raise ValueError(f"interpolation {interpolation!r}: expected one of {sorted(_INTERPOLATION)}")
+        views_yaw_deg = tuple(float(y) for y in views_yaw_deg)
+        if not views_yaw_deg:
+            raise ValueError("views_yaw_deg: expected at least one view yaw")
+        if not all(np.isfinite(views_yaw_deg)) or not np.isfinite(pitch_deg):
+            raise ValueError(f"view angles must be finite, got yaws {views_yaw_deg} and pitch {pitch_deg}")
         self.source = source
         self.target = target
-        self.views_yaw_deg = tuple(float(y) for y in views_yaw_deg)
+        self.views_yaw_deg = views_yaw_deg
         self.pitch_deg = float(pitch_deg)
         self._interpolation = _INTERPOLATION[interpolation]
-        self.tables = [build_remap(source, target, view_rotation(y, pitch_deg)) for y in self.views_yaw_deg]
+        self.tables = self._build(source)
+        self._tables_by_shape = {source.shape: self.tables}
+
+    def _build(self, source: CameraModel) -> list[RemapTable]:
+        return [build_remap(source, self.target, view_rotation(y, self.pitch_deg)) for y in self.views_yaw_deg]
+
+    def _tables_for(self, shape: tuple[int, int]) -> list[RemapTable]:
+        tables = self._tables_by_shape.get(shape)
+        if tables is None:
+            tables = self._build(self.source.scaled(shape[1], shape[0]))
+            self._tables_by_shape[shape] = tables
+        return tables
 
     def remap(self, image: np.ndarray, view_index: int = 0, interpolation: Optional[int] = None) -> np.ndarray:
         """Resample one source image (any dtype/channels) into view ``view_index``."""
-        table = self.tables[view_index]
+        table = self._tables_for(tuple(image.shape[:2]))[view_index]
         flags = self._interpolation if interpolation is None else interpolation
         return cv2.remap(image, table.map1, table.map2, flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    def valid_mask(self, view_index: int = 0) -> np.ndarray:
+        """HxW bool of view ``view_index``: True where the view sees inside the source image."""
+        return np.isfinite(self.tables[view_index].map_x)
+
+    def mask_uncovered(self, depth: DepthImage, view_index: int = 0) -> DepthImage:
+        """``depth`` with NaN wherever view ``view_index`` saw no source pixel (black fill)."""
+        mask = self.valid_mask(view_index)
+        if mask.all():
+            return depth
+        if depth.depth_m.shape != mask.shape:
+            raise ValueError(f"depth of shape {depth.depth_m.shape} does not match view {view_index} of shape {mask.shape}")
+        out = depth.depth_m.copy()
+        out[~mask] = np.nan
+        return DepthImage(out, depth.camera)
 
     def remap_depth(self, depth_source_m: np.ndarray, view_index: int = 0) -> np.ndarray:
         """Ground-truth z-depth of the source camera -> z-depth in view ``view_index``.
@@ -98,6 +152,9 @@ class Retargeter:
         Nearest-neighbour sampling (no blending across depth edges); the source z-depth is
         lifted to 3D along its pixel ray and re-measured along the rotated view's optical axis.
         """
+        depth_source_m = np.asarray(depth_source_m)
+        if depth_source_m.shape != self.source.shape:
+            raise ValueError(f"source depth of shape {depth_source_m.shape} does not match the camera {self.source.shape}")
         rays = self.source.ray_directions()
         with np.errstate(invalid="ignore", divide="ignore"):
             points = rays * (depth_source_m / rays[..., 2])[..., None]
@@ -112,12 +169,14 @@ class Retargeter:
 
     def views(self, frame: Frame) -> list[View]:
         img = frame.image
-        if img.shape[:2] != self.source.shape:
+        if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             raise ValueError(
-                f"frame {frame.index}: image of shape {img.shape[:2]} does not match the camera {self.source.shape}"
+                f"frame {frame.index}: expected an HxWx3 uint8 RGB image, got "
+                f"{getattr(img, 'dtype', type(img).__name__)} of shape {getattr(img, 'shape', '?')}"
             )
+        tables = self._tables_for(tuple(img.shape[:2]))
         out = []
-        for i, table in enumerate(self.tables):
+        for i, table in enumerate(tables):
             out.append(
                 View(
                     image=self.remap(img, i),
@@ -132,11 +191,31 @@ class Retargeter:
         return out
 
     def field_of_view_report(self) -> dict:
-        """Field of view kept by this setting, against the source camera's own."""
+        """Field of view kept by this setting, against the source camera's own.
+
+        Angles are measured on the horizon (the view's centre row) and the centre column, in
+        the physical camera's frame, counting only pixels that see inside the source image; the
+        union counts overlapping views once.
+        """
+        intervals = []
+        per_view = []
+        for table in self.tables:
+            R = table.T_camera_view[:3, :3]
+            rays = self.target.ray_directions()
+            row = self.target.height // 2
+            col = self.target.width // 2
+            ok_row = np.isfinite(table.map_x[row])
+            ok_col = np.isfinite(table.map_x[:, col])
+            r_row = rays[row][ok_row] @ R.T
+            r_col = rays[:, col][ok_col] @ R.T
+            az = np.degrees(np.arctan2(r_row[:, 0], r_row[:, 2]))
+            el = np.degrees(np.arctan2(r_col[:, 1], np.hypot(r_col[:, 0], r_col[:, 2])))
+            h_kept = float(np.ptp(az)) if len(az) > 1 else 0.0
+            v_kept = float(np.ptp(el)) if len(el) > 1 else 0.0
+            if len(az) > 1:
+                intervals.append((float(az.min()), float(az.max())))
+            per_view.append((h_kept, v_kept))
         h, v = self.target.field_of_view_deg()
-        yaws = self.views_yaw_deg
-        union_h = (max(yaws) - min(yaws)) + h if len(yaws) > 1 else h
-        # Share of the source image that some view samples (distinct source pixels hit).
         hit = np.zeros(self.source.shape, dtype=bool)
         for t in self.tables:
             ok = np.isfinite(t.map_x)
@@ -145,10 +224,13 @@ class Retargeter:
             hit[w, u] = True
         sh, sv = self.source.field_of_view_deg()
         return {
-            "views": len(yaws),
+            "views": len(self.views_yaw_deg),
+            "views_yaw_deg": list(self.views_yaw_deg),
             "view_hfov_deg": round(h, 2),
             "view_vfov_deg": round(v, 2),
-            "union_hfov_deg": round(min(union_h, 360.0), 2),
+            "kept_hfov_deg": [round(a, 2) for a, _ in per_view],
+            "kept_vfov_deg": [round(b, 2) for _, b in per_view],
+            "union_hfov_deg": round(_union_length(intervals), 2),
             "source_hfov_deg": round(sh, 2),
             "source_vfov_deg": round(sv, 2),
             "source_pixels_used": round(float(hit.mean()), 4),

@@ -83,39 +83,40 @@ def hallway_depth(
     camera: PinholeCamera = KINECT,
     x_m: float = 0.0,
     y_m: float = 0.0,
-    height_m: float = 1.0,
+    height_m: float = 0.4,
     yaw_rad: float = 0.0,
-    width_m: float = 2.0,
+    width_m: float = 2.5,
     ceiling_m: float = 2.6,
     length_m: float = 12.0,
     obstacles: Sequence[Box] = (),
 ) -> np.ndarray:
     """z-depth of a box corridor (floor at z=0, walls at y = +-width/2, far end at x=length)
-    seen by a forward camera on a level vehicle at (x, y, height) heading ``yaw_rad``."""
+    seen by a forward camera on a level vehicle at (x, y, height) heading ``yaw_rad``.
+    Defaults follow the simulator's hallways (2.5 m wide, 2.6 m high, flight at 0.4 m)."""
     T_world_camera = pose_2d(x_m, y_m, height_m, yaw_rad) @ T_BODY_CAMERA_FORWARD
     room = ((-1.0, -width_m / 2, 0.0), (length_m, width_m / 2, ceiling_m))
     return render_box_world_depth(camera, T_world_camera, room, obstacles)
 
 
 def hallway_depth_set(camera: PinholeCamera = KINECT) -> list[np.ndarray]:
-    """A fixed set of corridor views (positions, headings, widths, a few obstacles) used to
+    """A fixed set of corridor views (positions, headings, heights, a few obstacles) used to
     calibrate and test depth error models without the simulator."""
-    out = []
-    pillar = ((4.0, 0.3, 0.0), (4.4, 1.0, 2.6))
-    box = ((6.0, -1.0, 0.0), (6.6, -0.3, 0.8))
+    pillar = ((4.0, 0.4, 0.0), (4.4, 1.25, 2.6))
+    box = ((6.0, -1.25, 0.0), (6.6, -0.4, 0.8))
+    column = ((3.0, -0.2, 0.0), (3.3, 0.1, 2.6))
     settings = [
-        dict(x_m=0.0, width_m=2.0),
-        dict(x_m=2.0, width_m=2.0, yaw_rad=0.25),
-        dict(x_m=1.0, width_m=2.4, yaw_rad=-0.3, obstacles=(pillar,)),
-        dict(x_m=3.0, width_m=1.8, obstacles=(box,)),
-        dict(x_m=0.5, y_m=0.4, width_m=2.2, yaw_rad=0.5, obstacles=(pillar, box)),
-        dict(x_m=5.0, width_m=2.0, yaw_rad=0.1, height_m=0.8),
-        dict(x_m=7.0, width_m=3.0, yaw_rad=-0.6),
-        dict(x_m=1.5, width_m=1.6, yaw_rad=0.0, height_m=1.2, obstacles=(box,)),
+        dict(x_m=0.0),
+        dict(x_m=2.0, yaw_rad=0.25),
+        dict(x_m=1.0, yaw_rad=-0.3, obstacles=(pillar,)),
+        dict(x_m=3.0, obstacles=(box,)),
+        dict(x_m=0.5, y_m=0.5, yaw_rad=0.45, obstacles=(pillar, box)),
+        dict(x_m=5.0, yaw_rad=0.1, height_m=0.6),
+        dict(x_m=7.0, yaw_rad=-0.2, length_m=10.0),
+        dict(x_m=1.5, height_m=0.3, obstacles=(box, column)),
+        dict(x_m=0.0, y_m=-0.4, yaw_rad=0.15, obstacles=(column,)),
+        dict(x_m=8.0, width_m=2.2, length_m=11.0),
     ]
-    for s in settings:
-        out.append(hallway_depth(camera, **s))
-    return out
+    return [hallway_depth(camera, **s) for s in settings]
 
 
 def textured_image(camera: PinholeCamera, seed: int = 0) -> np.ndarray:
