@@ -1,0 +1,142 @@
+"""``mononav eval-depth CONFIG``: the paper's depth metrics of the configured depth plugin.
+
+The configured vehicle flies the configured episode through the normal navigation loop (so
+the views are exactly those a run sees); an in-process hook compares every view's estimate
+with the ground-truth depth the pipeline attaches to it (simulator, or a dataset with depth)
+and prints delta1..3, REL, RMSE, log10 and PCD (see mononav_core.depth_metrics), beside the
+MonoNav paper's Table 1 figures for ZoeDepth on the MAV camera. Pixels a view did not see
+(outside the physical camera: black in the view) are not evaluated.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from ..depth_metrics import PAPER_ZOEDEPTH_MAV, DepthMetricsAccumulator, compute_depth_metrics
+from ..errors import ConfigError, InputError, MonoNavError
+from ..hooks import hookimpl
+from ..interfaces import GROUND_TRUTH
+
+
+class _EnoughFrames(MonoNavError):
+    """Raised by the collector to end the flight once ``--frames`` frames were evaluated."""
+
+
+class DepthEvaluation:
+    """Hook plugin: metrics of each view's estimate against its ground truth."""
+
+    def __init__(self, max_frames: int | None = None, min_depth_m: float = 1e-3, max_depth_m: float = math.inf):
+        self.max_frames = max_frames
+        self.min_depth_m = min_depth_m
+        self.max_depth_m = max_depth_m
+        self.overall = DepthMetricsAccumulator()
+        self.per_view: dict[int, DepthMetricsAccumulator] = {}
+        self.frames = 0
+        self.views_without_ground_truth = 0
+
+    @hookimpl
+    def mononav_frame_processed(self, run, record):
+        retargeter = run.pipeline.retargeter
+        for view, depth in zip(record.views, record.depths):
+            gt = view.ground_truth_depth_m
+            if gt is None:
+                self.views_without_ground_truth += 1
+                continue
+            gt = np.array(gt, dtype=np.float32)
+            gt[~retargeter.valid_mask(view.view_index)] = np.nan
+            m = compute_depth_metrics(depth.depth_m, gt, view.camera, self.min_depth_m, self.max_depth_m)
+            self.overall.add(m)
+            self.per_view.setdefault(view.view_index, DepthMetricsAccumulator()).add(m)
+        self.frames += 1
+        if self.max_frames is not None and self.frames >= self.max_frames:
+            raise _EnoughFrames(f"evaluated {self.frames} frames")
+
+    def report(self) -> dict:
+        return {
+            "frames": self.frames,
+            "views_evaluated": len(self.overall),
+            "views_without_ground_truth": self.views_without_ground_truth,
+            "views_without_overlap": self.overall.images_without_overlap,
+            "metrics": self.overall.mean().as_dict(),
+            "per_view": {int(i): acc.mean().as_dict() for i, acc in sorted(self.per_view.items())},
+        }
+
+
+def _json_safe(value):
+    """NaN is not JSON: write null."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _fmt(value) -> str:
+    return "nan" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3f}"
+
+
+def _cmd(args) -> int:
+    from ..cli import _registry
+    from ..config import load_config
+    from ..runner import execute_run
+
+    if args.frames is not None and args.frames < 1:
+        raise InputError(f"--frames: expected a positive number of frames, got {args.frames}")
+    registry = _registry()
+    config = load_config(args.config, registry, args.overrides)
+    vehicle_cls = config.components["vehicle"].cls
+    if GROUND_TRUTH not in getattr(vehicle_cls, "provides", frozenset()):
+        raise ConfigError(
+            f"{config.source}: vehicle.type: {config.components['vehicle'].name!r} does not provide ground-truth depth; "
+            f"eval-depth needs the simulator (sim) or a dataset with depth"
+        )
+    collector = DepthEvaluation(args.frames, max_depth_m=args.max_depth_m if args.max_depth_m else math.inf)
+    # Installed hook plugins (recorders, viewers) are not loaded: the evaluation writes nothing.
+    summary, run = execute_run(config, registry, None, extra_plugins=[collector], ground_truth_views=True,
+                               load_installed_hooks=False)
+    error = summary.get("error")
+    if summary.get("outcome") == "error" and error and not str(error).startswith("evaluated "):
+        print(f"mononav: error: {error}", file=sys.stderr)
+        return 1
+    report = collector.report()
+    if report["views_evaluated"] == 0:
+        raise InputError(f"{config.source}: no view came with ground-truth depth; nothing to evaluate")
+    report.update(
+        depth=config.components["depth"].name,
+        vehicle=config.components["vehicle"].name,
+        views_yaw_deg=list(config.retarget.views_yaw_deg),
+        paper_zoedepth_mav=PAPER_ZOEDEPTH_MAV,
+        run_outcome="frames limit" if str(error or "").startswith("evaluated ") else summary.get("outcome"),
+    )
+    if args.json:
+        print(json.dumps(_json_safe(report), indent=2))
+        return 0
+    m = report["metrics"]
+    print(f"depth {report['depth']} on {report['vehicle']}: {report['frames']} frames, {report['views_evaluated']} views "
+          f"(yaw {report['views_yaw_deg']}), run ended by: {report['run_outcome']}")
+    print(f"{'metric':<8} {'value':>8} {'paper ZoeDepth (MAV)':>22}")
+    for key in ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m"):
+        print(f"{key:<8} {_fmt(m[key]):>8} {_fmt(PAPER_ZOEDEPTH_MAV[key]):>22}")
+    print(f"{'coverage':<8} {_fmt(m['coverage']):>8}   (share of valid ground-truth pixels with an estimate)")
+    return 0
+
+
+def add_command(subparsers) -> None:
+    from ..cli import add_config_arguments
+
+    p = subparsers.add_parser(
+        "eval-depth",
+        help="fly the configured episode and print the paper's depth metrics of the depth plugin",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    add_config_arguments(p)
+    p.add_argument("--frames", type=int, default=None, metavar="N", help="stop after N evaluated frames (default: the whole episode)")
+    p.add_argument("--max-depth-m", type=float, default=None, help="ignore ground truth farther than this (default: none)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_cmd)
