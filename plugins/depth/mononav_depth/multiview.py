@@ -92,9 +92,9 @@ class MultiViewParams(Params):
     max_baseline_m: float = Field(1.2, gt=0, description="Sources farther than this are skipped.")
     target_baseline_m: float = Field(0.3, gt=0, description="Preferred baseline (sources closest to it in log scale win).")
     max_view_angle_deg: float = Field(25.0, gt=0, le=90, description="Sources rotated more than this are skipped.")
-    window_px: int = Field(7, ge=3, le=31, description="Side of the NCC window (odd, pixels at the stereo resolution).")
+    window_px: int = Field(11, ge=3, le=31, description="Side of the NCC window (odd, pixels at the stereo resolution).")
     presmooth_sigma_px: float = Field(0.8, ge=0, description="Gaussian blur before matching (sensor noise, aliasing); 0 = none.")
-    min_texture_std: float = Field(0.012, ge=0, description="Least intensity std in the window (intensities in [0, 1]).")
+    min_texture_std: float = Field(0.005, ge=0, description="Least intensity std in the window (intensities in [0, 1]).")
     min_ncc: float = Field(0.6, ge=-1, le=1, description="Least zero-mean NCC of the best match.")
     uniqueness_ratio: float = Field(
         0.8, gt=0, le=1, description="Best cost must be below this times the best other local minimum's cost."

@@ -78,10 +78,12 @@ def test_textureless_region_is_invalid():
     # The flat box in pixels: u = cx + f X / Z, v = cy + f Y / Z (texture axes: u along x, v along y).
     u0, u1 = CAM.cx + CAM.fx * np.array([-1.0, 0.3]) / PLANE_DEPTH_M
     v0, v1 = CAM.cy + CAM.fy * np.array([-0.6, 0.6]) / PLANE_DEPTH_M
-    inner = depth[int(v0) + 6 : int(v1) - 6, int(u0) + 6 : int(u1) - 6]
-    assert inner.size > 500
+    # Inset by half the NCC window plus the pre-smoothing reach: those windows see only the flat box.
+    inset = MultiViewParams().window_px // 2 + 4
+    inner = depth[int(v0) + inset : int(v1) - inset, int(u0) + inset : int(u1) - inset]
+    assert inner.size > 300
     assert np.isnan(inner).all(), f"{np.isfinite(inner).sum()} textureless pixels got a depth"
-    outside = depth[:, int(u1) + 6 :]
+    outside = depth[:, int(u1) + inset :]
     assert np.isfinite(outside).mean() > 0.5, "the textured part should still have depth"
 
 
