@@ -65,6 +65,11 @@ class DatasetVehicle(Vehicle):
     Params = DatasetParams
     provides = frozenset({GROUND_TRUTH})  # per instance: only when the recording has matching depth
 
+    @classmethod
+    def combination_test_params(cls):
+        """A small generated recording with depth (written once to the temp folder)."""
+        return {"path": str(synthetic_recording()), "images": "kinect"}
+
     def __init__(self, params=None, context=None):
         super().__init__(params, context)
         p = self.params
@@ -210,3 +215,40 @@ class DatasetVehicle(Vehicle):
     @property
     def frames_played(self) -> int:
         return self._delivered + 1
+
+
+def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path:
+    """A generated MonoNav-layout recording: a level camera flying 0.1 m per frame towards a
+    textured wall 3 m ahead, with exact kinect depth (for the combination tests and examples)."""
+    import tempfile
+
+    import cv2
+
+    from mononav_core.camera import PinholeCamera
+    from mononav_core.datasets.mononav import MonoNavWriter
+    from mononav_core.frames import T_BODY_CAMERA_FORWARD
+    from mononav_core.geometry import pose_2d
+
+    folder = Path(folder) if folder is not None else Path(tempfile.gettempdir()) / f"mononav-synthetic-recording-{frames}"
+    if (folder / "complete").exists():
+        return folder
+    import os
+    import shutil
+
+    # Written aside and renamed, so parallel test workers never read a half-written folder.
+    staging = folder.with_name(f"{folder.name}.tmp{os.getpid()}")
+    shutil.rmtree(staging, ignore_errors=True)
+    camera = PinholeCamera(64, 48, 52.5, 52.5, 31.5, 23.5)  # the Kinect camera at 1/10 size
+    writer = MonoNavWriter(staging)
+    writer.write_intrinsics(camera)
+    texture = cv2.resize(np.random.default_rng(0).integers(0, 255, (12, 16, 3)).astype(np.uint8), (64, 48))
+    for i in range(frames):
+        T_world_camera = pose_2d(0.1 * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
+        writer.write_frame(i, texture, T_world_camera, timestamp_s=0.25 * i)
+        writer.write_kinect(i, texture, np.full(camera.shape, 3.0 - 0.1 * i, np.float32), camera=camera)
+    (staging / "complete").write_text("ok\n")
+    try:
+        os.rename(staging, folder)
+    except OSError:  # another process finished first
+        shutil.rmtree(staging, ignore_errors=True)
+    return folder
