@@ -218,8 +218,8 @@ class DatasetVehicle(Vehicle):
 
 
 def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path:
-    """A generated MonoNav-layout recording: a level camera flying 0.1 m per frame towards a
-    textured wall 3 m ahead, with exact kinect depth (for the combination tests and examples)."""
+    """A generated MonoNav-layout recording: a level camera flying 0.25 m per frame towards a
+    textured wall 4 m ahead, with exact kinect depth (for the combination tests and examples)."""
     import tempfile
 
     import cv2
@@ -229,7 +229,7 @@ def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path
     from mononav_core.frames import T_BODY_CAMERA_FORWARD
     from mononav_core.geometry import pose_2d
 
-    folder = Path(folder) if folder is not None else Path(tempfile.gettempdir()) / f"mononav-synthetic-recording-{frames}"
+    folder = Path(folder) if folder is not None else Path(tempfile.gettempdir()) / f"mononav-synthetic-recording-v2-{frames}"
     if (folder / "complete").exists():
         return folder
     import os
@@ -243,9 +243,9 @@ def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path
     writer.write_intrinsics(camera)
     texture = cv2.resize(np.random.default_rng(0).integers(0, 255, (12, 16, 3)).astype(np.uint8), (64, 48))
     for i in range(frames):
-        T_world_camera = pose_2d(0.1 * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
+        T_world_camera = pose_2d(0.25 * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
         writer.write_frame(i, texture, T_world_camera, timestamp_s=0.25 * i)
-        writer.write_kinect(i, texture, np.full(camera.shape, 3.0 - 0.1 * i, np.float32), camera=camera)
+        writer.write_kinect(i, texture, np.full(camera.shape, 4.0 - 0.25 * i, np.float32), camera=camera)
     (staging / "complete").write_text("ok\n")
     try:
         os.rename(staging, folder)
