@@ -260,7 +260,11 @@ WOLFWHOOP_WT05 = RadTanCamera(
     k3=0.047875485130274044,
 )
 
-NAMED_CAMERAS: dict[str, CameraModel] = {"kinect": KINECT, "wolfwhoop-wt05": WOLFWHOOP_WT05}
+# The Kinect camera at half resolution: the same field of view and rays, a quarter of the pixels
+# (for CPU-bound runs of estimators that do not need the full image, e.g. the oracle).
+KINECT_HALF = KINECT.scaled(320, 240)
+
+NAMED_CAMERAS: dict[str, CameraModel] = {"kinect": KINECT, "kinect-320x240": KINECT_HALF, "wolfwhoop-wt05": WOLFWHOOP_WT05}
 _MODELS = {cls.model: cls for cls in (PinholeCamera, RadTanCamera, FisheyeCamera)}
 
 

@@ -97,9 +97,11 @@ class FramePipeline:
         t0 = time.perf_counter()
         check_rigid(frame.T_world_camera, f"frame {frame.index} pose")
         views = self.retargeter.views(frame)
-        if self.attach_ground_truth:
-            views = [self._with_ground_truth(v, observation) for v in views]
         timings["retarget_ms"] = (time.perf_counter() - t0) * 1e3
+        if self.attach_ground_truth:
+            t_gt = time.perf_counter()
+            views = [self._with_ground_truth(v, observation) for v in views]
+            timings["ground_truth_ms"] = (time.perf_counter() - t_gt) * 1e3
         depths = []
         t_depth = t_integrate = 0.0
         depth_name = self.names.get("depth", type(self.depth).__name__)
