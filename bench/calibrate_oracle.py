@@ -23,7 +23,7 @@ from mononav_depth.oracle import ZOEDEPTH_PROFILE, ErrorModel
 KEYS = ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m")
 # Parameters the search moves (the others stay as in the profile).
 FREE = ("compression", "scale_log_mean", "scale_log_sigma", "distortion_log_sigma", "pixel_log_sigma",
-        "blobs_per_view", "blob_log_mean", "blob_log_sigma")
+        "blobs_per_view", "blob_log_mean")
 
 
 def evaluate(model: ErrorModel, depths, camera, seeds=range(4)) -> dict:
@@ -36,8 +36,13 @@ def evaluate(model: ErrorModel, depths, camera, seeds=range(4)) -> dict:
     return {k: m[k] for k in KEYS}
 
 
+# RMSE and PCD depend on the scenes' depth range and point density more than the other
+# metrics, so they weigh less in the fit.
+WEIGHTS = {"delta1": 1.0, "delta2": 1.0, "delta3": 1.0, "rel": 1.0, "rmse_m": 0.5, "log10": 1.0, "pcd_m": 0.3}
+
+
 def loss(metrics: dict) -> float:
-    return float(sum(((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / PAPER_ZOEDEPTH_MAV[k]) ** 2 for k in KEYS))
+    return float(sum(WEIGHTS[k] * ((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / PAPER_ZOEDEPTH_MAV[k]) ** 2 for k in KEYS))
 
 
 def show(name: str, metrics: dict) -> None:
@@ -52,20 +57,26 @@ def fit(start: ErrorModel, depths, camera) -> ErrorModel:
 
     def build(x):
         x = np.maximum(x, 0.0)
-        x[0] = min(max(x[0], 0.2), 1.0)
+        x[0] = min(max(x[0], 0.5), 1.0)
         return dataclasses.replace(start, **dict(zip(FREE, (float(v) for v in x))))
 
-    def objective(x):
-        return loss(evaluate(build(x), depths, camera, seeds=range(2)))
+    calls = [0]
 
-    res = minimize(objective, x0, method="Nelder-Mead", options={"maxfev": 250, "xatol": 1e-3, "fatol": 1e-4})
+    def objective(x):
+        value = loss(evaluate(build(x), depths, camera, seeds=range(2)))
+        calls[0] += 1
+        if calls[0] % 25 == 0:
+            print(f"  {calls[0]} evaluations, loss {value:.4f}", flush=True)
+        return value
+
+    res = minimize(objective, x0, method="Nelder-Mead", options={"maxfev": 90, "xatol": 1e-3, "fatol": 1e-4})
     return build(res.x)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--fit", action="store_true")
-    ap.add_argument("--width", type=int, default=320, help="camera width used for the fit (Kinect scaled)")
+    ap.add_argument("--width", type=int, default=160, help="camera width used for the fit (Kinect scaled)")
     args = ap.parse_args()
     full = hallway_depth_set(KINECT)
     t = time.perf_counter()
@@ -77,7 +88,7 @@ def main() -> None:
         model = fit(ZOEDEPTH_PROFILE, small, cam)
         show(f"fitted @{cam.width}x{cam.height}", evaluate(model, small, cam))
         show("fitted @640x480", evaluate(model, full, KINECT))
-        print({k: round(getattr(model, k), 4) for k in FREE})
+        print({k: round(getattr(model, k), 4) for k in FREE}, flush=True)
 
 
 if __name__ == "__main__":

@@ -6,13 +6,15 @@ pipeline fills ``view.ground_truth_depth_m`` with exact z-depth in the view came
 Noise profile ``zoedepth`` works in log depth, per view, seeded from the run seed, the frame
 index and the view index (the same view always gets the same error)::
 
-    log d = log d_ref + b (log g - log d_ref)      range compression (near too far, far too near)
+    g' = sqrt(g^2 + f^2)                           near floor: very near surfaces come out too far
+    log d = log d_ref + b (log g' - log d_ref)     range compression (near too far, far too near)
           + s                                      per-frame scale error, s ~ N(mu_s, sigma_s)
           + D(u, v)                                smooth low-frequency distortion (a coarse
                                                    random grid, bicubically upsampled)
           + n(u, v)                                per-pixel noise, n ~ N(0, sigma_n)
-          + sum_k a_k w_k(u, v)                    outlier blobs: Poisson count, soft discs,
-                                                   log factors a_k ~ N(mu_a, sigma_a)
+          + sum_k a_k w_k(u, v)                    outlier blobs: Poisson count, soft discs
+                                                   centred on near surfaces, log factors
+                                                   a_k ~ N(mu_a, sigma_a)
 
 then clipped to the model's output range (ZoeD_N's metric bins span 0.001-10 m: transformers'
 ZoeDepthConfig bin_configurations). The constants below were fitted (bench/calibrate_oracle.py)
@@ -48,6 +50,7 @@ class ErrorModel:
 
     reference_depth_m: float = 2.5
     compression: float = 1.0  # b: 1 keeps the depth range, < 1 compresses it
+    near_floor_m: float = 0.0  # soft floor: sqrt(g^2 + f^2), the network rarely predicts closer
     scale_log_mean: float = 0.0
     scale_log_sigma: float = 0.0
     distortion_log_sigma: float = 0.0
@@ -57,47 +60,62 @@ class ErrorModel:
     blob_radius_range: tuple[float, float] = (0.08, 0.2)  # share of the image diagonal
     blob_log_mean: float = 0.0
     blob_log_sigma: float = 0.0
+    blob_near_quantile: float = 1.0  # blob centres among the nearest share of pixels (1: anywhere)
     min_depth_m: float = 1e-3
     max_depth_m: float = float("inf")
 
     def apply(self, ground_truth_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Corrupted copy of ``ground_truth_m`` (HxW float32, NaN stays NaN)."""
-        g = np.asarray(ground_truth_m, dtype=np.float64)
+        # float32 throughout: the error model's own spread dwarfs the rounding.
+        g = np.asarray(ground_truth_m, dtype=np.float32)
         h, w = g.shape
         valid = np.isfinite(g) & (g > 0)
-        log_ref = np.log(self.reference_depth_m)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            log_d = log_ref + self.compression * (np.log(np.where(valid, g, 1.0)) - log_ref)
+        g_safe = np.where(valid, g, np.float32(1.0))
+        if self.near_floor_m > 0:
+            g_safe = np.sqrt(g_safe * g_safe + np.float32(self.near_floor_m**2))
+        log_ref = np.float32(np.log(self.reference_depth_m))
+        log_d = log_ref + np.float32(self.compression) * (np.log(g_safe) - log_ref)
         # Draw every random number in a fixed order so a profile is reproducible.
-        log_d += rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
+        scale = rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
+        log_d += np.float32(scale)
         if self.distortion_log_sigma > 0:
             gh, gw = self.distortion_grid
             grid = rng.normal(0.0, self.distortion_log_sigma, size=(gh, gw)).astype(np.float32)
             log_d += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
         if self.pixel_log_sigma > 0:
-            log_d += rng.normal(0.0, self.pixel_log_sigma, size=(h, w))
+            log_d += rng.standard_normal(size=(h, w), dtype=np.float32) * np.float32(self.pixel_log_sigma)
         if self.blobs_per_view > 0:
-            log_d += self._blobs(h, w, rng)
-        d = np.exp(log_d)
-        d = np.clip(d, self.min_depth_m, self.max_depth_m)
+            log_d += self._blobs(g_safe, valid, rng)
+        d = np.exp(log_d, out=log_d)
+        np.clip(d, self.min_depth_m, self.max_depth_m, out=d)
         d[~valid] = np.nan
-        return d.astype(np.float32)
+        return d
 
-    def _blobs(self, h: int, w: int, rng: np.random.Generator) -> np.ndarray:
-        out = np.zeros((h, w))
+    def _blobs(self, g: np.ndarray, valid: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        h, w = g.shape
+        out = np.zeros((h, w), dtype=np.float32)
         count = int(rng.poisson(self.blobs_per_view))
-        if count == 0:
+        if count == 0 or not valid.any():
             return out
         diag = float(np.hypot(h, w))
-        ys, xs = np.mgrid[0:h, 0:w]
+        # Monocular networks fail most on near, plain surfaces filling the view: blob centres
+        # are drawn among the nearest pixels.
+        limit = np.quantile(g[valid][::7], self.blob_near_quantile) if self.blob_near_quantile < 1 else np.inf
+        candidates = np.flatnonzero(valid & (g <= limit))
         for _ in range(count):
-            cy, cx = rng.uniform(0, h), rng.uniform(0, w)
+            centre = candidates[rng.integers(len(candidates))]
+            cy, cx = centre // w + rng.uniform(-0.5, 0.5), centre % w + rng.uniform(-0.5, 0.5)
             radius = rng.uniform(*self.blob_radius_range) * diag
             amplitude = rng.normal(self.blob_log_mean, self.blob_log_sigma)
+            # Only the blob's bounding box is touched.
+            y0, y1 = max(0, int(cy - radius)), min(h, int(cy + radius) + 1)
+            x0, x1 = max(0, int(cx - radius)), min(w, int(cx + radius) + 1)
+            if y0 >= y1 or x0 >= x1:
+                continue
+            ys, xs = np.ogrid[y0:y1, x0:x1]
             r = np.hypot(ys - cy, xs - cx) / radius
             # A disc with a soft rim (weight 1 inside 0.7 r, falling to 0 at r).
-            weight = np.clip((1.0 - r) / 0.3, 0.0, 1.0)
-            out += amplitude * weight
+            out[y0:y1, x0:x1] += amplitude * np.clip((1.0 - r) / 0.3, 0.0, 1.0)
         return out
 
 
@@ -106,16 +124,18 @@ NO_NOISE = ErrorModel()
 # Fitted by bench/calibrate_oracle.py on mononav_core.testing.depth.hallway_depth_set (Kinect views).
 ZOEDEPTH_PROFILE = ErrorModel(
     reference_depth_m=2.5,
-    compression=0.7,
+    near_floor_m=0.0,
+    compression=1.0,
     scale_log_mean=0.05,
-    scale_log_sigma=0.15,
-    distortion_log_sigma=0.12,
+    scale_log_sigma=0.14,
+    distortion_log_sigma=0.25,
     distortion_grid=(3, 4),
-    pixel_log_sigma=0.06,
-    blobs_per_view=1.5,
+    pixel_log_sigma=0.03,
+    blobs_per_view=0.8,
     blob_radius_range=(0.06, 0.16),
-    blob_log_mean=0.6,
-    blob_log_sigma=0.35,
+    blob_log_mean=1.6,
+    blob_log_sigma=0.3,
+    blob_near_quantile=0.1,
     min_depth_m=1e-3,
     max_depth_m=10.0,
 )
