@@ -140,6 +140,12 @@ class Run:
         self.steps = 0
         self.summary: dict = {}
         self.last_result = None
+        self._stop_request: Optional[str] = None
+
+    def request_stop(self, reason: str) -> None:
+        """Ask the loop to end the episode at the next check (outcome 'stopped'); for hooks
+        such as an evaluator that has seen enough frames."""
+        self._stop_request = str(reason)
 
     # -- helpers ------------------------------------------------------------------------------
     def _resolve_goal(self) -> Optional[np.ndarray]:
@@ -211,6 +217,9 @@ class Run:
                     self.timer.add(record.timings_ms)
                     self.hook.mononav_frame_processed(run=self, record=record)
                 now = vehicle.clock_s()
+                if self._stop_request is not None:
+                    outcome, reason = "stopped", f"stop requested: {self._stop_request}"
+                    break
                 if self.goal_world_m is not None:
                     if np.linalg.norm(state.position_m - self.goal_world_m) <= settings.goal_tolerance_m:
                         outcome, reason = "goal_reached", f"within {settings.goal_tolerance_m} m of the goal"
@@ -247,6 +256,9 @@ class Run:
                     break
                 if events.must_land:
                     outcome, reason = "stopped", events.message or "the vehicle asked to land"
+                    break
+                if self._stop_request is not None:
+                    outcome, reason = "stopped", f"stop requested: {self._stop_request}"
                     break
         except KeyboardInterrupt:
             outcome, reason = "interrupted", "interrupted by the user (Ctrl-C)"

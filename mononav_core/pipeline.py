@@ -118,6 +118,9 @@ class FramePipeline:
                     f"depth plugin {depth_name!r} returned {type(depth).__name__} "
                     f"{getattr(getattr(depth, 'depth_m', None), 'shape', '')}; expected a DepthImage of shape {view.camera.shape}"
                 )
+            # Pixels of a rotated view that fall outside the physical camera were filled black:
+            # whatever the estimator said there is not a measurement.
+            depth = self.retargeter.mask_uncovered(depth, view.view_index)
             t2 = time.perf_counter()
             if self.map is not None and np.any(depth.valid):
                 try:

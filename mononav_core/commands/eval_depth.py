@@ -17,13 +17,9 @@ import sys
 import numpy as np
 
 from ..depth_metrics import PAPER_ZOEDEPTH_MAV, DepthMetricsAccumulator, compute_depth_metrics
-from ..errors import ConfigError, InputError, MonoNavError
+from ..errors import ConfigError, InputError
 from ..hooks import hookimpl
 from ..interfaces import GROUND_TRUTH
-
-
-class _EnoughFrames(MonoNavError):
-    """Raised by the collector to end the flight once ``--frames`` frames were evaluated."""
 
 
 class DepthEvaluation:
@@ -53,7 +49,7 @@ class DepthEvaluation:
             self.per_view.setdefault(view.view_index, DepthMetricsAccumulator()).add(m)
         self.frames += 1
         if self.max_frames is not None and self.frames >= self.max_frames:
-            raise _EnoughFrames(f"evaluated {self.frames} frames")
+            run.request_stop(f"evaluated {self.frames} frames")
 
     def report(self) -> dict:
         return {
@@ -101,7 +97,7 @@ def _cmd(args) -> int:
     summary, run = execute_run(config, registry, None, extra_plugins=[collector], ground_truth_views=True,
                                load_installed_hooks=False)
     error = summary.get("error")
-    if summary.get("outcome") == "error" and error and not str(error).startswith("evaluated "):
+    if summary.get("outcome") == "error":
         print(f"mononav: error: {error}", file=sys.stderr)
         return 1
     report = collector.report()
@@ -112,7 +108,7 @@ def _cmd(args) -> int:
         vehicle=config.components["vehicle"].name,
         views_yaw_deg=list(config.retarget.views_yaw_deg),
         paper_zoedepth_mav=PAPER_ZOEDEPTH_MAV,
-        run_outcome="frames limit" if str(error or "").startswith("evaluated ") else summary.get("outcome"),
+        run_outcome="frames limit" if "evaluated " in str(summary.get("reason", "")) else summary.get("outcome"),
     )
     if args.json:
         print(json.dumps(_json_safe(report), indent=2))
