@@ -2,12 +2,18 @@
 
     python bench/bench_multiview.py                 # default params, 2 sources, 64 planes
     python bench/bench_multiview.py --repeats 10 --set hypotheses=48 --set source_views=1
+    python bench/bench_multiview.py --map-slice RUN_DIR [--dataset DIR]   # docs picture, see below
 
 The scene is the analytic textured hallway of mononav_depth.mvs_synthetic seen while flying
 forward 0.1 m per frame. The baseline, measured in the same process, is the irreducible part
 of a plane sweep: one cv2.warpPerspective per plane and source, with nothing else; the ratio
 says how much the cost, the aggregation and the validity tests add on top. The machine is
 shared: the load average is printed with the figures (the time is the best of the repeats).
+
+``--map-slice RUN_DIR`` is a helper for docs/multiview.md, not a timing: it draws the occupied
+cells of ``RUN_DIR/map_occupied.ply`` (written by ``mononav reconstruct`` or ``mononav run``)
+between two heights, so walls stand out from floor and ceiling, with the camera path of a
+MonoNav ``--dataset`` folder, into ``RUN_DIR/top_down_slice.png``, and prints a few figures.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -58,11 +65,52 @@ def best_time(fn, repeats: int) -> float:
     return best
 
 
+def map_slice(run_dir: Path, dataset: Path | None, z_range_m: tuple[float, float]) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mononav_core.frames import mononav_pose_to_T_world_camera
+    from mononav_core.open3d_loader import import_open3d
+
+    o3d = import_open3d()
+    ply = run_dir / "map_occupied.ply"
+    if not ply.is_file():
+        raise SystemExit(f"{ply}: not found (run mononav reconstruct or mononav run first)")
+    points = np.asarray(o3d.io.read_point_cloud(str(ply)).points)
+    lo, hi = z_range_m
+    wall = points[(points[:, 2] >= lo) & (points[:, 2] <= hi)]
+    fig, ax = plt.subplots(figsize=(7, 7))
+    ax.scatter(wall[:, 0], wall[:, 1], s=1, c="k", label=f"occupied, {lo:g}-{hi:g} m high")
+    if dataset is not None:
+        files = sorted((dataset / "crazyflie-poses").glob("*.pose.txt"))
+        path = np.array([mononav_pose_to_T_world_camera(np.loadtxt(f))[:3, 3] for f in files])
+        ax.plot(path[:, 0], path[:, 1], "tab:blue", label="camera path")
+        ax.plot(path[0, 0], path[0, 1], "go", label="start")
+        print(f"camera height over the path: {np.median(path[:, 2]):.2f} m (median)")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("world x (m, start heading)")
+    ax.set_ylabel("world y (m, left)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{run_dir.name}: occupied cells between {lo:g} and {hi:g} m")
+    out = run_dir / "top_down_slice.png"
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    print(f"occupied cells: {len(points)}, of them {len(wall)} between {lo:g} and {hi:g} m; wrote {out}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a MultiViewParams override")
+    ap.add_argument("--map-slice", type=Path, metavar="RUN_DIR", help="draw a height slice of a run's map instead")
+    ap.add_argument("--dataset", type=Path, help="with --map-slice: a MonoNav dataset whose camera path to draw")
+    ap.add_argument("--z-range-m", type=float, nargs=2, default=(0.3, 1.7), metavar=("LOW", "HIGH"))
     args = ap.parse_args(argv)
+    if args.map_slice is not None:
+        return map_slice(args.map_slice, args.dataset, tuple(args.z_range_m))
     overrides = {}
     for item in args.set:
         key, _, value = item.partition("=")
