@@ -21,6 +21,12 @@ class DepthAnythingEstimator(TransformersDepthEstimator):
 
     name: ClassVar[str] = "depth-anything"
 
+    @classmethod
+    def _save_tiny_checkpoint(cls, folder):
+        from .tiny_models import save_tiny_depth_anything
+
+        return save_tiny_depth_anything(folder)
+
     class Params(TransformersParams):
         checkpoint: str = Field(
             "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf", min_length=1,

@@ -198,6 +198,29 @@ class TransformersDepthEstimator(DepthEstimator):
     name: ClassVar[str] = "transformers depth"
     Params: ClassVar[type[TransformersParams]] = TransformersParams
 
+    @classmethod
+    def _save_tiny_checkpoint(cls, folder: Path) -> Path:
+        """Write a tiny random checkpoint of this model family (combination tests)."""
+        raise TypeError(f"{cls.__name__} has no tiny test checkpoint")
+
+    @classmethod
+    def combination_test_params(cls):
+        # Real weights cannot be fetched in tests: the whole inference path runs on a tiny,
+        # randomly initialised checkpoint of the same architecture, loaded from a folder.
+        import tempfile
+
+        folder = Path(tempfile.gettempdir()) / f"mononav-tiny-{cls.name}"
+        if not (folder / "config.json").exists():
+            staging = Path(tempfile.mkdtemp(prefix=f"mononav-tiny-{cls.name}-"))
+            cls._save_tiny_checkpoint(staging)
+            try:  # atomic publish: parallel test workers may race here
+                os.rename(staging, folder)
+            except OSError:
+                import shutil
+
+                shutil.rmtree(staging, ignore_errors=True)
+        return {"checkpoint": str(folder), "warmup_runs": 0, "input_camera": "kinect-320x240"}
+
     def __init__(self, params: Optional[TransformersParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         self._camera = resolve_input_camera(self.params.input_camera)

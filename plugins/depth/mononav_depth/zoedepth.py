@@ -29,6 +29,12 @@ class ZoeDepthEstimator(TransformersDepthEstimator):
 
     name: ClassVar[str] = "zoedepth"
 
+    @classmethod
+    def _save_tiny_checkpoint(cls, folder):
+        from .tiny_models import save_tiny_zoedepth
+
+        return save_tiny_zoedepth(folder)
+
     class Params(TransformersParams):
         checkpoint: str = Field("Intel/zoedepth-nyu", min_length=1, description="Hub id (ZoeD_N) or a local folder.")
         flip_augmentation: bool = Field(True, description="Average with the flipped image's prediction (ZoeDepth's infer_pil default).")

@@ -46,6 +46,10 @@ class CrazyflieVehicle(Vehicle):
 
     Params = CrazyflieParams
 
+    @classmethod
+    def combination_test_params(cls):
+        return "needs a Crazyflie on a radio link (its hardware-free tests use a fake CRTP driver: plugins/vehicles/tests/test_crazyflie_*.py)"
+
     def __init__(self, params: Optional[CrazyflieParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         p: CrazyflieParams = self.params
