@@ -8,7 +8,8 @@ by every planner, e.g. KPIECE calls an overload a Python override cannot replace
 Determinism: OMPL's RNG seeds every new RNG instance from one process-wide generator;
 ``RNG.setSeed`` re-seeds that generator, so a planner and sampler created right after it draw a
 reproducible sequence. Time budgets are wall-clock, so a run is reproducible only when the
-planner stops on the state-check budget (or a first solution) before the time budget.
+planner stops on the state-check budget (or a first solution) before the time budget; see
+``THREADED_PLANNERS`` for the planners that cannot take the state-check budget.
 """
 
 from __future__ import annotations
@@ -35,6 +36,11 @@ OMPL_PLANNERS = (
     "RRTstar",
     "SORRTstar",
 )
+
+# Planners that evaluate the termination condition from a second thread (PRM's roadmap and
+# solution threads). A Python termination condition would need the GIL there while the main
+# thread holds it (deadlock), so these stop on the time budget only and are not reproducible.
+THREADED_PLANNERS = frozenset({"PRM", "PRMstar"})
 
 
 @dataclass(frozen=True)
@@ -100,7 +106,7 @@ def solve(
             goal_state[i] = float(goal[i])
         setup.setStartAndGoalStates(start_state, goal_state, float(goal_tolerance_m))
         stop = ob.timedPlannerTerminationCondition(float(time_budget_s))
-        if max_state_checks is not None:
+        if max_state_checks is not None and planner_name not in THREADED_PLANNERS:
             budget = ob.PlannerTerminationCondition(lambda: checks[0] >= max_state_checks)
             stop = ob.plannerOrTerminationCondition(stop, budget)
         t0 = time.perf_counter()

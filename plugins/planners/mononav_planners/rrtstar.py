@@ -40,7 +40,7 @@ class RRTStarParams(Params):
     min_clearance_m: float = Field(0.5, ge=0, description="Clearance c a valid state keeps from occupied cells.")
     time_budget_s: float = Field(0.5, gt=0, description="Wall-clock planning budget per replan.")
     max_state_checks: Optional[int] = Field(
-        20000, ge=1, description="Stop after this many state checks (reproducible for a seed); null: time budget only."
+        20000, ge=1, description="Stop after this many state checks (reproducible for a seed; not PRM/PRMstar); null: time only."
     )
     speed_m_s: float = Field(0.5, gt=0, description="Speed along the path.")
     replan_period_s: float = Field(1.0, gt=0, description="How long the setpoints of one plan fly.")
