@@ -3,6 +3,7 @@
     python bench/bench_multiview.py                 # default params, 2 sources, 64 planes
     python bench/bench_multiview.py --repeats 10 --set hypotheses=48 --set source_views=1
     python bench/bench_multiview.py --map-slice RUN_DIR [--dataset DIR]   # docs picture, see below
+    python bench/bench_multiview.py --pose-errors      # valid / wrong pixels under pose errors
 
 The scene is the analytic textured hallway of mononav_depth.mvs_synthetic seen while flying
 forward 0.1 m per frame. The baseline, measured in the same process, is the irreducible part
@@ -14,6 +15,10 @@ shared: the load average is printed with the figures (the time is the best of th
 cells of ``RUN_DIR/map_occupied.ply`` (written by ``mononav reconstruct`` or ``mononav run``)
 between two heights, so walls stand out from floor and ceiling, with the camera path of a
 MonoNav ``--dataset`` folder, into ``RUN_DIR/top_down_slice.png``, and prints a few figures.
+
+``--pose-errors`` prints, for a textured plane 2.5 m away seen at 160x120 from two sources,
+the share of pixels with depth and the share of the image with depth off by more than 10 %
+when one source's pose is wrong by a rotation or a shift, with two sources and with one.
 """
 
 from __future__ import annotations
@@ -101,6 +106,45 @@ def map_slice(run_dir: Path, dataset: Path | None, z_range_m: tuple[float, float
     return 0
 
 
+def pose_errors() -> int:
+    from mononav_core.geometry import make_transform, rotation_x, rotation_y
+    from mononav_depth.mvs_synthetic import TexturedPlane
+
+    camera = PinholeCamera(160, 120, 80.0, 80.0, 79.5, 59.5)
+    plane = [TexturedPlane((0, 0, 1), 2.5, (1, 0, 0), cell_m=0.06)]
+
+    def view(T, i):
+        image, depth = render(camera, T, plane)
+        return View(image, camera, T, 0.1 * i, frame_index=i), depth
+
+    ref, gt = view(np.eye(4), 2)
+    left, _ = view(make_transform(None, (-0.25, 0.0, 0.0)), 0)
+    other, _ = view(make_transform(None, (-0.12, 0.05, -0.1)), 1)
+    two = MultiViewStereoDepth(MultiViewParams(resolution=(160, 120)))
+    one = MultiViewStereoDepth(MultiViewParams(resolution=(160, 120), min_confirming_sources=1))
+    errors = {"none": np.eye(4)}
+    for deg in (0.5, 1.0, 2.0, 4.0):
+        errors[f"yaw {deg:g} deg"] = make_transform(rotation_y(np.radians(deg)))
+        errors[f"pitch {deg:g} deg"] = make_transform(rotation_x(np.radians(deg)))
+    errors["shift 6 cm"] = make_transform(None, (0.06, 0.0, 0.0))
+    print("two sources with the defaults; one source with min_confirming_sources=1 (the default refuses it)")
+    print(f"{'pose error':<16} {'2 sources: valid':>17} {'wrong':>7}   {'1 source: valid':>16} {'wrong':>7}")
+    for name, E in errors.items():
+        row = []
+        # Two sources: the second one's pose is wrong; one source: the lateral one's is.
+        for est, sources in ((two, (left, other)), (one, (left,))):
+            wrong_view = sources[-1]
+            bad = View(wrong_view.image, camera, wrong_view.T_world_camera @ E, wrong_view.timestamp_s,
+                       frame_index=wrong_view.frame_index)
+            depth = est.estimate(ref, list(sources[:-1]) + [bad]).depth_m
+            ok = np.isfinite(depth)
+            wrong = np.sum(np.abs(depth[ok] - gt[ok]) / gt[ok] > 0.1) / depth.size
+            row += [ok.mean(), wrong]
+        print(f"{name:<16} {row[0]:>17.3f} {row[1]:>7.3f}   {row[2]:>16.3f} {row[3]:>7.3f}")
+    print("valid = share of the image with depth; wrong = share of the image with depth off by > 10 %")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -108,7 +152,10 @@ def main(argv=None) -> int:
     ap.add_argument("--map-slice", type=Path, metavar="RUN_DIR", help="draw a height slice of a run's map instead")
     ap.add_argument("--dataset", type=Path, help="with --map-slice: a MonoNav dataset whose camera path to draw")
     ap.add_argument("--z-range-m", type=float, nargs=2, default=(0.3, 1.7), metavar=("LOW", "HIGH"))
+    ap.add_argument("--pose-errors", action="store_true", help="valid and wrong pixels under pose errors instead")
     args = ap.parse_args(argv)
+    if args.pose_errors:
+        return pose_errors()
     if args.map_slice is not None:
         return map_slice(args.map_slice, args.dataset, tuple(args.z_range_m))
     overrides = {}

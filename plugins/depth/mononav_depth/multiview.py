@@ -12,11 +12,11 @@ keeps it only if every test passes (mvs_validity), otherwise it is NaN:
 - range: the best hypothesis is not at either end of [min_depth_m, max_depth_m];
 - parallax: in at least one source a one-pixel matching error moves the depth by at most
   ``max_relative_error_per_px`` (fails near the focus of expansion and under pure rotation);
-- agreement (with two or more sources): ``min_confirming_sources`` sources with parallax,
-  each matched on its own, put their match within ``agreement_px`` of the chosen depth's
-  projection, and no source objects: none
-  has a good match of its own at another depth, and none that sees the point at the chosen
-  depth with parallax fails to confirm it (a wrong pose of one source makes it object).
+- agreement: ``min_confirming_sources`` (default 2) sources with parallax, each matched on
+  its own, put their match within ``agreement_px`` of the chosen depth's projection, and no
+  source objects: none has a good match of its own elsewhere, and none that sees the point at
+  the chosen depth with parallax fails to confirm it. A frame with fewer usable sources than
+  that gets no depth: one source cannot tell a wrong pose from a wrong depth.
 
 Poses are the odometry estimates carried by the views; they are used as given, and errors in
 them show up as failed tests (fewer valid pixels), not as guessed depth.
@@ -107,7 +107,10 @@ class MultiViewParams(Params):
         1.0, gt=0, description="Agreement test: largest distance (pixels in the source) between a source's own match and the chosen depth's."
     )
     min_confirming_sources: int = Field(
-        2, ge=1, description="Sources that must confirm a depth (capped at the number chosen for the frame)."
+        2,
+        ge=1,
+        description="Sources that must confirm a depth; a frame with fewer usable sources gets none. "
+        "1 accepts single-source depth, which a wrong pose can make confidently wrong.",
     )
 
     @model_validator(mode="after")
@@ -191,7 +194,9 @@ class MultiViewStereoDepth(DepthEstimator):
             {"frame_index": s.view.frame_index, "baseline_m": round(s.baseline_m, 4), "angle_deg": round(s.view_angle_deg, 3)}
             for s in sources
         ]
-        if not sources:
+        if len(sources) < p.min_confirming_sources:
+            # One source cannot be cross-checked: with a wrong pose (a yaw error in sideways
+            # stereo is exactly a disparity offset) its depth would be confidently wrong.
             return DepthImage.invalid(view.camera)
 
         ref_camera = self._compute_camera(view.camera)
@@ -268,8 +273,7 @@ class MultiViewStereoDepth(DepthEstimator):
                 confirmations += agrees & (gain >= 0.5 * gain_needed)
                 objected |= (good & ~agrees) | (seen & has_parallax & ~agrees)
         parallax = with_parallax
-        needed = min(p.min_confirming_sources, len(sweeps))
-        agreement = ((confirmations >= needed) & ~objected) if check else np.ones((h, w), dtype=bool)
+        agreement = ((confirmations >= p.min_confirming_sources) & ~objected) if check else np.ones((h, w), dtype=bool)
 
         valid = textured & matched & unique & in_range & parallax & agreement & np.isfinite(depth)
         total_px = float(h * w)

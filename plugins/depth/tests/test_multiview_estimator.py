@@ -23,6 +23,7 @@ T_OTHER = make_transform(None, (-0.12, 0.05, -0.1))
 
 def estimator(**params) -> MultiViewStereoDepth:
     params.setdefault("resolution", (CAM.width, CAM.height))
+    params.setdefault("min_confirming_sources", 1)  # most tests match against one source
     return MultiViewStereoDepth(MultiViewParams(**params), Context(seed=0))
 
 
@@ -52,9 +53,16 @@ def test_textured_plane_from_two_poses_is_recovered_within_5_percent(plane_views
     assert np.mean(err < 0.05) > 0.98, f"{np.mean(err >= 0.05):.1%} of the valid pixels are off by 5% or more"
 
 
+def test_one_source_gives_no_depth_by_default(plane_views):
+    ref, _, left, _ = plane_views
+    est = estimator(min_confirming_sources=2)  # the default
+    assert MultiViewParams().min_confirming_sources == 2
+    assert np.isnan(est.estimate(ref, [left]).depth_m).all()
+
+
 def test_two_sources_agree_on_the_plane(plane_views):
     ref, gt, left, other = plane_views
-    est = estimator()
+    est = estimator(min_confirming_sources=2)
     out = est.estimate(ref, [left, other])
     ok, err = relative_error(out.depth_m, gt)
     assert len(est.last_diagnostics["sources"]) == 2
@@ -110,8 +118,9 @@ def test_first_frame_is_all_invalid(plane_views):
 
 def test_results_are_deterministic(plane_views):
     ref, _, left, other = plane_views
-    a = estimator().estimate(ref, [left, other]).depth_m
-    b = estimator().estimate(ref, [left, other]).depth_m
+    a = estimator(min_confirming_sources=2).estimate(ref, [left, other]).depth_m
+    b = estimator(min_confirming_sources=2).estimate(ref, [left, other]).depth_m
+    assert np.isfinite(a).mean() > 0.3
     assert np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(a[np.isfinite(a)], b[np.isfinite(b)])
 
 
@@ -123,9 +132,10 @@ def test_results_are_deterministic(plane_views):
 )
 def test_a_wrong_source_pose_costs_valid_pixels_not_correctness(plane_views, perturbation):
     ref, gt, left, other = plane_views
-    good_ok, _ = relative_error(estimator().estimate(ref, [left, other]).depth_m, gt)
+    est = estimator(min_confirming_sources=2)
+    good_ok, _ = relative_error(est.estimate(ref, [left, other]).depth_m, gt)
     wrong = View(other.image, CAM, other.T_world_camera @ perturbation, other.timestamp_s, frame_index=other.frame_index)
-    depth = estimator().estimate(ref, [left, wrong]).depth_m
+    depth = est.estimate(ref, [left, wrong]).depth_m
     ok, err = relative_error(depth, gt)
     assert ok.mean() < 0.5 * good_ok.mean(), f"valid share {ok.mean():.1%} vs {good_ok.mean():.1%} with right poses"
     confidently_wrong = np.sum(err > 0.1) / depth.size
@@ -137,7 +147,7 @@ def test_forward_flight_leaves_the_focus_of_expansion_empty():
     poses = [pose_2d(0.1 * i, 0.0, 1.2, 0.0) @ T_BODY_CAMERA_FORWARD for i in range(5)]
     views = [view(T, i, planes)[0] for i, T in enumerate(poses)]
     ref, gt = view(poses[-1], 4, planes)
-    out = estimator(target_baseline_m=0.3).estimate(ref, views[:-1])
+    out = estimator(target_baseline_m=0.3, min_confirming_sources=2).estimate(ref, views[:-1])
     centre = out.depth_m[50:70, 70:90]  # around the principal point: the focus of expansion
     assert np.isnan(centre).all(), "no parallax at the focus of expansion: depth there is a guess"
     ok, err = relative_error(out.depth_m, gt)
