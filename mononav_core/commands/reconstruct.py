@@ -235,6 +235,8 @@ def run_reconstruct(args) -> int:
     dataset = Path(args.dataset)
     if not dataset.is_dir():
         raise InputError(f"{dataset}: dataset folder not found")
+    if (dataset / "recording").is_dir() and (dataset / "config.yaml").is_file():
+        dataset = dataset / "recording"  # a run folder: its recorded frames
     if args.stride is not None and args.stride < 1:
         raise InputError(f"--stride: expected a positive integer, got {args.stride}")
     if args.max_frames is not None and args.max_frames < 1:

@@ -170,7 +170,7 @@ def read_depth_mm_npy(path: Path) -> np.ndarray:
     return depth
 
 
-def _index_files(folder: Path, pattern: re.Pattern, lenient: bool, skipped: list[str]) -> dict[int, Path]:
+def _index_files(folder: Path, pattern: re.Pattern) -> dict[int, Path]:
     out: dict[int, Path] = {}
     if not folder.is_dir():
         return out
@@ -229,12 +229,12 @@ def read_mononav(
         except ValueError as exc:
             raise InputError(str(exc)) from None
     skipped: list[str] = []
-    images = _index_files(folder / RGB_DIR, _RGB_NAME, lenient, skipped)
-    poses = _index_files(folder / POSE_DIR, _POSE_NAME, lenient, skipped)
+    images = _index_files(folder / RGB_DIR, _RGB_NAME)
+    poses = _index_files(folder / POSE_DIR, _POSE_NAME)
     if not images:
         raise InputError(f"{folder / RGB_DIR}: no crazyflie_frame-NNNNNN.rgb.jpg images")
-    depths = _index_files(folder / KINECT_DEPTH_DIR, _KINECT_DEPTH_NAME, lenient, skipped)
-    kinect_images = _index_files(folder / KINECT_RGB_DIR, _KINECT_RGB_NAME, lenient, skipped)
+    depths = _index_files(folder / KINECT_DEPTH_DIR, _KINECT_DEPTH_NAME)
+    kinect_images = _index_files(folder / KINECT_RGB_DIR, _KINECT_RGB_NAME)
     depth_camera = None
     if depths:
         kinect_json = folder / KINECT_INTRINSICS
@@ -263,9 +263,6 @@ def read_mononav(
             continue
         depth_path = depths.get(index)
         kinect_image = kinect_images.get(index)
-        if depth_path is not None and kinect_image is None:
-            # Depth alone is still usable for fusion with the raw image retargeted again.
-            kinect_image = None
         frames.append(
             RecordedFrame(
                 index=index,

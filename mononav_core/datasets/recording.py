@@ -15,7 +15,7 @@ from typing import Callable, Iterator, Optional
 import cv2
 import numpy as np
 
-from ..camera import CameraModel, PinholeCamera
+from ..camera import CameraModel
 from ..errors import InputError
 
 
