@@ -168,19 +168,23 @@ class RRTStarPlanner(Planner):
 
         # Grid spacing of the validity cache: fine enough that few states fall in the
         # undecided band (|clearance - c| < spacing * sqrt(dims) / 2).
-        validity = ClearanceValidity(map, c, lower, max(c / 4, 0.02), lambda q: self._to_world(q, height))
+        # In exact mode the swept check measures to cell *boxes*; searching with c plus half a
+        # cell diagonal makes the states it accepts pass that check (the gaps between state
+        # checks are then handled by the retries at finer resolution).
+        c_search = c + (0.5 * np.sqrt(3.0) * map.voxel_size_m if p.collision_check == "exact" else 0.0)
+        validity = ClearanceValidity(map, c_search, lower, max(c / 4, 0.02), lambda q: self._to_world(q, height))
         clearance_ok = validity.clearance_ok
         is_valid = validity
 
         if not clearance_ok(start_q[None])[0]:
             clearance = float(map.clearance(self._to_world(start_q, height))[0])
-            return Stop(f"the start is within {c} m of an occupied cell (clearance {clearance:.3f} m)", info=info)
+            return Stop(f"the start is within {c_search:.3f} m of an occupied cell (clearance {clearance:.3f} m)", info=info)
         goal_substituted = not clearance_ok(goal_q[None])[0]
         if goal_substituted:
             step = max(c / 2, map.voxel_size_m, 0.05) if dims == 2 else max(c, 2 * map.voxel_size_m, 0.1)
             nearest = self._nearest_valid(goal_q, lower, upper, step, clearance_ok)
             if nearest is None:
-                return Stop(f"no valid point with clearance {c} m anywhere in the search box", info=info)
+                return Stop(f"no valid point with clearance {c_search:.3f} m anywhere in the search box", info=info)
             info["requested_goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
             goal_q = nearest
         info["goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
