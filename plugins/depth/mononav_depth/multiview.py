@@ -28,7 +28,7 @@ from typing import Optional, Sequence
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from mononav_core.camera import PinholeCamera
 from mononav_core.geometry import is_rigid
@@ -119,12 +119,21 @@ class MultiViewParams(Params):
             raise ValueError(f"min_depth_m ({self.min_depth_m}) must be below max_depth_m ({self.max_depth_m})")
         if self.min_baseline_m >= self.max_baseline_m:
             raise ValueError(f"min_baseline_m ({self.min_baseline_m}) must be below max_baseline_m ({self.max_baseline_m})")
-        if self.window_px % 2 == 0:
-            raise ValueError(f"window_px must be odd, got {self.window_px}")
-        w, h = self.resolution
-        if w < 16 or h < 16:
-            raise ValueError(f"resolution must be at least [16, 16], got [{w}, {h}]")
         return self
+
+    @field_validator("window_px")
+    @classmethod
+    def _odd_window(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("must be odd (a window centred on its pixel)")
+        return v
+
+    @field_validator("resolution")
+    @classmethod
+    def _resolution(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if v[0] < 16 or v[1] < 16:
+            raise ValueError("resolution must be at least [16, 16] ([width, height])")
+        return v
 
 
 class MultiViewStereoDepth(DepthEstimator):
