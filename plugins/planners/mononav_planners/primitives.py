@@ -78,7 +78,7 @@ class PrimitivesParams(Params):
     @classmethod
     def _odd(cls, v: int) -> int:
         if v % 2 != 1:
-            raise ValueError(f"must be odd so that the straight primitive exists, got {v}")
+            raise ValueError("must be odd so that the straight primitive exists")
         return v
 
     @model_validator(mode="after")
