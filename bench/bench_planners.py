@@ -1,0 +1,126 @@
+"""Planner benchmark: planning time per replan vs map size, against the original's selection.
+
+    python bench/bench_planners.py                 # 1e4, 1e5, 1e6 occupied voxels
+    python bench/bench_planners.py --sizes 10000 100000 --repeats 20
+
+Maps: the occupancy backend (plugins/maps) built directly from occupied cells shaped like a
+fused TSDF hallway (two wall slabs 2.5 m apart, ``mononav_maps.synthetic.hallway_points``),
+voxel 3/64 m. The vehicle flies along the hallway axis at 0.4 m, the goal 10 m ahead, 0.5 m left.
+
+Measured in the same process, per map size:
+* ``primitives`` (paper-comparison: 11 primitives x 16 points, c 0.2 m): one batched clearance
+  query + eq. (2); median and 90th percentile over repeats; also with the exact fcl check;
+* the baseline: the original's exhaustive selection, every trajectory point against every
+  occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
+* ``rrtstar`` (RRTstar, c 0.2 m, budget 20000 state checks or 0.5 s) and RRTConnect (first solution).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from mononav_core.interfaces import Context
+from mononav_core.testing.planners import state_at
+from mononav_planners.primitive_selection import select_primitive
+from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
+from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
+
+VOXEL = 3.0 / 64.0
+
+
+def build_map(n_occupied: int):
+    from mononav_maps.occupancy import OccupancyMap
+    from mononav_maps.synthetic import hallway_length_m, hallway_points
+
+    params = OccupancyMap.Params(voxel_size_m=VOXEL)
+    t0 = time.perf_counter()
+    m = OccupancyMap.from_occupied_points(hallway_points(n_occupied, VOXEL), params)
+    return m, time.perf_counter() - t0, hallway_length_m(n_occupied, VOXEL)
+
+
+def exhaustive_selection(paths: np.ndarray, occupied: np.ndarray, c: float, amplitudes, goal, chunk: int = 20000):
+    """The original's way: distance from every trajectory point to every occupied voxel."""
+    flat = paths.reshape(-1, 3)
+    best = np.full(len(flat), np.inf)
+    for start in range(0, len(occupied), chunk):
+        block = occupied[start:start + chunk]
+        d2 = ((flat[:, None, :] - block[None, :, :]) ** 2).sum(axis=2)
+        best = np.minimum(best, d2.min(axis=1))
+    clearance = np.sqrt(best).reshape(paths.shape[:2])
+    return select_primitive(paths, clearance, c, amplitudes, goal)
+
+
+def timed(fn, repeats: int):
+    times, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return np.array(times), result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--repeats", type=int, default=50, help="primitive replans per size")
+    parser.add_argument("--rrt-repeats", type=int, default=3)
+    args = parser.parse_args()
+
+    primitives = MotionPrimitivePlanner(PrimitivesParams(preset="paper-comparison"), Context())
+    exact = MotionPrimitivePlanner(PrimitivesParams(preset="paper-comparison", collision_check="exact"), Context())
+    lib = primitives.library
+    print(f"primitives: {lib.count} x {lib.points_body_m.shape[1]} points, c = {primitives.required_clearance_m} m")
+    rows = []
+    for n in args.sizes:
+        m, build_s, length = build_map(n)
+        state = state_at(min(0.4 * length, 8.0), 0.0, 0.4)
+        goal = state.position_m + np.array([10.0, 0.5, 0.0])
+        first_t0 = time.perf_counter()
+        primitives.plan(state, goal, m)  # first query fills the map's lazy clearance field here
+        first_s = time.perf_counter() - first_t0
+        t_prim, plan = timed(lambda: primitives.plan(state, goal, m), args.repeats)
+        t_exact, plan_exact = timed(lambda: exact.plan(state, goal, m), max(3, args.repeats // 10))
+        occupied = m.occupied_points()
+        paths = primitives.candidates_world_m(state)
+        base_repeats = 3 if n <= 100_000 else 1
+        t_base, sel = timed(
+            lambda: exhaustive_selection(paths, occupied, primitives.required_clearance_m, lib.amplitudes_rad_s, goal),
+            base_repeats,
+        )
+        same = sel.index == plan.chosen_index and np.array_equal(sel.feasible, plan.feasible)
+        rrt_times, rrt_checks, connect_times = [], [], []
+        for seed in range(args.rrt_repeats):
+            rrt = RRTStarPlanner(RRTStarParams(min_clearance_m=0.2), Context(seed=seed))
+            t0 = time.perf_counter()
+            r = rrt.plan(state, goal, m)
+            rrt_times.append(time.perf_counter() - t0)
+            rrt_checks.append(r.info.get("state_checks", 0))
+            connect = RRTStarPlanner(RRTStarParams(min_clearance_m=0.2, planner="RRTConnect"), Context(seed=seed))
+            t0 = time.perf_counter()
+            connect.plan(state, goal, m)
+            connect_times.append(time.perf_counter() - t0)
+        rows.append((n, np.median(t_prim), np.percentile(t_prim, 90), np.median(t_exact), np.median(t_base),
+                     np.median(rrt_times), np.median(connect_times)))
+        print(
+            f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied):\n"
+            f"    primitives  {np.median(t_prim) * 1e3:8.3f} ms median, {np.percentile(t_prim, 90) * 1e3:8.3f} ms p90"
+            f"   (chose A = {plan.info['amplitude_rad_s']:+.2f} rad/s, {plan.info['feasible_count']} feasible)\n"
+            f"    exhaustive  {np.median(t_base) * 1e3:8.1f} ms   -> ours is {np.median(t_base) / np.median(t_prim):9.0f}x faster;"
+            f" same choice and feasibility: {'yes' if same else 'NO'}\n"
+            f"    exact fcl   {np.median(t_exact) * 1e3:8.1f} ms   (chose index {getattr(plan_exact, 'chosen_index', None)})\n"
+            f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks)\n"
+            f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms"
+        )
+    if len(rows) > 1:
+        first, last = rows[0], rows[-1]
+        print(f"growth {first[0]} -> {last[0]} voxels: primitives x{last[1] / first[1]:.2f}, exhaustive x{last[4] / first[4]:.1f},"
+              f" RRTstar x{last[5] / first[5]:.2f}, RRTConnect x{last[6] / first[6]:.2f}")
+    worst = max(r[1] for r in rows)
+    print(f"primitives worst median {worst * 1e3:.3f} ms per replan (target <= 2 ms): {'ok' if worst <= 2e-3 else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
