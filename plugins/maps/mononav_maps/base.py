@@ -1,9 +1,9 @@
 """What the two voxel maps share: parameters, the height band, and the planner queries.
 
-Both maps keep their cells on the grid ``cell * voxel_size_m`` (cell centres), keep a
-:class:`~mononav_maps.clearance.ClearanceField` up to date from the cells whose obstacle state
-changed, and bring it up to date lazily (``_sync``) before answering a query, so integrating a
-frame stays cheap and a burst of frames between two plans is processed once.
+Both maps keep their cells on the grid ``cell * voxel_size_m`` (cell centres) and tell a
+:class:`~mononav_maps.clearance.ClearanceField` which cells' obstacle state changed. Integrating a
+frame stays cheap: derived state is brought up to date lazily (``_sync``) before a query, and the
+field only recomputes the out-of-date blocks that a query actually reads.
 """
 
 from __future__ import annotations
@@ -58,7 +58,8 @@ class VoxelMap(MapBackend):
         p = self.params
         v = p.voxel_size_m
         self._band_cells = (int(math.ceil(p.obstacle_min_z_m / v - 1e-9)), int(math.floor(p.obstacle_max_z_m / v + 1e-9)))
-        self._field = ClearanceField(v, p.max_clearance_m, self._band_cells)
+        self._field = ClearanceField(v, p.max_clearance_m, self._band_cells,
+                                     lambda lo, shape: self._obstacle_region(lo, shape))
         self._frames_integrated = 0
 
     # -- MapBackend properties ----------------------------------------------------------------
@@ -78,6 +79,10 @@ class VoxelMap(MapBackend):
     @abc.abstractmethod
     def _sync(self) -> None:
         """Bring the derived state (occupancy, clearance field) up to date with the frames."""
+
+    @abc.abstractmethod
+    def _obstacle_region(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
+        """Dense bool (x, y, z) array over cells [lo, lo + shape): True where a cell is an obstacle."""
 
     @abc.abstractmethod
     def _known_cells(self, cells: np.ndarray) -> np.ndarray:
@@ -112,6 +117,12 @@ class VoxelMap(MapBackend):
     def occupied_points(self) -> np.ndarray:
         self._sync()
         return self._occupied_cells().astype(np.float64) * self.voxel_size_m
+
+    def _sync_all(self) -> None:
+        """Bring everything up to date, the whole clearance field included (for figures that
+        must not depend on which queries came before)."""
+        self._sync()
+        self._field.refresh_all()
 
     def _common_stats(self) -> dict:
         return {

@@ -1,11 +1,19 @@
-"""Capped Euclidean distance field maintained incrementally, block by block.
+"""Capped Euclidean distance field, brought up to date lazily and locally, block by block.
 
-The field stores, for every cell near an obstacle, the distance (m) from the cell centre to
-the nearest obstacle cell centre, capped at ``max_clearance_m``. Backends report the cells whose
-obstacle state changed (``mark_dirty``); ``update`` recomputes only the blocks within
-``max_clearance_m`` of those changes, with an exact EDT (scipy) over each tile of affected
-blocks plus a margin of ``max_clearance_m``. So the work per frame scales with what the frame
-changed and a query is a few hash lookups, whatever the size of the map.
+The field stores, for every cell near an obstacle, the distance (m) from the cell centre to the
+nearest obstacle cell centre, capped at ``max_clearance_m``. Backends report the cells whose
+obstacle state changed (``mark_dirty``, cheap: packed int64 block keys). Every field block within
+``max_clearance_m`` of a change becomes *stale*; nothing is computed then. A query refreshes only
+the stale blocks that its points read (the blocks of the 8 trilinear corners), with one exact
+distance transform per box of such blocks plus a margin of ``radius_cells``, and stores every
+stale block of the box (all of them are complete, not only the ones asked for). Stale blocks far
+from every query are never computed. So the cost of a query depends on what changed near it, and
+a clean query is a few hash lookups, whatever the size of the map.
+
+The transform is exact and separable: a 2D Euclidean transform of each z slice (OpenCV's exact
+``DIST_MASK_PRECISE``, Felzenszwalb & Huttenlocher 2012) over the box with its xy margin, then the
+z pass ``d2(z) = min_s d2_xy(s) + (z - s)^2`` for the target cells only. Squared distances are
+integers in cell units, so the result equals a full-map EDT (tested against scipy).
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -20,41 +29,56 @@ from .blockstore import BlockStore, pack, unpack
 
 ObstacleRegion = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
+_CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
+
 
 class ClearanceField:
     """Distance to the nearest obstacle, capped, stored sparsely (blocks without any obstacle
     within the cap are not stored and read as the cap).
 
     ``z_cells``: inclusive range of cell z indices that can hold obstacles (the height band);
-    blocks farther than the cap from it are never stored.
+    blocks farther than the cap from it are never stale nor stored.
+    ``obstacle_region(lo_cell, shape)`` returns a bool array (x, y, z): True where a cell is an
+    obstacle; the field calls it when it refreshes blocks.
     """
 
     def __init__(self, voxel_size_m: float, max_clearance_m: float, z_cells: tuple[int, int],
-                 block_size: int = 8, tile_blocks: int = 12):
+                 obstacle_region: ObstacleRegion, block_size: int = 8, tile_blocks: int = 16):
         self.voxel_size_m = float(voxel_size_m)
         self.max_clearance_m = float(max_clearance_m)
-        self.radius_cells = int(math.ceil(max_clearance_m / voxel_size_m))
+        self.radius_cells = int(math.ceil(max_clearance_m / voxel_size_m - 1e-9))
         self.block_size = int(block_size)
         self.tile_blocks = int(tile_blocks)
-        self.margin_blocks = int(math.ceil(self.radius_cells / self.block_size))
         self.z_cells = (int(z_cells[0]), int(z_cells[1]))
-        B = self.block_size
-        self._z_blocks = ((self.z_cells[0] - self.radius_cells) // B, (self.z_cells[1] + self.radius_cells) // B)
+        self._obstacle_region = obstacle_region
+        B, R = self.block_size, self.radius_cells
+        self._z_blocks = ((self.z_cells[0] - R) // B, (self.z_cells[1] + R) // B)
         self.store = BlockStore(B, {"distance": (np.float32, np.float32(self.max_clearance_m))})
-        self._dirty: list[np.ndarray] = []
-        m = self.margin_blocks
-        r = np.arange(-m, m + 1)
-        self._offsets = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+        self._changed: list[np.ndarray] = []  # packed keys of field blocks holding changed cells
+        self._stale = np.zeros(0, dtype=np.int64)  # sorted packed keys of out-of-date field blocks
+        self._reach = self._reach_mask()
+        self.blocks_computed = 0  # running total, for benchmarks and tests
 
+    def _reach_mask(self) -> np.ndarray:
+        """Block offsets whose cells can be within the cap of a cell of the centre block."""
+        B = self.block_size
+        m = int(math.ceil(self.radius_cells / B))
+        d = np.abs(np.arange(-m, m + 1))
+        gap = np.where(d == 0, 0, (d - 1) * B + 1)  # nearest cell distance along one axis
+        g2 = gap[:, None, None] ** 2 + gap[None, :, None] ** 2 + gap[None, None, :] ** 2
+        return g2 * self.voxel_size_m**2 < self.max_clearance_m**2
+
+    # -- change tracking ---------------------------------------------------------------------------
     @property
     def pending(self) -> bool:
-        return bool(self._dirty)
+        """True when some blocks are out of date (a query may have to compute)."""
+        return bool(self._changed) or len(self._stale) > 0
 
     def mark_dirty(self, cells: np.ndarray) -> None:
         """Cells whose obstacle state may have changed."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
         if len(cells):
-            self._dirty.append(np.unique(pack(np.floor_divide(cells, self.block_size))))
+            self._changed.append(np.unique(pack(np.floor_divide(cells, self.block_size))))
 
     def mark_dirty_blocks(self, block_coords: np.ndarray, block_size: int) -> None:
         """Blocks of another grid (``block_size`` cells per side) whose obstacles may have changed."""
@@ -68,60 +92,160 @@ class ClearanceField:
         r = np.arange(span)
         offs = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
         blocks = (mine_lo[:, None, :] + offs[None]).reshape(-1, 3)
-        self._dirty.append(np.unique(pack(blocks)))
+        self._changed.append(np.unique(pack(blocks)))
 
-    def update(self, obstacle_region: ObstacleRegion) -> int:
-        """Recompute the blocks near the changes; returns the number of blocks recomputed.
+    def stale_blocks(self) -> np.ndarray:
+        """Sorted packed keys of the blocks a query would have to recompute."""
+        self._spread_changes()
+        return self._stale
 
-        ``obstacle_region(lo_cell, shape)`` returns a bool array: True where a cell is an obstacle.
-        """
-        if not self._dirty:
+    def _spread_changes(self) -> None:
+        """Turn the changed blocks into stale blocks: all those within reach (a dilation)."""
+        if not self._changed:
+            return
+        changed = unpack(np.unique(np.concatenate(self._changed)))
+        self._changed = []
+        reach = self._reach
+        m = reach.shape[0] // 2
+        lo, hi = changed.min(axis=0) - m, changed.max(axis=0) + m
+        shape = hi - lo + 1
+        if int(np.prod(shape)) <= 4_000_000:
+            grid = np.zeros(tuple(shape), dtype=bool)
+            grid[tuple((changed - lo).T)] = True
+            grid = ndimage.binary_dilation(grid, structure=reach)
+            stale = np.argwhere(grid) + lo
+        else:  # changes spread over a huge box: dilate block by block instead
+            offsets = np.argwhere(reach) - m
+            stale = unpack(np.unique(np.concatenate(
+                [pack((c[:, None, :] + offsets[None]).reshape(-1, 3)) for c in np.array_split(changed, max(1, len(changed) // 2000))])))
+        zb = stale[:, 2]
+        stale = stale[(zb >= self._z_blocks[0]) & (zb <= self._z_blocks[1])]
+        self._stale = np.union1d(self._stale, pack(stale))
+
+    # -- refreshing ----------------------------------------------------------------------------------
+    def refresh_all(self) -> int:
+        """Bring every stale block up to date (tiles of ``tile_blocks``^3); returns blocks computed."""
+        stale = self.stale_blocks()
+        if not len(stale):
             return 0
-        dirty = unpack(np.unique(np.concatenate(self._dirty)))
-        self._dirty = []
-        affected = np.unique(pack((dirty[:, None, :] + self._offsets[None]).reshape(-1, 3)))
-        affected = unpack(affected)
-        zb = affected[:, 2]
-        affected = affected[(zb >= self._z_blocks[0]) & (zb <= self._z_blocks[1])]
-        if not len(affected):
-            return 0
-        B, R, T = self.block_size, self.radius_cells, self.tile_blocks
-        tiles = np.floor_divide(affected, T)
+        coords = unpack(stale)
+        tiles = np.floor_divide(coords, self.tile_blocks)
         order = np.lexsort((tiles[:, 2], tiles[:, 1], tiles[:, 0]))
-        affected, tiles = affected[order], tiles[order]
+        coords, tiles = coords[order], tiles[order]
         starts = np.flatnonzero(np.any(np.diff(tiles, axis=0) != 0, axis=1)) + 1
-        cap = np.float32(self.max_clearance_m)
-        for group in np.split(affected, starts):
-            b_lo, b_hi = group.min(axis=0), group.max(axis=0)
-            lo = b_lo * B - R
-            shape = (b_hi - b_lo + 1) * B + 2 * R
-            obstacles = obstacle_region(lo, shape)
-            if obstacles.any():
-                distance = ndimage.distance_transform_edt(~obstacles, sampling=self.voxel_size_m)
-                distance = np.minimum(distance, cap).astype(np.float32)
-            else:
-                distance = None
-            keep, drop = [], []
-            for b in group:
-                if distance is None:
-                    drop.append(b)
-                    continue
-                o = (b - b_lo) * B + R
-                block = distance[o[0]:o[0] + B, o[1]:o[1] + B, o[2]:o[2] + B]
-                if block.min() >= cap:
-                    drop.append(b)
-                else:
-                    keep.append((b, block))
-            if drop:
-                self.store.remove_blocks(np.array(drop))
-            if keep:
-                slots = self.store.ensure_blocks(np.array([b for b, _ in keep]))
-                pool = self.store.pool["distance"]
-                for slot, (_, block) in zip(slots.tolist(), keep):
-                    pool[slot] = block
-        return len(affected)
+        return sum(self._refresh(group) for group in np.split(coords, starts))
 
+    def refresh_for_cells(self, cells: np.ndarray) -> int:
+        """Bring the stale blocks holding ``cells`` up to date; returns blocks computed."""
+        stale = self.stale_blocks()
+        if not len(stale) or not len(cells):
+            return 0
+        keys = np.unique(pack(np.floor_divide(cells, self.block_size)))
+        pos = np.minimum(np.searchsorted(stale, keys), len(stale) - 1)
+        needed = keys[stale[pos] == keys]
+        if not len(needed):
+            return 0
+        return self._refresh(unpack(needed))
+
+    def _refresh(self, needed: np.ndarray) -> int:
+        return sum(self._refresh_box(lo, hi) for lo, hi in self._boxes(needed))
+
+    def _box_cost(self, lo: np.ndarray, hi: np.ndarray) -> float:
+        """Cells the xy transform visits for blocks [lo, hi] (what a box costs, roughly)."""
+        B, R = self.block_size, self.radius_cells
+        n = (hi - lo + 1) * B
+        z0 = max(int(lo[2]) * B - R, self.z_cells[0])
+        z1 = min(int(hi[2] + 1) * B + R, self.z_cells[1] + 1)
+        return float((n[0] + 2 * R) * (n[1] + 2 * R) * max(z1 - z0, 1))
+
+    def _boxes(self, coords: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Split a set of blocks into boxes when separate transforms are cheaper than one."""
+        lo, hi = coords.min(axis=0), coords.max(axis=0)
+        whole = [(lo, hi)]
+        if int(np.prod(hi - lo + 1)) <= 2 * len(coords):
+            return whole  # at least half full: the margins make any split dearer
+        axis = int(np.argmax(hi - lo))
+        values = np.unique(coords[:, axis])
+        gaps = np.diff(values)
+        cut = values[int(np.argmax(gaps))] if gaps.max() > 1 else (int(lo[axis]) + int(hi[axis])) // 2
+        left = coords[:, axis] <= cut
+        parts = self._boxes(coords[left]) + self._boxes(coords[~left])
+        if sum(self._box_cost(a, b) for a, b in parts) < self._box_cost(lo, hi):
+            return parts
+        return whole
+
+    def _refresh_box(self, b_lo: np.ndarray, b_hi: np.ndarray) -> int:
+        """Recompute the stale blocks of the box of blocks [b_lo, b_hi]; returns their number."""
+        B = self.block_size
+        axes = [np.arange(b_lo[i], b_hi[i] + 1) for i in range(3)]
+        box = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        keys = pack(box)
+        stale = self._stale
+        pos = np.minimum(np.searchsorted(stale, keys), max(len(stale) - 1, 0))
+        is_stale = stale[pos] == keys if len(stale) else np.zeros(len(keys), bool)
+        if not is_stale.any():
+            return 0
+        distance = self._box_distances(b_lo * B, (b_hi - b_lo + 1) * B)
+        cap = np.float32(self.max_clearance_m)
+        keep, drop = [], []
+        for b in box[is_stale]:
+            o = (b - b_lo) * B
+            block = distance[o[0]:o[0] + B, o[1]:o[1] + B, o[2]:o[2] + B] if distance is not None else None
+            if block is None or block.min() >= cap:
+                drop.append(b)
+            else:
+                keep.append((b, block))
+        if drop:
+            self.store.remove_blocks(np.array(drop))
+        if keep:
+            slots = self.store.ensure_blocks(np.array([b for b, _ in keep]))
+            pool = self.store.pool["distance"]
+            for slot, (_, block) in zip(slots.tolist(), keep):
+                pool[slot] = block
+        self._stale = np.setdiff1d(stale, keys[is_stale], assume_unique=True)
+        self.blocks_computed += int(is_stale.sum())
+        return int(is_stale.sum())
+
+    def _box_distances(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray | None:
+        """(X, Y, Z) float32 capped distances of cells [lo, lo + shape) (None: all at the cap)."""
+        R = self.radius_cells
+        X, Y, Z = (int(s) for s in shape)
+        # Source slices: the target's z range plus the radius, only where obstacles can be.
+        s0 = max(int(lo[2]) - R, self.z_cells[0])
+        s1 = min(int(lo[2]) + Z + R, self.z_cells[1] + 1)
+        if s1 <= s0:
+            return None
+        region_lo = np.array([lo[0] - R, lo[1] - R, s0], dtype=np.int64)
+        obstacles = self._obstacle_region(region_lo, np.array([X + 2 * R, Y + 2 * R, s1 - s0]))
+        slices = np.flatnonzero(obstacles.any(axis=(0, 1)))
+        if not len(slices):
+            return None
+        # Slices with obstacles, z-major and stacked along x into one image: each slice keeps its
+        # R-cell margin, so what leaks from a neighbour slice is beyond R cells, hence beyond the cap.
+        free = np.ascontiguousarray(np.logical_not(obstacles[:, :, slices]).transpose(2, 0, 1))
+        n, W, H = free.shape
+        d = cv2.distanceTransform(free.reshape(n * W, H).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        d = d.reshape(n, W, H)[:, R:R + X, R:R + Y]
+        far = (R + 1) ** 2  # any squared distance from here on is beyond the cap
+        d2_xy = np.minimum(np.rint(d.astype(np.float64) ** 2), far).astype(np.int32)
+        # z pass: the squared distance of target slice t is min over source slices s of
+        # d2_xy[s] + (z_s - z_t)^2, for |z_s - z_t| <= R.
+        z_src = slices + s0
+        best = np.full((Z, X, Y), far, dtype=np.int32)
+        for t in range(Z):
+            z_t = int(lo[2]) + t
+            near = np.flatnonzero(np.abs(z_src - z_t) <= R)
+            out = best[t]
+            for i in near.tolist():
+                np.minimum(out, d2_xy[i] + np.int32((z_src[i] - z_t) ** 2), out=out)
+        cap = self.max_clearance_m
+        distance = np.minimum(np.sqrt(best.astype(np.float64)) * self.voxel_size_m, cap).astype(np.float32)
+        return distance.transpose(1, 2, 0)
+
+    # -- queries -------------------------------------------------------------------------------------
     def distance_at_cells(self, cells: np.ndarray) -> np.ndarray:
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+        self.refresh_for_cells(cells)
         return self.store.get("distance", cells).astype(np.float64)
 
     def distance(self, points_m: np.ndarray) -> np.ndarray:
@@ -129,14 +253,26 @@ class ClearanceField:
         g = np.asarray(points_m, dtype=np.float64).reshape(-1, 3) / self.voxel_size_m
         base = np.floor(g).astype(np.int64)
         frac = g - base
-        corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
-        cells = (base[:, None, :] + corners[None]).reshape(-1, 3)
+        cells = (base[:, None, :] + _CORNERS[None]).reshape(-1, 3)
         values = self.distance_at_cells(cells).reshape(-1, 8)
-        w = np.where(corners[None, :, :] == 1, frac[:, None, :], 1.0 - frac[:, None, :]).prod(axis=2)
+        w = np.where(_CORNERS[None, :, :] == 1, frac[:, None, :], 1.0 - frac[:, None, :]).prod(axis=2)
         interpolated = np.minimum((values * w).sum(axis=1), self.max_clearance_m)
         # Keep the cap exact where no obstacle is near (the weights' sum may round below 1).
         return np.where(values.min(axis=1) >= np.float32(self.max_clearance_m), self.max_clearance_m, interpolated)
 
+    # -- files and figures -----------------------------------------------------------------------------
+    def to_arrays(self, prefix: str) -> dict:
+        out = self.store.to_arrays(prefix)
+        out[f"{prefix}stale"] = self.stale_blocks().copy()
+        return out
+
+    def load_arrays(self, data, prefix: str) -> None:
+        """Restore :meth:`to_arrays`; files written before the field was lazy have no stale set."""
+        self.store.load_arrays(data, prefix)
+        key = f"{prefix}stale"
+        self._stale = np.unique(np.asarray(data[key], dtype=np.int64)) if key in data else np.zeros(0, np.int64)
+        self._changed = []
+
     @property
     def nbytes(self) -> int:
-        return self.store.nbytes
+        return int(self.store.nbytes + self._stale.nbytes)

@@ -146,8 +146,8 @@ class OccupancyMap(VoxelMap):
 
     # -- queries ---------------------------------------------------------------------------------
     def _sync(self) -> None:
-        if self._field.pending:
-            self._field.update(self._obstacle_region)
+        """Nothing derived to catch up: the grid is updated at integration, the clearance field
+        refreshes itself per query."""
 
     def _obstacle_region(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
         count = self._store.region("count", lo, shape)
@@ -214,7 +214,7 @@ class OccupancyMap(VoxelMap):
         arrays = {"format": np.array(_FORMAT), "params": np.array(self.params.model_dump_json()),
                   "frames_integrated": np.array(self._frames_integrated)}
         arrays.update(self._store.to_arrays("cells_"))
-        arrays.update(self._field.store.to_arrays("distance_"))
+        arrays.update(self._field.to_arrays("distance_"))
         arrays["window_index"] = np.array([w[0] for w in self._window], dtype=np.int64)
         for i, (_, hits, free) in enumerate(self._window):
             arrays[f"window_hits_{i}"] = hits
@@ -237,7 +237,7 @@ class OccupancyMap(VoxelMap):
         m = cls(params, context)
         m._frames_integrated = int(data["frames_integrated"])
         m._store.load_arrays(data, "cells_")
-        m._field.store.load_arrays(data, "distance_")
+        m._field.load_arrays(data, "distance_")
         for i, index in enumerate(data["window_index"].tolist()):
             m._window.append((int(index), data[f"window_hits_{i}"], data[f"window_free_{i}"]))
         return m
@@ -253,7 +253,7 @@ class OccupancyMap(VoxelMap):
         ]
 
     def stats(self) -> dict:
-        self._sync()
+        self._sync_all()
         window_bytes = sum(h.nbytes + f.nbytes for _, h, f in self._window)
         out = {
             "backend": "occupancy",

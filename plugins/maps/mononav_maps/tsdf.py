@@ -173,7 +173,10 @@ class TSDFMap(VoxelMap):
         keys = hm.key_tensor()[idx]
         for name in self._attrs:
             attr = self._vbg.attribute(name)
-            attr[idx] = o3c.Tensor.zeros((len(buf_indices),) + tuple(attr.shape[1:]), o3c.float32, self._device)
+            if self._device.get_type() == o3c.Device.DeviceType.CPU:
+                attr.numpy()[np.asarray(buf_indices, dtype=np.int64)] = 0.0  # the view shares Open3D's memory
+            else:
+                attr[idx] = o3c.Tensor.zeros((len(buf_indices),) + tuple(attr.shape[1:]), o3c.float32, self._device)
         self._touched[np.asarray(buf_indices)] = 0
         self._dirty.append(pack(keys.cpu().numpy().astype(np.int64)))
         hm.erase(keys)
@@ -194,15 +197,11 @@ class TSDFMap(VoxelMap):
             coords = unpack(np.unique(np.concatenate(self._dirty)))
             self._dirty = []
             self._refresh_mirror(coords)
-        if self._field.pending:
-            self._field.update(self._obstacle_region)
 
     def _block_flags(self, buf: np.ndarray, coords: np.ndarray) -> np.ndarray:
         """(n, R, R, R) uint8 flags indexed [x, y, z] for blocks at buffer indices ``buf``."""
-        o3c, p = self._o3c, self.params
-        idx = o3c.Tensor(buf.astype(np.int64)).to(self._device)
-        tsdf = self._vbg.attribute("tsdf")[idx].cpu().numpy()[..., 0]
-        weight = self._vbg.attribute("weight")[idx].cpu().numpy()[..., 0]
+        p = self.params
+        tsdf, weight = self._read_voxels("tsdf", buf)[..., 0], self._read_voxels("weight", buf)[..., 0]
         # Open3D lays a block out with x fastest: [z, y, x]; ours is [x, y, z].
         tsdf, weight = tsdf.transpose(0, 3, 2, 1), weight.transpose(0, 3, 2, 1)
         R = p.block_resolution
@@ -210,6 +209,16 @@ class TSDFMap(VoxelMap):
         band = (z_cells >= self._band_cells[0]) & (z_cells <= self._band_cells[1])
         occupied = (tsdf < 0) & (weight > p.weight_threshold) & band[:, None, None, :]
         return np.where(weight > 0, _KNOWN, 0).astype(np.uint8) | np.where(occupied, _OCCUPIED, 0).astype(np.uint8)
+
+    def _read_voxels(self, name: str, buf: np.ndarray) -> np.ndarray:
+        """Copy of attribute ``name`` of the blocks at buffer indices ``buf``, (n, R, R, R, C)."""
+        attr = self._vbg.attribute(name)
+        if self._device.get_type() == self._o3c.Device.DeviceType.CPU:
+            # A numpy view of the whole buffer, then a numpy gather: Open3D's own indexing by a
+            # tensor of indices is ~200x slower (measured: 57 ms vs 0.2 ms for 123 blocks).
+            return np.take(attr.numpy(), np.asarray(buf, dtype=np.int64), axis=0)
+        idx = self._o3c.Tensor(np.asarray(buf, dtype=np.int64)).to(self._device)
+        return attr[idx].cpu().numpy()
 
     def _refresh_mirror(self, coords: np.ndarray) -> None:
         """Re-read the changed blocks from Open3D into the flag mirror; report obstacle changes."""
@@ -253,7 +262,7 @@ class TSDFMap(VoxelMap):
         for name in self._attrs:
             arrays[f"attr_{name}"] = self._vbg.attribute(name)[buf].cpu().numpy()
         arrays.update(self._mirror.to_arrays("mirror_"))
-        arrays.update(self._field.store.to_arrays("distance_"))
+        arrays.update(self._field.to_arrays("distance_"))
         for i, f in enumerate(self._retained):
             arrays[f"window_depth_{i}"] = f.depth_m
             arrays[f"window_pose_{i}"] = f.T_world_camera
@@ -288,7 +297,7 @@ class TSDFMap(VoxelMap):
                 m._vbg.attribute(name)[idx] = o3c.Tensor(data[f"attr_{name}"]).to(m._device)
             m._touched[idx.cpu().numpy()] = data["block_touched"]
         m._mirror.load_arrays(data, "mirror_")
-        m._field.store.load_arrays(data, "distance_")
+        m._field.load_arrays(data, "distance_")
         for i in range(int(data["window_count"])):
             color = data[f"window_color_{i}"] if f"window_color_{i}" in data else None
             camera = camera_from_dict(json.loads(str(data[f"window_camera_{i}"])))
@@ -320,7 +329,7 @@ class TSDFMap(VoxelMap):
         return int(p.block_count * p.block_resolution**3 * per_voxel)
 
     def stats(self) -> dict:
-        self._sync()
+        self._sync_all()
         hm = self._vbg.hashmap()
         out = {
             "backend": "tsdf",
