@@ -1,7 +1,7 @@
 """Speed of the ``multiview`` depth estimator at 320x240, against the bare plane-sweep warps.
 
     python bench/bench_multiview.py                 # default params, 2 sources, 64 planes
-    python bench/bench_multiview.py --repeats 10 --set hypotheses=48 --set source_views=1
+    python bench/bench_multiview.py --repeats 10 --set hypotheses=48 --set source_views=1 --set min_confirming_sources=1
     python bench/bench_multiview.py --map-slice RUN_DIR [--dataset DIR]   # docs picture, see below
     python bench/bench_multiview.py --pose-errors      # valid / wrong pixels under pose errors
 

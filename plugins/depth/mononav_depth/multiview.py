@@ -119,6 +119,11 @@ class MultiViewParams(Params):
             raise ValueError(f"min_depth_m ({self.min_depth_m}) must be below max_depth_m ({self.max_depth_m})")
         if self.min_baseline_m >= self.max_baseline_m:
             raise ValueError(f"min_baseline_m ({self.min_baseline_m}) must be below max_baseline_m ({self.max_baseline_m})")
+        if self.require_agreement and self.source_views < self.min_confirming_sources:
+            raise ValueError(
+                f"source_views ({self.source_views}) is below min_confirming_sources ({self.min_confirming_sources}): "
+                "no frame could get depth; set min_confirming_sources: 1 to accept single-source depth"
+            )
         return self
 
     @field_validator("window_px")
@@ -203,7 +208,7 @@ class MultiViewStereoDepth(DepthEstimator):
             {"frame_index": s.view.frame_index, "baseline_m": round(s.baseline_m, 4), "angle_deg": round(s.view_angle_deg, 3)}
             for s in sources
         ]
-        if len(sources) < p.min_confirming_sources:
+        if not sources or (p.require_agreement and len(sources) < p.min_confirming_sources):
             # One source cannot be cross-checked: with a wrong pose (a yaw error in sideways
             # stereo is exactly a disparity offset) its depth would be confidently wrong.
             return DepthImage.invalid(view.camera)

@@ -58,6 +58,9 @@ def test_one_source_gives_no_depth_by_default(plane_views):
     est = estimator(min_confirming_sources=2)  # the default
     assert MultiViewParams().min_confirming_sources == 2
     assert np.isnan(est.estimate(ref, [left]).depth_m).all()
+    # Without the agreement test a single source is used (and then unguarded against pose errors).
+    unchecked = estimator(min_confirming_sources=2, require_agreement=False)
+    assert np.isfinite(unchecked.estimate(ref, [left]).depth_m).mean() > 0.5
 
 
 def test_two_sources_agree_on_the_plane(plane_views):
@@ -180,6 +183,7 @@ def test_input_camera_and_history_come_from_params():
         ({"hypotheses": 2}, "greater than or equal"),
         ({"resolution": (8, 8)}, "resolution"),
         ({"min_baseline_m": 2.0}, "min_baseline_m"),
+        ({"source_views": 1}, "min_confirming_sources"),
         ({"no_such_key": 1}, "Extra inputs"),
     ],
 )
