@@ -9,7 +9,6 @@ at every setpoint step (10 Hz, no latency), exact odometry and no body tilt.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -171,12 +170,21 @@ def test_reconstruct_errors(tmp_path, capsys):
     assert "depth.type: unknown depth plugin 'nope'" in capsys.readouterr().err
     assert main(["reconstruct", str(rec), "--stride", "0"]) == 2
     assert "--stride: expected a positive integer" in capsys.readouterr().err
-    if os.geteuid() != 0:  # root writes anywhere
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o500)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)  # refused even for root, who could write there
+    try:
         assert main(["reconstruct", str(rec), "--output", str(ro / "x")]) == 2
         assert "cannot write there (read-only)" in capsys.readouterr().err
+        assert not (ro / "x").exists()
+        rec.chmod(0o555)  # the default output is the dataset folder itself
+        assert main(["reconstruct", str(rec)]) == 2
+        assert "cannot write there (read-only); choose another folder with --output" in capsys.readouterr().err
+        assert main(["replay", str(rec), "--output", str(ro / "y")]) == 2
+        assert "cannot write there (read-only)" in capsys.readouterr().err
+    finally:
+        ro.chmod(0o755)
+        rec.chmod(0o755)
 
 
 def test_replay_errors(tmp_path, capsys):

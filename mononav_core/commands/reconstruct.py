@@ -114,10 +114,12 @@ def vehicle_overrides(args, use_recorded_depth: bool) -> dict:
 
 
 def check_writable(folder: Path, what: str = "--output") -> None:
-    probe = folder
+    """Refuse folders without write permission bits, even for root (who bypasses them): a
+    dataset shipped read-only (like shared/datasets) must stay untouched."""
+    probe = Path(folder)
     while not probe.exists():
         probe = probe.parent
-    if not os.access(probe, os.W_OK):
+    if not (probe.stat().st_mode & 0o222) or not os.access(probe, os.W_OK):
         raise InputError(f"{folder}: cannot write there (read-only); choose another folder with {what}")
 
 
