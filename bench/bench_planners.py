@@ -9,7 +9,8 @@ voxel 3/64 m. The vehicle flies along the hallway axis at 0.4 m, the goal 10 m a
 
 Measured in the same process, per map size:
 * ``primitives`` (paper-comparison: 11 primitives x 16 points, c 0.2 m): one batched clearance
-  query + eq. (2); median and 90th percentile over repeats; also with the exact fcl check;
+  query + eq. (2); median and 90th percentile over repeats, again with Python's garbage
+  collector paused (its pauses are the tail); also with the exact fcl check;
 * the baseline: the original's exhaustive selection, every trajectory point against every
   occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
 * ``rrtstar`` (RRTstar, c 0.2 m, budget 20000 state checks or 0.5 s) and RRTConnect (first solution).
@@ -18,6 +19,7 @@ Measured in the same process, per map size:
 from __future__ import annotations
 
 import argparse
+import gc
 import time
 
 import numpy as np
@@ -82,6 +84,10 @@ def main() -> None:
         primitives.plan(state, goal, m)  # first query fills the map's lazy clearance field here
         first_s = time.perf_counter() - first_t0
         t_prim, plan = timed(lambda: primitives.plan(state, goal, m), args.repeats)
+        gc.collect()
+        gc.disable()  # attribute the tail: Python's cyclic GC pauses land inside some replans
+        t_nogc, _ = timed(lambda: primitives.plan(state, goal, m), args.repeats)
+        gc.enable()
         t_exact, plan_exact = timed(lambda: exact.plan(state, goal, m), max(3, args.repeats // 10))
         occupied = m.occupied_points()
         paths = primitives.candidates_world_m(state)
@@ -108,6 +114,7 @@ def main() -> None:
             f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied):\n"
             f"    primitives  {np.median(t_prim) * 1e3:8.3f} ms median, {np.percentile(t_prim, 90) * 1e3:8.3f} ms p90"
             f"   (chose A = {plan.info['amplitude_rad_s']:+.2f} rad/s, {plan.info['feasible_count']} feasible)\n"
+            f"    (GC paused) {np.median(t_nogc) * 1e3:8.3f} ms median, {np.percentile(t_nogc, 90) * 1e3:8.3f} ms p90\n"
             f"    exhaustive  {np.median(t_base) * 1e3:8.1f} ms   -> ours is {np.median(t_base) / np.median(t_prim):9.0f}x faster;"
             f" same choice and feasibility: {'yes' if same else 'NO'}\n"
             f"    exact fcl   {np.median(t_exact) * 1e3:8.1f} ms   (chose index {getattr(plan_exact, 'chosen_index', None)})\n"

@@ -93,7 +93,7 @@ def test_flown_setpoints_follow_the_checked_path():
         assert all(sp.vy_m_s == 0.0 and sp.vx_m_s == 0.5 for sp in setpoints)
         flown, psi = _fly(setpoints)
         checked = planner.library.points_body_m[k, planner.library.flown_points - 1, :2]
-        assert np.linalg.norm(flown[-1] - checked) < 5e-3  # mm-level: piecewise-constant yaw rate
+        assert np.linalg.norm(flown[-1] - checked) < 1e-3  # 0.3 mm at 10 Hz: piecewise-constant yaw rate
         assert abs(psi - planner.library.final_headings_rad[k]) < 1e-9
     assert len(setpoints) == 10 and all(abs(sp.duration_s - 0.1) < 1e-12 for sp in setpoints)
     del state
