@@ -49,7 +49,7 @@ class SweptVolumeCheck:
         self.radius_m = float(radius_m)
         self.voxel_size_m = float(voxel_size_m)
         paths = np.asarray(paths_world_m, dtype=np.float64)
-        paths = paths.reshape(-1, paths.shape[-2], 3) if paths.ndim >= 2 else paths.reshape(1, -1, 3)
+        paths = paths[None] if paths.ndim == 2 else paths  # (K, M, 3)
         cells = self._cells_near(np.asarray(occupied_world_m, dtype=np.float64).reshape(-1, 3), paths)
         self.cell_count = int(len(cells))
         self._manager = fcl.DynamicAABBTreeCollisionManager()
@@ -106,7 +106,6 @@ class SweptVolumeCheck:
 def swept_collisions(map_backend, paths_world_m: np.ndarray, radius_m: float) -> np.ndarray:
     """(K,) True where the swept capsule of path k touches an occupied cell of ``map_backend``."""
     paths = np.asarray(paths_world_m, dtype=np.float64)
-    single = paths.ndim == 2
-    paths = paths[None] if single else paths
+    paths = paths[None] if paths.ndim == 2 else paths
     check = SweptVolumeCheck(map_backend.occupied_points(), map_backend.voxel_size_m, radius_m, paths)
     return check.polylines_collide(paths)

@@ -87,7 +87,6 @@ def _fly(setpoints, yaw0=0.0):
 
 def test_flown_setpoints_follow_the_checked_path():
     planner = make(preset="paper-comparison")
-    state = state_at()
     for k in range(planner.library.count):
         setpoints = planner._setpoints(k, 0.4)
         assert all(sp.vy_m_s == 0.0 and sp.vx_m_s == 0.5 for sp in setpoints)
@@ -96,7 +95,6 @@ def test_flown_setpoints_follow_the_checked_path():
         assert np.linalg.norm(flown[-1] - checked) < 1e-3  # 0.3 mm at 10 Hz: piecewise-constant yaw rate
         assert abs(psi - planner.library.final_headings_rad[k]) < 1e-9
     assert len(setpoints) == 10 and all(abs(sp.duration_s - 0.1) < 1e-12 for sp in setpoints)
-    del state
 
 
 def test_library_is_computed_once_and_placed_rigidly():
