@@ -13,7 +13,8 @@ Measured in the same process, per map size:
   collector paused (its pauses are the tail); also with the exact fcl check;
 * the baseline: the original's exhaustive selection, every trajectory point against every
   occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
-* ``rrtstar`` (RRTstar, c 0.2 m, budget 20000 state checks or 0.5 s) and RRTConnect (first solution).
+* ``rrtstar`` (RRTstar, c 0.2 m, default budget: 10000 state checks, capped at 1 s) and RRTConnect
+  (first solution).
 """
 
 from __future__ import annotations
@@ -97,13 +98,14 @@ def main() -> None:
             base_repeats,
         )
         same = sel.index == plan.chosen_index and np.array_equal(sel.feasible, plan.feasible)
-        rrt_times, rrt_checks, connect_times = [], [], []
+        rrt_times, rrt_checks, connect_times, stops = [], [], [], set()
         for seed in range(args.rrt_repeats):
             rrt = RRTStarPlanner(RRTStarParams(min_clearance_m=0.2), Context(seed=seed))
             t0 = time.perf_counter()
             r = rrt.plan(state, goal, m)
             rrt_times.append(time.perf_counter() - t0)
             rrt_checks.append(r.info.get("state_checks", 0))
+            stops.add(r.info.get("stopped_by", type(r).__name__))
             connect = RRTStarPlanner(RRTStarParams(min_clearance_m=0.2, planner="RRTConnect"), Context(seed=seed))
             t0 = time.perf_counter()
             connect.plan(state, goal, m)
@@ -118,7 +120,7 @@ def main() -> None:
             f"    exhaustive  {np.median(t_base) * 1e3:8.1f} ms   -> ours is {np.median(t_base) / np.median(t_prim):9.0f}x faster;"
             f" same choice and feasibility: {'yes' if same else 'NO'}\n"
             f"    exact fcl   {np.median(t_exact) * 1e3:8.1f} ms   (chose index {getattr(plan_exact, 'chosen_index', None)})\n"
-            f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks)\n"
+            f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks, stopped by {'/'.join(sorted(stops))})\n"
             f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms"
         )
     if len(rows) > 1:

@@ -46,13 +46,16 @@ THREADED_PLANNERS = frozenset({"PRM", "PRMstar"})
 @dataclass(frozen=True)
 class SolveResult:
     """``points`` (N, dims) of the solution path (empty when none), ``exact`` when it reaches the
-    goal region, OMPL's ``status`` string, the number of state ``checks`` and ``time_s``."""
+    goal region, OMPL's ``status`` string, the number of state ``checks``, ``time_s``, and what
+    ended the search: ``stopped_by`` 'state_checks' or 'planner' (reproducible for a seed) or
+    'time' (the wall-clock budget: not reproducible)."""
 
     points: np.ndarray
     exact: bool
     status: str
     checks: int
     time_s: float
+    stopped_by: str = "planner"
 
 
 def solve(
@@ -111,16 +114,23 @@ def solve(
             stop = ob.plannerOrTerminationCondition(stop, budget)
         t0 = time.perf_counter()
         status = setup.solve(stop)
+        search_s = time.perf_counter() - t0
         label = status.asString()
+        if max_state_checks is not None and planner_name not in THREADED_PLANNERS and checks[0] >= max_state_checks:
+            stopped_by = "state_checks"
+        elif search_s >= time_budget_s:
+            stopped_by = "time"
+        else:
+            stopped_by = "planner"
         found = setup.haveSolutionPath()
         exact = bool(setup.haveExactSolutionPath())
         if found and simplify:
             setup.simplifySolution()
         elapsed = time.perf_counter() - t0
         if not found:
-            return SolveResult(np.zeros((0, dims)), False, label, checks[0], elapsed)
+            return SolveResult(np.zeros((0, dims)), False, label, checks[0], elapsed, stopped_by)
         path = setup.getSolutionPath()
         points = np.array([[path.getState(k)[i] for i in range(dims)] for k in range(path.getStateCount())])
-        return SolveResult(points, exact, label, checks[0], elapsed)
+        return SolveResult(points, exact, label, checks[0], elapsed, stopped_by)
     finally:
         ou.setLogLevel(previous_level)

@@ -38,9 +38,9 @@ class RRTStarParams(Params):
     planner: str = Field("RRTstar", description=f"OMPL geometric planner: one of {', '.join(OMPL_PLANNERS)}.")
     dimensions: Literal[2, 3] = Field(2, description="2: plan in the plane at the flight height; 3: plan in x, y, z.")
     min_clearance_m: float = Field(0.5, ge=0, description="Clearance c a valid state keeps from occupied cells.")
-    time_budget_s: float = Field(0.5, gt=0, description="Wall-clock planning budget per replan.")
+    time_budget_s: float = Field(1.0, gt=0, description="Wall-clock planning budget per replan (a safety cap).")
     max_state_checks: Optional[int] = Field(
-        20000, ge=1, description="Stop after this many state checks (reproducible for a seed; not PRM/PRMstar); null: time only."
+        10000, ge=1, description="Stop after this many state checks (reproducible for a seed; not PRM/PRMstar); null: time only."
     )
     speed_m_s: float = Field(0.5, gt=0, description="Speed along the path.")
     replan_period_s: float = Field(1.0, gt=0, description="How long the setpoints of one plan fly.")
@@ -215,6 +215,7 @@ class RRTStarPlanner(Planner):
         assert result is not None
         info.update(
             status=result.status, state_checks=result.checks, planning_time_s=result.time_s, exact_solution=result.exact,
+            stopped_by=result.stopped_by,
             grid_nodes=validity.nodes_computed, direct_queries=validity.direct_queries,
         )
         if path_world is None:

@@ -60,6 +60,7 @@ def test_same_seed_same_path_other_seed_other_path():
     a = make(5).plan(state_at(), goal, BLOCK)
     b = make(5).plan(state_at(), goal, BLOCK)
     c = make(6).plan(state_at(), goal, BLOCK)
+    assert a.info["stopped_by"] == "state_checks"  # the reproducible budget ended the search
     np.testing.assert_array_equal(a.path_world_m, b.path_world_m)
     assert a.setpoints == b.setpoints
     assert a.info["seed"] != c.info["seed"]
