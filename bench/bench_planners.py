@@ -9,8 +9,9 @@ voxel 3/64 m. The vehicle flies along the hallway axis at 0.4 m, the goal 10 m a
 
 Measured in the same process, per map size:
 * ``primitives`` (paper-comparison: 11 primitives x 16 points, c 0.2 m): one batched clearance
-  query + eq. (2); median and 90th percentile over repeats, again with Python's garbage
-  collector paused (its pauses are the tail); also with the exact fcl check;
+  query + eq. (2); median and 90th percentile of wall time over repeats, then of CPU time (no
+  preemption by other processes) and of wall time with Python's garbage collector paused, to
+  attribute the tail; also with the exact fcl check;
 * the baseline: the original's exhaustive selection, every trajectory point against every
   occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
 * ``rrtstar`` (RRTstar, c 0.2 m, default budget: 10000 state checks, capped at 1 s) and RRTConnect
@@ -56,12 +57,12 @@ def exhaustive_selection(paths: np.ndarray, occupied: np.ndarray, c: float, ampl
     return select_primitive(paths, clearance, c, amplitudes, goal)
 
 
-def timed(fn, repeats: int):
+def timed(fn, repeats: int, clock=time.perf_counter):
     times, result = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         result = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return np.array(times), result
 
 
@@ -85,8 +86,11 @@ def main() -> None:
         primitives.plan(state, goal, m)  # first query fills the map's lazy clearance field here
         first_s = time.perf_counter() - first_t0
         t_prim, plan = timed(lambda: primitives.plan(state, goal, m), args.repeats)
+        # Attribute the tail: CPU time excludes preemption by other processes; pausing the
+        # garbage collector removes its pauses.
+        t_cpu, _ = timed(lambda: primitives.plan(state, goal, m), args.repeats, clock=time.process_time)
         gc.collect()
-        gc.disable()  # attribute the tail: Python's cyclic GC pauses land inside some replans
+        gc.disable()
         t_nogc, _ = timed(lambda: primitives.plan(state, goal, m), args.repeats)
         gc.enable()
         t_exact, plan_exact = timed(lambda: exact.plan(state, goal, m), max(3, args.repeats // 10))
@@ -116,6 +120,7 @@ def main() -> None:
             f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied):\n"
             f"    primitives  {np.median(t_prim) * 1e3:8.3f} ms median, {np.percentile(t_prim, 90) * 1e3:8.3f} ms p90"
             f"   (chose A = {plan.info['amplitude_rad_s']:+.2f} rad/s, {plan.info['feasible_count']} feasible)\n"
+            f"    (CPU time)  {np.median(t_cpu) * 1e3:8.3f} ms median, {np.percentile(t_cpu, 90) * 1e3:8.3f} ms p90\n"
             f"    (GC paused) {np.median(t_nogc) * 1e3:8.3f} ms median, {np.percentile(t_nogc, 90) * 1e3:8.3f} ms p90\n"
             f"    exhaustive  {np.median(t_base) * 1e3:8.1f} ms   -> ours is {np.median(t_base) / np.median(t_prim):9.0f}x faster;"
             f" same choice and feasibility: {'yes' if same else 'NO'}\n"
