@@ -61,13 +61,17 @@ def make_views(camera: PinholeCamera, count: int):
     return views, truths
 
 
-def best_time(fn, repeats: int) -> float:
-    best = np.inf
+def best_time(fn, repeats: int) -> tuple[float, float]:
+    """Best wall time and the process CPU time of that repeat (CPU time is less affected by
+    other processes competing for the cores; with cv2's threads it can exceed wall time)."""
+    best, cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, cpu = wall, time.process_time() - c0
+    return best, cpu
 
 
 def map_slice(run_dir: Path, dataset: Path | None, z_range_m: tuple[float, float]) -> int:
@@ -182,8 +186,8 @@ def main(argv=None) -> int:
                 cv2.warpPerspective(gray, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
     est.estimate(ref, history)  # warm-up (ray tables, allocator)
-    t_estimate = best_time(lambda: est.estimate(ref, history), args.repeats)
-    t_warps = best_time(warps_only, args.repeats)
+    t_estimate, cpu_estimate = best_time(lambda: est.estimate(ref, history), args.repeats)
+    t_warps, _ = best_time(warps_only, args.repeats)
     depth = est.estimate(ref, history).depth_m
     ok = np.isfinite(depth) & np.isfinite(gt)
     ratio = np.maximum(depth[ok] / gt[ok], gt[ok] / depth[ok])
@@ -191,7 +195,8 @@ def main(argv=None) -> int:
     print(f"resolution {w}x{h}, hypotheses {params.hypotheses}, sources used {len(sources)}, cores {os.cpu_count()}, "
           f"cv2 threads {cv2.getNumThreads()}")
     print(f"load average (1 min, 5 min): {load1:.2f}, {load5:.2f}")
-    print(f"multiview estimate: {t_estimate * 1e3:.1f} ms  -> {1.0 / t_estimate:.2f} frames/s (best of {args.repeats})")
+    print(f"multiview estimate: {t_estimate * 1e3:.1f} ms  -> {1.0 / t_estimate:.2f} frames/s (best of {args.repeats}); "
+          f"process CPU time of that call {cpu_estimate * 1e3:.1f} ms")
     print(f"baseline, warps only ({len(sources) * params.hypotheses} warpPerspective): {t_warps * 1e3:.1f} ms; "
           f"estimate / baseline = {t_estimate / t_warps:.2f}")
     print(f"valid share {np.isfinite(depth).mean():.3f}; over valid pixels delta1 {np.mean(ratio < 1.25):.3f}, "
