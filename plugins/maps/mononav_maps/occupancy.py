@@ -30,6 +30,7 @@ from mononav_core.plyio import write_ply_points
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, cells_of_points, unpack
 from .inputs import check_frame
+from .npzfile import save_npz
 from .plymesh import height_colors, write_cubes_ply
 from .rays import hit_and_free_cells
 
@@ -219,8 +220,7 @@ class OccupancyMap(VoxelMap):
         for i, (_, hits, free) in enumerate(self._window):
             arrays[f"window_hits_{i}"] = hits
             arrays[f"window_free_{i}"] = free
-        with open(path, "wb") as f:  # np.savez would append .npz to a name without it
-            np.savez_compressed(f, **arrays)
+        save_npz(path, arrays)
         return path
 
     @classmethod

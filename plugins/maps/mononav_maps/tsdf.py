@@ -36,6 +36,7 @@ from mononav_core.plyio import write_ply_points
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, pack, unpack
 from .inputs import CheckedFrame, check_frame
+from .npzfile import save_npz
 from .occupancy import MapFullError
 
 _FORMAT = "mononav-tsdf-v1"
@@ -172,11 +173,7 @@ class TSDFMap(VoxelMap):
         idx = o3c.Tensor(np.asarray(buf_indices, dtype=np.int64)).to(self._device)
         keys = hm.key_tensor()[idx]
         for name in self._attrs:
-            attr = self._vbg.attribute(name)
-            if self._device.get_type() == o3c.Device.DeviceType.CPU:
-                attr.numpy()[np.asarray(buf_indices, dtype=np.int64)] = 0.0  # the view shares Open3D's memory
-            else:
-                attr[idx] = o3c.Tensor.zeros((len(buf_indices),) + tuple(attr.shape[1:]), o3c.float32, self._device)
+            self._write_voxels(name, buf_indices, 0.0)
         self._touched[np.asarray(buf_indices)] = 0
         self._dirty.append(pack(keys.cpu().numpy().astype(np.int64)))
         hm.erase(keys)
@@ -220,6 +217,15 @@ class TSDFMap(VoxelMap):
         idx = self._o3c.Tensor(np.asarray(buf, dtype=np.int64)).to(self._device)
         return attr[idx].cpu().numpy()
 
+    def _write_voxels(self, name: str, buf: np.ndarray, values) -> None:
+        """Set attribute ``name`` of the blocks at buffer indices ``buf`` (array or scalar)."""
+        attr, buf = self._vbg.attribute(name), np.asarray(buf, dtype=np.int64)
+        if self._device.get_type() == self._o3c.Device.DeviceType.CPU:
+            attr.numpy()[buf] = values  # the view shares Open3D's memory
+            return
+        full = np.broadcast_to(np.asarray(values, dtype=np.float32), (len(buf),) + tuple(attr.shape[1:]))
+        attr[self._o3c.Tensor(buf).to(self._device)] = self._o3c.Tensor(np.ascontiguousarray(full)).to(self._device)
+
     def _refresh_mirror(self, coords: np.ndarray) -> None:
         """Re-read the changed blocks from Open3D into the flag mirror; report obstacle changes."""
         o3c, R = self._o3c, self.params.block_resolution
@@ -260,7 +266,7 @@ class TSDFMap(VoxelMap):
                   "block_keys": hm.key_tensor()[buf].cpu().numpy(),
                   "block_touched": self._touched[buf.cpu().numpy()]}
         for name in self._attrs:
-            arrays[f"attr_{name}"] = self._vbg.attribute(name)[buf].cpu().numpy()
+            arrays[f"attr_{name}"] = self._read_voxels(name, buf.cpu().numpy())
         arrays.update(self._mirror.to_arrays("mirror_"))
         arrays.update(self._field.to_arrays("distance_"))
         for i, f in enumerate(self._retained):
@@ -270,8 +276,7 @@ class TSDFMap(VoxelMap):
             if f.color is not None:
                 arrays[f"window_color_{i}"] = f.color
         arrays["window_count"] = np.array(len(self._retained))
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+        save_npz(path, arrays)
         return path
 
     @classmethod
@@ -294,7 +299,7 @@ class TSDFMap(VoxelMap):
             buf, _ = m._vbg.hashmap().activate(o3c.Tensor(keys.astype(np.int32)).to(m._device))
             idx = buf.to(o3c.int64)
             for name in m._attrs:
-                m._vbg.attribute(name)[idx] = o3c.Tensor(data[f"attr_{name}"]).to(m._device)
+                m._write_voxels(name, idx.cpu().numpy(), data[f"attr_{name}"])
             m._touched[idx.cpu().numpy()] = data["block_touched"]
         m._mirror.load_arrays(data, "mirror_")
         m._field.load_arrays(data, "distance_")
