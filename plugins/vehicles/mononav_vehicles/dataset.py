@@ -218,8 +218,11 @@ class DatasetVehicle(Vehicle):
 
 
 def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path:
-    """A generated MonoNav-layout recording: a level camera flying 0.25 m per frame towards a
-    textured wall 4 m ahead, with exact kinect depth (for the combination tests and examples)."""
+    """A generated MonoNav-layout recording, geometrically consistent: a level camera flying
+    diagonally (0.2 m forward, 0.1 m left per frame) towards a textured wall 4 m ahead, each
+    image ray-traced onto the wall, with exact kinect depth (for the combination tests)."""
+    import os
+    import shutil
     import tempfile
 
     import cv2
@@ -229,23 +232,32 @@ def synthetic_recording(folder: Optional[Path] = None, frames: int = 12) -> Path
     from mononav_core.frames import T_BODY_CAMERA_FORWARD
     from mononav_core.geometry import pose_2d
 
-    folder = Path(folder) if folder is not None else Path(tempfile.gettempdir()) / f"mononav-synthetic-recording-v2-{frames}"
+    folder = Path(folder) if folder is not None else Path(tempfile.gettempdir()) / f"mononav-synthetic-recording-v3-{frames}"
     if (folder / "complete").exists():
         return folder
-    import os
-    import shutil
-
     # Written aside and renamed, so parallel test workers never read a half-written folder.
     staging = folder.with_name(f"{folder.name}.tmp{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
-    camera = PinholeCamera(64, 48, 52.5, 52.5, 31.5, 23.5)  # the Kinect camera at 1/10 size
+    camera = PinholeCamera(128, 96, 105.0, 105.0, 63.5, 47.5)  # the Kinect camera at 1/5 size
+    wall_x_m, texels_per_m = 4.0, 64.0
+    rng = np.random.default_rng(0)
+    texture = cv2.GaussianBlur(rng.integers(0, 255, (768, 768, 3)).astype(np.uint8), (0, 0), 1.5)
     writer = MonoNavWriter(staging)
     writer.write_intrinsics(camera)
-    texture = cv2.resize(np.random.default_rng(0).integers(0, 255, (12, 16, 3)).astype(np.uint8), (64, 48))
+    rays = camera.ray_directions()
     for i in range(frames):
-        T_world_camera = pose_2d(0.25 * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
-        writer.write_frame(i, texture, T_world_camera, timestamp_s=0.25 * i)
-        writer.write_kinect(i, texture, np.full(camera.shape, 4.0 - 0.25 * i, np.float32), camera=camera)
+        T_world_camera = pose_2d(0.2 * i, 0.1 * i, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
+        R, c = T_world_camera[:3, :3], T_world_camera[:3, 3]
+        d_world = rays @ R.T
+        t = (wall_x_m - c[0]) / d_world[..., 0]
+        hit = c + d_world * t[..., None]
+        # Wall texture coordinates: y (left) and z (up), centred on the texture image.
+        u = (384 - hit[..., 1] * texels_per_m).astype(np.float32)
+        v = (384 - (hit[..., 2] - 1.0) * texels_per_m).astype(np.float32)
+        image = cv2.remap(texture, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        depth = np.full(camera.shape, wall_x_m - c[0], np.float32)  # fronto-parallel wall: constant z
+        writer.write_frame(i, image, T_world_camera, timestamp_s=0.25 * i)
+        writer.write_kinect(i, image, depth, camera=camera)
     (staging / "complete").write_text("ok\n")
     try:
         os.rename(staging, folder)
