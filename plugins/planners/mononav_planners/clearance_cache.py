@@ -68,6 +68,10 @@ class ClearanceValidity:
         self._blocks[key] = (values, known)
         return values, known
 
+    def _known(self, q) -> bool:
+        point = np.asarray(q, dtype=np.float64)[None]
+        return bool(np.asarray(self.map.known(self.to_world(point)), dtype=bool)[0])
+
     def _direct(self, q: np.ndarray) -> bool:
         self.direct_queries += 1
         return bool(self.clearance_ok(q[None])[0])
@@ -83,14 +87,14 @@ class ClearanceValidity:
         values, known = self._block_values(key)
         local = tuple(i % block for i in index)
         if not known[local]:
+            # Unseen around here: an unseen state is invalid (clearance 0) without a clearance query.
+            if not self._known(q):
+                return False
             return self._direct(np.asarray(q, dtype=np.float64))
         g = float(values[local])
         r = math.sqrt(sum((q[i] - (lower[i] + index[i] * h)) ** 2 for i in range(self.dims)))
         if g + r < self.c:
             return False
         if g - r >= self.c:
-            if self.unknown_occupied:
-                point = np.asarray(q, dtype=np.float64)[None]
-                return bool(np.asarray(self.map.known(self.to_world(point)), dtype=bool)[0])
-            return True
+            return self._known(q) if self.unknown_occupied else True
         return self._direct(np.asarray(q, dtype=np.float64))
