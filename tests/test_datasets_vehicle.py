@@ -129,3 +129,30 @@ def test_image_size_mismatch_is_reported(tmp_path):
     v.start()
     with pytest.raises(InputError, match=r"crazyflie_frame-000000\.rgb\.jpg: image is 64x48, the camera is 640x480"):
         v.observe()
+
+
+def test_generated_recording_is_geometrically_consistent(tmp_path):
+    """Pixels of frame 0 lifted with the recorded depth and pose land on the same wall texture in
+    frame 6 (what multi-view depth estimation needs from the combination-test recording)."""
+    from mononav_core.datasets.mononav import read_mononav
+    from mononav_core.geometry import invert, transform_points
+    from mononav_vehicles.dataset import synthetic_recording
+
+    rec = read_mononav(synthetic_recording(tmp_path / "syn"))
+    cam = rec.depth_camera
+    a, b = rec[0], rec[6]
+    img_a, img_b, depth_a = a.load_depth_image(), b.load_depth_image(), a.load_depth()
+    v, u = np.mgrid[10:86:4, 10:118:4]
+    rays = cam.ray_directions()[v, u]
+
+    def photometric_error(depth_scale):
+        points_a = rays * (depth_scale * depth_a[v, u] / rays[..., 2])[..., None]
+        points_b = transform_points(invert(b.T_world_camera) @ a.T_world_camera, points_a.reshape(-1, 3))
+        uv = cam.project(points_b)
+        inside = np.all((uv >= 0) & (uv <= [cam.width - 1, cam.height - 1]), axis=1)
+        assert inside.mean() > 0.3
+        ub, vb = np.round(uv[inside]).astype(int).T
+        return np.abs(img_a[v, u].reshape(-1, 3)[inside].astype(int) - img_b[vb, ub].astype(int)).mean()
+
+    right, wrong = photometric_error(1.0), photometric_error(1.3)
+    assert right < 0.5 * wrong, (right, wrong)
