@@ -140,8 +140,10 @@ def test_map_field_matches_full_edt_after_frames_and_queries(backend):
         _fill_room(m, [T], camera, times)
         m.clearance(rng.uniform([-1, -1, 0.5], [1.5, 1, 1.5], size=(60, 3)))  # partial refreshes
     # Later views carve or confirm what earlier ones saw, so obstacles also disappear.
+    assert len(m.occupied_points()) > 100
     cells = np.stack(np.meshgrid(np.arange(-50, 70, 3), np.arange(-50, 50, 3), np.arange(0, 50, 3), indexing="ij"), -1).reshape(-1, 3)
     got = m._field.distance_at_cells(cells)
+    assert 0.1 < np.mean(got < m.max_clearance_m) < 0.9  # the probes see both near and far cells
     np.testing.assert_allclose(got, _exact_map_field(m, cells).astype(np.float32), atol=1e-6)
 
 
@@ -165,8 +167,8 @@ def test_save_load_keeps_a_partly_computed_field(backend, tmp_path):
     else:
         m, times = TSDFMap(TSDFMap.Params(block_count=600, color=False)), 4
     _fill_room(m, [camera_pose(0.1, 0.05, EYE_Z, 0.0), camera_pose(0.1, 0.05, EYE_Z, np.pi)], CAMERA, times)
-    m.clearance(np.array([[1.0, 0.0, 1.0]]))  # computes a few blocks, leaves the rest stale
-    assert m._field.pending
+    m.clearance(np.array([[2.5, 0.0, 1.0]]))  # near a wall: computes a few blocks, leaves the rest stale
+    assert len(m._field.stale_blocks()) > 100 and len(m._field.store) > 0  # partly computed
     loaded = type(m).load(m.save(tmp_path / "map.npz"))
     np.testing.assert_array_equal(loaded._field.stale_blocks(), m._field.stale_blocks())
     rng = np.random.default_rng(5)
