@@ -14,7 +14,9 @@ vehicle:
   type: sim
   world:
     family: straight-hallway     # straight-hallway, t-intersection, left-turn, right-turn, curved-hallway, open-hall-columns, dead-end
-    random_obstacles: 2          # seeded boxes and columns along the corridor
+    obstacles:                   # a box against the left wall, 6 m ahead: the vehicle must swerve right
+      - {kind: box, center_xy_m: [6.0, 0.85], size_m: [0.6, 0.8, 1.2]}
+    random_obstacles: 0          # seeded boxes and columns along the corridor
 
 depth:
   type: oracle                   # weight-free alternatives: multiview; learned: zoedepth, depth-anything

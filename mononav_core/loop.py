@@ -43,14 +43,15 @@ class Components:
 
 
 def check_compatibility(specs: dict) -> list[str]:
-    """Reasons why the selected component classes cannot work together (empty when they can)."""
+    """Reasons why the selected components (classes or built instances) cannot work together."""
     provided = set(getattr(specs["vehicle"], "provides", frozenset()))
     problems = []
     for section in ("depth", "map", "planner"):
         cls = specs[section]
         missing = set(getattr(cls, "requires", frozenset())) - provided
         if missing:
-            problems.append(f"{section} plugin {cls.__name__} requires {', '.join(sorted(missing))}, which the vehicle does not provide")
+            name = cls.__name__ if isinstance(cls, type) else type(cls).__name__
+            problems.append(f"{section} plugin {name} requires {', '.join(sorted(missing))}, which the vehicle does not provide")
     return problems
 
 
@@ -77,6 +78,11 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None) -> Co
                 pass
         raise
     comps = Components(names={s: specs[s].name for s in specs}, **built)
+    # A built vehicle may provide less than its class (a recording without depth).
+    problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth, "map": comps.map, "planner": comps.planner})
+    if problems:
+        comps.close()
+        raise ConfigError(f"{config.source}: {problems[0]}")
     need = comps.planner.required_clearance_m
     if need > comps.map.max_clearance_m + 1e-9:
         comps.close()

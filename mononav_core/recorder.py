@@ -60,9 +60,10 @@ class RunRecorder:
                                *(f"{t.get(k, 0.0):.3f}" for k in ("retarget_ms", "depth_ms", "integrate_ms"))])
         if self._writer is not None:
             if self.record_frames:
-                self._writer.write_frame(frame.index, frame.image, frame.T_world_camera)
+                self._writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)
             if self.record_views and record.views:
-                self._writer.write_kinect(frame.index, record.views[0].image, record.depths[0].depth_m)
+                self._writer.write_kinect(frame.index, record.views[0].image, record.depths[0].depth_m,
+                                          camera=record.views[0].camera)
 
     @hookimpl
     def mononav_step(self, run, record):
