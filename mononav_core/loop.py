@@ -55,11 +55,17 @@ def check_compatibility(specs: dict) -> list[str]:
     return problems
 
 
-def build_components(config: RunConfig, output_dir: Optional[Path] = None) -> Components:
-    """Instantiate the four components of a validated config; config errors name the section."""
+def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_depth: bool = True) -> Components:
+    """Instantiate the four components of a validated config; config errors name the section.
+
+    ``uses_depth=False`` (replay over a finished map) skips the depth estimator's requirements:
+    it is built but never asked for depth."""
     context = Context(seed=config.seed, config_dir=config.config_dir, output_dir=output_dir)
     specs = config.components
-    problems = check_compatibility({s: spec.cls for s, spec in specs.items()})
+    checked = {s: spec.cls for s, spec in specs.items()}
+    if not uses_depth:
+        checked["depth"] = object
+    problems = check_compatibility(checked)
     if problems:
         raise ConfigError(f"{config.source}: {problems[0]}")
     built = {}
@@ -79,7 +85,8 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None) -> Co
         raise
     comps = Components(names={s: specs[s].name for s in specs}, **built)
     # A built vehicle may provide less than its class (a recording without depth).
-    problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth, "map": comps.map, "planner": comps.planner})
+    problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth if uses_depth else object,
+                                    "map": comps.map, "planner": comps.planner})
     if problems:
         comps.close()
         raise ConfigError(f"{config.source}: {problems[0]}")
@@ -202,9 +209,9 @@ class Run:
         wall_start = time.perf_counter()
         t_start = None
         started = False
+        self.goal_world_m = self._resolve_goal()  # a bad goal is a config error: before anything starts
         self.hook.mononav_run_start(run=self)
         try:
-            self.goal_world_m = self._resolve_goal()
             state = vehicle.start()
             started = True
             t_start = vehicle.clock_s()

@@ -149,7 +149,7 @@ def replay(
     output = Path(output)
     check_writable(output)
     output.mkdir(parents=True, exist_ok=True)
-    components = build_components(config, output)
+    components = build_components(config, output, uses_depth=(mode != "final"))
     drawer = writer = None
     try:
         vehicle, planner = components.vehicle, components.planner
