@@ -31,7 +31,10 @@ def _load(kind, name):
         cls = REGISTRY.load(kind, name)
     except MonoNavError as exc:
         return None, f"plugin {name} is broken: {exc}"
-    params = cls.combination_test_params()
+    try:
+        params = cls.combination_test_params()
+    except Exception as exc:  # a failure to prepare is a test failure, not a skip
+        params = {"__prepare_error__": f"{name}.combination_test_params() failed: {type(exc).__name__}: {exc}"}
     return cls, params
 
 
@@ -50,6 +53,9 @@ def _combinations():
 @pytest.mark.slow
 @pytest.mark.parametrize("names,loaded", list(_combinations()))
 def test_combination_episode(names, loaded, tmp_path):
+    for section in SECTIONS:
+        if "__prepare_error__" in loaded[section][1]:
+            pytest.fail(loaded[section][1]["__prepare_error__"])
     data = {"seed": 7, "run": dict(EPISODE), "output": {"dir": str(tmp_path)}}
     for section in SECTIONS:
         data[section] = {"type": names[section], **loaded[section][1]}

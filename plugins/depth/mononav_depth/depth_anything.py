@@ -25,7 +25,9 @@ class DepthAnythingEstimator(TransformersDepthEstimator):
     def _save_tiny_checkpoint(cls, folder):
         from .tiny_models import save_tiny_depth_anything
 
-        return save_tiny_depth_anything(folder)
+        # A random metric head answers about half of max_depth everywhere: 6 m keeps that inside
+        # the maps' 7 m depth range, so the combination episode has something to fuse.
+        return save_tiny_depth_anything(folder, max_depth_m=6)
 
     class Params(TransformersParams):
         checkpoint: str = Field(

@@ -45,7 +45,7 @@ def save_tiny_zoedepth(folder: Path, seed: int = 0, size=(64, 96)) -> Path:
     return folder
 
 
-def save_tiny_depth_anything(folder: Path, seed: int = 0, size=(70, 70)) -> Path:
+def save_tiny_depth_anything(folder: Path, seed: int = 0, size=(70, 70), max_depth_m: int = 20) -> Path:
     from transformers import DepthAnythingConfig, DepthAnythingForDepthEstimation, Dinov2Config
     from transformers.models.dpt.image_processing_pil_dpt import DPTImageProcessorPil
 
@@ -55,7 +55,7 @@ def save_tiny_depth_anything(folder: Path, seed: int = 0, size=(70, 70)) -> Path
     )
     config = DepthAnythingConfig(
         backbone_config=backbone, reassemble_hidden_size=32, neck_hidden_sizes=[8, 16, 32, 32],
-        fusion_hidden_size=16, head_hidden_size=8, depth_estimation_type="metric", max_depth=20,
+        fusion_hidden_size=16, head_hidden_size=8, depth_estimation_type="metric", max_depth=int(max_depth_m),
     )
     model = DepthAnythingForDepthEstimation(config).eval()
     _randomise(model, seed)
