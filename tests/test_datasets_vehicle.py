@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -18,15 +17,8 @@ from mononav_core.types import Setpoint
 _HERE = Path(__file__).resolve().parent
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, _HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-mononav_fixture = _load("test_datasets_mononav")
-tum_fixture = _load("test_datasets_tum")
+import mononav_fixture  # noqa: E402
+import tum_fixture  # noqa: E402
 SETPOINT = Setpoint(0.5, 0.0, 0.3, 1.0, 0.2)
 
 

@@ -132,13 +132,10 @@ def test_replay_over_the_saved_final_map(live_run, tmp_path, capsys):
 
 def _tum_with_wall(folder: Path):
     """A TUM fixture (see test_datasets_tum) facing a flat wall: recorded depth fuses into a plane."""
-    import importlib.util
+    import tum_fixture
 
-    spec = importlib.util.spec_from_file_location("tum_fixture", Path(__file__).with_name("test_datasets_tum.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    module.write_tum(folder, n=5)
-    return module
+    tum_fixture.write_tum(folder, n=5)
+    return tum_fixture
 
 
 def test_reconstruct_tum_with_recorded_depth(tmp_path, capsys):
@@ -157,13 +154,10 @@ def test_reconstruct_tum_with_recorded_depth(tmp_path, capsys):
 def test_reconstruct_errors(tmp_path, capsys):
     assert main(["reconstruct", str(tmp_path / "missing")]) == 2
     assert "dataset folder not found" in capsys.readouterr().err
-    import importlib.util
+    import mononav_fixture
 
-    spec = importlib.util.spec_from_file_location("mn_fixture", Path(__file__).with_name("test_datasets_mononav.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
     rec = tmp_path / "rec"
-    module.write_sample(rec, n=3, kinect=False)
+    mononav_fixture.write_sample(rec, n=3, kinect=False)
     assert main(["reconstruct", str(rec), "--use-recorded-depth", "--output", str(tmp_path / "o")]) == 2
     assert "images: kinect needs the recorded depth" in capsys.readouterr().err
     assert main(["reconstruct", str(rec), "--set", "depth.type=nope"]) == 2

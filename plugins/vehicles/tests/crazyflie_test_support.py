@@ -1,13 +1,10 @@
 """Shared pieces of the Crazyflie tests: a registered fake Crazyflie, a short video, fast params.
 
-Test files load this module (and the fake driver) by path, since pytest runs with
-``--import-mode=importlib`` and the tests folder is not a package.
+Test files import it by name: this folder is on pytest's ``pythonpath`` (pyproject.toml).
 """
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
 from pathlib import Path
 
@@ -16,18 +13,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 
-def load_helper(name: str):
-    """Import ``HERE/name.py`` once under its own name."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fake = load_helper("crazyflie_fake_crtp")
+import crazyflie_fake_crtp as fake  # noqa: E402
 
 WIDTH, HEIGHT = 64, 48
 

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -16,17 +13,9 @@ from mononav_core.testing.vehicles import VehicleContract  # noqa: E402
 from mononav_core.types import Setpoint  # noqa: E402
 
 
-def _support():
-    name = "crazyflie_test_support"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
-support = _support()
+import crazyflie_test_support as support  # noqa: E402
 _counter = itertools.count()
 
 

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,17 +19,9 @@ from mononav_core.runner import execute_run  # noqa: E402
 from mononav_core.types import DepthImage  # noqa: E402
 
 
-def _support():
-    name = "crazyflie_test_support"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
-support = _support()
+import crazyflie_test_support as support  # noqa: E402
 
 
 class SlowFarDepth(DepthEstimator):

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,17 +11,9 @@ pytest.importorskip("cflib")
 pytest.importorskip("cv2")
 
 
-def _support():
-    name = "crazyflie_test_support"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
-support = _support()
+import crazyflie_test_support as support  # noqa: E402
 fake = support.fake
 
 from mononav_core.types import Setpoint  # noqa: E402
