@@ -68,6 +68,16 @@ def test_world_seed_changes_the_open_hall_columns():
     assert np.array_equal(fixed[0].world.vertices_m, fixed[1].world.vertices_m)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_random_obstacles_leave_the_configured_passage(seed):
+    v = make({"family": "straight-hallway", "random_obstacles": 5, "obstacle_passage_m": 1.3}, seed=seed)
+    # Across the corridor at every x, some point at flight height is 0.65 m from everything.
+    ys = np.linspace(-1.25, 1.25, 251)
+    for x in np.arange(2.0, 12.0, 0.1):
+        d = v.scene.distance(np.stack([np.full_like(ys, x), ys, np.full_like(ys, 1.0)], axis=1))
+        assert d.max() >= 0.65 - 0.02, f"no 1.3 m passage at x = {x:.1f} m (seed {seed})"
+
+
 def test_random_obstacles_keep_start_and_goal_free():
     v = make({"family": "straight-hallway", "random_obstacles": 6}, seed=5)
     assert (v.world.material == 3).sum() > 0

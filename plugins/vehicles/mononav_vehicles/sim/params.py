@@ -96,6 +96,11 @@ class WorldParams(Params):
     column_radius_m: float = Field(0.2, gt=0)
     obstacles: list[Obstacle] = Field([], description="Explicit obstacles (box, column, door-frame).")
     random_obstacles: int = Field(0, ge=0, description="Seeded random boxes/columns along the main corridor.")
+    obstacle_passage_m: float = Field(
+        1.3, gt=0,
+        description="Free width kept beside every random obstacle: at least 2 c + 2 body radii for the planner's c "
+        "(1.14 m for the paper-hardware c = 0.5 m); obstacles that cannot leave it are not placed.",
+    )
     mirror: bool = Field(False, description="Mirror the world left-right (y -> -y).")
     start_xy_m: Optional[XY] = Field(None, description="Start position (default: the family's, or [0, 0] for a mesh).")
     start_yaw_deg: float = 0.0

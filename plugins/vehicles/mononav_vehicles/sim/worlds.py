@@ -249,19 +249,26 @@ def _dead_end(b, p: WorldParams, L):
 
 
 def _random_obstacles(b, p: WorldParams, L, rng, area):
-    """Boxes and columns along the main corridor, always leaving a 0.7 m passage beside them."""
+    """Boxes and columns along the main corridor, always leaving ``obstacle_passage_m`` free on one side."""
     W = p.width_m
     lo, hi = area
     x_end = min(hi[0], L) - 1.0 if L > 0 else hi[0] - 1.0
     if x_end <= 2.0:
         return
     half = W / 2 if L > 0 else (hi[1] - lo[1]) / 2
+    passage = p.obstacle_passage_m
+    last_x = -np.inf
     for x in np.sort(rng.uniform(2.0, x_end, p.random_obstacles)):
         size = rng.uniform(0.3, 0.6)
-        if 2 * half - size < 0.8:
-            continue
+        reach = size / math.sqrt(2.0)  # half-diagonal: a box turned by any yaw stays within it
+        # Offset |y| toward one wall so the far side keeps the passage: half + |y| - reach >= passage.
+        lo_y, hi_y = max(0.0, passage - half + reach), half - reach
         side = rng.choice([-1.0, 1.0])
-        y = side * rng.uniform(0.0, max(0.0, half - size / 2 - 0.75))
+        # Two obstacles side by side could close the corridor: keep them apart along x.
+        if lo_y > hi_y or x - last_x < 2 * reach + 0.6:
+            continue
+        last_x = x
+        y = side * rng.uniform(lo_y, hi_y)
         if rng.random() < 0.5:
             b.column((x, y), size / 2, p.height_m)
         else:
