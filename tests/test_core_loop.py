@@ -147,3 +147,14 @@ def test_multiple_views_are_fused_with_their_own_pose(tmp_path, registry):
     on_side = np.abs(np.abs(pts[:, 1]) - 1.25) < 0.15
     on_end = np.abs(pts[:, 0] - 12.0) < 0.15
     assert np.mean(on_side | on_end) > 0.98
+
+
+def test_ctrl_c_lands_and_saves(tmp_path, registry):
+    summary, run = fly(tmp_path, registry, vehicle={"interrupt_after_steps": 12})
+    assert summary["outcome"] == "interrupted" and summary["steps"] == 12
+    assert run.components.vehicle.landed
+    assert (tmp_path / "run" / "summary.json").exists()
+    (tmp_path / "cli").mkdir()
+    res = run_cli("run", write_toy_config(tmp_path / "cli", vehicle={"interrupt_after_steps": 5}), "--output", tmp_path / "int")
+    assert res.returncode == 130
+    assert json.loads((tmp_path / "int" / "summary.json").read_text())["outcome"] == "interrupted"
