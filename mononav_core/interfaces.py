@@ -201,6 +201,12 @@ class Vehicle(Component):
         return False
 
     @property
+    def autonomous(self) -> bool:
+        """False while a human holds the vehicle (e.g. before the Crazyflie's 'g' key): the loop
+        keeps sensing and mapping but neither plans nor spends its warm-start plans."""
+        return True
+
+    @property
     def commands_ignored(self) -> bool:
         """True for playback vehicles whose motion does not depend on setpoints."""
         return False

@@ -24,6 +24,7 @@ from .pipeline import FramePipeline, FrameRecord, PluginFailure
 from .types import Observation, Plan, Setpoint, StepEvents, Stop, VehicleState
 
 OUTCOMES = ("goal_reached", "stopped", "collision", "timeout", "error", "interrupted")
+HOLD_STEP_S = 0.1  # how long one hold setpoint lasts while the vehicle is not autonomous
 
 
 @dataclass
@@ -243,6 +244,16 @@ class Run:
                 if now - t_start >= settings.max_time_s:
                     outcome, reason = "timeout", f"time limit of {settings.max_time_s} s reached"
                     break
+                if not vehicle.autonomous:
+                    # Manual control: keep mapping, hold position; plan afresh once autonomy starts.
+                    pending.clear()
+                    events = vehicle.apply(Setpoint(0.0, 0.0, 0.0, state.height_m, HOLD_STEP_S))
+                    if events.collision or events.must_land:
+                        outcome = "collision" if events.collision else "stopped"
+                        reason = events.message or outcome
+                        collision_point = events.collision_point_world_m
+                        break
+                    continue
                 period_over = settings.replan_period_s is not None and now - plan_started_s >= settings.replan_period_s
                 if not pending or period_over:
                     if settings.max_replans is not None and self.replans >= settings.max_replans:

@@ -158,3 +158,12 @@ def test_ctrl_c_lands_and_saves(tmp_path, registry):
     res = run_cli("run", write_toy_config(tmp_path / "cli", vehicle={"interrupt_after_steps": 5}), "--output", tmp_path / "int")
     assert res.returncode == 130
     assert json.loads((tmp_path / "int" / "summary.json").read_text())["outcome"] == "interrupted"
+
+
+def test_no_planning_while_a_human_holds_the_vehicle(tmp_path, registry):
+    held, _ = fly(tmp_path, registry, vehicle={"manual_until_s": 3.0}, run={"warm_start_plans": 2})
+    free, _ = fly(tmp_path, registry, run={"warm_start_plans": 2})
+    assert held["outcome"] == free["outcome"] == "goal_reached"
+    # The same plans are flown once autonomy starts; the held seconds only added frames.
+    assert held["replans"] == free["replans"]
+    assert held["frames"] > free["frames"] and held["sim_time_s"] == pytest.approx(free["sim_time_s"] + 3.0, abs=0.11)

@@ -338,6 +338,11 @@ class CrazyflieVehicle(Vehicle):
                 self._set_hover()
         return reason
 
+    @property
+    def autonomous(self) -> bool:
+        """False until 'g' (or ``autonomy_at_start``): the loop then maps but does not plan."""
+        return bool(self._autonomy)
+
     # -- flying ---------------------------------------------------------------------------------------
     def apply(self, setpoint: Setpoint) -> StepEvents:
         if not self._flying:
