@@ -53,11 +53,7 @@ class OccupancyParams(VoxelMapParams):
     miss_probability: float = Field(0.4, gt=0.0, lt=0.5)
     clamp_min_probability: float = Field(0.12, gt=0.0, lt=0.5)
     clamp_max_probability: float = Field(0.97, gt=0.5, lt=1.0)
-    occupied_probability: float = Field(
-        0.8, gt=0.0, lt=1.0,
-        description="a cell is occupied above this; 0.8 needs two consistent hits (OctoMap hit 0.7), which filters "
-        "single-frame depth noise the way the TSDF weight threshold does",
-    )
+    occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
     max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
     on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
 

@@ -131,7 +131,7 @@ def _exact_map_field(m, cells):
 @pytest.mark.parametrize("backend", ["occupancy", "tsdf"])
 def test_map_field_matches_full_edt_after_frames_and_queries(backend):
     if backend == "occupancy":
-        m, times, camera = OccupancyMap(OccupancyMap.Params(ray_stride_px=2, occupied_probability=0.5)), 1, CAMERA
+        m, times, camera = OccupancyMap(OccupancyMap.Params(ray_stride_px=2)), 1, CAMERA
     else:
         m, times, camera = TSDFMap(TSDFMap.Params(block_count=600, color=False)), 4, CAMERA
     rng = np.random.default_rng(2)
@@ -148,7 +148,7 @@ def test_map_field_matches_full_edt_after_frames_and_queries(backend):
 
 
 def test_occupancy_window_changes_are_tracked_exactly():
-    m = OccupancyMap(OccupancyMap.Params(ray_stride_px=2, window_frames=2, occupied_probability=0.5))
+    m = OccupancyMap(OccupancyMap.Params(ray_stride_px=2, window_frames=2))
     from mononav_core.testing.maps import wall_depth
 
     rng = np.random.default_rng(4)
@@ -163,7 +163,7 @@ def test_occupancy_window_changes_are_tracked_exactly():
 @pytest.mark.parametrize("backend", ["occupancy", "tsdf"])
 def test_save_load_keeps_a_partly_computed_field(backend, tmp_path):
     if backend == "occupancy":
-        m, times = OccupancyMap(OccupancyMap.Params(ray_stride_px=2, occupied_probability=0.5)), 1
+        m, times = OccupancyMap(OccupancyMap.Params(ray_stride_px=2)), 1
     else:
         m, times = TSDFMap(TSDFMap.Params(block_count=600, color=False)), 4
     _fill_room(m, [camera_pose(0.1, 0.05, EYE_Z, 0.0), camera_pose(0.1, 0.05, EYE_Z, np.pi)], CAMERA, times)

@@ -10,7 +10,7 @@ from mononav_maps.occupancy import MapFullError, OccupancyMap
 
 
 class TestOccupancyContract(MapBackendContract):
-    frames_for_confidence = 2  # occupied_probability 0.8: two consistent hits (hit 0.7)
+    frames_for_confidence = 1
     carves_free_space = True
     supports_unknown_occupied = True
 
