@@ -1,17 +1,23 @@
 """Fit (or just check) the oracle's ``zoedepth`` error profile against the paper's Table 1.
 
-    python bench/calibrate_oracle.py            # metrics of the current profile
-    python bench/calibrate_oracle.py --fit      # Nelder-Mead search, prints a new profile
+    python bench/calibrate_oracle.py                    # metrics of the current profile
+    python bench/calibrate_oracle.py --sim              # ... also on views of real simulated flights
+    python bench/calibrate_oracle.py --sim --fit        # Nelder-Mead search on those views, prints a profile
+    python bench/calibrate_oracle.py --max-depth-m 10   # ZoeDepth's NYU evaluation range (gt <= 10 m)
 
-The metrics are computed on analytic corridor views (mononav_core.testing.depth.hallway_depth_set)
-and, with --sim, on the simulator's hallways when the `sim` vehicle is installed.
+The analytic corridor views come from mononav_core.testing.depth.hallway_depth_set. With --sim the
+ground-truth views are those of closed-loop flights of configs/default.yaml (the navigation loop
+with the oracle in it, so the trajectory depends on the profile in use) in each --family, as
+`mononav eval-depth` sees them; the fit runs on them at half resolution.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,72 +28,118 @@ from mononav_depth.oracle import ZOEDEPTH_PROFILE, ErrorModel
 
 KEYS = ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m")
 # Parameters the search moves (the others stay as in the profile).
-FREE = ("compression", "scale_log_mean", "scale_log_sigma", "distortion_log_sigma", "pixel_log_sigma",
-        "blobs_per_view", "blob_log_mean")
+FREE = ("near_knee_m", "near_compression", "scale_log_sigma", "distortion_log_sigma", "blobs_per_view", "blob_log_mean")
+REPO = Path(__file__).resolve().parents[1]
 
 
-def evaluate(model: ErrorModel, depths, camera, seeds=range(4)) -> dict:
+def evaluate(model: ErrorModel, depths, camera, seeds=range(4), max_depth_m=math.inf) -> dict:
     acc = DepthMetricsAccumulator()
     for seed in seeds:
         for i, gt in enumerate(depths):
             est = model.apply(gt, np.random.default_rng([seed, i]))
-            acc.add(compute_depth_metrics(est, gt, camera))
+            acc.add(compute_depth_metrics(est, gt, camera, max_depth_m=max_depth_m))
     m = acc.mean().as_dict()
     return {k: m[k] for k in KEYS}
 
 
-# RMSE and PCD depend on the scenes' depth range and point density more than the other
-# metrics, so they weigh less in the fit.
-WEIGHTS = {"delta1": 1.0, "delta2": 1.0, "delta3": 1.0, "rel": 1.0, "rmse_m": 0.5, "log10": 1.0, "pcd_m": 0.3}
-
-
 def loss(metrics: dict) -> float:
-    return float(sum(WEIGHTS[k] * ((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / PAPER_ZOEDEPTH_MAV[k]) ** 2 for k in KEYS))
+    """Squared misses in units of the aim: 0.05 absolute for the deltas, 15 % for the others."""
+    total = 0.0
+    for k in KEYS:
+        if k.startswith("delta"):
+            total += ((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / 0.05) ** 2
+        else:
+            total += ((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / (0.15 * PAPER_ZOEDEPTH_MAV[k])) ** 2
+    return float(total)
 
 
 def show(name: str, metrics: dict) -> None:
     cells = "  ".join(f"{k} {metrics[k]:.3f} ({PAPER_ZOEDEPTH_MAV[k]:.2f})" for k in KEYS)
-    print(f"{name}: {cells}  loss {loss(metrics):.4f}")
+    print(f"{name}: {cells}  loss {loss(metrics):.2f}", flush=True)
 
 
-def fit(start: ErrorModel, depths, camera) -> ErrorModel:
+def simulated_views(family: str, seed: int, frames: int) -> tuple[list[np.ndarray], object]:
+    """Ground-truth depth of each view of a closed-loop flight of configs/default.yaml (pixels the
+    physical camera did not see are NaN), and the view camera."""
+    from mononav_core.cli import _registry
+    from mononav_core.commands.eval_depth import DepthEvaluation
+    from mononav_core.config import load_config
+    from mononav_core.hooks import hookimpl
+    from mononav_core.runner import execute_run
+
+    class Grab(DepthEvaluation):
+        def __init__(self):
+            super().__init__(frames)
+            self.views, self.camera = [], None
+
+        @hookimpl
+        def mononav_frame_processed(self, run, record):
+            for view in record.views:
+                gt = np.array(view.ground_truth_depth_m, dtype=np.float32)
+                gt[~run.pipeline.retargeter.valid_mask(view.view_index)] = np.nan
+                self.views.append(gt)
+                self.camera = view.camera
+            self.frames += 1
+            if self.frames >= self.max_frames:
+                run.request_stop("enough frames")
+
+    registry = _registry()
+    config = load_config(REPO / "configs" / "default.yaml", registry, [f"seed={seed}", f"vehicle.world.family={family}"])
+    grab = Grab()
+    execute_run(config, registry, None, extra_plugins=[grab], ground_truth_views=True, load_installed_hooks=False)
+    return grab.views, grab.camera
+
+
+def fit(start: ErrorModel, sets, max_depth_m, evaluations) -> ErrorModel:
     from scipy.optimize import minimize
 
     x0 = np.array([getattr(start, k) for k in FREE], dtype=float)
 
     def build(x):
-        x = np.maximum(x, 0.0)
-        x[0] = min(max(x[0], 0.5), 1.0)
-        return dataclasses.replace(start, **dict(zip(FREE, (float(v) for v in x))))
+        x = np.abs(x)
+        kw = dict(zip(FREE, (float(v) for v in x)))
+        kw["near_compression"] = min(kw["near_compression"], 1.0)
+        return dataclasses.replace(start, **kw)
 
     calls = [0]
 
     def objective(x):
-        value = loss(evaluate(build(x), depths, camera, seeds=range(2)))
+        value = sum(loss(evaluate(build(x), depths, cam, seeds=range(2), max_depth_m=max_depth_m)) for depths, cam in sets)
         calls[0] += 1
-        if calls[0] % 25 == 0:
-            print(f"  {calls[0]} evaluations, loss {value:.4f}", flush=True)
+        if calls[0] % 10 == 0:
+            print(f"  {calls[0]} evaluations, loss {value:.2f}", flush=True)
         return value
 
-    res = minimize(objective, x0, method="Nelder-Mead", options={"maxfev": 90, "xatol": 1e-3, "fatol": 1e-4})
+    res = minimize(objective, x0, method="Nelder-Mead", options={"maxfev": evaluations})
     return build(res.x)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--fit", action="store_true")
-    ap.add_argument("--width", type=int, default=160, help="camera width used for the fit (Kinect scaled)")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sim", action="store_true", help="also use views of closed-loop simulated flights")
+    ap.add_argument("--family", action="append", help="world family for --sim (repeatable; default straight-hallway, t-intersection)")
+    ap.add_argument("--frames", type=int, default=40, help="frames per simulated flight")
+    ap.add_argument("--max-depth-m", type=float, default=math.inf, help="ignore ground truth beyond this (ZoeDepth's NYU evaluation: 10)")
+    ap.add_argument("--fit", action="store_true", help="search the FREE parameters (needs --sim)")
+    ap.add_argument("--evaluations", type=int, default=80)
     args = ap.parse_args()
     full = hallway_depth_set(KINECT)
     t = time.perf_counter()
-    show("profile @640x480", evaluate(ZOEDEPTH_PROFILE, full, KINECT))
+    show("analytic hallways @640x480", evaluate(ZOEDEPTH_PROFILE, full, KINECT, max_depth_m=args.max_depth_m))
     print(f"  ({time.perf_counter() - t:.1f} s)")
+    if not args.sim:
+        return
+    sets = []
+    for family in args.family or ("straight-hallway", "t-intersection"):
+        views, cam = simulated_views(family, 0, args.frames)
+        show(f"sim {family}, {len(views)} views @{cam.width}x{cam.height}",
+             evaluate(ZOEDEPTH_PROFILE, views, cam, seeds=range(2), max_depth_m=args.max_depth_m))
+        half = cam.scaled(cam.width // 2, cam.height // 2)
+        sets.append(([v[::2, ::2].copy() for v in views], half))
     if args.fit:
-        cam = KINECT.scaled(args.width, args.width * 3 // 4)
-        small = hallway_depth_set(cam)
-        model = fit(ZOEDEPTH_PROFILE, small, cam)
-        show(f"fitted @{cam.width}x{cam.height}", evaluate(model, small, cam))
-        show("fitted @640x480", evaluate(model, full, KINECT))
+        model = fit(ZOEDEPTH_PROFILE, sets, args.max_depth_m, args.evaluations)
+        for (views, cam), family in zip(sets, args.family or ("straight-hallway", "t-intersection")):
+            show(f"fitted, sim {family} @{cam.width}x{cam.height}", evaluate(model, views, cam, seeds=range(2, 4), max_depth_m=args.max_depth_m))
         print({k: round(getattr(model, k), 4) for k in FREE}, flush=True)
 
 

@@ -6,21 +6,28 @@ pipeline fills ``view.ground_truth_depth_m`` with exact z-depth in the view came
 Noise profile ``zoedepth`` works in log depth, per view, seeded from the run seed, the frame
 index and the view index (the same view always gets the same error)::
 
-    g' = sqrt(g^2 + f^2)                           near floor: very near surfaces come out too far
-    log d = log d_ref + b (log g' - log d_ref)     range compression (near too far, far too near)
+    g' = sqrt(g^2 + f^2)                           soft floor (off in the zoedepth profile)
+    log d = log d_ref + b (log g' - log d_ref)     range compression (b = 1: off)
+          + (1 - c) max(0, log k - log g')         near field too far: nearer than the knee k,
+                                                   d = k (g' / k)^c (ZoeD_N over-estimates the close
+                                                   floor and walls of undistorted fish-eye views)
           + s                                      per-frame scale error, s ~ N(mu_s, sigma_s)
           + D(u, v)                                smooth low-frequency distortion (a coarse
                                                    random grid, bicubically upsampled)
           + n(u, v)                                per-pixel noise, n ~ N(0, sigma_n)
           + sum_k a_k w_k(u, v)                    outlier blobs: Poisson count, soft discs
                                                    centred on near surfaces, log factors
-                                                   a_k ~ N(mu_a, sigma_a)
+                                                   a_k ~ N(mu_a, sigma_a); a blob stays on the near
+                                                   surface it hit (fades out on pixels farther
+                                                   than gate x its centre's depth)
 
 then clipped to the model's output range (ZoeD_N's metric bins span 0.001-10 m: transformers'
 ZoeDepthConfig bin_configurations). The constants below were fitted (bench/calibrate_oracle.py)
-so the metrics against ground truth land near the MonoNav paper's Table 1 for ZoeDepth on the
-MAV camera (delta1 0.62, delta2 0.85, delta3 0.95, REL 0.48, RMSE 1.05 m, log10 0.11,
-PCD 0.41 m) on corridor views; the tests state the tolerance.
+on views of closed-loop simulated flights (straight hallway, T-intersection, curved hallway) so
+the metrics against ground truth land near the MonoNav paper's Table 1 for ZoeDepth on the MAV
+camera (delta1 0.62, delta2 0.85, delta3 0.95, REL 0.48, RMSE 1.05 m, log10 0.11, PCD 0.41 m);
+REL and PCD stay short of it (docs/perception.md says by how much and why); the tests state the
+tolerance.
 
 Limitation: errors are independent from frame to frame, while a real network's error on a
 scene persists over consecutive frames, so fusion averages the oracle's error out faster.
@@ -51,6 +58,8 @@ class ErrorModel:
     reference_depth_m: float = 2.5
     compression: float = 1.0  # b: 1 keeps the depth range, < 1 compresses it
     near_floor_m: float = 0.0  # soft floor: sqrt(g^2 + f^2), the network rarely predicts closer
+    near_knee_m: float = 0.0  # nearer than the knee, depth is compressed towards it ...
+    near_compression: float = 1.0  # ... with this exponent: d = knee * (g / knee)^c (1: none)
     scale_log_mean: float = 0.0
     scale_log_sigma: float = 0.0
     distortion_log_sigma: float = 0.0
@@ -61,6 +70,7 @@ class ErrorModel:
     blob_log_mean: float = 0.0
     blob_log_sigma: float = 0.0
     blob_near_quantile: float = 1.0  # blob centres among the nearest share of pixels (1: anywhere)
+    blob_depth_gate: float = float("inf")  # a blob fades out on pixels farther than gate x its centre's depth
     min_depth_m: float = 1e-3
     max_depth_m: float = float("inf")
 
@@ -75,6 +85,9 @@ class ErrorModel:
             g_safe = np.sqrt(g_safe * g_safe + np.float32(self.near_floor_m**2))
         log_ref = np.float32(np.log(self.reference_depth_m))
         log_d = log_ref + np.float32(self.compression) * (np.log(g_safe) - log_ref)
+        if self.near_knee_m > 0 and self.near_compression != 1.0:
+            # Near field read too far by a factor (knee / g)^(1 - c) that grows slowly as g shrinks.
+            log_d += np.float32(1.0 - self.near_compression) * np.maximum(np.float32(np.log(self.near_knee_m)) - np.log(g_safe), 0)
         # Draw every random number in a fixed order so a profile is reproducible.
         scale = rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
         log_d += np.float32(scale)
@@ -112,30 +125,41 @@ class ErrorModel:
             x0, x1 = max(0, int(cx - radius)), min(w, int(cx + radius) + 1)
             if y0 >= y1 or x0 >= x1:
                 continue
-            ys, xs = np.ogrid[y0:y1, x0:x1]
-            r = np.hypot(ys - cy, xs - cx) / radius
+            ys = (np.arange(y0, y1, dtype=np.float32) - np.float32(cy))[:, None]
+            xs = (np.arange(x0, x1, dtype=np.float32) - np.float32(cx))[None, :]
+            r = np.sqrt(ys * ys + xs * xs) / np.float32(radius)
             # A disc with a soft rim (weight 1 inside 0.7 r, falling to 0 at r).
-            out[y0:y1, x0:x1] += amplitude * np.clip((1.0 - r) / 0.3, 0.0, 1.0)
+            weight = np.clip((1.0 - r) / np.float32(0.3), 0.0, 1.0)
+            if np.isfinite(self.blob_depth_gate):
+                # The failure stays on the near surface it started on: full weight up to the
+                # centre's depth, fading to 0 at gate x that depth (farther surfaces behind it).
+                g_c = float(g.flat[centre])
+                gate = np.float32(self.blob_depth_gate * g_c)
+                weight *= np.clip((gate - g[y0:y1, x0:x1]) / np.float32((self.blob_depth_gate - 1.0) * g_c), 0.0, 1.0)
+            out[y0:y1, x0:x1] += np.float32(amplitude) * weight
         return out
 
 
 NO_NOISE = ErrorModel()
 
-# Fitted by bench/calibrate_oracle.py on mononav_core.testing.depth.hallway_depth_set (Kinect views).
+# Fitted (Nelder-Mead, as bench/calibrate_oracle.py --sim --fit) on the ground truth of closed-loop
+# flights of configs/default.yaml: straight hallway, T-intersection, curved hallway.
 ZOEDEPTH_PROFILE = ErrorModel(
     reference_depth_m=2.5,
-    near_floor_m=0.0,
     compression=1.0,
-    scale_log_mean=0.05,
-    scale_log_sigma=0.14,
-    distortion_log_sigma=0.25,
+    near_knee_m=2.4,
+    near_compression=0.49,
+    scale_log_mean=0.0,
+    scale_log_sigma=0.119,
+    distortion_log_sigma=0.068,
     distortion_grid=(3, 4),
-    pixel_log_sigma=0.03,
-    blobs_per_view=0.8,
-    blob_radius_range=(0.06, 0.16),
-    blob_log_mean=1.6,
+    pixel_log_sigma=0.021,
+    blobs_per_view=0.43,
+    blob_radius_range=(0.25, 0.35),
+    blob_log_mean=1.48,
     blob_log_sigma=0.3,
     blob_near_quantile=0.1,
+    blob_depth_gate=1.5,
     min_depth_m=1e-3,
     max_depth_m=10.0,
 )

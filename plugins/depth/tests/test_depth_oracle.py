@@ -19,12 +19,17 @@ from mononav_depth.oracle import OracleDepth
 # Stated tolerance of the zoedepth profile against Table 1 (absolute). REL and PCD are the
 # ones the error model does not reach on these scenes (see docs/perception.md): their bands
 # say how far off they are allowed to be, not that they match.
-# Measured over seeds (320x240 analytic hallways): delta1 0.58 +- 0.024, delta2 0.87 +- 0.018,
-# delta3 0.951 +- 0.007, REL 0.375 +- 0.027, RMSE 1.25 +- 0.06 m, log10 0.113 +- 0.006,
-# PCD 0.197 +- 0.006 m.
-TOLERANCE = {"delta1": 0.08, "delta2": 0.06, "delta3": 0.03, "log10": 0.02, "rmse_m": 0.4}
-REL_RANGE = (0.28, 0.55)
-PCD_RANGE = (0.12, 0.3)
+# Measured over 8 seeds (bench: 320x240, test scenes below), mean [min, max]:
+#   analytic hallways (10 views x 3 frames): delta1 0.676 [0.649, 0.711], delta2 0.875 [0.862, 0.895],
+#     delta3 0.945 [0.929, 0.968], REL 0.391 [0.288, 0.456], RMSE 0.98 [0.77, 1.16] m,
+#     log10 0.105 [0.091, 0.111], PCD 0.246 [0.225, 0.270] m
+#   simulator hallways (20 views x 2 frames): delta1 0.692 [0.657, 0.718], delta2 0.897 [0.871, 0.910],
+#     delta3 0.954 [0.939, 0.967], REL 0.361 [0.320, 0.420], RMSE 1.08 [0.97, 1.21] m,
+#     log10 0.098 [0.092, 0.108], PCD 0.282 [0.263, 0.302] m
+# The REL spread comes from the rare outlier blobs (0.43 per view).
+TOLERANCE = {"delta1": 0.11, "delta2": 0.07, "delta3": 0.03, "log10": 0.025, "rmse_m": 0.3}
+REL_RANGE = (0.26, 0.55)
+PCD_RANGE = (0.2, 0.35)
 
 
 def oracle(noise="zoedepth", seed=0, **kw):
