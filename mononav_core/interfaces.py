@@ -160,9 +160,10 @@ class Planner(Component):
     def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend) -> Plan | Stop:
         """The next plan from ``state`` (estimated) using ``map``."""
 
-    def straight_plan(self, state: VehicleState) -> Plan:
-        """A plan that flies straight ahead, used for the warm start. Planners may override."""
-        raise NotImplementedError(f"{type(self).__name__} has no straight plan; set run.warm_start_plans: 0")
+    def straight_plan(self, state: VehicleState) -> Optional[Plan]:
+        """A plan that flies straight ahead, used for the warm start; None when the planner has
+        none (then a config asking for warm-start plans is refused before the run starts)."""
+        return None
 
     @property
     def required_clearance_m(self) -> float:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,11 +37,16 @@ class Components:
     names: dict
 
     def close(self) -> None:
-        for c in (self.depth, self.map, self.planner, self.vehicle):
-            try:
-                c.close()
-            except Exception:
-                pass
+        for section in ("depth", "map", "planner", "vehicle"):
+            _close_reporting(getattr(self, section), self.names.get(section, section))
+
+
+def _close_reporting(component, name: str) -> None:
+    """Close a component; a failure is reported as a warning (cleanup must go on for the rest)."""
+    try:
+        component.close()
+    except Exception as exc:
+        warnings.warn(f"closing {name!r} failed: {type(exc).__name__}: {exc}", RuntimeWarning, stacklevel=2)
 
 
 def check_compatibility(specs: dict) -> list[str]:
@@ -78,11 +84,8 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
             except (ValueError, TypeError, OSError) as exc:
                 raise ConfigError(f"{config.source}: {section} ({spec.name}): {exc}") from None
     except BaseException:
-        for c in built.values():
-            try:
-                c.close()
-            except Exception:
-                pass
+        for section, c in built.items():
+            _close_reporting(c, specs[section].name)
         raise
     comps = Components(names={s: specs[s].name for s in specs}, **built)
     # A built vehicle may provide less than its class (a recording without depth).
@@ -91,6 +94,11 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
     if problems:
         comps.close()
         raise ConfigError(f"{config.source}: {problems[0]}")
+    if config.run.warm_start_plans > 0 and type(comps.planner).straight_plan is Planner.straight_plan:
+        comps.close()
+        raise ConfigError(
+            f"{config.source}: run.warm_start_plans: planner {comps.names['planner']!r} has no straight plan; set 0"
+        )
     need = comps.planner.required_clearance_m
     if need > comps.map.max_clearance_m + 1e-9:
         comps.close()
@@ -290,7 +298,6 @@ class Run:
             outcome, reason, error = "error", str(exc), str(exc)
         except Exception as exc:  # a plugin bug must still land the vehicle and save the run
             outcome, reason, error = "error", f"{type(exc).__name__}: {exc}", f"{type(exc).__name__}: {exc}"
-            self.exception = exc
         finally:
             landing_error = None
             if started:
@@ -322,11 +329,11 @@ class Run:
 
     def _summary(self, outcome, reason, error, collision_point, t_start, t_end, wall_s) -> dict:
         vehicle = self.components.vehicle
-        gt = {}
+        gt, gt_error = {}, None
         try:
             gt = vehicle.ground_truth_summary() or {}
-        except Exception:
-            gt = {}
+        except Exception as exc:
+            gt_error = f"{type(exc).__name__}: {exc}"
         est = np.array(self.path_estimated) if self.path_estimated else np.zeros((0, 3))
         true = np.array(self.path_true) if self.path_true else None
         goal = self.goal_world_m
@@ -371,6 +378,8 @@ class Run:
             "seed": self.config.seed,
             "field_of_view": self.pipeline.retargeter.field_of_view_report(),
         }
+        if gt_error is not None:
+            summary["ground_truth_error"] = gt_error
         try:
             summary["map"] = self.components.map.stats()
         except Exception as exc:

@@ -167,3 +167,18 @@ def test_no_planning_while_a_human_holds_the_vehicle(tmp_path, registry):
     # The same plans are flown once autonomy starts; the held seconds only added frames.
     assert held["replans"] == free["replans"]
     assert held["frames"] > free["frames"] and held["sim_time_s"] == pytest.approx(free["sim_time_s"] + 3.0, abs=0.11)
+
+
+def test_warm_start_needs_a_straight_plan(tmp_path, registry):
+    from mononav_core.interfaces import Planner
+    from mononav_core.types import Stop
+
+    class OnlyStops(Planner):
+        def plan(self, state, goal_world_m, map):
+            return Stop("never moves")
+
+    registry.register("planners", "only-stops", OnlyStops)
+    with pytest.raises(ConfigError, match="run.warm_start_plans: planner 'only-stops' has no straight plan"):
+        fly(tmp_path, registry, planner={"type": "only-stops"}, run={"warm_start_plans": 1})
+    summary, _ = fly(tmp_path, registry, planner={"type": "only-stops"}, run={"warm_start_plans": 0})
+    assert summary["outcome"] == "stopped" and "never moves" in summary["reason"]

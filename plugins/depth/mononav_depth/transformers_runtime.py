@@ -9,6 +9,7 @@ Imported only when a config selects one of these estimators: it imports torch.
 
 from __future__ import annotations
 
+import abc
 import os
 import re
 import socket
@@ -232,13 +233,13 @@ class TransformersDepthEstimator(DepthEstimator):
         self.warmup_s = self._warm_up(self.params.warmup_runs)
 
     # -- subclass API ---------------------------------------------------------------------------
+    @abc.abstractmethod
     def _load(self):
         """(model, image processor) loaded from ``self.params.checkpoint``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _predict(self, image: np.ndarray):
         """Metric depth (H, W) torch tensor at the view resolution for one HxWx3 uint8 image."""
-        raise NotImplementedError
 
     # -- shared ---------------------------------------------------------------------------------
     @property

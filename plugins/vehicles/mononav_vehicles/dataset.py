@@ -197,10 +197,10 @@ class DatasetVehicle(Vehicle):
         return StepEvents()
 
     def hover(self, duration_s: float = 0.5) -> None:
-        pass
+        """Nothing to hold: a recording's motion does not depend on commands."""
 
     def land(self) -> None:
-        pass
+        """Nothing to land: the recording simply ends."""
 
     def clock_s(self) -> float:
         return float(self.recording.frames[self._current()].timestamp_s)
