@@ -3,9 +3,13 @@ obstacle filter.
 
 Defaults (the original's): voxel 3/64 m, blocks of 16^3 voxels, truncation 8 voxels, depth_max
 7 m, weight threshold 3.0. A voxel is an obstacle when tsdf < 0, weight > threshold (strictly,
-as Open3D compares) and its centre lies in the height band. ``known`` is True for voxels with a
-measurement (weight > 0): a TSDF keeps only the truncation band around surfaces, so it cannot
-tell free space from unseen space and ``unknown: occupied`` is refused (use ``occupancy``).
+as Open3D compares) and its centre lies in the height band.
+
+``known``: a TSDF keeps only the truncation band around surfaces, so voxels with a measurement
+(weight > 0) do not cover the free space in front of them. The map therefore also tracks the
+observed space on a coarse grid (``seen_voxel_m``, :mod:`seen_space`): ``known`` is True in a
+voxel with weight > 0 or in a seen cell. ``unknown: occupied`` is still refused (use
+``occupancy``): clearance comes from the TSDF obstacles only.
 
 Memory: Open3D allocates ``block_count`` blocks up front (reported as ``preallocated_bytes``);
 on CPU its hash map would silently grow past that, so the limit is enforced here before each
@@ -38,8 +42,10 @@ from .blockstore import BlockStore, pack, unpack
 from .inputs import CheckedFrame, check_frame
 from .npzfile import save_npz
 from .occupancy import MapFullError
+from .seen_space import SeenSpace, beyond_range, free_depth
 
-_FORMAT = "mononav-tsdf-v1"
+_FORMAT = "mononav-tsdf-v2"
+_READABLE = ("mononav-tsdf-v1", _FORMAT)  # v1 files have no seen-space grid: it loads empty
 _KNOWN, _OCCUPIED = np.uint8(1), np.uint8(2)
 
 
@@ -52,6 +58,13 @@ class TSDFParams(VoxelMapParams):
     on_full: Literal["evict", "error"] = Field("evict", description="at block_count: drop the least recently touched blocks, or raise")
     device: str = Field("CPU:0", description="Open3D device, CPU:0 or CUDA:0")
     color: bool = Field(True, description="store colour (for the exported mesh); costs 12 bytes per voxel")
+    seen_voxel_m: Optional[float] = Field(
+        0.1, gt=0.0, le=1.0,
+        description="cell edge of the observed-space grid that known() also reports (null: known only near surfaces)",
+    )
+    clear_beyond_depth_max: bool = Field(
+        True, description="a finite depth beyond depth_max_m still marks its ray seen up to depth_max_m (OctoMap's maxrange rule)"
+    )
 
     @field_validator("unknown")
     @classmethod
@@ -91,7 +104,8 @@ class TSDFMap(VoxelMap):
         self._mirror = BlockStore(res, {"flags": (np.uint8, 0)})
         self._touched = np.zeros(p.block_count, dtype=np.int64)  # buffer index -> last frame index
         self._dirty: list[np.ndarray] = []  # packed block coords whose voxels changed
-        self._retained: deque[CheckedFrame] = deque()
+        self._retained: deque[tuple[CheckedFrame, np.ndarray]] = deque()  # (frame, beyond-range mask)
+        self._seen = SeenSpace(p.seen_voxel_m, (p.obstacle_min_z_m, p.obstacle_max_z_m)) if p.seen_voxel_m else None
         self._rebuild_pending = False
         self._trunc = float(p.trunc_voxels)
         self._K_cache: dict = {}
@@ -111,15 +125,19 @@ class TSDFMap(VoxelMap):
     # -- integration --------------------------------------------------------------------------------
     def integrate(self, depth, T_world_camera, color=None) -> None:
         frame = check_frame(depth, T_world_camera, color, self.params.depth_max_m)
+        if self._seen is not None and self.params.clear_beyond_depth_max:
+            beyond = beyond_range(depth.depth_m, self.params.depth_max_m)
+        else:
+            beyond = np.zeros(frame.depth_m.shape, dtype=bool)
         if self.params.window_frames is not None:
             if not self._rebuild_pending:
-                self._integrate_frame(frame, self._frames_integrated + 1)  # may raise: map unchanged
-            self._retained.append(frame)
+                self._integrate_frame(frame, self._frames_integrated + 1, beyond)  # may raise: map unchanged
+            self._retained.append((frame, beyond))
             if len(self._retained) > self.params.window_frames:
                 self._retained.popleft()
                 self._rebuild_pending = True
         else:
-            self._integrate_frame(frame, self._frames_integrated + 1)
+            self._integrate_frame(frame, self._frames_integrated + 1, beyond)
         self._frames_integrated += 1
 
     def _tensors(self, frame: CheckedFrame):
@@ -132,9 +150,14 @@ class TSDFMap(VoxelMap):
         extrinsic = o3c.Tensor(invert(frame.T_world_camera), o3c.float64)  # Open3D wants world -> camera
         return depth, self._K_cache[key], extrinsic
 
-    def _integrate_frame(self, frame: CheckedFrame, index: int) -> None:
-        if not frame.valid.any():
-            return  # nothing measured: Open3D would refuse an image that touches no block
+    def _integrate_frame(self, frame: CheckedFrame, index: int, beyond: np.ndarray) -> None:
+        if frame.valid.any():  # nothing measured: Open3D would refuse an image that touches no block
+            self._integrate_tsdf(frame, index)
+        if self._seen is not None:  # after the TSDF, which may raise MapFullError with the map unchanged
+            self._seen.add_frame(free_depth(frame.depth_m, frame.valid, beyond, self.params.depth_max_m),
+                                 frame.camera, frame.T_world_camera)
+
+    def _integrate_tsdf(self, frame: CheckedFrame, index: int) -> None:
         o3c, p, hm = self._o3c, self.params, self._vbg.hashmap()
         depth, K, extrinsic = self._tensors(frame)
         blocks = self._vbg.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
@@ -181,9 +204,11 @@ class TSDFMap(VoxelMap):
     def _rebuild(self) -> None:
         hm = self._vbg.hashmap()
         self._erase_buffers(hm.active_buf_indices().to(self._o3c.int64).cpu().numpy())
+        if self._seen is not None:
+            self._seen.clear()
         first = self._frames_integrated - len(self._retained) + 1
-        for i, frame in enumerate(self._retained):
-            self._integrate_frame(frame, first + i)
+        for i, (frame, beyond) in enumerate(self._retained):
+            self._integrate_frame(frame, first + i, beyond)
         self._rebuild_pending = False
 
     # -- derived state -------------------------------------------------------------------------------
@@ -250,7 +275,10 @@ class TSDFMap(VoxelMap):
         return (self._mirror.region("flags", lo, shape) & _OCCUPIED) > 0
 
     def _known_cells(self, cells: np.ndarray) -> np.ndarray:
-        return (self._mirror.get("flags", cells) & _KNOWN) > 0
+        near_surface = (self._mirror.get("flags", cells) & _KNOWN) > 0
+        if self._seen is None:
+            return near_surface
+        return near_surface | self._seen.contains(cells * self.voxel_size_m)
 
     def _occupied_cells(self) -> np.ndarray:
         return self._mirror.nonzero_cells("flags", lambda f: (f & _OCCUPIED) > 0)
@@ -269,7 +297,10 @@ class TSDFMap(VoxelMap):
             arrays[f"attr_{name}"] = self._read_voxels(name, buf.cpu().numpy())
         arrays.update(self._mirror.to_arrays("mirror_"))
         arrays.update(self._field.to_arrays("distance_"))
-        for i, f in enumerate(self._retained):
+        if self._seen is not None:
+            arrays.update(self._seen.store.to_arrays("seen_"))
+        for i, (f, beyond) in enumerate(self._retained):
+            arrays[f"window_beyond_{i}"] = beyond
             arrays[f"window_depth_{i}"] = f.depth_m
             arrays[f"window_pose_{i}"] = f.T_world_camera
             arrays[f"window_camera_{i}"] = np.array(json.dumps(f.camera.to_dict()))
@@ -289,7 +320,7 @@ class TSDFMap(VoxelMap):
             fmt = str(data["format"])
         except (OSError, ValueError, KeyError) as exc:
             raise ValueError(f"{path}: not a tsdf map file ({exc})") from None
-        if fmt != _FORMAT:
+        if fmt not in _READABLE:
             raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
         m = cls(cls.Params(**json.loads(str(data["params"]))), context)
         o3c = m._o3c
@@ -303,10 +334,14 @@ class TSDFMap(VoxelMap):
             m._touched[idx.cpu().numpy()] = data["block_touched"]
         m._mirror.load_arrays(data, "mirror_")
         m._field.load_arrays(data, "distance_")
+        if m._seen is not None and "seen_coords" in data:
+            m._seen.store.load_arrays(data, "seen_")
         for i in range(int(data["window_count"])):
             color = data[f"window_color_{i}"] if f"window_color_{i}" in data else None
             camera = camera_from_dict(json.loads(str(data[f"window_camera_{i}"])))
-            m._retained.append(CheckedFrame(data[f"window_depth_{i}"], camera, data[f"window_pose_{i}"], color))
+            depth = data[f"window_depth_{i}"]
+            beyond = data[f"window_beyond_{i}"] if f"window_beyond_{i}" in data else np.zeros(depth.shape, dtype=bool)
+            m._retained.append((CheckedFrame(depth, camera, data[f"window_pose_{i}"], color), beyond))
         return m
 
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
@@ -343,7 +378,9 @@ class TSDFMap(VoxelMap):
             "active_blocks": int(hm.size()),
             "block_count": int(self.params.block_count),
             "preallocated_bytes": self.preallocated_bytes,
-            "bytes": int(self.preallocated_bytes + self._mirror.nbytes + self._field.nbytes),
+            "seen_cells": self._seen.cell_count if self._seen is not None else 0,
+            "bytes": int(self.preallocated_bytes + self._mirror.nbytes + self._field.nbytes
+                         + (self._seen.nbytes if self._seen is not None else 0)),
             "device": self.params.device,
         }
         out.update(self._common_stats())

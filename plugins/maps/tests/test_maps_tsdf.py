@@ -23,12 +23,18 @@ class TestTSDFContract(MapBackendContract):
     # a voxel only millimetres behind it can average to tsdf >= 0 (nearest-pixel depth lookup),
     # which puts the obstacle layer up to ~1.1 voxel behind the wall.
     clearance_tolerance_voxels = 1.2
-    carves_free_space = False
+    carves_free_space = True  # through the seen-space grid
     supports_unknown_occupied = False
 
     @pytest.fixture
     def map_factory(self):
         return small
+
+    def test_bad_pixels_are_ignored(self, map_factory):
+        # The contract compares a frame with pixels beyond depth_max_m to one with NaN there,
+        # known() included; by default those pixels clear their rays up to depth_max_m (tested in
+        # test_depth_beyond_range_clears_up_to_depth_max), so the contract runs with that off.
+        super().test_bad_pixels_are_ignored(lambda **kw: map_factory(clear_beyond_depth_max=False, **kw))
 
 
 def _wall(m, x_m, times, T=None):
@@ -109,3 +115,76 @@ def test_colour_is_fused_into_the_mesh(tmp_path):
     pcd = import_open3d().t.io.read_point_cloud(str(files["w_surface.ply"]))
     colors = pcd.point.colors.numpy()
     assert len(colors) and colors[:, 0].mean() > 0.9 * colors.max() and colors[:, 1].max() < 0.1 * colors.max()
+
+
+# -- observed space (seen_space.py) ------------------------------------------------------------------
+def _at(x, y=0.0, z=EYE_Z):
+    return np.array([[x, y, z]])
+
+
+def test_known_covers_the_observed_free_space_in_front_of_a_surface():
+    m, surfaces_only = small(), small(seen_voxel_m=None)
+    for target in (m, surfaces_only):
+        _wall(target, 3.0, 4)
+    v = m.voxel_size_m
+    # 1 m and 2 m in front of the wall lie far outside the truncation band (8 voxels, 0.375 m).
+    assert not surfaces_only.known(np.concatenate([_at(1.0), _at(2.0)])).any()
+    assert m.known(np.concatenate([_at(0.2), _at(1.0), _at(2.0), _at(2.0, 0.8), _at(2.9)])).all()
+    # Unseen: behind the wall (past the truncation band), beside and behind the camera.
+    assert not m.known(np.concatenate([_at(3.0 + 10 * v), _at(0.5, 1.5), _at(-0.5), _at(1.0, 0.0, 2.4)])).any()
+    # Obstacles and clearance are those of the TSDF alone.
+    np.testing.assert_array_equal(m.occupied_points(), surfaces_only.occupied_points())
+    probes = np.concatenate([_at(x, y) for x in (0.5, 1.5, 2.5) for y in (-0.5, 0.0, 0.5)])
+    np.testing.assert_array_equal(m.clearance(probes), surfaces_only.clearance(probes))
+    assert m.stats()["seen_cells"] > 0 and surfaces_only.stats()["seen_cells"] == 0
+
+
+def test_seen_cells_follow_the_frustum_edge():
+    # The 90 degree camera: a point at 45 degrees minus a cell is seen, plus a cell it is not.
+    m = small(seen_voxel_m=0.05)
+    _wall(m, 3.0, 1)
+    assert m.known(_at(2.0, 2.0 - 0.15))[0]
+    assert not m.known(_at(2.0, 2.0 + 0.15))[0]
+
+
+def test_depth_beyond_range_clears_up_to_depth_max():
+    far = DepthImage(np.full(CAMERA.shape, 20.0, dtype=np.float32), CAMERA)  # open space, 20 m
+    m, strict = small(), small(clear_beyond_depth_max=False)
+    T = camera_pose(0, 0, EYE_Z, 0)
+    for target in (m, strict):
+        target.integrate(far, T)
+    assert m.known(np.concatenate([_at(1.0), _at(6.5)])).all()
+    assert not m.known(_at(7.5))[0]  # past depth_max_m (7 m)
+    assert not strict.known(_at(1.0))[0]
+    assert m.occupied_points().shape == (0, 3) and m.stats()["active_blocks"] == 0  # no surface from it
+    # Infinite depth is not a measurement.
+    inf = small()
+    inf.integrate(DepthImage(np.full(CAMERA.shape, np.inf, dtype=np.float32), CAMERA), T)
+    assert not inf.known(_at(1.0))[0]
+
+
+def test_sliding_window_forgets_seen_space():
+    m = small(window_frames=1)
+    _wall(m, 2.0, 1)
+    assert m.known(_at(1.0))[0]
+    _wall(m, 2.0, 1, camera_pose(0, 0, EYE_Z, np.pi))  # looking the other way; the first frame leaves
+    assert not m.known(_at(1.0))[0] and m.known(_at(-1.0))[0]
+
+
+def test_seen_space_survives_save_and_load(tmp_path):
+    m = small(window_frames=3)
+    m.integrate(DepthImage(np.full(CAMERA.shape, 20.0, dtype=np.float32), CAMERA), camera_pose(0, 0, EYE_Z, 0))
+    loaded = TSDFMap.load(m.save(tmp_path / "m.npz"))
+    probes = np.concatenate([_at(x, y) for x in (1.0, 4.0, 6.5, 7.5) for y in (-1.0, 0.0, 1.0)])
+    np.testing.assert_array_equal(loaded.known(probes), m.known(probes))
+    assert loaded.known(_at(6.5))[0]
+    # The window keeps the beyond-range mask: a rebuild after load gives the same seen space.
+    for target in (m, loaded):
+        _wall(target, 2.0, 3, camera_pose(0, 0, EYE_Z, np.pi / 2))
+    np.testing.assert_array_equal(loaded.known(probes), m.known(probes))
+    assert not loaded.known(_at(6.5))[0]  # the open-space frame left the window
+
+
+def test_seen_voxel_is_validated():
+    with pytest.raises(ValueError, match="seen_voxel_m"):
+        TSDFMap.Params(seen_voxel_m=0.0)
