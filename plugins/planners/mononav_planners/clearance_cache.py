@@ -1,4 +1,4 @@
-"""Fast, exact state validity (clearance >= c) for sampling planners.
+"""Fast, exact state validity (clearance >= c, optionally in seen space) for sampling planners.
 
 OMPL asks about one state at a time, and a single-point map query costs far more than a point
 in a batched one (a KD-tree query: ~70 us alone vs ~1 us batched). So clearances are computed
@@ -11,7 +11,11 @@ nearest node without losing exactness:
   from the map directly;
 * when unknown space counts as occupied, clearance drops to 0 in unseen space and is not
   Lipschitz there, so the bound is used only from nodes in known space, a "valid" verdict also
-  asks ``map.known`` for the state itself, and nodes in unknown space fall back to a direct query.
+  asks ``map.known`` for the state itself, and nodes in unknown space fall back to a direct query;
+* with an ``own_space`` (the seen-space rule of ``rrtstar``'s ``stay_in_seen``), a state must
+  also lie in observed space (``map.known`` of the state itself) or in the vehicle's own space
+  (:mod:`own_space`). Being known is not Lipschitz either, so it is asked per state, and only
+  for states the clearance test has already accepted.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ class ClearanceValidity:
         spacing_m: float,
         to_world: Callable[[np.ndarray], np.ndarray],
         block: int | None = None,
+        own_space=None,
     ):
         self.map = map_backend
         self.c = float(min_clearance_m)
@@ -43,13 +48,30 @@ class ClearanceValidity:
         self.to_world = to_world
         self.block = block or (16 if self.dims == 2 else 8)
         self.unknown_occupied = getattr(map_backend, "unknown_policy", "free") == "occupied"
+        # Under unknown: occupied, clearance is already 0 in unseen space, and the vehicle's own
+        # space cannot override a clearance: the seen rule adds nothing there.
+        self.own_space = None if self.unknown_occupied else own_space
+        self.known_queries = 0
         self._blocks: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self.direct_queries = 0
         self.nodes_computed = 0
 
     def clearance_ok(self, q: np.ndarray) -> np.ndarray:
-        """Batched direct test of (N, dims) points."""
+        """Batched direct clearance test of (N, dims) points."""
         return np.asarray(self.map.clearance(self.to_world(q)), dtype=np.float64) >= self.c
+
+    def seen_ok(self, q: np.ndarray, own_space: bool = True) -> np.ndarray:
+        """Batched seen-space test of (N, dims) points (all True without the rule); with
+        ``own_space`` False only observed space counts."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.dims)
+        if self.own_space is None:
+            return np.ones(len(q), dtype=bool)
+        known = np.asarray(self.map.known(self.to_world(q)), dtype=bool)
+        return known | self.own_space.contains(q) if own_space else known
+
+    def valid(self, q: np.ndarray) -> np.ndarray:
+        """Batched full test (clearance and the seen rule) of (N, dims) points."""
+        return self.clearance_ok(q) & self.seen_ok(q)
 
     def _block_values(self, key: tuple) -> tuple[np.ndarray, np.ndarray]:
         found = self._blocks.get(key)
@@ -69,12 +91,19 @@ class ClearanceValidity:
         return values, known
 
     def _known(self, q) -> bool:
+        self.known_queries += 1
         point = np.asarray(q, dtype=np.float64)[None]
         return bool(np.asarray(self.map.known(self.to_world(point)), dtype=bool)[0])
 
+    def _seen(self, q) -> bool:
+        """The seen rule for a state whose clearance is fine (the cheap own-space test first)."""
+        if self.own_space is None:
+            return True
+        return self.own_space.contains_one(q) or self._known(q)
+
     def _direct(self, q: np.ndarray) -> bool:
         self.direct_queries += 1
-        return bool(self.clearance_ok(q[None])[0])
+        return bool(self.clearance_ok(q[None])[0]) and self._seen(q)
 
     def __call__(self, q) -> bool:
         """Validity of one state ``q`` (a sequence of dims floats). Plain Python arithmetic: this
@@ -96,5 +125,5 @@ class ClearanceValidity:
         if g + r < self.c:
             return False
         if g - r >= self.c:
-            return self._known(q) if self.unknown_occupied else True
+            return self._known(q) if self.unknown_occupied else self._seen(q)
         return self._direct(np.asarray(q, dtype=np.float64))

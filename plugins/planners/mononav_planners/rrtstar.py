@@ -2,11 +2,15 @@
 
 Each replan solves one query from the state to the goal in a box around both, in 2D at the
 flight height or in 3D. A state is valid when the map's clearance there is at least c (under
-the map's unknown policy, which ``clearance`` applies). The solution path is turned into
+the map's unknown policy, which ``clearance`` applies) and, with ``stay_in_seen`` (the
+default), when it also lies in observed space (``map.known``) or within ``body_radius_m`` of
+the vehicle's start or of the path it has flown (:mod:`own_space`): a path never leaves the
+seen space for space where a wall may hide unmapped. Motions are checked state by state at
+``check_resolution_m``, so edges follow the same rule. The solution path is turned into
 setpoints for one replanning period by :mod:`path_follower`.
 
-A goal that is itself invalid (inside an obstacle, or in unknown space the map counts as
-occupied) is replaced by the nearest valid point, and then an approximate solution (the
+A goal that is itself invalid (inside an obstacle, unseen, or in unknown space the map counts
+as occupied) is replaced by the nearest valid point, and then an approximate solution (the
 reachable point OMPL found closest to it) is accepted. A valid goal without an exact solution
 is a Stop: the planner does not fly half-way into a dead end it cannot get out of.
 """
@@ -23,6 +27,7 @@ from mononav_core.types import Plan, Stop, VehicleState
 
 from .clearance_cache import ClearanceValidity
 from .ompl_solver import OMPL_PLANNERS, SolveResult, solve
+from .own_space import FlownPath
 from .path_follower import PolylinePath, follow_path
 from .planning_frame import checked_goal, checked_state
 
@@ -38,6 +43,14 @@ class RRTStarParams(Params):
     planner: str = Field("RRTstar", description=f"OMPL geometric planner: one of {', '.join(OMPL_PLANNERS)}.")
     dimensions: Literal[2, 3] = Field(2, description="2: plan in the plane at the flight height; 3: plan in x, y, z.")
     min_clearance_m: float = Field(0.5, ge=0, description="Clearance c a valid state keeps from occupied cells.")
+    stay_in_seen: bool = Field(
+        True, description="A valid state must also lie in observed space (map.known) or within body_radius_m of the "
+        "start or the flown path; false: unseen space is as the map's unknown policy says (free by default)."
+    )
+    body_radius_m: float = Field(
+        0.25, ge=0, le=2.0, description="With stay_in_seen: space this close to the start and the flown path counts "
+        "as seen (the vehicle was there; a forward camera does not see beside or below itself)."
+    )
     time_budget_s: float = Field(1.0, gt=0, description="Wall-clock planning budget per replan (a safety cap).")
     max_state_checks: Optional[int] = Field(
         10000, ge=1, description="Stop after this many state checks (reproducible for a seed; not PRM/PRMstar); null: time only."
@@ -87,6 +100,7 @@ class RRTStarPlanner(Planner):
     def __init__(self, params: Optional[RRTStarParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         self._queries = 0
+        self._flown = FlownPath()
 
     @property
     def required_clearance_m(self) -> float:
@@ -120,19 +134,26 @@ class RRTStarPlanner(Planner):
         full = np.concatenate([followed.boundary_points_world_m, rest]) if len(rest) else followed.boundary_points_world_m
         return followed, full
 
-    def _nearest_valid(self, goal_q, lower, upper, step, clearance_ok) -> Optional[np.ndarray]:
-        """The valid grid point of the search box closest to ``goal_q`` (one batched map query)."""
+    def _nearest_valid(self, goal_q, lower, upper, step, validity: ClearanceValidity) -> tuple[Optional[np.ndarray], bool]:
+        """The valid grid point of the search box closest to ``goal_q`` (batched map queries), and
+        whether any grid point had the clearance (so that only the seen rule left none valid).
+
+        Under the seen rule the substitute must lie in *observed* space: a target in the vehicle's
+        own space around the start would let it creep into unseen space one replan at a time."""
         axes = [np.arange(lo, hi + 1e-9, step) for lo, hi in zip(lower, upper)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(lower))
-        ok = clearance_ok(grid)
+        clear = validity.clearance_ok(grid)
+        ok = clear.copy()
+        ok[clear] = validity.seen_ok(grid[clear], own_space=False)
         if not np.any(ok):
-            return None
+            return None, bool(np.any(clear))
         valid = grid[ok]
-        return valid[np.argmin(np.linalg.norm(valid - goal_q, axis=1))]
+        return valid[np.argmin(np.linalg.norm(valid - goal_q, axis=1))], True
 
     # -- Planner ------------------------------------------------------------------------------
     def straight_plan(self, state: VehicleState) -> Plan:
         checked_state(state)
+        self._flown.record(state)
         p = self.params
         height = self._height(state)
         length = p.speed_m_s * p.replan_period_s
@@ -146,6 +167,7 @@ class RRTStarPlanner(Planner):
         p = self.params
         goal = checked_goal(goal_world_m)
         checked_state(state)
+        self._flown.record(state)
         seed = self._query_seed()
         height = self._height(state)
         c = p.min_clearance_m
@@ -172,20 +194,33 @@ class RRTStarPlanner(Planner):
         # cell diagonal makes the states it accepts pass that check (the gaps between state
         # checks are then handled by the retries at finer resolution).
         c_search = c + (0.5 * np.sqrt(3.0) * map.voxel_size_m if p.collision_check == "exact" else 0.0)
-        validity = ClearanceValidity(map, c_search, lower, max(c / 4, 0.02), lambda q: self._to_world(q, height))
+        own_space = self._flown.own_space(start_q, p.body_radius_m, lower, upper) if p.stay_in_seen else None
+        validity = ClearanceValidity(map, c_search, lower, max(c / 4, 0.02), lambda q: self._to_world(q, height),
+                                     own_space=own_space)
         clearance_ok = validity.clearance_ok
         is_valid = validity
+        seen_rule = validity.own_space is not None
+        info["stay_in_seen"] = seen_rule
 
         if not clearance_ok(start_q[None])[0]:
             clearance = float(map.clearance(self._to_world(start_q, height))[0])
             return Stop(f"the start is within {c_search:.3f} m of an occupied cell (clearance {clearance:.3f} m)", info=info)
-        goal_substituted = not clearance_ok(goal_q[None])[0]
+        goal_clear = bool(clearance_ok(goal_q[None])[0])
+        goal_unseen = goal_clear and not bool(validity.seen_ok(goal_q[None])[0])
+        goal_substituted = not goal_clear or goal_unseen
+        info["goal_unseen"] = goal_unseen
         if goal_substituted:
             step = max(c / 2, map.voxel_size_m, 0.05) if dims == 2 else max(c, 2 * map.voxel_size_m, 0.1)
-            nearest = self._nearest_valid(goal_q, lower, upper, step, clearance_ok)
+            nearest, any_clear = self._nearest_valid(goal_q, lower, upper, step, validity)
             if nearest is None:
+                if seen_rule and any_clear:
+                    return Stop(f"everything toward the goal is unseen: no observed point with clearance {c_search:.3f} m "
+                                "in the search box", info=info)
                 return Stop(f"no valid point with clearance {c_search:.3f} m anywhere in the search box", info=info)
             info["requested_goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
+            if goal_unseen and np.linalg.norm(nearest - start_q) <= step:
+                return Stop("the goal is unseen and the vehicle is already at the observed point closest to it "
+                            f"(to the {step:.2f} m search grid): everything toward the goal is unseen", info=info)
             goal_q = nearest
         info["goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
         info["goal_substituted"] = goal_substituted
@@ -217,16 +252,23 @@ class RRTStarPlanner(Planner):
             status=result.status, state_checks=result.checks, planning_time_s=result.time_s, exact_solution=result.exact,
             stopped_by=result.stopped_by,
             grid_nodes=validity.nodes_computed, direct_queries=validity.direct_queries,
+            known_queries=validity.known_queries,
         )
         if path_world is None:
             if len(result.points) and p.collision_check == "exact":
                 return Stop(f"{p.planner}: every solution touched an occupied cell in the exact swept-volume check", info=info)
-            return Stop(f"{p.planner} found no path ({result.status}) within {p.time_budget_s} s", info=info)
+            through = " through seen space" if seen_rule else ""
+            budget = f"within {p.time_budget_s} s" if result.stopped_by == "time" else f"in {result.checks} state checks"
+            return Stop(f"{p.planner} found no path{through} ({result.status}) {budget}", info=info)
         if not result.exact and not goal_substituted:
-            return Stop(f"{p.planner} found no collision-free path to the goal ({result.status})", info=info)
+            through = " through seen space" if seen_rule else ""
+            return Stop(f"{p.planner} found no collision-free path{through} to the goal ({result.status})", info=info)
         length = PolylinePath(path_world).length_m
         info["path_length_m"] = length
         if length < MIN_PROGRESS_M:
+            if goal_unseen:
+                return Stop("the goal is unseen and the vehicle is already at the reachable seen point closest to it: "
+                            "everything ahead toward it is unseen", info=info)
             return Stop("already at the reachable point closest to the goal", info=info)
         followed, full = self._follow(path_world, state, height)
         return Plan(
