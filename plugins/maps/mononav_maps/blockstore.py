@@ -140,8 +140,14 @@ class BlockStore:
         return slots_u[inverse.reshape(-1)], local
 
     def get(self, name: str, cells: np.ndarray) -> np.ndarray:
-        slots, local = self.locate(cells)
         dt, fill = self.fields[name]
+        if len(cells) == 1:  # one-point queries (a sampling planner's): skip the vectorised bookkeeping
+            x, y, z = (int(v) for v in cells[0])
+            B = self.block_size
+            slot = self._slot_of.get(pack_one(x // B, y // B, z // B))
+            value = fill if slot is None else self.pool[name][slot, x % B, y % B, z % B]
+            return np.array([value], dtype=dt)
+        slots, local = self.locate(cells)
         out = np.full(len(slots), fill, dtype=dt)
         ok = slots >= 0
         out[ok] = self.pool[name][slots[ok], local[ok, 0], local[ok, 1], local[ok, 2]]
