@@ -75,6 +75,12 @@ class VoxelMap(MapBackend):
     def voxel_size_m(self) -> float:
         return float(self.params.voxel_size_m)
 
+    @property
+    def known_cell_m(self) -> float:
+        """``known`` is constant on each cell (it is decided from the cell of the point), so a
+        planner may ask once per cell and remember the answer."""
+        return float(self.params.voxel_size_m)
+
     # -- what subclasses provide --------------------------------------------------------------
     @abc.abstractmethod
     def _sync(self) -> None:

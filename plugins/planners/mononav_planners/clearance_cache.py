@@ -15,7 +15,9 @@ nearest node without losing exactness:
 * with an ``own_space`` (the seen-space rule of ``rrtstar``'s ``stay_in_seen``), a state must
   also lie in observed space (``map.known`` of the state itself) or in the vehicle's own space
   (:mod:`own_space`). Being known is not Lipschitz either, so it is asked per state, and only
-  for states the clearance test has already accepted.
+  for states the clearance test has already accepted. A map whose ``known`` is constant on
+  cubic cells says so with an attribute ``known_cell_m`` (the voxel maps: their voxel size);
+  then each cell is asked once and remembered (exact, and ~100x cheaper than a one-point query).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ class ClearanceValidity:
         to_world: Callable[[np.ndarray], np.ndarray],
         block: int | None = None,
         own_space=None,
+        plane_height_m: float | None = None,
     ):
         self.map = map_backend
         self.c = float(min_clearance_m)
@@ -52,6 +55,12 @@ class ClearanceValidity:
         # space cannot override a clearance: the seen rule adds nothing there.
         self.own_space = None if self.unknown_occupied else own_space
         self.known_queries = 0
+        # Per-cell memo of known(), when the map declares known() constant on its cells and a
+        # state's world point is cheap to form (3D, or 2D states at a fixed height).
+        cell = getattr(map_backend, "known_cell_m", None)
+        self._known_cell = float(cell) if cell and (self.dims == 3 or plane_height_m is not None) else None
+        self._plane_height = plane_height_m
+        self._known_memo: dict[tuple, bool] = {}
         self._blocks: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self.direct_queries = 0
         self.nodes_computed = 0
@@ -91,14 +100,27 @@ class ClearanceValidity:
         return values, known
 
     def _known(self, q) -> bool:
+        if self._known_cell is not None:
+            v = self._known_cell
+            world = (q[0], q[1], q[2] if self.dims == 3 else self._plane_height)
+            key = tuple(math.floor(float(x) / v + 0.5) for x in world)  # the cell, as the maps compute it
+            found = self._known_memo.get(key)
+            if found is None:
+                self.known_queries += 1
+                found = bool(np.asarray(self.map.known(np.array([world], dtype=np.float64)), dtype=bool)[0])
+                self._known_memo[key] = found
+            return found
         self.known_queries += 1
         point = np.asarray(q, dtype=np.float64)[None]
         return bool(np.asarray(self.map.known(self.to_world(point)), dtype=bool)[0])
 
     def _seen(self, q) -> bool:
-        """The seen rule for a state whose clearance is fine (the cheap own-space test first)."""
+        """The seen rule for a state whose clearance is fine (the cheaper test first: a memoised
+        known() when the map allows it, else the own-space test)."""
         if self.own_space is None:
             return True
+        if self._known_cell is not None:
+            return self._known(q) or self.own_space.contains_one(q)
         return self.own_space.contains_one(q) or self._known(q)
 
     def _direct(self, q: np.ndarray) -> bool:

@@ -196,7 +196,7 @@ class RRTStarPlanner(Planner):
         c_search = c + (0.5 * np.sqrt(3.0) * map.voxel_size_m if p.collision_check == "exact" else 0.0)
         own_space = self._flown.own_space(start_q, p.body_radius_m, lower, upper) if p.stay_in_seen else None
         validity = ClearanceValidity(map, c_search, lower, max(c / 4, 0.02), lambda q: self._to_world(q, height),
-                                     own_space=own_space)
+                                     own_space=own_space, plane_height_m=height if dims == 2 else None)
         clearance_ok = validity.clearance_ok
         is_valid = validity
         seen_rule = validity.own_space is not None

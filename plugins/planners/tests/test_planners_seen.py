@@ -97,14 +97,14 @@ def test_edges_obey_the_rule_an_unseen_gap_is_not_crossed():
     goal = np.array([2.5, 0.0, Z])
     m = BoxesMap(np.zeros((0, 3)), rooms + [bridge] + connectors)
     resolution = 0.02
-    plan = make(2, check_resolution_m=resolution, max_state_checks=20000).plan(state_at(), goal, m)
+    plan = make(2, check_resolution_m=resolution, max_state_checks=8000).plan(state_at(), goal, m)
     assert isinstance(plan, Plan) and plan.info["exact_solution"] and not plan.info["goal_substituted"]
     path = dense(plan.candidates[0])
     assert m.distance_to_known(path).max() <= resolution / 2 + 1e-6
     assert path[:, 1].max() > 0.9  # over the bridge
     # Without the bridge the goal is valid but unreachable through seen space: a Stop that says so.
     closed = BoxesMap(np.zeros((0, 3)), rooms)
-    stop = make(2, check_resolution_m=resolution, max_state_checks=3000).plan(state_at(), goal, closed)
+    stop = make(2, check_resolution_m=resolution, max_state_checks=1500).plan(state_at(), goal, closed)
     assert isinstance(stop, Stop) and "through seen space" in stop.reason
     # The old rule flies straight across the gap.
     old = make(2, stay_in_seen=False).plan(state_at(), goal, closed)
@@ -146,13 +146,13 @@ def at(x, t, y=0.0, yaw=0.0):
 def test_the_flown_path_counts_as_seen_and_a_new_run_forgets_it():
     m = BoxesMap(np.zeros((0, 3)), [box(0.1, 3.0, -0.6, 0.6)])  # the camera never looked back
     behind = np.array([-0.8, 0.0, Z])
-    planner = make(3)
+    planner = make(3, max_state_checks=2000)
     planner.plan(at(-1.0, 0.0), np.array([2.0, 0.0, Z]), m)
     planner.plan(at(0.0, 1.0), np.array([2.0, 0.0, Z]), m)
     back = planner.plan(at(0.0, 2.0, yaw=np.pi), behind, m)
     assert isinstance(back, Plan) and not back.info["goal_substituted"] and back.info["exact_solution"]
     # A fresh planner (or time running backwards: a new run) has not flown there.
-    for fresh in (make(3), planner):
+    for fresh in (make(3, max_state_checks=2000), planner):
         result = fresh.plan(at(0.0, 0.5, yaw=np.pi), behind, m)
         assert result.info["goal_unseen"] and result.info["goal_substituted"]
         if isinstance(result, Plan):  # it may only head into observed space
@@ -193,3 +193,37 @@ def test_params_are_validated(tmp_path):
     for bad in ({"body_radius_m": -0.1}, {"body_radius_m": 5.0}, {"stay_in_seen": "maybe"}, {"stay_in_seen_m": True}):
         with pytest.raises(ConfigError):
             validate_model(RRTStarParams, bad, "planner", tmp_path)
+
+
+class CellKnownMap(BoxesMap):
+    """Observed space decided per cell of ``known_cell_m`` (as the voxel maps do); counts calls."""
+
+    known_cell_m = 0.05
+
+    def __init__(self, occupied, boxes):
+        super().__init__(occupied, boxes)
+        self.known_calls = 0
+
+    def known(self, points_world_m):
+        self.known_calls += 1
+        p = np.asarray(points_world_m, dtype=np.float64).reshape(-1, 3)
+        centres = np.floor(p / self.known_cell_m + 0.5) * self.known_cell_m
+        return super().known(centres)
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_per_cell_memo_of_known_is_exact_and_saves_queries(dims):
+    m = CellKnownMap(wall_points((1.5, -0.5), (1.5, 0.5), spacing_m=0.05), [box(0.2, 3.0, -1.0, 1.0), box(-1.0, 0.03, 1.2, 2.0)])
+    own = OwnSpace(np.zeros((1, 2, dims)), 0.25)
+    lower = np.array([-2.0, -2.0, 0.0][:dims])
+    to_world = (lambda q: np.column_stack([q, np.full(len(q), Z)])) if dims == 2 else (lambda q: np.asarray(q).reshape(-1, 3))
+    v = ClearanceValidity(m, 0.3, lower, 0.075, to_world, own_space=own, plane_height_m=Z if dims == 2 else None)
+    rng = np.random.default_rng(1)
+    q = rng.uniform([-2.0, -2.0, 0.2][:dims], [3.0, 2.0, 1.0][:dims], size=(4000, dims))
+    q = np.concatenate([q, q[:500] + 1e-4])  # near repeats: same cells
+    world = to_world(q)
+    expected = (m.clearance(world) >= 0.3) & (m.known(world) | own.contains(q))
+    m.known_calls = 0
+    got = np.array([v(list(p)) for p in q])
+    np.testing.assert_array_equal(got, expected)
+    assert v.known_queries == m.known_calls < 0.95 * np.count_nonzero(m.clearance(world) >= 0.3)
