@@ -50,22 +50,28 @@ class SeenSpace:
         last = np.floor(hi / c + 1e-9).astype(np.int64)
         if np.any(last < first):
             return
-        axes = [np.arange(a, b + 1) for a, b in zip(first, last)]
-        cells = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        p_camera = (cells * c - t) @ R  # R^T (p - t), row-wise
-        z = p_camera[:, 2]
-        ahead = z > 1e-6
-        cells, p_camera, z = cells[ahead], p_camera[ahead], z[ahead]
-        u = camera.fx * p_camera[:, 0] / z + camera.cx
-        v = camera.fy * p_camera[:, 1] / z + camera.cy
-        inside = (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (v < camera.height - 0.5)
-        cells, z = cells[inside], z[inside]
-        col = np.floor(u[inside] + 0.5).astype(np.int64)
-        row = np.floor(v[inside] + 0.5).astype(np.int64)
-        seen = z <= free_depth_m[row, col]
+        # Camera coordinates of the cell centres, R^T (p - t), built separably per axis (the box
+        # is a grid), in float32: a cell centre is placed to ~1e-5 m at 100 m, far below a cell.
+        xs, ys, zs = (np.arange(a, b + 1) for a, b in zip(first, last))
+        Rf = R.astype(np.float32)
+        offset = -(t @ R).astype(np.float32)
+        px = (xs * c).astype(np.float32)[:, None] * Rf[0]
+        py = (ys * c).astype(np.float32)[:, None] * Rf[1]
+        pz = (zs * c).astype(np.float32)[:, None] * Rf[2] + offset
+        pc = [px[:, None, None, k] + py[None, :, None, k] + pz[None, None, :, k] for k in range(3)]
+        z = pc[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = camera.fx * pc[0] / z + camera.cx
+            v = camera.fy * pc[1] / z + camera.cy
+        inside = (z > 1e-6) & (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (v < camera.height - 0.5)
+        ix, iy, iz = np.nonzero(inside)
+        col = np.floor(u[ix, iy, iz] + 0.5).astype(np.int64)
+        row = np.floor(v[ix, iy, iz] + 0.5).astype(np.int64)
+        seen = z[ix, iy, iz] <= free_depth_m[row, col]
         if not seen.any():
             return
-        slots, local = self.store.locate(cells[seen], create=True)
+        cells = np.stack([xs[ix[seen]], ys[iy[seen]], zs[iz[seen]]], axis=1)
+        slots, local = self.store.locate(cells, create=True)
         self.store.pool["seen"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
 
     def contains(self, points_world_m: np.ndarray) -> np.ndarray:
