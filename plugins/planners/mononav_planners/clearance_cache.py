@@ -17,7 +17,7 @@ nearest node without losing exactness:
   (:mod:`own_space`). Being known is not Lipschitz either, so it is asked per state, and only
   for states the clearance test has already accepted. A map whose ``known`` is constant on
   cubic cells says so with an attribute ``known_cell_m`` (the voxel maps: their voxel size);
-  then each cell is asked once and remembered (exact, and ~100x cheaper than a one-point query).
+  then each cell is asked once per query and remembered (exact: a dict lookup instead of a map call).
 """
 
 from __future__ import annotations
