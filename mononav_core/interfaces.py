@@ -131,6 +131,12 @@ class MapBackend(Component):
     def voxel_size_m(self) -> float:
         return 0.05
 
+    @property
+    def known_cell_m(self) -> Optional[float]:
+        """Edge of the cubic world-aligned cells over which ``known()`` is constant (planners may
+        then ask once per cell); None when ``known()`` varies continuously."""
+        return None
+
     @abc.abstractmethod
     def save(self, path: Path) -> Path:
         """Write the backend's own file; returns the path written."""

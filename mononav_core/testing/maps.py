@@ -236,19 +236,31 @@ class MapBackendContract:
         dirty[20:30, :50] = 0.0
         dirty[20:30, 50:] = -1.0
         dirty[30:35] = -np.inf
-        dirty[35:40] = 100.0  # beyond depth_max: cut
         reference = clean.copy()
-        reference[:40] = np.nan
-        a, b = map_factory(), map_factory()
+        reference[:35] = np.nan
+        far = dirty.copy()
+        far[35:40] = 100.0  # beyond depth_max: never a surface
+        far_reference = clean.copy()
+        far_reference[:40] = np.nan
+        a, b, c, d = map_factory(), map_factory(), map_factory(), map_factory()
         for _ in range(self.frames_for_confidence):
             a.integrate(DepthImage(dirty, CAMERA), T)
             b.integrate(DepthImage(reference, CAMERA), T)
+            c.integrate(DepthImage(far, CAMERA), T)
+            d.integrate(DepthImage(far_reference, CAMERA), T)
         probes = self.probes(1000)
         sa, sb = snapshot(a, probes), snapshot(b, probes)
+        sc, sd = snapshot(c, probes), snapshot(d, probes)
         assert len(sa["occupied"]) > 0
         np.testing.assert_array_equal(sa["occupied"], sb["occupied"])
         np.testing.assert_array_equal(sa["clearance"], sb["clearance"])
         np.testing.assert_array_equal(sa["known"], sb["known"])
+        # A depth beyond depth_max_m adds no obstacle; a map may count its ray as seen up to
+        # depth_max_m (the max-range rule of OctoMap-style mapping) but nothing else.
+        np.testing.assert_array_equal(sc["occupied"], sd["occupied"])
+        assert (sc["known"] | ~sd["known"]).all(), "a far pixel made observed space unknown"
+        if c.unknown_policy == "free":
+            np.testing.assert_array_equal(sc["clearance"], sd["clearance"])
 
     def test_all_invalid_frame_changes_nothing(self, map_factory):
         m = map_factory()

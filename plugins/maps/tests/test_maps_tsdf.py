@@ -30,12 +30,6 @@ class TestTSDFContract(MapBackendContract):
     def map_factory(self):
         return small
 
-    def test_bad_pixels_are_ignored(self, map_factory):
-        # The contract compares a frame with pixels beyond depth_max_m to one with NaN there,
-        # known() included; by default those pixels clear their rays up to depth_max_m (tested in
-        # test_depth_beyond_range_clears_up_to_depth_max), so the contract runs with that off.
-        super().test_bad_pixels_are_ignored(lambda **kw: map_factory(clear_beyond_depth_max=False, **kw))
-
 
 def _wall(m, x_m, times, T=None):
     """A wall ``x_m`` ahead of the camera at pose T (default: at the origin looking along x)."""

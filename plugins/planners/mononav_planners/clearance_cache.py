@@ -16,7 +16,7 @@ nearest node without losing exactness:
   also lie in observed space (``map.known`` of the state itself) or in the vehicle's own space
   (:mod:`own_space`). Being known is not Lipschitz either, so it is asked per state, and only
   for states the clearance test has already accepted. A map whose ``known`` is constant on
-  cubic cells says so with an attribute ``known_cell_m`` (the voxel maps: their voxel size);
+  cubic cells says so with ``MapBackend.known_cell_m`` (the voxel maps: their voxel size);
   then each cell is asked once per query and remembered (exact: a dict lookup instead of a map call).
 """
 
@@ -57,7 +57,7 @@ class ClearanceValidity:
         self.known_queries = 0
         # Per-cell memo of known(), when the map declares known() constant on its cells and a
         # state's world point is cheap to form (3D, or 2D states at a fixed height).
-        cell = getattr(map_backend, "known_cell_m", None)
+        cell = map_backend.known_cell_m
         self._known_cell = float(cell) if cell and (self.dims == 3 or plane_height_m is not None) else None
         self._plane_height = plane_height_m
         self._known_memo: dict[tuple, bool] = {}
