@@ -3,12 +3,15 @@
     python bench/calibrate_oracle.py                    # metrics of the current profile
     python bench/calibrate_oracle.py --sim              # ... also on views of real simulated flights
     python bench/calibrate_oracle.py --sim --fit        # Nelder-Mead search on those views, prints a profile
-    python bench/calibrate_oracle.py --max-depth-m 10   # ZoeDepth's NYU evaluation range (gt <= 10 m)
+    python bench/calibrate_oracle.py --max-depth-m inf  # score all ground truth (default: <= 10 m, as eval-depth)
 
 The analytic corridor views come from mononav_core.testing.depth.hallway_depth_set. With --sim the
 ground-truth views are those of closed-loop flights of configs/default.yaml (the navigation loop
 with the oracle in it, so the trajectory depends on the profile in use) in each --family, as
-`mononav eval-depth` sees them; the fit runs on them at half resolution.
+`mononav eval-depth` sees them (default families: straight hallway, T-intersection, curved
+hallway). The fit runs on them at half resolution and minimises the miss of the families pooled
+(equal weights) plus 0.3x the mean miss of each family alone. A fitted profile changes the flights
+it was fitted on, so refit until the flown metrics stay put (two rounds were enough).
 """
 
 from __future__ import annotations
@@ -22,22 +25,29 @@ from pathlib import Path
 import numpy as np
 
 from mononav_core.camera import KINECT
+from mononav_core.commands.eval_depth import DEFAULT_MAX_DEPTH_M
 from mononav_core.depth_metrics import PAPER_ZOEDEPTH_MAV, DepthMetricsAccumulator, compute_depth_metrics
 from mononav_core.testing.depth import hallway_depth_set
 from mononav_depth.oracle import ZOEDEPTH_PROFILE, ErrorModel
 
 KEYS = ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m")
 # Parameters the search moves (the others stay as in the profile).
-FREE = ("near_knee_m", "near_compression", "scale_log_sigma", "distortion_log_sigma", "blobs_per_view", "blob_log_mean")
+FREE = ("near_knee_m", "near_compression", "near_max_factor", "scale_log_sigma", "distortion_log_sigma",
+        "blobs_per_view", "blob_log_mean", "blob_depth_gate")
+FAMILIES = ("straight-hallway", "t-intersection", "curved-hallway")
+# The fit samples PCD more sparsely (about 8000 points a view instead of 40000) to run ~3x
+# faster; sparser clouds read PCD a few per cent higher, so the fitted profile is checked again
+# at full density.
+FIT_PCD_POINTS = 8000
 REPO = Path(__file__).resolve().parents[1]
 
 
-def evaluate(model: ErrorModel, depths, camera, seeds=range(4), max_depth_m=math.inf) -> dict:
+def evaluate(model: ErrorModel, depths, camera, seeds=range(4), max_depth_m=math.inf, pcd_points=40000) -> dict:
     acc = DepthMetricsAccumulator()
     for seed in seeds:
         for i, gt in enumerate(depths):
             est = model.apply(gt, np.random.default_rng([seed, i]))
-            acc.add(compute_depth_metrics(est, gt, camera, max_depth_m=max_depth_m))
+            acc.add(compute_depth_metrics(est, gt, camera, max_depth_m=max_depth_m, pcd_max_points=pcd_points))
     m = acc.mean().as_dict()
     return {k: m[k] for k in KEYS}
 
@@ -51,6 +61,11 @@ def loss(metrics: dict) -> float:
         else:
             total += ((metrics[k] - PAPER_ZOEDEPTH_MAV[k]) / (0.15 * PAPER_ZOEDEPTH_MAV[k])) ** 2
     return float(total)
+
+
+def pooled(per_set: list[dict]) -> dict:
+    """Mean of the metrics of equally weighted sets (one per world family)."""
+    return {k: float(np.mean([m[k] for m in per_set])) for k in KEYS}
 
 
 def show(name: str, metrics: dict) -> None:
@@ -99,12 +114,17 @@ def fit(start: ErrorModel, sets, max_depth_m, evaluations) -> ErrorModel:
         x = np.abs(x)
         kw = dict(zip(FREE, (float(v) for v in x)))
         kw["near_compression"] = min(kw["near_compression"], 1.0)
+        kw["near_max_factor"] = max(kw["near_max_factor"], 1.0)
+        kw["blob_depth_gate"] = max(kw["blob_depth_gate"], 1.05)
         return dataclasses.replace(start, **kw)
 
     calls = [0]
 
     def objective(x):
-        value = sum(loss(evaluate(build(x), depths, cam, seeds=range(2), max_depth_m=max_depth_m)) for depths, cam in sets)
+        per_set = [evaluate(build(x), depths, cam, seeds=range(1), max_depth_m=max_depth_m, pcd_points=FIT_PCD_POINTS)
+                   for depths, cam in sets]
+        # The families pooled should land on Table 1; no single family should be far off.
+        value = loss(pooled(per_set)) + 0.3 * float(np.mean([loss(m) for m in per_set]))
         calls[0] += 1
         if calls[0] % 10 == 0:
             print(f"  {calls[0]} evaluations, loss {value:.2f}", flush=True)
@@ -117,11 +137,12 @@ def fit(start: ErrorModel, sets, max_depth_m, evaluations) -> ErrorModel:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sim", action="store_true", help="also use views of closed-loop simulated flights")
-    ap.add_argument("--family", action="append", help="world family for --sim (repeatable; default straight-hallway, t-intersection)")
+    ap.add_argument("--family", action="append", help=f"world family for --sim (repeatable; default {', '.join(FAMILIES)})")
     ap.add_argument("--frames", type=int, default=40, help="frames per simulated flight")
-    ap.add_argument("--max-depth-m", type=float, default=math.inf, help="ignore ground truth beyond this (ZoeDepth's NYU evaluation: 10)")
+    ap.add_argument("--max-depth-m", type=float, default=DEFAULT_MAX_DEPTH_M,
+                    help=f"ignore ground truth beyond this (default {DEFAULT_MAX_DEPTH_M:g}, as eval-depth; inf: all)")
     ap.add_argument("--fit", action="store_true", help="search the FREE parameters (needs --sim)")
-    ap.add_argument("--evaluations", type=int, default=80)
+    ap.add_argument("--evaluations", type=int, default=200)
     args = ap.parse_args()
     full = hallway_depth_set(KINECT)
     t = time.perf_counter()
@@ -129,17 +150,22 @@ def main() -> None:
     print(f"  ({time.perf_counter() - t:.1f} s)")
     if not args.sim:
         return
-    sets = []
-    for family in args.family or ("straight-hallway", "t-intersection"):
+    sets, full_sets, current = [], [], []
+    families = args.family or FAMILIES
+    for family in families:
         views, cam = simulated_views(family, 0, args.frames)
-        show(f"sim {family}, {len(views)} views @{cam.width}x{cam.height}",
-             evaluate(ZOEDEPTH_PROFILE, views, cam, seeds=range(2), max_depth_m=args.max_depth_m))
+        current.append(evaluate(ZOEDEPTH_PROFILE, views, cam, seeds=range(2), max_depth_m=args.max_depth_m))
+        show(f"sim {family}, {len(views)} views @{cam.width}x{cam.height}", current[-1])
         half = cam.scaled(cam.width // 2, cam.height // 2)
         sets.append(([v[::2, ::2].copy() for v in views], half))
+        full_sets.append((views, cam))
+    show("sim, families pooled", pooled(current))
     if args.fit:
         model = fit(ZOEDEPTH_PROFILE, sets, args.max_depth_m, args.evaluations)
-        for (views, cam), family in zip(sets, args.family or ("straight-hallway", "t-intersection")):
-            show(f"fitted, sim {family} @{cam.width}x{cam.height}", evaluate(model, views, cam, seeds=range(2, 4), max_depth_m=args.max_depth_m))
+        fitted = [evaluate(model, views, cam, seeds=range(2, 4), max_depth_m=args.max_depth_m) for views, cam in full_sets]
+        for family, m in zip(families, fitted):
+            show(f"fitted, sim {family}", m)
+        show("fitted, families pooled", pooled(fitted))
         print({k: round(getattr(model, k), 4) for k in FREE}, flush=True)
 
 

@@ -55,3 +55,18 @@ def test_frames_must_be_positive(tmp_path):
     args = argparse.Namespace(config=tmp_path / "x.yaml", overrides=[], frames=0, json=True, max_depth_m=None)
     with pytest.raises(InputError, match="--frames"):
         eval_depth._cmd(args)
+
+
+def test_ground_truth_beyond_ten_metres_is_left_out_by_default(tmp_path, capsys):
+    # The straight hallway's far end lies beyond 10 m, which ZoeD_N cannot output: by default
+    # (ZoeDepth's NYU protocol) those pixels are not scored; --max-depth-m inf scores them.
+    capped = run_eval(tmp_path, capsys, "zoedepth", frames=1)
+    everything = run_eval(tmp_path, capsys, "zoedepth", "--max-depth-m", "inf", frames=1)
+    assert capped["max_depth_m"] == 10.0 and everything["max_depth_m"] is None
+    assert capped["metrics"]["pixels"] < everything["metrics"]["pixels"]
+
+
+def test_max_depth_must_be_positive(tmp_path):
+    args = argparse.Namespace(config=tmp_path / "x.yaml", overrides=[], frames=1, json=True, max_depth_m=0.0)
+    with pytest.raises(InputError, match="--max-depth-m"):
+        eval_depth._cmd(args)

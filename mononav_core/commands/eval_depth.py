@@ -22,6 +22,11 @@ from ..hooks import hookimpl
 from ..interfaces import GROUND_TRUTH
 
 
+# ZoeDepth's NYU evaluation ignores ground truth beyond 10 m (max_depth_eval in its config), the
+# range of the Kinect it was trained on; the paper's Table 1 uses ZoeDepth's metrics.
+DEFAULT_MAX_DEPTH_M = 10.0
+
+
 class DepthEvaluation:
     """Hook plugin: metrics of each view's estimate against its ground truth."""
 
@@ -82,6 +87,8 @@ def _cmd(args) -> int:
     from ..config import load_config
     from ..runner import execute_run
 
+    if args.max_depth_m is not None and not args.max_depth_m > 0:
+        raise InputError(f"--max-depth-m: expected a positive distance in metres (or inf), got {args.max_depth_m}")
     if args.frames is not None and args.frames < 1:
         raise InputError(f"--frames: expected a positive number of frames, got {args.frames}")
     registry = _registry()
@@ -108,6 +115,7 @@ def _cmd(args) -> int:
         vehicle=config.components["vehicle"].name,
         views_yaw_deg=list(config.retarget.views_yaw_deg),
         paper_zoedepth_mav=PAPER_ZOEDEPTH_MAV,
+        max_depth_m=collector.max_depth_m,
         run_outcome="frames limit" if "evaluated " in str(summary.get("reason", "")) else summary.get("outcome"),
     )
     if args.json:
@@ -115,7 +123,7 @@ def _cmd(args) -> int:
         return 0
     m = report["metrics"]
     print(f"depth {report['depth']} on {report['vehicle']}: {report['frames']} frames, {report['views_evaluated']} views "
-          f"(yaw {report['views_yaw_deg']}), run ended by: {report['run_outcome']}")
+          f"(yaw {report['views_yaw_deg']}), ground truth <= {report['max_depth_m']:g} m, run ended by: {report['run_outcome']}")
     print(f"{'metric':<8} {'value':>8} {'paper ZoeDepth (MAV)':>22}")
     for key in ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m"):
         print(f"{key:<8} {_fmt(m[key]):>8} {_fmt(PAPER_ZOEDEPTH_MAV[key]):>22}")
@@ -133,6 +141,9 @@ def add_command(subparsers) -> None:
     )
     add_config_arguments(p)
     p.add_argument("--frames", type=int, default=None, metavar="N", help="stop after N evaluated frames (default: the whole episode)")
-    p.add_argument("--max-depth-m", type=float, default=None, help="ignore ground truth farther than this (default: none)")
+    p.add_argument(
+        "--max-depth-m", type=float, default=DEFAULT_MAX_DEPTH_M,
+        help=f"ignore ground truth farther than this (default {DEFAULT_MAX_DEPTH_M:g}, ZoeDepth's NYU evaluation range; inf: all)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd)

@@ -8,9 +8,14 @@ index and the view index (the same view always gets the same error)::
 
     g' = sqrt(g^2 + f^2)                           soft floor (off in the zoedepth profile)
     log d = log d_ref + b (log g' - log d_ref)     range compression (b = 1: off)
-          + (1 - c) max(0, log k - log g')         near field too far: nearer than the knee k,
-                                                   d = k (g' / k)^c (ZoeD_N over-estimates the close
-                                                   floor and walls of undistorted fish-eye views)
+          + min(log m, (1 - c) max(0, log k - log g'))
+                                                   near field too far: nearer than the knee k,
+                                                   d = k (g' / k)^c, at most m times too far
+                                                   (ZoeD_N over-estimates the close floor and
+                                                   walls of undistorted fish-eye views)
+          - (1 - c_f) max(0, log g' - log k_f)     far field too near: beyond the knee k_f,
+                                                   d = k_f (g' / k_f)^c_f (a network trained on
+                                                   NYU's small rooms pulls long hallways in)
           + s                                      per-frame scale error, s ~ N(mu_s, sigma_s)
           + D(u, v)                                smooth low-frequency distortion (a coarse
                                                    random grid, bicubically upsampled)
@@ -22,20 +27,20 @@ index and the view index (the same view always gets the same error)::
                                                    than gate x its centre's depth)
 
 then clipped to the model's output range (ZoeD_N's metric bins span 0.001-10 m: transformers'
-ZoeDepthConfig bin_configurations). The constants below were fitted (bench/calibrate_oracle.py)
-on views of closed-loop simulated flights (straight hallway, T-intersection, curved hallway) so
-the metrics against ground truth land near the MonoNav paper's Table 1 for ZoeDepth on the MAV
+ZoeDepthConfig bin_configurations). With ``correlation_frames`` > 0, s and D follow an AR(1)
+process over frames instead of being drawn anew: a network's error is a function of the image,
+and consecutive frames are nearly the same image, so the error persists and fusion cannot
+average it away. The constants below were fitted (bench/calibrate_oracle.py --sim --fit) on
+views of closed-loop simulated flights (straight hallway, T-intersection, curved hallway) so that
+the metrics against ground truth, pooled over those worlds and scored as ``mononav eval-depth``
+does (ground truth up to 10 m), land near the MonoNav paper's Table 1 for ZoeDepth on the MAV
 camera (delta1 0.62, delta2 0.85, delta3 0.95, REL 0.48, RMSE 1.05 m, log10 0.11, PCD 0.41 m);
-REL and PCD stay short of it (docs/perception.md says by how much and why); the tests state the
-tolerance.
-
-Limitation: errors are independent from frame to frame, while a real network's error on a
-scene persists over consecutive frames, so fusion averages the oracle's error out faster.
+docs/perception.md gives the figures and the tests state the tolerance.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated, Literal, Optional, Sequence
 
 import cv2
@@ -60,6 +65,9 @@ class ErrorModel:
     near_floor_m: float = 0.0  # soft floor: sqrt(g^2 + f^2), the network rarely predicts closer
     near_knee_m: float = 0.0  # nearer than the knee, depth is compressed towards it ...
     near_compression: float = 1.0  # ... with this exponent: d = knee * (g / knee)^c (1: none)
+    near_max_factor: float = float("inf")  # ... reading at most this many times too far
+    far_knee_m: float = 0.0  # farther than this knee, depth is compressed towards it ...
+    far_compression: float = 1.0  # ... with this exponent: d = knee * (g / knee)^c (1: none)
     scale_log_mean: float = 0.0
     scale_log_sigma: float = 0.0
     distortion_log_sigma: float = 0.0
@@ -73,9 +81,40 @@ class ErrorModel:
     blob_depth_gate: float = float("inf")  # a blob fades out on pixels farther than gate x its centre's depth
     min_depth_m: float = 1e-3
     max_depth_m: float = float("inf")
+    # Frames over which the scale error and the distortion persist (AR(1) time constant); 0: a
+    # new draw every frame. A network's error is a function of the image, and consecutive frames
+    # are nearly the same image, so its error on a scene persists while the view changes slowly.
+    correlation_frames: float = 0.0
 
-    def apply(self, ground_truth_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Corrupted copy of ``ground_truth_m`` (HxW float32, NaN stays NaN)."""
+    def slow_terms(self, key: Sequence[int], frame_index: int) -> tuple[float, np.ndarray]:
+        """The scale error s and distortion grid D of ``frame_index`` for ``correlation_frames`` > 0.
+
+        A pure function of (``key``, ``frame_index``), so any estimator built with the same seed
+        gives a view the same error whatever it saw before: x_n = sum_j rho^j e_(n-j) over the
+        last 5 time constants of unit innovations e_m (drawn from ``key`` + m), normalised to the
+        stationary variance. Consecutive frames correlate with rho = exp(-1 / correlation_frames).
+        """
+        rho = float(np.exp(-1.0 / self.correlation_frames))
+        window = min(int(np.ceil(5 * self.correlation_frames)), int(frame_index) + 1)
+        weights = rho ** np.arange(window)
+        weights /= np.sqrt(np.sum(weights**2))
+        gh, gw = self.distortion_grid
+        scale_units, grid_units = np.empty(window), np.empty((window, gh, gw))
+        for j in range(window):
+            rng = np.random.default_rng([*key, int(frame_index) - j])
+            scale_units[j] = rng.standard_normal()
+            grid_units[j] = rng.standard_normal(size=(gh, gw))
+        scale = self.scale_log_mean + self.scale_log_sigma * float(weights @ scale_units)
+        grid = self.distortion_log_sigma * np.tensordot(weights, grid_units, axes=1)
+        return scale, grid.astype(np.float32)
+
+    def apply(self, ground_truth_m: np.ndarray, rng: np.random.Generator,
+              slow: Optional[tuple[float, np.ndarray]] = None) -> np.ndarray:
+        """Corrupted copy of ``ground_truth_m`` (HxW float32, NaN stays NaN).
+
+        ``slow``: the frame's (scale error, distortion grid) from :meth:`slow_terms`; drawn from
+        ``rng`` when not given.
+        """
         # float32 throughout: the error model's own spread dwarfs the rounding.
         g = np.asarray(ground_truth_m, dtype=np.float32)
         h, w = g.shape
@@ -87,14 +126,23 @@ class ErrorModel:
         log_d = log_ref + np.float32(self.compression) * (np.log(g_safe) - log_ref)
         if self.near_knee_m > 0 and self.near_compression != 1.0:
             # Near field read too far by a factor (knee / g)^(1 - c) that grows slowly as g shrinks.
-            log_d += np.float32(1.0 - self.near_compression) * np.maximum(np.float32(np.log(self.near_knee_m)) - np.log(g_safe), 0)
+            near = np.float32(1.0 - self.near_compression) * np.maximum(np.float32(np.log(self.near_knee_m)) - np.log(g_safe), 0)
+            if np.isfinite(self.near_max_factor):
+                np.minimum(near, np.float32(np.log(self.near_max_factor)), out=near)
+            log_d += near
+        if self.far_knee_m > 0 and self.far_compression != 1.0:
+            log_d += np.float32(self.far_compression - 1.0) * np.maximum(np.log(g_safe) - np.float32(np.log(self.far_knee_m)), 0)
         # Draw every random number in a fixed order so a profile is reproducible.
-        scale = rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
+        if slow is None:
+            scale = rng.normal(self.scale_log_mean, self.scale_log_sigma) if self.scale_log_sigma > 0 else self.scale_log_mean
+            grid = None
+            if self.distortion_log_sigma > 0:
+                grid = rng.normal(0.0, self.distortion_log_sigma, size=self.distortion_grid).astype(np.float32)
+        else:
+            scale, grid = slow
         log_d += np.float32(scale)
-        if self.distortion_log_sigma > 0:
-            gh, gw = self.distortion_grid
-            grid = rng.normal(0.0, self.distortion_log_sigma, size=(gh, gw)).astype(np.float32)
-            log_d += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
+        if grid is not None and self.distortion_log_sigma > 0:
+            log_d += cv2.resize(np.asarray(grid, dtype=np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
         if self.pixel_log_sigma > 0:
             log_d += rng.standard_normal(size=(h, w), dtype=np.float32) * np.float32(self.pixel_log_sigma)
         if self.blobs_per_view > 0:
@@ -143,25 +191,30 @@ class ErrorModel:
 NO_NOISE = ErrorModel()
 
 # Fitted (Nelder-Mead, as bench/calibrate_oracle.py --sim --fit) on the ground truth of closed-loop
-# flights of configs/default.yaml: straight hallway, T-intersection, curved hallway.
+# flights of configs/default.yaml (straight hallway, T-intersection, curved hallway; two flights
+# each) flown with a previous round's profile, scored up to 10 m as eval-depth does.
 ZOEDEPTH_PROFILE = ErrorModel(
     reference_depth_m=2.5,
     compression=1.0,
-    near_knee_m=2.4,
-    near_compression=0.49,
+    near_knee_m=2.01,
+    near_compression=0.353,
+    near_max_factor=3.41,
+    far_knee_m=4.56,
+    far_compression=0.761,
     scale_log_mean=0.0,
-    scale_log_sigma=0.119,
-    distortion_log_sigma=0.068,
+    scale_log_sigma=0.163,
+    distortion_log_sigma=0.052,
     distortion_grid=(3, 4),
     pixel_log_sigma=0.021,
-    blobs_per_view=0.43,
+    blobs_per_view=0.41,
     blob_radius_range=(0.25, 0.35),
-    blob_log_mean=1.48,
+    blob_log_mean=1.63,
     blob_log_sigma=0.3,
     blob_near_quantile=0.1,
-    blob_depth_gate=1.5,
+    blob_depth_gate=1.75,
     min_depth_m=1e-3,
     max_depth_m=10.0,
+    correlation_frames=8.0,  # 2 s at the simulator's 4 Hz (an assumption: Table 1 is per image and cannot tell)
 )
 
 PROFILES = {"none": NO_NOISE, "zoedepth": ZOEDEPTH_PROFILE}
@@ -179,11 +232,17 @@ class OracleDepth(DepthEstimator):
         input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
             "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
         )
+        correlation_frames: Optional[float] = Field(
+            None, ge=0,
+            description="Frames over which the scale error and distortion persist (0: independent frames); null: the profile's.",
+        )
 
     def __init__(self, params: Optional[Params] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         self._camera = resolve_input_camera(self.params.input_camera)
         self.error_model = PROFILES[self.params.noise]
+        if self.params.correlation_frames is not None:
+            self.error_model = replace(self.error_model, correlation_frames=float(self.params.correlation_frames))
         # One base seed from the run seed; each view derives its own generator from it.
         self._base_seed = int(self.context.rng("oracle-depth").integers(0, 2**63 - 1))
 
@@ -209,5 +268,8 @@ class OracleDepth(DepthEstimator):
             depth = gt.astype(np.float32, copy=True)
             depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
         else:
-            depth = self.error_model.apply(gt, self.rng_for(view))
+            slow = None
+            if self.error_model.correlation_frames > 0:
+                slow = self.error_model.slow_terms((self._base_seed, int(view.view_index), 1), int(view.frame_index))
+            depth = self.error_model.apply(gt, self.rng_for(view), slow)
         return DepthImage(depth, view.camera)

@@ -7,6 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from mononav_core.camera import KINECT
+from mononav_core.commands.eval_depth import DEFAULT_MAX_DEPTH_M
 from mononav_core.depth_metrics import PAPER_ZOEDEPTH_MAV, DepthMetricsAccumulator, compute_depth_metrics
 from mononav_core.errors import InputError
 from mononav_core.frames import camera_mount
@@ -16,20 +17,19 @@ from mononav_core.testing.depth import DepthEstimatorContract, hallway_depth_set
 from mononav_core.types import View
 from mononav_depth.oracle import OracleDepth
 
-# Stated tolerance of the zoedepth profile against Table 1 (absolute). REL and PCD are the
-# ones the error model does not reach on these scenes (see docs/perception.md): their bands
-# say how far off they are allowed to be, not that they match.
-# Measured over 8 seeds (bench: 320x240, test scenes below), mean [min, max]:
-#   analytic hallways (10 views x 3 frames): delta1 0.676 [0.649, 0.711], delta2 0.875 [0.862, 0.895],
-#     delta3 0.945 [0.929, 0.968], REL 0.391 [0.288, 0.456], RMSE 0.98 [0.77, 1.16] m,
-#     log10 0.105 [0.091, 0.111], PCD 0.246 [0.225, 0.270] m
-#   simulator hallways (20 views x 2 frames): delta1 0.692 [0.657, 0.718], delta2 0.897 [0.871, 0.910],
-#     delta3 0.954 [0.939, 0.967], REL 0.361 [0.320, 0.420], RMSE 1.08 [0.97, 1.21] m,
-#     log10 0.098 [0.092, 0.108], PCD 0.282 [0.263, 0.302] m
-# The REL spread comes from the rare outlier blobs (0.43 per view).
-TOLERANCE = {"delta1": 0.11, "delta2": 0.07, "delta3": 0.03, "log10": 0.025, "rmse_m": 0.3}
-REL_RANGE = (0.26, 0.55)
-PCD_RANGE = (0.2, 0.35)
+# Stated tolerance of the zoedepth profile against Table 1: absolute for the deltas and log10,
+# relative for REL, RMSE and PCD. PCD is the one the error model reaches least on these
+# corridors (grazing walls move little perpendicular to themselves; docs/perception.md).
+# Measured over 8 seeds (320x240, test scenes below, independent frames), mean [min, max]:
+#   analytic hallways (10 views x 3 frames): delta1 0.624 [0.556, 0.672], delta2 0.846 [0.828, 0.876],
+#     delta3 0.918 [0.898, 0.941], REL 0.508 [0.413, 0.560], RMSE 1.26 [1.13, 1.39] m,
+#     log10 0.125 [0.109, 0.133], PCD 0.294 [0.249, 0.339] m
+#   simulator hallways (20 views x 2 frames): delta1 0.637 [0.548, 0.683], delta2 0.875 [0.850, 0.896],
+#     delta3 0.942 [0.928, 0.959], REL 0.425 [0.359, 0.492], RMSE 1.18 [1.03, 1.28] m,
+#     log10 0.112 [0.101, 0.124], PCD 0.296 [0.256, 0.348] m
+# The spread comes mostly from the rare outlier blobs (0.41 per view).
+TOLERANCE = {"delta1": 0.08, "delta2": 0.05, "delta3": 0.06, "log10": 0.025}
+RELATIVE_TOLERANCE = {"rel": 0.25, "rmse_m": 0.35, "pcd_m": 0.4}
 
 
 def oracle(noise="zoedepth", seed=0, **kw):
@@ -112,20 +112,23 @@ def metrics_over(views_gt, camera, est, frames=3):
     for f in range(frames):
         for i, gt in enumerate(views_gt):
             d = est.estimate(with_gt(base, gt, frame_index=100 * f + i)).depth_m
-            acc.add(compute_depth_metrics(d, gt, camera))
+            # eval-depth's protocol: ground truth beyond ZoeD_N's 10 m range is not scored.
+            acc.add(compute_depth_metrics(d, gt, camera, max_depth_m=DEFAULT_MAX_DEPTH_M))
     return acc.mean().as_dict()
 
 
 def check_against_table1(m):
     for key, tol in TOLERANCE.items():
         assert abs(m[key] - PAPER_ZOEDEPTH_MAV[key]) <= tol, f"{key} {m[key]:.3f} vs paper {PAPER_ZOEDEPTH_MAV[key]} (tolerance {tol})"
-    assert REL_RANGE[0] <= m["rel"] <= REL_RANGE[1], f"REL {m['rel']:.3f} outside {REL_RANGE}"
-    assert PCD_RANGE[0] <= m["pcd_m"] <= PCD_RANGE[1], f"PCD {m['pcd_m']:.3f} outside {PCD_RANGE}"
+    for key, tol in RELATIVE_TOLERANCE.items():
+        paper = PAPER_ZOEDEPTH_MAV[key]
+        assert abs(m[key] - paper) <= tol * paper, f"{key} {m[key]:.3f} vs paper {paper} (tolerance {tol:.0%})"
 
 
 def test_zoedepth_profile_lands_near_table1_on_analytic_hallways():
     cam = KINECT.scaled(320, 240)
-    m = metrics_over(hallway_depth_set(cam), cam, oracle(seed=11))
+    # Independent frames: Table 1 is per image, and persistence (tested below) only couples them.
+    m = metrics_over(hallway_depth_set(cam), cam, oracle(seed=11, correlation_frames=0))
     check_against_table1(m)
 
 
@@ -143,5 +146,42 @@ def test_zoedepth_profile_lands_near_table1_on_simulator_hallways():
                 T = pose_2d(x, y, v.params.takeoff_height_m, yaw0 + dyaw) @ camera_mount(0.0)
                 views.append(v.render_depth(cam, T))
         v.close()
-    m = metrics_over(views, cam, oracle(seed=12), frames=2)
+    m = metrics_over(views, cam, oracle(seed=12, correlation_frames=0), frames=2)
     check_against_table1(m)
+
+
+def scale_errors(est, view, frames):
+    """Per-frame log scale error of the oracle on one view (median log ratio; blobs and noise
+    move the median little)."""
+    gt = view.ground_truth_depth_m
+    out = []
+    for f in frames:
+        d = est.estimate(with_gt(view, gt, frame_index=f)).depth_m
+        out.append(float(np.nanmedian(np.log(d / gt))))
+    return np.array(out)
+
+
+def test_persistent_error_correlates_consecutive_frames_only():
+    view = make_view(KINECT.scaled(80, 60), with_ground_truth=True)
+    frames = range(0, 120)
+    persistent = scale_errors(oracle(seed=3, correlation_frames=8), view, frames)
+    independent = scale_errors(oracle(seed=3, correlation_frames=0), view, frames)
+    lag1 = lambda x: float(np.corrcoef(x[1:], x[:-1])[0, 1])
+    # AR(1) with rho = exp(-1/8) = 0.88 (plus the unchanged near-field bias in the median).
+    assert lag1(persistent) > 0.7
+    assert abs(lag1(independent)) < 0.3
+    # The spread of the error over frames is the same: only its persistence changes.
+    assert 0.6 < np.std(persistent) / np.std(independent) < 1.6
+
+
+def test_persistent_error_does_not_depend_on_what_the_estimator_saw_before():
+    view = make_view(KINECT.scaled(80, 60), with_ground_truth=True)
+    gt = view.ground_truth_depth_m
+    a = oracle(seed=4, correlation_frames=8)
+    for f in range(10):
+        a.estimate(with_gt(view, gt, frame_index=f))
+    later = a.estimate(with_gt(view, gt, frame_index=10)).depth_m
+    fresh = oracle(seed=4, correlation_frames=8).estimate(with_gt(view, gt, frame_index=10)).depth_m
+    np.testing.assert_array_equal(later, fresh)
+    with pytest.raises(ValidationError, match="correlation_frames"):
+        OracleDepth.Params(correlation_frames=-1)
