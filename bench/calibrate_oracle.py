@@ -32,8 +32,8 @@ from mononav_depth.oracle import ZOEDEPTH_PROFILE, ErrorModel
 
 KEYS = ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m")
 # Parameters the search moves (the others stay as in the profile).
-FREE = ("near_knee_m", "near_compression", "near_max_factor", "scale_log_sigma", "distortion_log_sigma",
-        "blobs_per_view", "blob_log_mean", "blob_depth_gate")
+FREE = ("near_knee_m", "near_compression", "near_max_factor", "far_knee_m", "far_compression", "scale_log_sigma",
+        "distortion_log_sigma", "blobs_per_view", "blob_log_mean", "blob_depth_gate")
 FAMILIES = ("straight-hallway", "t-intersection", "curved-hallway")
 # The fit samples PCD more sparsely (about 8000 points a view instead of 40000) to run ~3x
 # faster; sparser clouds read PCD a few per cent higher, so the fitted profile is checked again
@@ -42,11 +42,14 @@ FIT_PCD_POINTS = 8000
 REPO = Path(__file__).resolve().parents[1]
 
 
-def evaluate(model: ErrorModel, depths, camera, seeds=range(4), max_depth_m=math.inf, pcd_points=40000) -> dict:
+def evaluate(model: ErrorModel, depths, camera, seeds=range(4), max_depth_m=math.inf, pcd_points=40000, draws=0) -> dict:
+    """Metrics of ``model`` on ``depths`` over independent error draws ``seeds``; give each set of
+    views its own ``draws`` number, or every set sees the same realisation of the rare blobs (a
+    fit then tunes itself to that realisation)."""
     acc = DepthMetricsAccumulator()
     for seed in seeds:
         for i, gt in enumerate(depths):
-            est = model.apply(gt, np.random.default_rng([seed, i]))
+            est = model.apply(gt, np.random.default_rng([draws, seed, i]))
             acc.add(compute_depth_metrics(est, gt, camera, max_depth_m=max_depth_m, pcd_max_points=pcd_points))
     m = acc.mean().as_dict()
     return {k: m[k] for k in KEYS}
@@ -116,13 +119,14 @@ def fit(start: ErrorModel, sets, max_depth_m, evaluations) -> ErrorModel:
         kw["near_compression"] = min(kw["near_compression"], 1.0)
         kw["near_max_factor"] = max(kw["near_max_factor"], 1.0)
         kw["blob_depth_gate"] = max(kw["blob_depth_gate"], 1.05)
+        kw["far_compression"] = min(kw["far_compression"], 1.0)
         return dataclasses.replace(start, **kw)
 
     calls = [0]
 
     def objective(x):
-        per_set = [evaluate(build(x), depths, cam, seeds=range(1), max_depth_m=max_depth_m, pcd_points=FIT_PCD_POINTS)
-                   for depths, cam in sets]
+        per_set = [evaluate(build(x), depths, cam, seeds=range(2), max_depth_m=max_depth_m, pcd_points=FIT_PCD_POINTS, draws=k)
+                   for k, (depths, cam) in enumerate(sets)]
         # The families pooled should land on Table 1; no single family should be far off.
         value = loss(pooled(per_set)) + 0.3 * float(np.mean([loss(m) for m in per_set]))
         calls[0] += 1
@@ -139,6 +143,7 @@ def main() -> None:
     ap.add_argument("--sim", action="store_true", help="also use views of closed-loop simulated flights")
     ap.add_argument("--family", action="append", help=f"world family for --sim (repeatable; default {', '.join(FAMILIES)})")
     ap.add_argument("--frames", type=int, default=40, help="frames per simulated flight")
+    ap.add_argument("--flights", type=int, default=2, help="flights per family (seeds 0, 1, ...)")
     ap.add_argument("--max-depth-m", type=float, default=DEFAULT_MAX_DEPTH_M,
                     help=f"ignore ground truth beyond this (default {DEFAULT_MAX_DEPTH_M:g}, as eval-depth; inf: all)")
     ap.add_argument("--fit", action="store_true", help="search the FREE parameters (needs --sim)")
@@ -153,8 +158,11 @@ def main() -> None:
     sets, full_sets, current = [], [], []
     families = args.family or FAMILIES
     for family in families:
-        views, cam = simulated_views(family, 0, args.frames)
-        current.append(evaluate(ZOEDEPTH_PROFILE, views, cam, seeds=range(2), max_depth_m=args.max_depth_m))
+        views = []
+        for seed in range(args.flights):
+            flown, cam = simulated_views(family, seed, args.frames)
+            views += flown
+        current.append(evaluate(ZOEDEPTH_PROFILE, views, cam, seeds=range(2), max_depth_m=args.max_depth_m, draws=len(current)))
         show(f"sim {family}, {len(views)} views @{cam.width}x{cam.height}", current[-1])
         half = cam.scaled(cam.width // 2, cam.height // 2)
         sets.append(([v[::2, ::2].copy() for v in views], half))
@@ -162,7 +170,8 @@ def main() -> None:
     show("sim, families pooled", pooled(current))
     if args.fit:
         model = fit(ZOEDEPTH_PROFILE, sets, args.max_depth_m, args.evaluations)
-        fitted = [evaluate(model, views, cam, seeds=range(2, 4), max_depth_m=args.max_depth_m) for views, cam in full_sets]
+        fitted = [evaluate(model, views, cam, seeds=range(2, 4), max_depth_m=args.max_depth_m, draws=k)
+                  for k, (views, cam) in enumerate(full_sets)]
         for family, m in zip(families, fitted):
             show(f"fitted, sim {family}", m)
         show("fitted, families pooled", pooled(fitted))
