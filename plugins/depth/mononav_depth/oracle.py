@@ -14,8 +14,9 @@ index and the view index (the same view always gets the same error)::
                                                    (ZoeD_N over-estimates the close floor and
                                                    walls of undistorted fish-eye views)
           - (1 - c_f) max(0, log g' - log k_f)     far field too near: beyond the knee k_f,
-                                                   d = k_f (g' / k_f)^c_f (a network trained on
-                                                   NYU's small rooms pulls long hallways in)
+                                                   d = k_f (g' / k_f)^c_f (assumed: a network
+                                                   trained on NYU's rooms pulls a long hallway's
+                                                   far end in)
           + s                                      per-frame scale error, s ~ N(mu_s, sigma_s)
           + D(u, v)                                smooth low-frequency distortion (a coarse
                                                    random grid, bicubically upsampled)
