@@ -42,6 +42,25 @@ def flown_end_body(plan: Plan, state: VehicleState) -> np.ndarray:
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 
 
+def fly_setpoints(setpoints, yaw0_rad: float = 0.0, substeps: int = 200) -> tuple[np.ndarray, float]:
+    """Integrate hover setpoints (constant body velocity and yaw rate each) from the origin.
+
+    Returns the (len(setpoints) + 1, 2) x, y after each setpoint and the final yaw; the midpoint
+    heading per substep makes it exact to O(h^2) for what the planners' tests compare (< 1 mm).
+    """
+    x, y, psi = 0.0, 0.0, float(yaw0_rad)
+    out = [(x, y)]
+    for sp in setpoints:
+        h = sp.duration_s / substeps
+        for _ in range(substeps):
+            mid = psi + 0.5 * sp.yaw_rate_rad_s * h
+            x += h * (sp.vx_m_s * np.cos(mid) - sp.vy_m_s * np.sin(mid))
+            y += h * (sp.vx_m_s * np.sin(mid) + sp.vy_m_s * np.cos(mid))
+            psi += sp.yaw_rate_rad_s * h
+        out.append((x, y))
+    return np.array(out), psi
+
+
 class PlannerContract:
     """Base test class: subclass it and provide the ``make_planner`` fixture (``seed -> Planner``)."""
 

@@ -42,6 +42,7 @@ docs/perception.md gives the figures and the tests state the tolerance.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Annotated, Literal, Optional, Sequence
 
 import cv2
@@ -55,6 +56,19 @@ from mononav_core.interfaces import GROUND_TRUTH, Context, DepthEstimator, Param
 from mononav_core.types import DepthImage, View
 
 from .common import CameraSpec, check_view_image, resolve_input_camera, validate_camera_spec
+
+
+@lru_cache(maxsize=4096)
+def _unit_innovation(key: tuple[int, ...], frame_index: int, grid_shape: tuple[int, int]) -> tuple[float, np.ndarray]:
+    """The unit innovations (scale, distortion grid) of one frame of the persistent error.
+
+    Cached: each frame's value sums the innovations of the last 5 time constants, and all but
+    one of them were already drawn for the previous frame."""
+    rng = np.random.default_rng([*key, frame_index])
+    scale = float(rng.standard_normal())
+    grid = rng.standard_normal(size=grid_shape)
+    grid.flags.writeable = False
+    return scale, grid
 
 
 @dataclass(frozen=True)
@@ -99,12 +113,10 @@ class ErrorModel:
         window = min(int(np.ceil(5 * self.correlation_frames)), int(frame_index) + 1)
         weights = rho ** np.arange(window)
         weights /= np.sqrt(np.sum(weights**2))
-        gh, gw = self.distortion_grid
-        scale_units, grid_units = np.empty(window), np.empty((window, gh, gw))
-        for j in range(window):
-            rng = np.random.default_rng([*key, int(frame_index) - j])
-            scale_units[j] = rng.standard_normal()
-            grid_units[j] = rng.standard_normal(size=(gh, gw))
+        units = [_unit_innovation(tuple(int(k) for k in key), int(frame_index) - j, tuple(self.distortion_grid))
+                 for j in range(window)]
+        scale_units = np.array([u[0] for u in units])
+        grid_units = np.stack([u[1] for u in units])
         scale = self.scale_log_mean + self.scale_log_sigma * float(weights @ scale_units)
         grid = self.distortion_log_sigma * np.tensordot(weights, grid_units, axes=1)
         return scale, grid.astype(np.float32)
@@ -271,6 +283,7 @@ class OracleDepth(DepthEstimator):
         else:
             slow = None
             if self.error_model.correlation_frames > 0:
+                # Its own stream (the trailing 1), apart from rng_for's per-frame draws.
                 slow = self.error_model.slow_terms((self._base_seed, int(view.view_index), 1), int(view.frame_index))
             depth = self.error_model.apply(gt, self.rng_for(view), slow)
         return DepthImage(depth, view.camera)

@@ -10,7 +10,7 @@ from mononav_core.config import validate_model
 from mononav_core.errors import ConfigError
 from mononav_core.interfaces import Context
 from mononav_core.testing.fakes import PointSetMap, wall_points
-from mononav_core.testing.planners import PlannerContract, empty_map, state_at
+from mononav_core.testing.planners import PlannerContract, empty_map, fly_setpoints, state_at
 from mononav_core.types import Plan, Stop
 from mononav_planners.primitive_library import build_library, heading_rad
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
@@ -69,28 +69,12 @@ def test_extension_is_straight_at_the_final_heading_and_not_flown():
         np.testing.assert_allclose(np.arctan2(d[:, 1], d[:, 0]), psi, atol=1e-12)
 
 
-def _fly(setpoints, yaw0=0.0):
-    """Exact integration of hover setpoints (constant body velocity and yaw rate per setpoint)."""
-    x, y, psi = 0.0, 0.0, yaw0
-    out = [(x, y)]
-    for sp in setpoints:
-        n = 200
-        h = sp.duration_s / n
-        for _ in range(n):
-            mid = psi + 0.5 * sp.yaw_rate_rad_s * h
-            x += h * (sp.vx_m_s * np.cos(mid) - sp.vy_m_s * np.sin(mid))
-            y += h * (sp.vx_m_s * np.sin(mid) + sp.vy_m_s * np.cos(mid))
-            psi += sp.yaw_rate_rad_s * h
-        out.append((x, y))
-    return np.array(out), psi
-
-
 def test_flown_setpoints_follow_the_checked_path():
     planner = make(preset="paper-comparison")
     for k in range(planner.library.count):
         setpoints = planner._setpoints(k, 0.4)
         assert all(sp.vy_m_s == 0.0 and sp.vx_m_s == 0.5 for sp in setpoints)
-        flown, psi = _fly(setpoints)
+        flown, psi = fly_setpoints(setpoints)
         checked = planner.library.points_body_m[k, planner.library.flown_points - 1, :2]
         assert np.linalg.norm(flown[-1] - checked) < 1e-3  # 0.3 mm at 10 Hz: piecewise-constant yaw rate
         assert abs(psi - planner.library.final_headings_rad[k]) < 1e-9

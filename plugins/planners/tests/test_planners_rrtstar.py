@@ -9,7 +9,7 @@ from mononav_core.config import validate_model
 from mononav_core.errors import ConfigError
 from mononav_core.interfaces import Context
 from mononav_core.testing.fakes import PointSetMap, wall_points
-from mononav_core.testing.planners import PlannerContract, empty_map, state_at
+from mononav_core.testing.planners import PlannerContract, empty_map, fly_setpoints, state_at
 from mononav_core.types import Plan, Stop
 from mononav_planners.ompl_solver import OMPL_PLANNERS
 from mononav_planners.path_follower import PolylinePath
@@ -124,15 +124,8 @@ def test_three_dimensional_planning_goes_over_a_low_wall():
 
 def test_follower_setpoints_fly_the_path():
     plan = make(3).plan(state_at(), np.array([3.0, 0.0, 0.4]), BLOCK)
-    x, y, psi = 0.0, 0.0, 0.0
-    for sp in plan.setpoints:  # exact integration of constant body velocity and yaw rate
-        n = 100
-        h = sp.duration_s / n
-        for _ in range(n):
-            mid = psi + 0.5 * sp.yaw_rate_rad_s * h
-            x += h * (sp.vx_m_s * np.cos(mid) - sp.vy_m_s * np.sin(mid))
-            y += h * (sp.vx_m_s * np.sin(mid) + sp.vy_m_s * np.cos(mid))
-            psi += sp.yaw_rate_rad_s * h
+    flown, _ = fly_setpoints(plan.setpoints)
+    x, y = flown[-1]
     end = plan.path_world_m[plan.flown_points - 1]
     assert np.hypot(x - end[0], y - end[1]) < 1e-4
     assert plan.duration_s == pytest.approx(1.0)
