@@ -131,12 +131,14 @@ class RunConfig:
     retarget: RetargetSettings
     output: OutputSettings
     raw: dict = field(default_factory=dict)
+    recoveries: tuple[ComponentSpec, ...] = ()
 
     def dump(self) -> dict:
         """The fully resolved config (defaults filled in), ready for YAML."""
         out: dict[str, Any] = {"seed": self.seed}
         for section in PLUGIN_SECTIONS:
             out[section] = self.components[section].dump()
+        out["recoveries"] = [spec.dump() for spec in self.recoveries]
         out["retarget"] = self.retarget.model_dump(mode="json")
         out["run"] = self.run.model_dump(mode="json")
         out["output"] = self.output.model_dump(mode="json")
@@ -146,7 +148,7 @@ class RunConfig:
         return yaml.safe_dump(self.dump(), sort_keys=False)
 
 
-TOP_LEVEL = {"seed", "run", "retarget", "output", *PLUGIN_SECTIONS}
+TOP_LEVEL = {"seed", "run", "retarget", "output", "recoveries", *PLUGIN_SECTIONS}
 
 
 def load_yaml(path) -> dict:
@@ -264,16 +266,28 @@ def resolve_config(
         components = {}
         for section in PLUGIN_SECTIONS:
             components[section] = _resolve_component(section, data.get(section), registry, config_dir)
+        recoveries = _resolve_recoveries(data.get("recoveries"), registry, config_dir)
         run = validate_model(RunSettings, data.get("run") or {}, "run", config_dir)
         retarget = validate_model(RetargetSettings, data.get("retarget") or {}, "retarget", config_dir)
         output = validate_model(OutputSettings, data.get("output") or {}, "output", config_dir)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
-    return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data)
+    return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data, recoveries=recoveries)
 
 
-def _resolve_component(section: str, body, registry: PluginRegistry, config_dir: Path) -> ComponentSpec:
-    kind = SECTION_KIND[section]
+def _resolve_recoveries(body, registry: PluginRegistry, config_dir: Path) -> tuple[ComponentSpec, ...]:
+    """``recoveries:``: an ordered list of ``{type: NAME, ...}`` (or bare names); absent or [] = none."""
+    if body is None:
+        return ()
+    if not isinstance(body, list):
+        raise ConfigError(f"recoveries: expected a list of {{type: NAME, ...}}, got {type(body).__name__}")
+    return tuple(_resolve_component(f"recoveries[{i}]", item, registry, config_dir, kind="recoveries")
+                 for i, item in enumerate(body))
+
+
+def _resolve_component(section: str, body, registry: PluginRegistry, config_dir: Path,
+                       kind: Optional[str] = None) -> ComponentSpec:
+    kind = kind or SECTION_KIND[section]
     if body is None:
         raise ConfigError(f"{section}: missing section; expected {{type: NAME, ...}} with NAME one of {registry.names(kind)}")
     if isinstance(body, str):

@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from .camera import CameraModel, PinholeCamera
-from .types import DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, VehicleState, View
+from .types import DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState, View
 
 GROUND_TRUTH = "ground_truth"
 
@@ -175,6 +175,41 @@ class Planner(Component):
     def required_clearance_m(self) -> float:
         """The clearance the planner asks the map for (checked against ``map.max_clearance_m``)."""
         return 0.0
+
+
+@dataclass(frozen=True)
+class RecoveryRequest:
+    """What a recovery is told when the planner stopped.
+
+    ``stop``: the planner's answer (``stop.code`` says why). ``state``: estimated state now.
+    ``flown_path_world_m``: (N, 3) estimated positions flown so far (known free space), oldest
+    first. ``attempt``: how many times this recovery already ran since the planner last
+    produced a plan (0 on the first call). ``tried``: names of the recoveries run so far in
+    this blocked spell, in order. ``min_clearance_m``: the clearance the planner asks for.
+    """
+
+    state: VehicleState
+    goal_world_m: Optional[np.ndarray]
+    map: "MapBackend"
+    stop: Stop
+    flown_path_world_m: np.ndarray
+    attempt: int = 0
+    tried: tuple[str, ...] = ()
+    min_clearance_m: float = 0.0
+
+
+class Recovery(Component):
+    """A behaviour the loop tries when the planner stops, before it lands (as Nav2's behaviour
+    server: spin, back up, ...). Configured as an ordered list in the ``recoveries`` section.
+
+    ``attempt(request)`` returns a :class:`Plan` to fly (its ``path_world_m`` checked against the
+    map exactly as it will be flown, like any planner's), or None when it does not apply here or
+    its attempts are used up; after the plan is flown the loop asks the planner again.
+    """
+
+    @abc.abstractmethod
+    def attempt(self, request: RecoveryRequest) -> Optional[Plan]:
+        """Setpoints that may unblock the planner, or None."""
 
 
 class Vehicle(Component):

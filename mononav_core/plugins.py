@@ -19,13 +19,14 @@ from dataclasses import dataclass
 from typing import Iterable, Optional
 
 from .errors import PluginError
-from .interfaces import Component, DepthEstimator, MapBackend, Planner, Vehicle
+from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery, Vehicle
 
 KINDS: dict[str, type[Component]] = {
     "depth": DepthEstimator,
     "maps": MapBackend,
     "planners": Planner,
     "vehicles": Vehicle,
+    "recoveries": Recovery,
 }
 # Config section name -> kind.
 SECTION_KIND = {"depth": "depth", "map": "maps", "planner": "planners", "vehicle": "vehicles"}

@@ -7,6 +7,7 @@ plugins on the hot path.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Callable, Optional
 
 import numpy as np
@@ -168,11 +169,38 @@ class Plan:
         return float(sum(s.duration_s for s in self.setpoints))
 
 
+class StopCode(str, Enum):
+    """Why a planner (or the loop) stopped, machine-readable; modelled on Nav2's planner error
+    codes (nav2_msgs ComputePathToPose: NO_VALID_PATH, START_OCCUPIED, GOAL_OCCUPIED, TIMEOUT, ...).
+    Benchmarks count stops by these; the human ``reason`` says the rest."""
+
+    # Planner answers.
+    NO_VALID_PATH = "no_valid_path"  # every candidate / the search found nothing collision-free
+    START_OCCUPIED = "start_occupied"  # the vehicle is within the clearance margin of an obstacle
+    GOAL_OCCUPIED = "goal_occupied"  # the goal itself lies within the margin
+    GOAL_UNSEEN = "goal_unseen"  # everything toward the goal is unobserved
+    NO_PROGRESS = "no_progress"  # already at the reachable point closest to the goal
+    TIMEOUT = "timeout"  # the planning budget or deadline ran out without a solution
+    UNKNOWN = "unknown"  # a planner that gave no code
+    # Loop endings that are not a planner's answer.
+    RECOVERIES_EXHAUSTED = "recoveries_exhausted"  # the planner stopped and no recovery helped
+    VEHICLE_LANDING = "vehicle_landing"  # the vehicle asked to land (battery, link, geofence)
+    END_OF_RECORDING = "end_of_recording"
+    REQUESTED = "requested"  # a hook asked the run to stop
+    BLIND_FLIGHT = "blind_flight"  # watchdog: no valid depth for too long
+    FROZEN_CLOCK = "frozen_clock"  # watchdog: the vehicle clock does not advance
+    INVALID_SETPOINT = "invalid_setpoint"  # a planner's setpoint was not finite / not flyable
+
+
 @dataclass(frozen=True)
 class Stop:
-    """The planner found no safe way: the vehicle hovers and lands. ``reason`` says why."""
+    """The planner found no safe way: the vehicle hovers (and lands unless a recovery helps).
+
+    ``reason`` says why for a person; ``code`` (:class:`StopCode`) says it for a program.
+    """
 
     reason: str
+    code: StopCode = StopCode.UNKNOWN
     candidates: Optional[np.ndarray] = None
     feasible: Optional[np.ndarray] = None
     info: dict = field(default_factory=dict)
