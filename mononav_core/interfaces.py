@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from .camera import CameraModel, PinholeCamera
-from .types import DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState, View
+from .types import Deadline, DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState, View
 
 GROUND_TRUTH = "ground_truth"
 
@@ -163,8 +163,11 @@ class Planner(Component):
     """
 
     @abc.abstractmethod
-    def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend) -> Plan | Stop:
-        """The next plan from ``state`` (estimated) using ``map``."""
+    def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend,
+             deadline: Optional[Deadline] = None) -> Plan | Stop:
+        """The next plan from ``state`` (estimated) using ``map``; answer before ``deadline``
+        when one is given (the loop passes ``run.plan_deadline_s``; a planner whose signature has
+        no ``deadline`` is called without it)."""
 
     def straight_plan(self, state: VehicleState) -> Optional[Plan]:
         """A plan that flies straight ahead, used for the warm start; None when the planner has

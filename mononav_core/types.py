@@ -207,6 +207,34 @@ class Stop:
 
 
 @dataclass(frozen=True)
+class Deadline:
+    """When a planner must answer, on ``time.perf_counter()`` (like Nav2's cancel checker).
+
+    A planner that runs past it should return its best answer so far, or a Stop with
+    ``StopCode.TIMEOUT``. ``Deadline.none()`` never expires."""
+
+    at_s: float = float("inf")
+
+    @classmethod
+    def after(cls, seconds: float) -> "Deadline":
+        import time
+
+        return cls(time.perf_counter() + float(seconds))
+
+    @classmethod
+    def none(cls) -> "Deadline":
+        return cls()
+
+    def remaining_s(self) -> float:
+        import time
+
+        return self.at_s - time.perf_counter()
+
+    def expired(self) -> bool:
+        return self.remaining_s() <= 0.0
+
+
+@dataclass(frozen=True)
 class StepEvents:
     """What the vehicle reports after ``apply``: collisions and other episode-ending events."""
 
