@@ -10,6 +10,7 @@ estimator needs ``ground_truth``, which only the simulator provides).
 from __future__ import annotations
 
 import abc
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Optional, Sequence
@@ -47,9 +48,14 @@ class Context:
         return p if p.is_absolute() else (self.config_dir / p)
 
     def rng(self, salt: str) -> np.random.Generator:
-        """A generator seeded from the run seed and a component-specific salt."""
-        salt_value = int.from_bytes(salt.encode()[:8].ljust(8, b"\0"), "little")
-        return np.random.default_rng([self.seed, salt_value])
+        """A generator seeded from the run seed and a component-specific salt.
+
+        The whole salt is hashed (BLAKE2b, 128 bits), so ``rng("planner-a")`` and
+        ``rng("planner-b")`` are distinct streams, and the stream is the same in every process
+        (no dependence on Python's randomised ``hash``)."""
+        digest = hashlib.blake2b(str(salt).encode("utf-8"), digest_size=16).digest()
+        words = [int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4)]
+        return np.random.default_rng([int(self.seed), *words])
 
 
 class Component(abc.ABC):
@@ -215,6 +221,19 @@ class Recovery(Component):
         """Setpoints that may unblock the planner, or None."""
 
 
+@dataclass(frozen=True)
+class SetpointLimits:
+    """What a vehicle accepts; the loop refuses (or, with ``run.setpoint_limits: clamp``, clamps)
+    any setpoint outside these before it reaches ``apply``. The defaults suit a small indoor
+    multirotor; a vehicle declares its own through ``Vehicle.setpoint_limits``."""
+
+    max_speed_m_s: float = 1.5  # horizontal, hypot(vx, vy)
+    max_yaw_rate_rad_s: float = 2.5
+    min_height_m: float = 0.1
+    max_height_m: float = 3.0
+    max_duration_s: float = 5.0
+
+
 class Vehicle(Component):
     """A robot (or simulator, or recording) that observes and flies setpoints.
 
@@ -250,6 +269,11 @@ class Vehicle(Component):
         """False while a human holds the vehicle (e.g. before the Crazyflie's 'g' key): the loop
         keeps sensing and mapping but neither plans nor spends its warm-start plans."""
         return True
+
+    @property
+    def setpoint_limits(self) -> SetpointLimits:
+        """Bounds every setpoint must respect (checked by the loop, not by each vehicle)."""
+        return SetpointLimits()
 
     @property
     def commands_ignored(self) -> bool:
