@@ -47,7 +47,18 @@ def _finite_vector3(v):
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: a NaN or inf in any core float is a config error (a NaN view yaw, an
+    # infinite goal tolerance that "reaches" the goal at t = 0).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def _on_off(value):
+    """YAML 1.1 reads the documented ``off`` / ``on`` as booleans: take them back as words."""
+    if value is True:
+        return "on"
+    if value is False:
+        return "off"
+    return value
 
 
 class RunSettings(Strict):
@@ -106,6 +117,11 @@ class OutputSettings(Strict):
     plot: bool = True
     progress: Literal["auto", "on", "off"] = "auto"
 
+    @field_validator("progress", mode="before")
+    @classmethod
+    def _progress_words(cls, value):
+        return _on_off(value)
+
 
 @dataclass(frozen=True)
 class ComponentSpec:
@@ -151,14 +167,47 @@ class RunConfig:
 TOP_LEVEL = {"seed", "run", "retarget", "output", "recoveries", *PLUGIN_SECTIONS}
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping (YAML says keys are unique;
+    PyYAML would silently keep the last one)."""
+
+
+def _construct_unique_mapping(loader, node, deep=False):
+    loader.flatten_mapping(node)
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            continue  # the base constructor reports unhashable keys
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first given on line {seen[key] + 1})", key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+
+
+def parse_yaml(text: str):
+    """YAML text -> Python data (safe types only; duplicate keys are errors)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
+
 def load_yaml(path) -> dict:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except RecursionError:
+        raise ConfigError(f"{path}: invalid YAML (nested too deeply)") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}" if mark is not None else ""

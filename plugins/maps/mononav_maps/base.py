@@ -29,7 +29,7 @@ class VoxelMapParams(Params):
     simulated hallways, as the original MonoNav's height filter did.
     """
 
-    voxel_size_m: float = Field(0.05, gt=0.0, le=1.0, description="edge of a cell (m)")
+    voxel_size_m: float = Field(0.05, ge=0.01, le=1.0, description="edge of a cell (m); >= 1 cm bounds the memory a map can take")
     max_clearance_m: float = Field(1.0, gt=0.0, le=5.0, description="distances above this are reported as this")
     unknown: Literal["free", "occupied"] = Field("free", description="how unseen space counts in clearance")
     obstacle_min_z_m: float = Field(0.10, description="cells below this height are never obstacles (floor)")

@@ -50,7 +50,7 @@ _KNOWN, _OCCUPIED = np.uint8(1), np.uint8(2)
 
 
 class TSDFParams(VoxelMapParams):
-    voxel_size_m: float = Field(3.0 / 64.0, gt=0.0, le=1.0, description="voxel edge (m); original 3/64")
+    voxel_size_m: float = Field(3.0 / 64.0, ge=0.01, le=1.0, description="voxel edge (m); original 3/64; >= 1 cm bounds memory")
     trunc_voxels: float = Field(8.0, gt=0.0, description="truncation distance in voxels")
     weight_threshold: float = Field(3.0, ge=0.0, description="obstacles need weight > this")
     block_resolution: int = Field(16, ge=2, le=64, description="voxels per block edge")

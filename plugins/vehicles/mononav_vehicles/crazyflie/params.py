@@ -91,6 +91,11 @@ class CrazyflieParams(Params):
     )
     geofence_max_m: Optional[list[float]] = Field([15.0, 10.0, 2.0], description="World box [x, y, z] max corner.")
 
+    @field_validator("keyboard", mode="before")
+    @classmethod
+    def _keyboard_off(cls, v):
+        return "off" if v is False else v  # YAML 1.1 reads the documented `keyboard: off` as false
+
     @field_validator("camera_offset_body_m", "geofence_min_m", "geofence_max_m")
     @classmethod
     def _vectors(cls, v):

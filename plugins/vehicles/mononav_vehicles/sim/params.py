@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from mononav_core.camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict, load_intrinsics_json
 from mononav_core.config import ConfigPath
@@ -30,6 +30,18 @@ MESH_SUFFIXES = (".ply", ".obj", ".stl")
 
 XY = Annotated[list[float], Field(min_length=2, max_length=2)]
 
+# Resource bounds (issue 14, D4): past these a config asks for gigabytes or hours, not a flight.
+MAX_WORLD_EXTENT_M = 1000.0  # a building floor; also keeps float32 vertices exact to ~0.1 mm
+MAX_CAMERA_PIXELS = 4096  # per side of the simulated camera
+MAX_OBSTACLES = 1000
+
+
+class SimSection(Params):
+    """Base of the simulator's parameter models: every float must be finite (a NaN obstacle
+    coordinate would silently drop the obstacle)."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+
 
 def _finite(values, name: str):
     if not all(math.isfinite(float(v)) for v in values):
@@ -37,7 +49,7 @@ def _finite(values, name: str):
     return [float(v) for v in values]
 
 
-class BoxObstacle(Params):
+class BoxObstacle(SimSection):
     """A box standing on the floor (a cabinet, a crate)."""
 
     kind: Literal["box"]
@@ -56,7 +68,7 @@ class BoxObstacle(Params):
         return _finite(v, "size_m")
 
 
-class ColumnObstacle(Params):
+class ColumnObstacle(SimSection):
     """A floor-to-ceiling round column."""
 
     kind: Literal["column"]
@@ -64,7 +76,7 @@ class ColumnObstacle(Params):
     radius_m: float = Field(0.2, gt=0)
 
 
-class DoorFrameObstacle(Params):
+class DoorFrameObstacle(SimSection):
     """A door frame across a hallway: two posts and a lintel around an opening."""
 
     kind: Literal["door-frame"]
@@ -79,23 +91,23 @@ class DoorFrameObstacle(Params):
 Obstacle = Annotated[Union[BoxObstacle, ColumnObstacle, DoorFrameObstacle], Field(discriminator="kind")]
 
 
-class WorldParams(Params):
+class WorldParams(SimSection):
     """``vehicle.world``: a procedural family or a mesh file."""
 
     family: Literal[WORLD_FAMILIES] = Field("t-intersection", description="Procedural world family.")
     mesh_path: Optional[ConfigPath] = Field(None, description="A PLY/OBJ/STL mesh used as the world instead of a family.")
     mesh_up_axis: Literal["z", "y"] = Field("z", description="Up axis of the mesh file (many OBJ exports are y-up).")
-    width_m: float = Field(2.5, gt=0, description="Hallway width (the paper's hallways: 2.5 m).")
-    length_m: Optional[float] = Field(None, gt=0, description="Main corridor length from the start (default per family).")
-    branch_length_m: float = Field(6.5, gt=0, description="Length of the side arms of turns and T-intersections.")
-    height_m: float = Field(2.6, gt=0, description="Floor to ceiling.")
-    curve_radius_m: float = Field(6.0, gt=0, description="Centre-line radius of the curved hallway.")
+    width_m: float = Field(2.5, gt=0, le=MAX_WORLD_EXTENT_M, description="Hallway width (the paper's hallways: 2.5 m).")
+    length_m: Optional[float] = Field(None, gt=0, le=MAX_WORLD_EXTENT_M, description="Main corridor length from the start (default per family).")
+    branch_length_m: float = Field(6.5, gt=0, le=MAX_WORLD_EXTENT_M, description="Length of the side arms of turns and T-intersections.")
+    height_m: float = Field(2.6, gt=0, le=100.0, description="Floor to ceiling.")
+    curve_radius_m: float = Field(6.0, gt=0, le=MAX_WORLD_EXTENT_M, description="Centre-line radius of the curved hallway.")
     curve_angle_deg: float = Field(90.0, gt=0, le=270, description="How far the curved hallway turns (left).")
     hall_size_m: XY = Field([16.0, 14.0], description="[length, width] of the open hall.")
-    columns: int = Field(10, ge=0, description="Number of seeded columns in the open hall.")
+    columns: int = Field(10, ge=0, le=MAX_OBSTACLES, description="Number of seeded columns in the open hall.")
     column_radius_m: float = Field(0.2, gt=0)
-    obstacles: list[Obstacle] = Field([], description="Explicit obstacles (box, column, door-frame).")
-    random_obstacles: int = Field(0, ge=0, description="Seeded random boxes/columns along the main corridor.")
+    obstacles: list[Obstacle] = Field([], max_length=MAX_OBSTACLES, description="Explicit obstacles (box, column, door-frame).")
+    random_obstacles: int = Field(0, ge=0, le=MAX_OBSTACLES, description="Seeded random boxes/columns along the main corridor.")
     obstacle_passage_m: float = Field(
         1.3, gt=0,
         description="Free width kept beside every random obstacle: at least 2 c + 2 body radii for the planner's c "
@@ -113,8 +125,8 @@ class WorldParams(Params):
     @field_validator("hall_size_m")
     @classmethod
     def _hall(cls, v):
-        if not all(s > 0 for s in v):
-            raise ValueError("hall size must be positive [length, width] in metres")
+        if not all(0 < s <= MAX_WORLD_EXTENT_M for s in v):
+            raise ValueError(f"hall size must be positive [length, width] in metres, at most {MAX_WORLD_EXTENT_M:g}")
         return _finite(v, "hall_size_m")
 
     @field_validator("start_xy_m", "goal_m")
@@ -134,7 +146,7 @@ class WorldParams(Params):
         return v
 
 
-class ArtifactParams(Params):
+class ArtifactParams(SimSection):
     """Analog video-link artifacts (the paper names them as the cause of phantom obstacles)."""
 
     noise_std: float = Field(2.0, ge=0, description="Gaussian pixel noise (0-255 units); mild sensor noise by default.")
@@ -163,7 +175,7 @@ def resolve_camera(spec, config_dir: Optional[Path] = None) -> CameraModel:
     raise ValueError(f"expected a camera name, dict or intrinsics.json path, got {type(spec).__name__}")
 
 
-class CameraParams(Params):
+class CameraParams(SimSection):
     """``vehicle.camera``."""
 
     intrinsics: Union[str, dict] = Field(
@@ -192,6 +204,8 @@ class CameraParams(Params):
             camera = resolve_camera(v, config_dir)
         except (TypeError, ValueError) as exc:
             raise ValueError(str(exc)) from None
+        if max(camera.width, camera.height) > MAX_CAMERA_PIXELS:
+            raise ValueError(f"camera {camera.width}x{camera.height} px is too large to simulate (at most {MAX_CAMERA_PIXELS} px a side)")
         if isinstance(v, str) and v.endswith(".json"):
             return camera.to_dict()  # store the numbers so the resolved config is self-contained
         return v
@@ -200,7 +214,7 @@ class CameraParams(Params):
         return resolve_camera(self.intrinsics)
 
 
-class DynamicsParams(Params):
+class DynamicsParams(SimSection):
     """``vehicle.dynamics``: first-order tracking of the hover setpoint, with limits.
 
     A time constant of 0 means the quantity follows its command within one physics step.
@@ -218,7 +232,7 @@ class DynamicsParams(Params):
     max_tilt_deg: float = Field(25.0, gt=0, le=60)
 
 
-class OdometryParams(Params):
+class OdometryParams(SimSection):
     """``vehicle.odometry``: drift of the reported pose (optical-flow + gyro style).
 
     Defaults drift about 3 % of the distance flown and a few degrees of yaw per minute; see
@@ -233,7 +247,7 @@ class OdometryParams(Params):
     height_noise_std_m: float = Field(0.005, ge=0, description="Range-sensor height noise per sample.")
 
 
-class SimParams(Params):
+class SimParams(SimSection):
     """``vehicle: {type: sim, ...}``."""
 
     world: WorldParams = WorldParams()
@@ -241,7 +255,7 @@ class SimParams(Params):
     dynamics: DynamicsParams = DynamicsParams()
     odometry: OdometryParams = OdometryParams()
     body_radius_m: float = Field(0.07, gt=0, le=1.0, description="Collision sphere (Crazyflie 2.1 with propellers).")
-    physics_step_s: float = Field(0.01, gt=0, le=0.1)
+    physics_step_s: float = Field(0.01, ge=1e-4, le=0.1, description="Integration step (>= 0.1 ms: finer costs time, not accuracy).")
     takeoff_height_m: float = Field(0.4, gt=0, description="Flight height after start() (the paper's goal height: 0.4 m).")
 
     @model_validator(mode="after")

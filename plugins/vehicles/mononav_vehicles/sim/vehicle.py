@@ -35,6 +35,11 @@ _GROUND_CLEARANCE_M = 0.02  # sphere centre above its radius when resting on the
 _CONTACT_RESOLUTION_M = 1e-4
 
 
+class SimConfigError(ConfigError, ValueError):
+    """A world that cannot be built from valid params. A ConfigError for whoever builds the vehicle
+    directly; also a ValueError so the run's assembly prefixes the config file and section."""
+
+
 @dataclass(frozen=True)
 class _Capture:
     index: int
@@ -61,7 +66,7 @@ class SimVehicle(Vehicle):
         try:
             self.world = build_world(p.world, self.seed)
         except ValueError as exc:
-            raise ConfigError(f"vehicle.world: {exc}") from None
+            raise SimConfigError(f"world: {exc}") from None
         self.scene = WorldScene(self.world)
         self._camera = p.camera.camera()
         scale = p.camera.render_scale
@@ -79,7 +84,7 @@ class SimVehicle(Vehicle):
         sx, sy = self.world.start_xy_m
         problem = self.scene.free_space_problem((sx, sy, p.takeoff_height_m), self.radius_m)
         if problem is not None:
-            raise ConfigError(f"vehicle.world.start_xy_m: the start ({sx}, {sy}) at the takeoff height is not free: {problem}")
+            raise SimConfigError(f"world.start_xy_m: the start ({sx}, {sy}) at the takeoff height is not free: {problem}")
         if p.world.goal_m is not None:
             self._default_goal = np.array(p.world.goal_m, dtype=np.float64)
         elif self.world.default_goal_xy_m is not None:
