@@ -14,6 +14,11 @@ The transform is exact and separable: a 2D Euclidean transform of each z slice (
 ``DIST_MASK_PRECISE``, Felzenszwalb & Huttenlocher 2012) over the box with its xy margin, then the
 z pass ``d2(z) = min_s d2_xy(s) + (z - s)^2`` for the target cells only. Squared distances are
 integers in cell units, so the result equals a full-map EDT (tested against scipy).
+
+Queries between cell centres return a *lower bound* of the distance to the obstacle cell centres,
+never more (planners compare it with ``>=``): trilinear interpolation of a distance field reads up
+to 0.26 cell above the exact distance (at a cube centre next to an obstacle corner). See
+:meth:`ClearanceField.distance`; the field therefore stores distances one cell past the cap.
 """
 
 from __future__ import annotations
@@ -31,6 +36,17 @@ ObstacleRegion = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 _CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.int64)
 
+# Trilinear interpolation of the distance to one lattice point overshoots the exact distance by at
+# most K * sum_k f_k (1 - f_k) cells at fractional position f in a cell, K = 1 - 1/sqrt(3): the
+# supremum is reached next to a corner source along the cube diagonal (first order: the
+# interpolation grows as f . (1, 1, 1), the distance as |f|). Farther sources overshoot less: the
+# tensor-product interpolation error is <= sum_k f_k (1 - f_k) h^2 / 2 * max |d2f/dx_k^2| and
+# |x - o| has second derivatives <= 1 / r, r the source's distance to the cell. The interpolation of
+# a minimum of such distances overshoots the minimum by no more than the nearest source's overshoot,
+# so both terms bound the field's interpolation error (checked numerically over sources within 4
+# cells and random points, and against brute force in the tests).
+_INTERPOLATION_OVERSHOOT = 1.0 - 1.0 / math.sqrt(3.0)
+
 
 class ClearanceField:
     """Distance to the nearest obstacle, capped, stored sparsely (blocks without any obstacle
@@ -46,14 +62,17 @@ class ClearanceField:
                  obstacle_region: ObstacleRegion, block_size: int = 8, tile_blocks: int = 16):
         self.voxel_size_m = float(voxel_size_m)
         self.max_clearance_m = float(max_clearance_m)
-        self.radius_cells = int(math.ceil(max_clearance_m / voxel_size_m - 1e-9))
+        # Stored distances run one cell past the cap, so that a point whose eight corners are all
+        # at the stored cap is provably beyond the reported cap (Lipschitz: -0.87 cell at most).
+        self.field_cap_m = self.max_clearance_m + self.voxel_size_m
+        self.radius_cells = int(math.ceil(self.field_cap_m / voxel_size_m - 1e-9))
         self.block_size = int(block_size)
         self.tile_blocks = int(tile_blocks)
         self.z_cells = (int(z_cells[0]), int(z_cells[1]))
         self._obstacle_region = obstacle_region
         B, R = self.block_size, self.radius_cells
         self._z_blocks = ((self.z_cells[0] - R) // B, (self.z_cells[1] + R) // B)
-        self.store = BlockStore(B, {"distance": (np.float32, np.float32(self.max_clearance_m))})
+        self.store = BlockStore(B, {"distance": (np.float32, np.float32(self.field_cap_m))})
         self._changed: list[np.ndarray] = []  # packed keys of field blocks holding changed cells
         self._stale = np.zeros(0, dtype=np.int64)  # sorted packed keys of out-of-date field blocks
         self._reach = self._reach_mask()
@@ -66,7 +85,7 @@ class ClearanceField:
         d = np.abs(np.arange(-m, m + 1))
         gap = np.where(d == 0, 0, (d - 1) * B + 1)  # nearest cell distance along one axis
         g2 = gap[:, None, None] ** 2 + gap[None, :, None] ** 2 + gap[None, None, :] ** 2
-        return g2 * self.voxel_size_m**2 < self.max_clearance_m**2
+        return g2 * self.voxel_size_m**2 < self.field_cap_m**2
 
     # -- change tracking ---------------------------------------------------------------------------
     @property
@@ -186,7 +205,7 @@ class ClearanceField:
         if not is_stale.any():
             return 0
         distance = self._box_distances(b_lo * B, (b_hi - b_lo + 1) * B)
-        cap = np.float32(self.max_clearance_m)
+        cap = np.float32(self.field_cap_m)
         keep, drop = [], []
         for b in box[is_stale]:
             o = (b - b_lo) * B
@@ -238,27 +257,53 @@ class ClearanceField:
             out = best[t]
             for i in near.tolist():
                 np.minimum(out, d2_xy[i] + np.int32((z_src[i] - z_t) ** 2), out=out)
-        cap = self.max_clearance_m
+        cap = self.field_cap_m
         distance = np.minimum(np.sqrt(best.astype(np.float64)) * self.voxel_size_m, cap).astype(np.float32)
         return distance.transpose(1, 2, 0)
 
     # -- queries -------------------------------------------------------------------------------------
-    def distance_at_cells(self, cells: np.ndarray) -> np.ndarray:
+    def _stored_at_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Stored distances (capped at ``field_cap_m``, one cell past the reported cap)."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
         self.refresh_for_cells(cells)
         return self.store.get("distance", cells).astype(np.float64)
 
+    def distance_at_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Exact distances from cell centres to the nearest obstacle cell centre, capped."""
+        return np.minimum(self._stored_at_cells(cells), self.max_clearance_m)
+
     def distance(self, points_m: np.ndarray) -> np.ndarray:
-        """Trilinear interpolation of the field at world points (exact for distances to planes)."""
-        g = np.asarray(points_m, dtype=np.float64).reshape(-1, 3) / self.voxel_size_m
+        """A lower bound of the distance from world points to the nearest obstacle cell centre,
+        capped at ``max_clearance_m``; exact at cell centres, within 0.3 cell of exact near an
+        obstacle and within a few mm half a metre away (5 cm cells).
+
+        The larger of two bounds, both <= the exact distance d(p):
+        - the Lipschitz bound L = max_i d(c_i) - |p - c_i| over the eight corners c_i;
+        - trilinear interpolation minus its worst overshoot at this position in the cell
+          (``_INTERPOLATION_OVERSHOOT``, or the curvature term once L shows the nearest obstacle
+          is more than a cell diagonal away, whichever is smaller).
+        Where every corner is at the stored cap (a cell past the reported one) both exceed the cap.
+        """
+        v = self.voxel_size_m
+        g = np.asarray(points_m, dtype=np.float64).reshape(-1, 3) / v
         base = np.floor(g).astype(np.int64)
         frac = g - base
         cells = (base[:, None, :] + _CORNERS[None]).reshape(-1, 3)
-        values = self.distance_at_cells(cells).reshape(-1, 8)
+        values = self._stored_at_cells(cells).reshape(-1, 8)
+        corner_offsets_m = np.linalg.norm(frac[:, None, :] - _CORNERS[None, :, :], axis=2) * v
+        lipschitz = (values - corner_offsets_m).max(axis=1)
+        # The nearest obstacle is at least lipschitz - (cell diagonal) from every point of the cell.
+        r_min_m = lipschitz - math.sqrt(3.0) * v
+        with np.errstate(divide="ignore", invalid="ignore"):
+            curvature = np.where(r_min_m > 0, 0.5 * v / r_min_m, np.inf)
+        coefficient = np.minimum(curvature, _INTERPOLATION_OVERSHOOT)
         w = np.where(_CORNERS[None, :, :] == 1, frac[:, None, :], 1.0 - frac[:, None, :]).prod(axis=2)
-        interpolated = np.minimum((values * w).sum(axis=1), self.max_clearance_m)
-        # Keep the cap exact where no obstacle is near (the weights' sum may round below 1).
-        return np.where(values.min(axis=1) >= np.float32(self.max_clearance_m), self.max_clearance_m, interpolated)
+        spread = (frac * (1.0 - frac)).sum(axis=1)
+        interpolated = (values * w).sum(axis=1) - coefficient * spread * v
+        # float32 storage rounds a stored distance by up to half an ulp: take that off too.
+        rounding_m = 2.0 * float(np.finfo(np.float32).eps) * self.field_cap_m
+        bound = np.maximum(interpolated, lipschitz) - rounding_m
+        return np.clip(bound, 0.0, self.max_clearance_m)
 
     # -- files and figures -----------------------------------------------------------------------------
     def to_arrays(self, prefix: str) -> dict:

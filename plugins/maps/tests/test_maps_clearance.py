@@ -70,16 +70,67 @@ def test_lazy_field_equals_full_recompute_after_random_changes(voxel_size_m, max
     got = field.distance_at_cells(cells).reshape(exact.shape)
     np.testing.assert_allclose(got, exact.astype(np.float32), rtol=0, atol=1e-6)
     assert len(field.stale_blocks()) == 0  # reading every cell refreshed every stale block
-    # And through the interpolating query, which is what planners call.
+    # And through the query planners call: a lower bound of the exact distance, exact at centres.
     pts = rng.uniform(world.lo, world.lo + shape, size=(500, 3)) * voxel_size_m
-    base = np.floor(pts / voxel_size_m).astype(np.int64)
-    frac = pts / voxel_size_m - base
-    expected = np.zeros(len(pts))
-    for c in np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)]):
-        idx = tuple((base + c - world.lo + R).T)
-        w = np.prod(np.where(c == 1, frac, 1 - frac), axis=1)
-        expected += w * exact.astype(np.float32)[idx]
-    np.testing.assert_allclose(field.distance(pts), np.minimum(expected, max_clearance_m), atol=1e-6)
+    exact_pts = _brute_force_clearance(np.argwhere(world.grid) + world.lo, voxel_size_m, max_clearance_m, pts)
+    got = field.distance(pts)
+    assert np.all(got <= exact_pts + 1e-12)
+    assert np.all(got >= exact_pts - voxel_size_m) and np.mean(exact_pts - got) < 0.1 * voxel_size_m
+    centres = cells[::7].astype(np.float64) * voxel_size_m
+    np.testing.assert_allclose(field.distance(centres), field.distance_at_cells(cells[::7]), atol=1e-6)
+
+
+def _brute_force_clearance(occupied_cells, voxel_size_m, cap, points):
+    """Distance from points to the nearest occupied cell centre (cKDTree), capped."""
+    from scipy.spatial import cKDTree
+
+    if not len(occupied_cells):
+        return np.full(len(points), cap)
+    d, _ = cKDTree(np.asarray(occupied_cells, np.float64) * voxel_size_m).query(points)
+    return np.minimum(d, cap)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_clearance_never_exceeds_brute_force_distance_on_random_maps(seed):
+    """Property (issue 16, 4a): between cell centres the field never reads more than the exact
+    distance to the same occupied cells, and not much less (it stays useful)."""
+    rng = np.random.default_rng(100 + seed)
+    voxel_size_m = float(rng.choice([0.05, 3.0 / 64.0, 0.1]))
+    cap = float(rng.uniform(0.3, 1.0))
+    world = DenseWorld((-10, -10, 0), (30, 30, 24))
+    world.grid[:] = rng.random(world.grid.shape) < rng.choice([0.002, 0.01, 0.05])  # scattered cells
+    world.grid[:, :, :2] = world.grid[:, :, 22:] = False
+    field = ClearanceField(voxel_size_m, cap, (2, 21), world.region)
+    field.mark_dirty(np.argwhere(world.grid) + world.lo)
+    occupied = np.argwhere(world.grid) + world.lo
+    # Random points, plus the worst case of interpolation: cube centres next to an obstacle cell.
+    pts = rng.uniform(world.lo + 2, world.lo + np.array(world.grid.shape) - 2, size=(4000, 3))
+    near = occupied[rng.integers(0, len(occupied), 500)] + rng.choice([-0.5, 0.5], size=(500, 3))
+    pts = np.concatenate([pts, near + rng.normal(0, 0.05, size=(500, 3))]) * voxel_size_m
+    exact = _brute_force_clearance(occupied, voxel_size_m, cap, pts)
+    got = field.distance(pts)
+    assert np.all(got <= exact + 1e-12), float(np.max(got - exact))
+    print(f"voxel {voxel_size_m:.4f} m: exact - bound max {np.max(exact - got) / voxel_size_m:.3f}, "
+          f"mean {np.mean(exact - got) / voxel_size_m:.4f} cell")
+    assert np.all(got >= exact - voxel_size_m)  # conservative by less than a cell
+    assert np.mean(exact - got) < 0.25 * voxel_size_m
+
+
+def test_clearance_bound_is_tight_near_a_wall_and_capped_far_away():
+    v, cap = 0.05, 0.6
+    world = DenseWorld((-20, -20, 0), (40, 40, 30))
+    world.grid[25, :, 2:28] = True  # a wall at x = 0.25 m
+    field = ClearanceField(v, cap, (2, 27), world.region)
+    field.mark_dirty(np.argwhere(world.grid) + world.lo)
+    x = np.linspace(-0.5, 0.2, 50)
+    pts = np.stack([x, np.full_like(x, 0.013), np.full_like(x, 0.5)], axis=1)  # between centres in y
+    exact = _brute_force_clearance(np.argwhere(world.grid) + world.lo, v, cap, pts)
+    got = field.distance(pts)
+    assert np.all(got <= exact) and np.all(got >= exact - 0.3 * v)
+    assert np.all(got[exact > 0.3] >= exact[exact > 0.3] - 0.06 * v)  # the curvature term: 3 mm
+    centres = np.array([[-0.2, 0.0, 0.5], [0.2, 0.05, 0.45]])
+    np.testing.assert_allclose(field.distance(centres), [0.45, 0.05], atol=1e-6)
+    assert field.distance(np.array([[-0.37, 0.0, 0.5]]))[0] == cap  # 0.62 m from the wall
 
 
 def test_stale_region_far_from_queries_is_never_computed():
