@@ -9,21 +9,30 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import logging
+import os
 import pkgutil
 import sys
 from pathlib import Path
 
 from . import __version__
 from .errors import MonoNavError
+from .plugins import DISABLE_ENV, KINDS
 
 EXIT_RUN_ERROR = 1
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a killed writer
+
+log = logging.getLogger(__name__)
 
 
-def _registry():
-    from .plugins import PluginRegistry
+def _registry(args=None):
+    """The registry of installed plugins, less those switched off by ``MONONAV_DISABLE_PLUGINS``
+    and the global ``--disable-plugin`` flags of ``args``."""
+    from .plugins import DISABLE_ENV, PluginRegistry, parse_disabled
 
-    return PluginRegistry()
+    flags = getattr(args, "disable_plugin", None) or []
+    return PluginRegistry(disabled=parse_disabled(os.environ.get(DISABLE_ENV), *flags))
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,12 +45,22 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args) -> int:
     from .config import load_config
     from .runner import execute_run, new_run_dir
+    from .signals import RunInterrupted, SignalGuard, exit_status_for
 
-    registry = _registry()
-    config = load_config(args.config, registry, args.overrides)
-    out = Path(args.output) if args.output else new_run_dir(config)
-    progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
-    summary, run = execute_run(config, registry, out, progress=progress)
+    # SIGINT, SIGTERM and SIGHUP end the run the safe way (hover, land, save) from here on.
+    with SignalGuard() as signals:
+        try:
+            registry = _registry(args)
+            config = load_config(args.config, registry, args.overrides)
+            out = Path(args.output) if args.output else new_run_dir(config)
+            progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+            summary, run = execute_run(config, registry, out, progress=progress, signals=signals)
+        except RunInterrupted as exc:  # before the vehicle started: nothing to land
+            print(f"mononav: interrupted by {exc.signal_name} before the run started", file=sys.stderr)
+            return exit_status_for(exc.signal_name)
+        except MemoryError:
+            print("mononav: error: out of memory while preparing the run (lower the config's sizes)", file=sys.stderr)
+            return EXIT_RUN_ERROR
     keys = ("outcome", "progress_to_goal", "collisions", "min_clearance_m", "distance_m", "frames", "replans", "sim_time_s", "wall_time_s")
     print(" ".join(f"{k}={summary.get(k)}" for k in keys))
     if summary.get("reason"):
@@ -51,25 +70,45 @@ def _cmd_run(args) -> int:
         print(f"mononav: error: {summary.get('error')}", file=sys.stderr)
         return EXIT_RUN_ERROR
     if summary["outcome"] == "interrupted":
-        return EXIT_INTERRUPTED
+        return exit_status_for(signals.first_signal)
     return 0
 
 
-def _cmd_plugins(args) -> int:
-    registry = _registry()
+def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
+    from .hooks import declared_hooks, implemented_hooks
+
     rows = []
-    for info in registry.infos():
+    for info in registry.infos(kind, include_disabled=True):
         row = info.as_dict()
+        if registry.is_disabled(info):
+            row["status"] = "disabled"
+            rows.append(row)
+            continue
         problem = info.locate_problem()
-        if problem is None and args.check:
+        loaded = None
+        if problem is None and check:
             try:
-                registry.load(info.kind, info.name)
+                loaded = registry.load(info.kind, info.name)
             except MonoNavError as exc:
                 problem = str(exc)
+        if info.kind == "hooks" and problem is None:
+            if loaded is not None:  # imported (--check): exactly what pluggy will see
+                row["hooks"] = implemented_hooks(loaded)
+            else:  # listing imports nothing: read the module's source
+                path = info.module_file()
+                attr = info.value.split(":", 1)[1] if ":" in info.value else None
+                found = declared_hooks(path, attr) if path is not None else None
+                if found is not None:
+                    row["hooks"] = found
         row["status"] = "ok" if problem is None else "broken"
         if problem:
             row["problem"] = problem
         rows.append(row)
+    return rows
+
+
+def _cmd_plugins(args) -> int:
+    rows = _plugin_rows(_registry(args), args.kind, args.check)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -78,6 +117,8 @@ def _cmd_plugins(args) -> int:
     print("  ".join(h.upper().ljust(widths[h]) for h in headers))
     for r in rows:
         print("  ".join(str(r.get(h, "")).ljust(widths[h]) for h in headers))
+        if "hooks" in r:
+            print(f"    hooks: {', '.join(r['hooks']) or '(none)'}")
         if r.get("problem"):
             print(f"    ! {r['problem']}")
     return 0
@@ -86,7 +127,7 @@ def _cmd_plugins(args) -> int:
 def _cmd_config_check(args) -> int:
     from .config import load_config
 
-    config = load_config(args.config, _registry(), args.overrides)
+    config = load_config(args.config, _registry(args), args.overrides)
     print(f"{config.source}: ok")
     return 0
 
@@ -94,15 +135,24 @@ def _cmd_config_check(args) -> int:
 def _cmd_config_show(args) -> int:
     from .config import load_config
 
-    config = load_config(args.config, _registry(), args.overrides)
+    config = load_config(args.config, _registry(args), args.overrides)
     sys.stdout.write(config.to_yaml())
     return 0
+
+
+def _add_global_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--disable-plugin", dest="disable_plugin", action="append", default=[], metavar="NAME",
+                        help=f"switch off an installed plugin (entry-point or distribution name; repeatable, "
+                             f"comma-separated; also the {DISABLE_ENV} environment variable)")
+    parser.add_argument("--log-level", dest="log_level", default="warning", type=str.lower,
+                        choices=["debug", "info", "warning", "error"], help="diagnostics on stderr (default warning)")
 
 
 def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.ArgumentParser:
     """The parser; ``with_plugin_commands`` imports hook plugins to add their subcommands."""
     parser = argparse.ArgumentParser(prog="mononav", description="MonoNav: monocular navigation for small robots")
     parser.add_argument("--version", action="version", version=f"mononav {__version__}")
+    _add_global_arguments(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
@@ -113,6 +163,7 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
     p = sub.add_parser("plugins", help="list installed plugins (imports none of them)")
     p.add_argument("--json", action="store_true", help="JSON list of {kind, name, distribution, version, status}")
     p.add_argument("--check", action="store_true", help="also import every plugin to report import errors")
+    p.add_argument("--kind", choices=[*KINDS, "hooks"], help="list only plugins of this kind")
     p.set_defaults(func=_cmd_plugins)
 
     p = sub.add_parser("config", help="check or show a config")
@@ -143,15 +194,15 @@ def _add_plugin_commands(sub, registry) -> None:
     so that the other commands stay usable (``mononav run`` still refuses to run with it)."""
     import pluggy
 
-    from .hooks import MonoNavHookSpec, PROJECT
+    from .hooks import PROJECT, MonoNavHookSpec, register_checked
 
     pm = pluggy.PluginManager(PROJECT)
     pm.add_hookspecs(MonoNavHookSpec)
     for info in registry.infos("hooks"):
         try:
-            pm.register(registry.load("hooks", info.name), name=info.name)
+            register_checked(pm, registry.load("hooks", info.name), info.name, f"hook plugin {info.describe()}")
         except MonoNavError as exc:
-            print(f"mononav: warning: {exc}; its commands are unavailable", file=sys.stderr)
+            log.warning("%s; its commands are unavailable", exc)
     pm.hook.mononav_add_commands(subparsers=sub, registry=registry)
 
 
@@ -162,25 +213,59 @@ def _builtin_command_names(parser) -> set:
     return set()
 
 
+def _split_global_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    """The global flags, wherever they stand (``mononav run x.yaml --disable-plugin y`` too)."""
+    pre = argparse.ArgumentParser(add_help=False)
+    _add_global_arguments(pre)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    known, rest = pre.parse_known_args(argv[:cut])
+    return known, rest + argv[cut:]
+
+
+def _configure_logging(level: str) -> None:
+    root = logging.getLogger("mononav_core")
+    root.setLevel(getattr(logging, level.upper()))
+    if not any(getattr(h, "_mononav", False) for h in root.handlers):
+        handler = logging.StreamHandler()  # stderr at call time (tests capture it)
+        handler.setFormatter(logging.Formatter("mononav: %(levelname)s: %(message)s"))
+        handler._mononav = True
+        root.addHandler(handler)
+        root.propagate = False
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        try:
+            flags, argv = _split_global_arguments(argv)
+        except SystemExit as exc:  # a bad --log-level: argparse printed its one line
+            return int(exc.code or 2)
+        _configure_logging(flags.log_level)
         # Built-in commands never import plugin modules; other words may be plugin commands.
         parser = build_parser(with_plugin_commands=False)
         first = next((a for a in argv if not a.startswith("-")), None)
         if first is None or first not in _builtin_command_names(parser):
-            parser = build_parser(with_plugin_commands=True)
+            parser = build_parser(with_plugin_commands=True, registry=_registry(flags))
         args = parser.parse_args(argv)
+        args.disable_plugin, args.log_level = flags.disable_plugin, flags.log_level
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler below
+        return status
     except MonoNavError as exc:
         print(f"mononav: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("mononav: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # `mononav plugins | head`: the reader left. Python's documented remedy: point stdout at
+        # devnull so the interpreter's final flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

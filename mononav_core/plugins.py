@@ -8,17 +8,18 @@ hook implementations. Listing reads only package metadata and never imports a pl
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import importlib.metadata as md
 import importlib.machinery
 import importlib.util
+import os
 import sys
 from pathlib import Path
 from dataclasses import dataclass
-from typing import Iterable, Optional
+from typing import Iterable, Mapping, Optional
 
 from .errors import PluginError
+from .suggest import did_you_mean
 from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery, Vehicle
 
 KINDS: dict[str, type[Component]] = {
@@ -54,33 +55,48 @@ class PluginInfo:
 
     def locate_problem(self) -> Optional[str]:
         """Why the module cannot be found, without executing it (None when it can be)."""
+        return self._locate()[0]
+
+    def module_file(self) -> Optional[Path]:
+        """The source file of the entry point's module, found without executing it (None when
+        it cannot be found or is not a plain .py file)."""
+        return self._locate()[1]
+
+    def _locate(self) -> tuple[Optional[str], Optional[Path]]:
         # Top level through every finder (editable installs add their own), then the files of
         # each submodule on disk: nothing is executed.
         parts = self.module.split(".")
         try:
             spec = sys.modules[parts[0]].__spec__ if parts[0] in sys.modules else importlib.util.find_spec(parts[0])
         except (ImportError, ValueError) as exc:
-            return f"{type(exc).__name__}: {exc}"
+            return f"{type(exc).__name__}: {exc}", None
         if spec is None:
-            return f"module {parts[0]!r} not found"
+            return f"module {parts[0]!r} not found", None
         search = list(spec.submodule_search_locations or [])
+        found_file: Optional[Path] = None
+        if spec.origin and spec.origin.endswith(".py"):
+            found_file = Path(spec.origin)
         for depth, part in enumerate(parts[1:], start=1):
             name = ".".join(parts[: depth + 1])
             if not search:
-                return f"module {'.'.join(parts[:depth])!r} is not a package"
+                return f"module {'.'.join(parts[:depth])!r} is not a package", None
             found, next_search = False, []
             for loc in search:
                 base = Path(loc) / part
                 if base.is_dir():
                     found, next_search = True, [str(base)]
+                    found_file = base / "__init__.py" if (base / "__init__.py").exists() else None
                     break
-                if any(Path(str(base) + suffix).exists() for suffix in importlib.machinery.all_suffixes()):
+                hits = [Path(str(base) + suffix) for suffix in importlib.machinery.all_suffixes()]
+                hits = [h for h in hits if h.exists()]
+                if hits:
                     found, next_search = True, []
+                    found_file = hits[0] if hits[0].suffix == ".py" else None
                     break
             if not found:
-                return f"module {name!r} not found"
+                return f"module {name!r} not found", None
             search = next_search
-        return None
+        return None, found_file
 
     def describe(self) -> str:
         return f"entry point {self.name!r} = {self.value!r} of distribution {self.distribution} {self.version}"
@@ -95,16 +111,34 @@ class PluginInfo:
         }
 
 
+DISABLE_ENV = "MONONAV_DISABLE_PLUGINS"
+
+
+def parse_disabled(*values: Optional[str]) -> frozenset[str]:
+    """Plugin names from comma-separated strings (the environment variable, repeated flags)."""
+    return frozenset(n.strip() for v in values if v for n in str(v).split(",") if n.strip())
+
+
 class PluginRegistry:
     """Found plugins of every kind. Create one per process or per test; there is no global one.
 
     ``extra`` registers classes directly (tests, notebooks) as if they were entry points.
+    ``disabled``: names of plugins switched off (as pytest's ``-p no:NAME``): an entry-point
+    name (every kind with that name) or a distribution name (all its plugins). A disabled
+    component cannot be selected and a disabled hook plugin is not loaded. When the registry
+    discovers the installed entry points itself and ``disabled`` is None, it reads
+    ``MONONAV_DISABLE_PLUGINS`` (comma-separated) from ``environ`` (default ``os.environ``).
     """
 
-    def __init__(self, entry_points: Optional[Iterable[md.EntryPoint]] = None):
+    def __init__(self, entry_points: Optional[Iterable[md.EntryPoint]] = None,
+                 disabled: Optional[Iterable[str]] = None, environ: Optional[Mapping[str, str]] = None):
         self._infos: dict[tuple[str, str], PluginInfo] = {}
         self._classes: dict[tuple[str, str], object] = {}
         groups = {group_of(k): k for k in KINDS} | {HOOK_GROUP: "hooks"}
+        if disabled is None:
+            env = os.environ if environ is None else environ
+            disabled = parse_disabled(env.get(DISABLE_ENV)) if entry_points is None else ()
+        self.disabled: frozenset[str] = frozenset(disabled)
         if entry_points is None:
             entry_points = [ep for group in groups for ep in md.entry_points(group=group)]
         eps = entry_points
@@ -123,6 +157,9 @@ class PluginRegistry:
             )
             self._infos.setdefault((kind, ep.name), info)
 
+    def is_disabled(self, info: PluginInfo) -> bool:
+        return info.name in self.disabled or info.distribution in self.disabled
+
     # -- registration for tests and embedding ------------------------------------------------
     def register(self, kind: str, name: str, obj, distribution: str = "(registered in process)") -> None:
         if kind not in KINDS and kind != "hooks":
@@ -132,17 +169,22 @@ class PluginRegistry:
         self._classes[(kind, name)] = obj
 
     # -- queries ---------------------------------------------------------------------------------
-    def infos(self, kind: Optional[str] = None) -> list[PluginInfo]:
-        return sorted((i for i in self._infos.values() if kind is None or i.kind == kind), key=lambda i: (i.kind, i.name))
+    def infos(self, kind: Optional[str] = None, include_disabled: bool = False) -> list[PluginInfo]:
+        """Plugins of ``kind`` (all kinds when None), sorted; disabled ones only on request."""
+        return sorted((i for i in self._infos.values() if (kind is None or i.kind == kind)
+                       and (include_disabled or not self.is_disabled(i))), key=lambda i: (i.kind, i.name))
 
     def names(self, kind: str) -> list[str]:
         return [i.name for i in self.infos(kind)]
 
     def info(self, kind: str, name: str) -> PluginInfo:
-        try:
-            return self._infos[(kind, name)]
-        except KeyError:
-            raise PluginError(unknown_name_message(kind, name, self.names(kind))) from None
+        found = self._infos.get((kind, name))
+        if found is None:
+            raise PluginError(unknown_name_message(kind, name, self.names(kind)))
+        if self.is_disabled(found):
+            raise PluginError(f"{kind} plugin {name!r} ({found.distribution}) is disabled "
+                              f"(--disable-plugin / {DISABLE_ENV}: {', '.join(sorted(self.disabled))})")
+        return found
 
     def load(self, kind: str, name: str):
         """Import and return the component class (or hook object) named ``name``.
@@ -151,9 +193,9 @@ class PluginRegistry:
         or is not a subclass of the kind's interface.
         """
         key = (kind, name)
+        info = self.info(kind, name)  # unknown or disabled: one line
         if key in self._classes:
             return self._classes[key]
-        info = self.info(kind, name)
         try:
             obj = info.entry_point.load()
         except Exception as exc:  # any import-time failure of a third-party module
@@ -169,6 +211,5 @@ class PluginRegistry:
 
 
 def unknown_name_message(kind: str, name: str, installed: list[str]) -> str:
-    close = difflib.get_close_matches(str(name), installed, n=1, cutoff=0.5)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    hint = did_you_mean(name, installed)
     return f"unknown {kind} plugin {name!r} (installed: {', '.join(installed) or 'none'}){hint}"

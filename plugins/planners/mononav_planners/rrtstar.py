@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from mononav_core.interfaces import Context, MapBackend, Params, Planner
-from mononav_core.types import Plan, Stop, VehicleState
+from mononav_core.types import Plan, Stop, StopCode, VehicleState
 
 from .clearance_cache import ClearanceValidity
 from .ompl_solver import OMPL_PLANNERS, SolveResult, solve
@@ -51,9 +51,13 @@ class RRTStarParams(Params):
         0.25, ge=0, le=2.0, description="With stay_in_seen: space this close to the start and the flown path counts "
         "as seen (the vehicle was there; a forward camera does not see beside or below itself)."
     )
-    time_budget_s: float = Field(1.0, gt=0, description="Wall-clock planning budget per replan (a safety cap).")
+    time_budget_s: float = Field(
+        5.0, gt=0, description="Wall-clock safety cap per replan; the search normally ends on max_state_checks first "
+        "(reproducible). When the cap ends it, Plan.info / Stop.info say time_cap_fired."
+    )
     max_state_checks: Optional[int] = Field(
-        10000, ge=1, description="Stop after this many state checks (reproducible for a seed; not PRM/PRMstar); null: time only."
+        10000, ge=1, description="The deterministic budget: stop after this many state checks (reproducible for a seed; "
+        "not PRM/PRMstar); null: the time cap only."
     )
     speed_m_s: float = Field(0.5, gt=0, description="Speed along the path.")
     replan_period_s: float = Field(1.0, gt=0, description="How long the setpoints of one plan fly.")
@@ -77,11 +81,9 @@ class RRTStarParams(Params):
     @classmethod
     def _known_planner(cls, v: str) -> str:
         if v not in OMPL_PLANNERS:
-            import difflib
+            from mononav_core.suggest import did_you_mean
 
-            close = difflib.get_close_matches(v, OMPL_PLANNERS, n=1, cutoff=0.5)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"unknown OMPL planner {v!r}{hint} (valid: {', '.join(OMPL_PLANNERS)})")
+            raise ValueError(f"unknown OMPL planner {v!r}{did_you_mean(v, OMPL_PLANNERS)} (valid: {', '.join(OMPL_PLANNERS)})")
         return v
 
     @model_validator(mode="after")
@@ -204,7 +206,8 @@ class RRTStarPlanner(Planner):
 
         if not clearance_ok(start_q[None])[0]:
             clearance = float(map.clearance(self._to_world(start_q, height))[0])
-            return Stop(f"the start is within {c_search:.3f} m of an occupied cell (clearance {clearance:.3f} m)", info=info)
+            return Stop(f"the start is within {c_search:.3f} m of an occupied cell (clearance {clearance:.3f} m)",
+                        code=StopCode.START_OCCUPIED, info=info)
         goal_clear = bool(clearance_ok(goal_q[None])[0])
         goal_unseen = goal_clear and not bool(validity.seen_ok(goal_q[None])[0])
         goal_substituted = not goal_clear or goal_unseen
@@ -215,12 +218,14 @@ class RRTStarPlanner(Planner):
             if nearest is None:
                 if seen_rule and any_clear:
                     return Stop(f"everything toward the goal is unseen: no observed point with clearance {c_search:.3f} m "
-                                "in the search box", info=info)
-                return Stop(f"no valid point with clearance {c_search:.3f} m anywhere in the search box", info=info)
+                                "in the search box", code=StopCode.GOAL_UNSEEN, info=info)
+                return Stop(f"no valid point with clearance {c_search:.3f} m anywhere in the search box",
+                            code=StopCode.NO_VALID_PATH, info=info)
             info["requested_goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
             if goal_unseen and np.linalg.norm(nearest - start_q) <= step:
                 return Stop("the goal is unseen and the vehicle is already at the observed point closest to it "
-                            f"(to the {step:.2f} m search grid): everything toward the goal is unseen", info=info)
+                            f"(to the {step:.2f} m search grid): everything toward the goal is unseen",
+                            code=StopCode.GOAL_UNSEEN, info=info)
             goal_q = nearest
         info["goal_world_m"] = self._to_world(goal_q, height)[0].tolist()
         info["goal_substituted"] = goal_substituted
@@ -252,24 +257,28 @@ class RRTStarPlanner(Planner):
             status=result.status, state_checks=result.checks, planning_time_s=result.time_s, exact_solution=result.exact,
             stopped_by=result.stopped_by,
             grid_nodes=validity.nodes_computed, direct_queries=validity.direct_queries,
-            known_queries=validity.known_queries,
+            known_queries=validity.known_queries, time_cap_fired=result.stopped_by == "time",
         )
         if path_world is None:
             if len(result.points) and p.collision_check == "exact":
-                return Stop(f"{p.planner}: every solution touched an occupied cell in the exact swept-volume check", info=info)
+                return Stop(f"{p.planner}: every solution touched an occupied cell in the exact swept-volume check",
+                            code=StopCode.NO_VALID_PATH, info=info)
             through = " through seen space" if seen_rule else ""
-            budget = f"within {p.time_budget_s} s" if result.stopped_by == "time" else f"in {result.checks} state checks"
-            return Stop(f"{p.planner} found no path{through} ({result.status}) {budget}", info=info)
+            timed_out = result.stopped_by == "time"
+            budget = f"within the {p.time_budget_s} s time cap" if timed_out else f"in {result.checks} state checks"
+            return Stop(f"{p.planner} found no path{through} ({result.status}) {budget}",
+                        code=StopCode.TIMEOUT if timed_out else StopCode.NO_VALID_PATH, info=info)
         if not result.exact and not goal_substituted:
             through = " through seen space" if seen_rule else ""
-            return Stop(f"{p.planner} found no collision-free path{through} to the goal ({result.status})", info=info)
+            return Stop(f"{p.planner} found no collision-free path{through} to the goal ({result.status})",
+                        code=StopCode.NO_VALID_PATH, info=info)
         length = PolylinePath(path_world).length_m
         info["path_length_m"] = length
         if length < MIN_PROGRESS_M:
             if goal_unseen:
                 return Stop("the goal is unseen and the vehicle is already at the reachable seen point closest to it: "
-                            "everything ahead toward it is unseen", info=info)
-            return Stop("already at the reachable point closest to the goal", info=info)
+                            "everything ahead toward it is unseen", code=StopCode.GOAL_UNSEEN, info=info)
+            return Stop("already at the reachable point closest to the goal", code=StopCode.NO_PROGRESS, info=info)
         followed, full = self._follow(path_world, state, height)
         return Plan(
             setpoints=followed.setpoints,

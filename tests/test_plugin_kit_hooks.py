@@ -1,0 +1,132 @@
+"""Hooks as a checked contract, plugins switched off by name, `mononav plugins` on hooks."""
+
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from core_helpers import REPO, TOY_SITE, run_cli, write_toy_config
+from mononav_core.errors import PluginError
+from mononav_core.hooks import HOOK_NAMES, hookimpl, make_plugin_manager
+from mononav_core.plugins import PluginRegistry, parse_disabled
+
+
+def _hook_module(name, **impls):
+    mod = types.ModuleType(name)
+    for key, fn in impls.items():
+        setattr(mod, key, hookimpl(fn))
+    return mod
+
+
+def test_misspelt_hook_is_one_line_naming_the_plugin_and_the_right_hook():
+    reg = PluginRegistry([])
+    reg.register("hooks", "typo-hooks", _hook_module("typo", mononav_frame_procesed=lambda run, record: None))
+    with pytest.raises(PluginError) as err:
+        make_plugin_manager(reg)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert "'typo-hooks'" in msg and "'mononav_frame_procesed'" in msg and "did you mean 'mononav_frame_processed'" in msg
+
+
+def test_hook_with_arguments_the_spec_lacks_is_refused():
+    reg = PluginRegistry([])
+    reg.register("hooks", "bad-args", _hook_module("bad", mononav_step=lambda run, record, extra: None))
+    with pytest.raises(PluginError, match="'bad-args'.*does not match the mononav hook specs"):
+        make_plugin_manager(reg)
+
+
+def test_correct_hooks_register_and_are_called():
+    seen = []
+    reg = PluginRegistry([])
+    reg.register("hooks", "good", _hook_module("good", mononav_run_end=lambda run, summary: seen.append(summary)))
+    pm = make_plugin_manager(reg)
+    pm.hook.mononav_run_end(run=None, summary={"a": 1})
+    assert seen == [{"a": 1}]
+    assert "mononav_frame_processed" in HOOK_NAMES and len(HOOK_NAMES) == 6
+
+
+def test_disabled_plugins_are_neither_selectable_nor_loaded():
+    reg = PluginRegistry([])
+    reg.register("hooks", "typo-hooks", _hook_module("typo2", mononav_frame_procesed=lambda run, record: None))
+    reg.disabled = parse_disabled("typo-hooks, other")
+    make_plugin_manager(reg)  # the broken hook plugin is switched off: no error
+    assert reg.names("hooks") == [] and [i.name for i in reg.infos("hooks", include_disabled=True)] == ["typo-hooks"]
+    with pytest.raises(PluginError, match="hooks plugin 'typo-hooks'.*is disabled"):
+        reg.load("hooks", "typo-hooks")
+
+
+def test_environment_variable_disables_by_entry_point_or_distribution_name(toy_site):
+    by_dist = PluginRegistry(environ={"MONONAV_DISABLE_PLUGINS": "mononav-toy"})
+    assert not any(i.distribution == "mononav-toy" for i in by_dist.infos())
+    by_name = PluginRegistry(environ={"MONONAV_DISABLE_PLUGINS": "toy-straight,toy-counter"})
+    assert "toy-straight" not in by_name.names("planners") and "toy-corridor" in by_name.names("vehicles")
+    assert PluginRegistry(environ={}).names("hooks") == sorted(PluginRegistry(environ={}).names("hooks"))
+    assert "toy-counter" in PluginRegistry(environ={}).names("hooks")
+
+
+@pytest.fixture
+def typo_site(tmp_path):
+    """A second third-party distribution whose hook module misspells a hook."""
+    site = tmp_path / "site"
+    (site / "mononav_typo-0.1.0.dist-info").mkdir(parents=True)
+    (site / "mononav_typo-0.1.0.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: mononav-typo\nVersion: 0.1.0\n")
+    (site / "mononav_typo-0.1.0.dist-info" / "entry_points.txt").write_text("[mononav.hooks]\ntypo-hooks = mononav_typo\n")
+    (site / "mononav_typo.py").write_text(
+        "from mononav_core.hooks import hookimpl\n\n@hookimpl\ndef mononav_frame_procesed(run, record):\n    pass\n")
+    return site
+
+
+def _cli(site, *args, env_extra=None):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(TOY_SITE)]), **(env_extra or {})}
+    env.pop("MONONAV_DISABLE_PLUGINS", None) if not env_extra else None
+    return subprocess.run([sys.executable, "-m", "mononav_core.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=REPO, env=env, timeout=300)
+
+
+def test_broken_third_party_hook_blocks_a_run_until_disabled(tmp_path, typo_site):
+    config = write_toy_config(tmp_path, output={"dir": str(tmp_path / "runs")})
+    res = _cli(typo_site, "run", config)
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr
+    assert "typo-hooks" in lines[0] and "mononav-typo" in lines[0] and "mononav_frame_processed" in lines[0]
+    res = _cli(typo_site, "run", config, "--disable-plugin", "typo-hooks")
+    assert res.returncode == 0, res.stderr
+    assert "outcome=" in res.stdout
+    res = _cli(typo_site, "run", config, env_extra={"MONONAV_DISABLE_PLUGINS": "mononav-typo"})
+    assert res.returncode == 0, res.stderr
+
+
+def test_disabled_component_is_a_one_line_config_error(tmp_path):
+    config = write_toy_config(tmp_path)
+    res = run_cli("--disable-plugin", "toy-straight", "config", "check", config)
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and "toy-straight" in res.stderr and "disabled" in res.stderr
+
+
+def test_plugins_lists_hooks_of_each_hook_plugin_and_filters_by_kind(typo_site):
+    res = _cli(typo_site, "plugins", "--kind", "hooks", "--json")
+    assert res.returncode == 0, res.stderr
+    rows = {r["name"]: r for r in json.loads(res.stdout)}
+    assert {r["kind"] for r in rows.values()} == {"hooks"}
+    assert set(rows["toy-counter"]["hooks"]) == {"mononav_run_start", "mononav_frame_processed", "mononav_plan_computed",
+                                                 "mononav_step", "mononav_run_end", "mononav_add_commands"}
+    assert rows["typo-hooks"]["hooks"] == ["mononav_frame_procesed"]  # shown as written: the check names it
+    checked = {r["name"]: r for r in json.loads(_cli(typo_site, "plugins", "--kind", "hooks", "--json", "--check").stdout)}
+    assert checked["toy-counter"]["hooks"] == sorted(rows["toy-counter"]["hooks"])
+    res = _cli(typo_site, "plugins", "--kind", "planners", "--disable-plugin", "toy-straight")
+    assert "toy-straight" in res.stdout and "disabled" in res.stdout and "toy-counter" not in res.stdout
+
+
+def test_plugins_into_a_closed_pipe_prints_no_traceback():
+    proc = subprocess.Popen([sys.executable, "-m", "mononav_core.cli", "plugins"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=REPO)
+    proc.stdout.close()  # as `| head` does once it has its lines
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert proc.returncode == 141  # the write did meet the closed pipe (128 + SIGPIPE, as a shell reports)
