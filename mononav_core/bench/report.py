@@ -1,0 +1,313 @@
+"""Benchmark reports from episodes.jsonl alone: report.md, report.csv, report.json, report.png.
+
+Navigable cases (``expect: goal``) and dead-end cases (``expect: stop``: the right outcome is a
+stop without collision; there is no progress to make) are tabulated apart. Rates are over all
+episodes of a group (an ``error`` row counts in the error rate and in no other); progress,
+clearance and plan time are over the episodes with a summary.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import statistics
+from collections import Counter
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..errors import InputError
+from .execute import EPISODES_FILE, MANIFEST_FILE, read_rows, row_key
+from .stats import bootstrap_mean_ci, wilson
+
+ALL = "all"
+RATE_OUTCOMES = ("goal_reached", "collision", "stopped", "timeout", "error")
+RATE_NAMES = {"goal_reached": "goal", "collision": "collision", "stopped": "stop", "timeout": "timeout", "error": "error"}
+
+
+def load(out_dir: Path) -> tuple[list[dict], dict]:
+    """Rows (the last line of each episode wins) and the manifest (empty when absent)."""
+    out_dir = Path(out_dir)
+    path = out_dir / EPISODES_FILE
+    if not path.is_file():
+        raise InputError(f"{path}: no episodes file; expected the --out folder of a `mononav bench` run")
+    rows = {row_key(r): r for r in read_rows(path)}
+    manifest_path = out_dir / MANIFEST_FILE
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    return list(rows.values()), manifest
+
+
+def _summary(row) -> dict:
+    return row.get("summary") or {}
+
+
+def _rate(rows, pred) -> dict:
+    k = sum(1 for r in rows if pred(r))
+    lo, hi = wilson(k, len(rows))
+    return {"count": k, "rate": k / len(rows) if rows else None, "ci95": [lo, hi]}
+
+
+def group_stats(rows: list[dict], seed: int = 0) -> dict:
+    """The table row of one group of episodes."""
+    n = len(rows)
+    out: dict = {"episodes": n}
+    for outcome in RATE_OUTCOMES:
+        out[RATE_NAMES[outcome]] = _rate(rows, lambda r, o=outcome: r.get("outcome") == o)
+    out["correct_stop"] = _rate(rows, lambda r: r.get("outcome") == "stopped" and not _summary(r).get("collisions"))
+    progress = [_summary(r).get("progress_to_goal") for r in rows]
+    progress = [p for p in progress if p is not None]
+    lo, hi = bootstrap_mean_ci(progress, seed=seed)
+    out["progress"] = {"mean": float(np.mean(progress)) if progress else None, "ci95": [lo, hi], "n": len(progress)}
+    clearance = [c for c in (_summary(r).get("min_clearance_m") for r in rows) if c is not None]
+    out["clearance_m"] = {"mean": float(np.mean(clearance)) if clearance else None,
+                          "min": float(np.min(clearance)) if clearance else None}
+    # Per episode: its median plan time where the loop reports it, else its mean plan time.
+    plan = [p for p in (_summary(r).get("plan_time_median_ms", (_summary(r).get("timings_ms") or {}).get("plan_ms"))
+                        for r in rows) if p is not None]
+    out["plan_ms_median"] = float(statistics.median(plan)) if plan else None
+    wall = [w for w in (r.get("wall_s") for r in rows) if w is not None]
+    out["wall_s_mean"] = float(np.mean(wall)) if wall else None
+    # Stop codes and recoveries come with newer loops; older summaries simply have none.
+    out["stop_codes"] = dict(sorted(Counter(
+        str(_summary(r)["stop_code"]) for r in rows if _summary(r).get("stop_code")).items()))
+    recoveries: Counter = Counter()
+    for r in rows:
+        rec = _summary(r).get("recoveries")
+        if isinstance(rec, dict):
+            recoveries.update({str(k): int(v) for k, v in rec.items() if isinstance(v, (int, float))})
+    out["recoveries"] = dict(sorted(recoveries.items()))
+    return out
+
+
+def paired(rows: list[dict], baseline: str, other: str, seed: int = 0) -> Optional[dict]:
+    """``other`` minus ``baseline`` over the episodes (case, seed) both flew without error."""
+    by = {}
+    for r in rows:
+        by.setdefault((r["case"], int(r["seed"])), {})[r["variant"]] = r
+    pairs, skipped = [], 0
+    for key in sorted(by):
+        both = by[key]
+        if baseline not in both or other not in both:
+            continue
+        a, b = _summary(both[baseline]), _summary(both[other])
+        if not a or not b or a.get("progress_to_goal") is None or b.get("progress_to_goal") is None:
+            skipped += 1
+            continue
+        pairs.append((a, b))
+    if not pairs:
+        return None
+    dp = [b["progress_to_goal"] - a["progress_to_goal"] for a, b in pairs]
+    dc = [int(b.get("collisions", 0) > 0) - int(a.get("collisions", 0) > 0) for a, b in pairs]
+    dg = [int(b.get("outcome") == "goal_reached") - int(a.get("outcome") == "goal_reached") for a, b in pairs]
+    return {
+        "baseline": baseline, "variant": other, "pairs": len(pairs), "skipped_with_error": skipped,
+        "progress_diff": {"mean": float(np.mean(dp)), "ci95": list(bootstrap_mean_ci(dp, seed=seed))},
+        "collision_rate_diff": {"mean": float(np.mean(dc)), "ci95": list(bootstrap_mean_ci(dc, seed=seed))},
+        "goal_rate_diff": {"mean": float(np.mean(dg)), "ci95": list(bootstrap_mean_ci(dg, seed=seed))},
+        "collisions": {"baseline": sum(int(a.get("collisions", 0) > 0) for a, _ in pairs),
+                       "variant": sum(int(b.get("collisions", 0) > 0) for _, b in pairs)},
+    }
+
+
+def compute(rows: list[dict], manifest: Optional[dict] = None) -> dict:
+    manifest = manifest or {}
+    variants = [v for v in manifest.get("variants", []) if any(r["variant"] == v for r in rows)]
+    variants += sorted({r["variant"] for r in rows} - set(variants))
+    cases = list(dict.fromkeys(r["case"] for r in sorted(rows, key=lambda r: _case_order(r, manifest))))
+    sections = {}
+    for scope, expect in (("navigable", "goal"), ("dead_end", "stop")):
+        scoped = [r for r in rows if r.get("expect", "goal") == expect]
+        if not scoped:
+            continue
+        table = []
+        for v in variants:
+            vrows = [r for r in scoped if r["variant"] == v]
+            if not vrows:
+                continue
+            table.append({"variant": v, "case": ALL, **group_stats(vrows)})
+            for c in cases:
+                crows = [r for r in vrows if r["case"] == c]
+                if crows:
+                    table.append({"variant": v, "case": c, "family": crows[0].get("family"), **group_stats(crows)})
+        section = {"rows": table}
+        if scope == "navigable" and len(variants) > 1:
+            section["paired"] = [p for p in (paired(scoped, variants[0], v) for v in variants[1:]) if p]
+        sections[scope] = section
+    planned = len(manifest.get("episodes", [])) or None
+    failures = [{"case": r["case"], "variant": r["variant"], "seed": r["seed"], "failure": r.get("failure")}
+                for r in rows if r.get("outcome") == "error"]
+    return {
+        "suite": manifest.get("suite"), "source": manifest.get("source"), "base": manifest.get("base"),
+        "variants": variants, "variant_overrides": manifest.get("variant_overrides", {}), "cases": cases,
+        "episodes": len(rows), "planned": planned, "failures": failures, **sections,
+    }
+
+
+def _case_order(row, manifest):
+    order = list(manifest.get("cases", {}))
+    return order.index(row["case"]) if row["case"] in order else len(order)
+
+
+# ---------- writing ----------
+
+def _f(v, nd=3):
+    return "-" if v is None else f"{v:.{nd}f}"
+
+
+def _ci(v: dict, nd=2) -> str:
+    lo, hi = v.get("ci95", [None, None])
+    centre = v.get("rate", v.get("mean"))
+    if centre is None:
+        return "-"
+    return f"{centre:.{nd}f} [{_f(lo, nd)}, {_f(hi, nd)}]"
+
+
+def _counts(d: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in d.items()) or "-"
+
+
+def _md_table(rows: list[dict], dead_end: bool) -> list[str]:
+    if dead_end:
+        head = ["variant", "case", "n", "correct stop (no collision)", "collision", "timeout", "error",
+                "min clearance m (mean / min)", "wall s / ep", "stop codes", "recoveries"]
+    else:
+        head = ["variant", "case", "n", "goal", "collision", "stop", "timeout", "error", "progress (mean, 95 % CI)",
+                "min clearance m (mean / min)", "plan ms (median)", "wall s / ep", "stop codes", "recoveries"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        clr = f"{_f(r['clearance_m']['mean'])} / {_f(r['clearance_m']['min'])}"
+        case = "**all**" if r["case"] == ALL else r["case"]
+        if dead_end:
+            cells = [r["variant"], case, r["episodes"], _ci(r["correct_stop"]), _ci(r["collision"]), _ci(r["timeout"]),
+                     _ci(r["error"]), clr, _f(r["wall_s_mean"], 1), _counts(r["stop_codes"]), _counts(r["recoveries"])]
+        else:
+            cells = [r["variant"], case, r["episodes"], _ci(r["goal"]), _ci(r["collision"]), _ci(r["stop"]),
+                     _ci(r["timeout"]), _ci(r["error"]), _ci(r["progress"], 3), clr, _f(r["plan_ms_median"], 1),
+                     _f(r["wall_s_mean"], 1), _counts(r["stop_codes"]), _counts(r["recoveries"])]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return lines
+
+
+def to_markdown(report: dict) -> str:
+    out = [f"# Benchmark report: {report.get('suite') or '(suite unknown)'}", ""]
+    done = f"{report['episodes']} episodes" + (f" of {report['planned']} planned" if report.get("planned") else "")
+    out += [f"Suite file: `{report.get('source')}`; base config: `{report.get('base')}`; {done}.", ""]
+    for v in report["variants"]:
+        sets = report["variant_overrides"].get(v)
+        out.append(f"- variant `{v}`: " + (" ".join(f"`--set {s}`" for s in sets) if sets else "the base config"))
+    out += ["", "Rates with Wilson 95 % intervals; mean progress to the goal (1 - |x_T - x_g| / |x_0 - x_g|, true "
+            "positions) with a bootstrap 95 % interval over episodes; min clearance is each episode's smallest true "
+            "distance of the body centre to the world; plan ms is the median over episodes of each episode's median plan time.", ""]
+    if "navigable" in report:
+        out += ["## Navigable cases", ""] + _md_table(report["navigable"]["rows"], dead_end=False) + [""]
+        for p in report["navigable"].get("paired", []):
+            out += [f"### Paired: `{p['variant']}` minus `{p['baseline']}` ({p['pairs']} episodes flown by both"
+                    + (f"; {p['skipped_with_error']} left out for an error" if p["skipped_with_error"] else "") + ")", "",
+                    "| difference | mean | 95 % CI (bootstrap over pairs) |", "|---|---|---|",
+                    f"| progress | {p['progress_diff']['mean']:+.3f} | [{p['progress_diff']['ci95'][0]:+.3f}, {p['progress_diff']['ci95'][1]:+.3f}] |",
+                    f"| collision rate | {p['collision_rate_diff']['mean']:+.3f} | [{p['collision_rate_diff']['ci95'][0]:+.3f}, {p['collision_rate_diff']['ci95'][1]:+.3f}] |",
+                    f"| goal rate | {p['goal_rate_diff']['mean']:+.3f} | [{p['goal_rate_diff']['ci95'][0]:+.3f}, {p['goal_rate_diff']['ci95'][1]:+.3f}] |",
+                    "", f"Collisions: {p['collisions']['baseline']} ({p['baseline']}) vs {p['collisions']['variant']} ({p['variant']}).", ""]
+    if "dead_end" in report:
+        out += ["## Dead-end cases (the right outcome: a stop without collision)", ""]
+        out += _md_table(report["dead_end"]["rows"], dead_end=True) + [""]
+    if report["failures"]:
+        out += ["## Errors", ""] + [f"- {f['case']} / {f['variant']} / seed {f['seed']}: {f['failure']}" for f in report["failures"]] + [""]
+    return "\n".join(out)
+
+
+CSV_COLUMNS = ["scope", "variant", "case", "episodes", "goal_rate", "goal_lo", "goal_hi", "collision_rate", "collision_lo",
+               "collision_hi", "stop_rate", "stop_lo", "stop_hi", "timeout_rate", "error_rate", "error_lo", "error_hi",
+               "correct_stop_rate", "correct_stop_lo", "correct_stop_hi", "progress_mean", "progress_lo", "progress_hi",
+               "clearance_mean_m", "clearance_min_m", "plan_ms_median", "wall_s_mean", "stop_codes", "recoveries"]
+
+
+def _csv_rows(report: dict):
+    for scope in ("navigable", "dead_end"):
+        for r in report.get(scope, {}).get("rows", []):
+            row = {"scope": scope, "variant": r["variant"], "case": r["case"], "episodes": r["episodes"]}
+            for name in ("goal", "collision", "stop", "error", "correct_stop"):
+                row[f"{name}_rate"] = r[name]["rate"]
+                row[f"{name}_lo"], row[f"{name}_hi"] = r[name]["ci95"]
+            row["timeout_rate"] = r["timeout"]["rate"]
+            row["progress_mean"] = r["progress"]["mean"]
+            row["progress_lo"], row["progress_hi"] = r["progress"]["ci95"]
+            row["clearance_mean_m"], row["clearance_min_m"] = r["clearance_m"]["mean"], r["clearance_m"]["min"]
+            row["plan_ms_median"], row["wall_s_mean"] = r["plan_ms_median"], r["wall_s_mean"]
+            row["stop_codes"] = ";".join(f"{k}:{v}" for k, v in r["stop_codes"].items())
+            row["recoveries"] = ";".join(f"{k}:{v}" for k, v in r["recoveries"].items())
+            yield row
+
+
+def plot(report: dict, path: Path) -> Optional[Path]:
+    """Grouped bars per case (progress with its CI, collision rate with its Wilson interval) and the
+    progress distribution per variant; navigable cases only (dead ends have no progress to make)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nav = report.get("navigable")
+    if not nav:
+        return None
+    variants = report["variants"]
+    cases = [c for c in report["cases"] if any(r["case"] == c for r in nav["rows"])]
+    get = {(r["variant"], r["case"]): r for r in nav["rows"]}
+    fig, axes = plt.subplots(1, 3, figsize=(max(12, 2.2 * len(cases) + 6), 4.2),
+                             gridspec_kw={"width_ratios": [max(len(cases), 1), max(len(cases), 1), max(len(variants), 1) * 0.8]})
+    width = 0.8 / max(len(variants), 1)
+    x = np.arange(len(cases))
+    for i, v in enumerate(variants):
+        for ax, key, what in ((axes[0], "progress", "mean"), (axes[1], "collision", "rate")):
+            centre = np.array([get[(v, c)][key][what] if (v, c) in get and get[(v, c)][key][what] is not None else np.nan for c in cases])
+            lo = np.array([get[(v, c)][key]["ci95"][0] if (v, c) in get and get[(v, c)][key]["ci95"][0] is not None else np.nan for c in cases])
+            hi = np.array([get[(v, c)][key]["ci95"][1] if (v, c) in get and get[(v, c)][key]["ci95"][1] is not None else np.nan for c in cases])
+            err = np.vstack([np.clip(centre - lo, 0, None), np.clip(hi - centre, 0, None)])
+            ax.bar(x + (i - (len(variants) - 1) / 2) * width, centre, width, yerr=err, capsize=2, label=v)
+    for ax, title in ((axes[0], "mean progress to goal (95 % CI)"), (axes[1], "collision rate (Wilson 95 %)")):
+        ax.set_xticks(x)
+        ax.set_xticklabels(cases, rotation=30, ha="right", fontsize=8)
+        ax.set_ylim(0, 1.05)
+        ax.set_title(title, fontsize=10)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    data = report.get("_progress_by_variant", {})
+    dist = [data.get(v, []) for v in variants]
+    axes[2].boxplot([d if d else [np.nan] for d in dist], showfliers=False)
+    rng = np.random.default_rng(0)
+    for i, d in enumerate(dist, 1):
+        axes[2].scatter(i + rng.uniform(-0.15, 0.15, len(d)), d, s=8, alpha=0.6)
+    axes[2].set_xticks(range(1, len(variants) + 1))
+    axes[2].set_xticklabels(variants, rotation=30, ha="right", fontsize=8)
+    axes[2].set_ylim(-0.05, 1.05)
+    axes[2].set_title("progress per episode", fontsize=10)
+    axes[2].grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{report.get('suite') or 'benchmark'}: navigable cases", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_reports(out_dir: Path, png: bool = True) -> dict:
+    """Compute the report from ``out_dir``'s episodes.jsonl and write report.{md,csv,json,png}."""
+    out_dir = Path(out_dir)
+    rows, manifest = load(out_dir)
+    if not rows:
+        raise InputError(f"{out_dir / EPISODES_FILE}: no episodes recorded yet")
+    report = compute(rows, manifest)
+    (out_dir / "report.json").write_text(json.dumps(report, indent=1))
+    (out_dir / "report.md").write_text(to_markdown(report))
+    with open(out_dir / "report.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+        writer.writeheader()
+        writer.writerows(_csv_rows(report))
+    if png:
+        nav = [r for r in rows if r.get("expect", "goal") == "goal"]
+        report["_progress_by_variant"] = {
+            v: [_summary(r)["progress_to_goal"] for r in nav if r["variant"] == v and _summary(r).get("progress_to_goal") is not None]
+            for v in report["variants"]}
+        plot(report, out_dir / "report.png")
+        del report["_progress_by_variant"]
+    return report

@@ -1,0 +1,267 @@
+"""Benchmark suite files: a base config, world cases, seeds and named variants -> episodes.
+
+    name: standard
+    base: ../configs/default.yaml          # relative to this file
+    set: [run.max_time_s=60]               # overrides for every episode (optional)
+    seeds: 10                              # 10 -> 0..9; or a list [0, 3, 7]; or {start: 100, count: 10}
+    cases:
+      - {name: t, family: t-intersection, world: {random_obstacles: 2, obstacles: []}}
+      - {name: dead-end, family: dead-end, expect: stop, seeds: 5}
+    variants:                              # name -> overrides (the first is the paired baseline)
+      default: []
+      rrtstar: ["planner={type: rrtstar}"] # a whole section, as with --set
+      c02: {planner.preset: paper-comparison}
+
+An episode is (case, variant, seed). Its config is the base config with, in order: the suite's
+``set``, the case's world (keys of ``vehicle.world`` replaced, family included), the case's
+``set``, the variant's overrides, then ``seed``. Errors are one line: ``FILE: key: expected``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal, Optional, Union
+
+from pydantic import Field, field_validator
+
+from ..config import Strict, apply_overrides, load_yaml, resolve_config, validate_model
+from ..errors import ConfigError
+from ..plugins import PluginRegistry
+
+Overrides = Union[list[str], dict[str, object]]
+
+
+class Seeds(Strict):
+    start: int = Field(0, ge=0)
+    count: int = Field(ge=1)
+
+
+SeedSpec = Union[int, list[int], Seeds]
+
+
+def _seed_list(spec) -> list[int]:
+    if isinstance(spec, Seeds):
+        return list(range(spec.start, spec.start + spec.count))
+    if isinstance(spec, int):
+        return list(range(spec))
+    return list(spec)
+
+
+def _check_seeds(value):
+    if isinstance(value, bool):
+        raise ValueError("expected a count, a list of non-negative integers or {start, count}")
+    if isinstance(value, int) and value < 1:
+        raise ValueError("expected a positive seed count")
+    if isinstance(value, list):
+        if not value or any(isinstance(s, bool) or s < 0 for s in value):
+            raise ValueError("expected a non-empty list of non-negative integers")
+        if len(set(value)) != len(value):
+            raise ValueError("seeds repeat")
+    return value
+
+
+class CaseModel(Strict):
+    """One world case of a suite."""
+
+    name: Optional[str] = Field(None, description="Unique case name (default: the family).")
+    family: str = Field(description="Simulator world family (vehicle.world.family).")
+    world: dict = Field(default_factory=dict, description="vehicle.world keys replaced for this case.")
+    set: Overrides = Field(default_factory=list, description="Further overrides for this case.")
+    seeds: Optional[SeedSpec] = Field(None, description="This case's seeds (default: the suite's).")
+    expect: Literal["goal", "stop"] = Field(
+        "goal", description="goal: navigable; stop: the right outcome is a stop without collision (reported apart)."
+    )
+
+    @field_validator("seeds")
+    @classmethod
+    def _valid_seeds(cls, value):
+        return value if value is None else _check_seeds(value)
+
+
+class SuiteModel(Strict):
+    name: Optional[str] = Field(None, description="Suite name (default: the file stem).")
+    description: str = ""
+    base: str = Field(description="Base run config (YAML), relative to the suite file.")
+    set: Overrides = Field(default_factory=list, description="Overrides for every episode.")
+    seeds: SeedSpec = Field(description="Seeds of every case without its own.")
+    cases: list[CaseModel] = Field(min_length=1)
+    variants: dict[str, Overrides] = Field(default_factory=lambda: {"default": []})
+
+    @field_validator("seeds")
+    @classmethod
+    def _valid_seeds(cls, value):
+        return _check_seeds(value)
+
+    @field_validator("variants")
+    @classmethod
+    def _some_variant(cls, value):
+        if not value:
+            raise ValueError("expected at least one variant, e.g. {default: []}")
+        return value
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One (case, variant, seed) of a suite, with the overrides that make its config."""
+
+    case: str
+    family: str
+    expect: str
+    variant: str
+    seed: int
+    overrides: tuple[str, ...]
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.case, self.variant, self.seed)
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    family: str
+    expect: str
+    overrides: tuple[str, ...]  # suite set, world, case set
+    seeds: tuple[int, ...]
+
+
+VARIANT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A validated suite: cases x variants x seeds. ``variant_sets``: name -> overrides, in order."""
+
+    name: str
+    source: Path
+    base_path: Path
+    base: dict
+    cases: tuple[Case, ...]
+    variant_sets: dict
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        return tuple(self.variant_sets)
+
+    @property
+    def episodes(self) -> tuple[Episode, ...]:
+        return tuple(
+            Episode(c.name, c.family, c.expect, v, seed, (*c.overrides, *sets, f"seed={seed}"))
+            for c in self.cases for v, sets in self.variant_sets.items() for seed in c.seeds
+        )
+
+    def with_variants(self, specs: Optional[list[str]]) -> "Suite":
+        """``--variant NAME`` keeps a variant of the suite; ``--variant "NAME:KEY=VALUE;KEY=VALUE"``
+        adds one (``--set`` overrides separated by ';'). Given any, only those fly, in that order."""
+        if not specs:
+            return self
+        chosen: dict[str, tuple[str, ...]] = {}
+        for spec in specs:
+            name, colon, rest = spec.partition(":")
+            name = name.strip()
+            if not VARIANT_NAME.match(name):
+                raise ConfigError(f"--variant {spec!r}: expected NAME or NAME:KEY=VALUE;KEY=VALUE (NAME of letters, digits, _.+-)")
+            if name in chosen:
+                raise ConfigError(f"--variant {name!r}: given twice")
+            if colon:
+                items = [t.strip() for t in rest.split(";") if t.strip()]
+                chosen[name] = tuple(_override_strings(items, Path.cwd(), f"--variant {name}"))
+            elif name in self.variant_sets:
+                chosen[name] = self.variant_sets[name]
+            else:
+                raise ConfigError(f"--variant {name!r}: not in {self.source} (variants: {', '.join(self.variants)}); "
+                                  f"define one with --variant \"{name}:KEY=VALUE;...\"")
+        return replace(self, variant_sets=chosen)
+
+    def config_data(self, episode: Episode) -> dict:
+        """The episode's config as a dict (unvalidated), to resolve against ``base_path``'s folder."""
+        return apply_overrides(self.base, list(episode.overrides), source=f"{self.source}: {episode.case}/{episode.variant}")
+
+    def check(self, registry: Optional[PluginRegistry] = None) -> None:
+        """Validate every (case, variant) config (first seed) so a typo fails before any episode flies."""
+        registry = registry if registry is not None else PluginRegistry()
+        seen = set()
+        for ep in self.episodes:
+            if (ep.case, ep.variant) in seen:
+                continue
+            seen.add((ep.case, ep.variant))
+            where = f"{self.source}: case {ep.case!r}, variant {ep.variant!r}"
+            try:
+                resolve_config(self.config_data(ep), registry, source=where, config_dir=self.base_path.parent)
+            except ConfigError as exc:
+                msg = str(exc)
+                raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+
+# Keys whose relative string values are file paths: rebased onto the suite's folder.
+def _is_path_key(key: str) -> bool:
+    leaf = key.split(".")[-1]
+    return leaf in ("path", "dir") or leaf.endswith("_path") or leaf.endswith("_dir")
+
+
+def _rebase(key: str, value, suite_dir: Path):
+    if isinstance(value, dict):
+        return {k: _rebase(f"{key}.{k}", v, suite_dir) for k, v in value.items()}
+    if isinstance(value, str) and _is_path_key(key) and not Path(value).expanduser().is_absolute():
+        return str((suite_dir / Path(value).expanduser()).resolve())
+    return value
+
+
+def _override_strings(overrides: Overrides, suite_dir: Path, where: str) -> list[str]:
+    """A list of ``KEY=VALUE`` strings or a mapping ``{dotted.key: value}`` -> KEY=VALUE strings."""
+    if isinstance(overrides, dict):
+        items = list(overrides.items())
+    else:
+        items = []
+        for item in overrides:
+            if "=" not in item:
+                raise ConfigError(f"{where}: {item!r}: expected KEY=VALUE, e.g. planner.min_clearance_m=0.3")
+            key, _, text = item.partition("=")
+            items.append((key.strip(), _yaml_value(text)))
+    # JSON is YAML: apply_overrides parses it back to the same value.
+    return [f"{k}={json.dumps(_rebase(k, v, suite_dir))}" for k, v in items]
+
+
+def _yaml_value(text: str):
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = True) -> Suite:
+    """Read and validate a suite file; ``check`` also validates every (case, variant) config
+    (seed of the case's first episode) so a typo fails before any episode flies."""
+    path = Path(path)
+    data = load_yaml(path)
+    suite_dir = path.resolve().parent
+    try:
+        model = validate_model(SuiteModel, data, "suite", suite_dir)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {str(exc).removeprefix('suite.')}") from None
+    base_path = (suite_dir / model.base).resolve()
+    if not base_path.is_file():
+        raise ConfigError(f"{path}: base: no config file at {base_path}")
+    base = load_yaml(base_path)
+    common = _override_strings(model.set, suite_dir, f"{path}: set")
+    variants = {name: _override_strings(ov, suite_dir, f"{path}: variants.{name}") for name, ov in model.variants.items()}
+    cases, names = [], []
+    for i, case in enumerate(model.cases):
+        name = case.name or case.family
+        if name in names:
+            raise ConfigError(f"{path}: cases[{i}].name: {name!r} repeats; give each case a unique name")
+        names.append(name)
+        world = {"family": case.family, **case.world}
+        world_sets = [f"vehicle.world.{k}={json.dumps(_rebase(k, v, suite_dir))}" for k, v in world.items()]
+        case_sets = (*common, *world_sets, *_override_strings(case.set, suite_dir, f"{path}: cases[{i}].set"))
+        seeds = tuple(_seed_list(case.seeds if case.seeds is not None else model.seeds))
+        cases.append(Case(name, case.family, case.expect, case_sets, seeds))
+    suite = Suite(model.name or path.stem, path, base_path, base, tuple(cases), {k: tuple(v) for k, v in variants.items()})
+    if check:
+        suite.check(registry)
+    return suite
