@@ -77,7 +77,27 @@ class RunSettings(Strict):
     replan_period_s: Optional[float] = Field(
         None, gt=0, description="Replan after this long even if the plan is not finished (null: when it has been flown)."
     )
-    hover_before_land_s: float = Field(0.5, ge=0)
+    hover_before_land_s: float = Field(0.5, ge=0, le=60)
+    plan_deadline_s: Optional[float] = Field(
+        None, gt=0, le=60, description="Wall-clock deadline passed to planners that take one (null: none)."
+    )
+    setpoint_limits: Literal["stop", "clamp"] = Field(
+        "stop", description="A setpoint outside the vehicle's declared limits: 'stop' the run (error) or 'clamp' it (counted)."
+    )
+    blind_frames_max: Optional[int] = Field(
+        8, ge=1, description="Watchdog: stop after this many frames in a row without valid depth (null: off)."
+    )
+    blind_valid_fraction: float = Field(
+        0.02, ge=0, le=1, description="A frame is blind when its best view has less than this share of valid depth pixels."
+    )
+    frame_timeout_s: Optional[float] = Field(
+        2.0, gt=0, description="Watchdog: stop when no camera frame arrived for this long on the vehicle clock (null: off)."
+    )
+    frozen_clock_steps: int = Field(20, ge=1, description="Watchdog: stop when the vehicle clock has not advanced over this many setpoints.")
+    max_recoveries: int = Field(20, ge=0, description="Recoveries flown per run at most; then the next planner stop lands.")
+    recovery_reset_distance_m: float = Field(
+        1.0, gt=0, description="A blocked spell (recovery attempt counters) ends once planner plans have moved the vehicle this far."
+    )
 
 
 class RetargetSettings(Strict):

@@ -1,5 +1,12 @@
 """Errors that reach the user as one line (the CLI prints them without a traceback)."""
 
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import Optional
+
+__all__ = ["MonoNavError", "ConfigError", "PluginError", "InputError", "PluginFailure", "plugin_call"]
+
 
 class MonoNavError(Exception):
     """Base of user-facing errors: the message is the whole story."""
@@ -23,3 +30,37 @@ class InputError(MonoNavError):
     """Bad input data (a file, an image, a pose): names it and says what was expected."""
 
     exit_code = 2
+
+
+class PluginFailure(MonoNavError):
+    """A plugin raised or broke its contract mid-run; the message names the plugin (and frame).
+
+    ``kind`` / ``name``: the plugin (e.g. "depth", "oracle"); ``frame``: the frame index, if any.
+    The loop turns it into outcome ``error`` after hovering, landing and saving."""
+
+    def __init__(self, message: str, kind: str = "", name: str = "", frame=None):
+        super().__init__(message)
+        self.kind, self.name, self.frame = kind, name, frame
+
+
+@contextmanager
+def plugin_call(kind: str, name: str, frame: Optional[int] = None, what: str = ""):
+    """Run a plugin call; any failure becomes ONE :class:`PluginFailure` naming the plugin.
+
+    ``kind``: depth | map | planner | vehicle | recovery | hook; ``what``: the call, for hooks
+    (e.g. "mononav_step"). MonoNav errors pass unchanged; Ctrl-C and signals pass; a plugin's
+    ``sys.exit()`` is a failure like any other (the loop must still land and save)."""
+    try:
+        yield
+    except MonoNavError:
+        raise
+    except (KeyboardInterrupt, GeneratorExit):
+        raise
+    except BaseException as exc:  # SystemExit from a plugin included: never skip the safe ending
+        doing = f" in {what}" if what else ""
+        where = f" on frame {frame}" if frame is not None else ""
+        if isinstance(exc, SystemExit):
+            message = f"{kind} plugin {name!r}{doing}{where} called sys.exit({exc.code!r})"
+        else:
+            message = f"{kind} plugin {name!r}{doing} failed{where}: {type(exc).__name__}: {exc}"
+        raise PluginFailure(message, kind=kind, name=name, frame=frame) from exc

@@ -1,15 +1,22 @@
-"""The navigation loop: sense, retarget, estimate depth, integrate, replan, act.
+"""The navigation loop: sense, retarget, estimate depth, integrate, replan (or recover), act.
 
 The same code serves simulated vehicles (simulated clock, deterministic for a seed) and real
 ones (wall clock): it only ever calls the Vehicle interface. Hooks fire at each stage (see
-hooks.py); the run recorder is one of them.
+hooks.py); the run recorder is one of them. Assembly (building the components) lives in
+:mod:`mononav_core.assembly`; the typed result in :mod:`mononav_core.summary`.
+
+Safety lives here, so that no plugin can forget it (see docs/reliability.md):
+- every setpoint is validated before it reaches the vehicle (:mod:`mononav_core.guards`);
+- watchdogs stop a blind flight (no valid depth, no frames) and a frozen vehicle clock;
+- any failure, signal or plugin ``sys.exit`` ends hovering, then landed, with everything saved;
+  the safe ending itself is shielded from further signals.
 """
 
 from __future__ import annotations
 
-import math
+import inspect
+import statistics
 import time
-import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,101 +24,29 @@ from typing import Optional
 
 import numpy as np
 
+from .assembly import Components, build_components, check_compatibility
 from .config import RunConfig
-from .errors import ConfigError, MonoNavError
-from .interfaces import Context, DepthEstimator, MapBackend, Planner, Vehicle
+from .errors import ConfigError, MonoNavError, PluginFailure, plugin_call
+from .guards import BlindFlightWatch, FrozenClockWatch, SetpointRejected, depth_quality, validate_setpoint
+from .interfaces import RecoveryRequest
 from .metrics import progress_to_goal
-from .pipeline import FramePipeline, FrameRecord, PluginFailure
-from .types import Observation, Plan, Setpoint, StepEvents, Stop, VehicleState
+from .outcomes import Outcome
+from .pipeline import FramePipeline, FrameRecord
+from .signals import NO_GUARD, RunInterrupted
+from .summary import Landing, RunSummary, rounded, vector
+from .types import Deadline, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState
 
-OUTCOMES = ("goal_reached", "stopped", "collision", "timeout", "error", "interrupted")
+__all__ = ["Run", "StepRecord", "StageTimer", "OUTCOMES", "Components", "build_components", "check_compatibility"]
+
+OUTCOMES = tuple(o.value for o in Outcome)
 HOLD_STEP_S = 0.1  # how long one hold setpoint lasts while the vehicle is not autonomous
-
-
-@dataclass
-class Components:
-    vehicle: Vehicle
-    depth: DepthEstimator
-    map: MapBackend
-    planner: Planner
-    names: dict
-
-    def close(self) -> None:
-        for section in ("depth", "map", "planner", "vehicle"):
-            _close_reporting(getattr(self, section), self.names.get(section, section))
-
-
-def _close_reporting(component, name: str) -> None:
-    """Close a component; a failure is reported as a warning (cleanup must go on for the rest)."""
-    try:
-        component.close()
-    except Exception as exc:
-        warnings.warn(f"closing {name!r} failed: {type(exc).__name__}: {exc}", RuntimeWarning, stacklevel=2)
-
-
-def check_compatibility(specs: dict) -> list[str]:
-    """Reasons why the selected components (classes or built instances) cannot work together."""
-    provided = set(getattr(specs["vehicle"], "provides", frozenset()))
-    problems = []
-    for section in ("depth", "map", "planner"):
-        cls = specs[section]
-        missing = set(getattr(cls, "requires", frozenset())) - provided
-        if missing:
-            name = cls.__name__ if isinstance(cls, type) else type(cls).__name__
-            problems.append(f"{section} plugin {name} requires {', '.join(sorted(missing))}, which the vehicle does not provide")
-    return problems
-
-
-def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_depth: bool = True) -> Components:
-    """Instantiate the four components of a validated config; config errors name the section.
-
-    ``uses_depth=False`` (replay over a finished map) skips the depth estimator's requirements:
-    it is built but never asked for depth."""
-    context = Context(seed=config.seed, config_dir=config.config_dir, output_dir=output_dir)
-    specs = config.components
-    checked = {s: spec.cls for s, spec in specs.items()}
-    if not uses_depth:
-        checked["depth"] = object
-    problems = check_compatibility(checked)
-    if problems:
-        raise ConfigError(f"{config.source}: {problems[0]}")
-    built = {}
-    try:
-        for section in ("vehicle", "depth", "map", "planner"):
-            spec = specs[section]
-            try:
-                built[section] = spec.cls(spec.params, context)
-            except (ValueError, TypeError, OSError) as exc:
-                raise ConfigError(f"{config.source}: {section} ({spec.name}): {exc}") from None
-    except BaseException:
-        for section, c in built.items():
-            _close_reporting(c, specs[section].name)
-        raise
-    comps = Components(names={s: specs[s].name for s in specs}, **built)
-    # A built vehicle may provide less than its class (a recording without depth).
-    problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth if uses_depth else object,
-                                    "map": comps.map, "planner": comps.planner})
-    if problems:
-        comps.close()
-        raise ConfigError(f"{config.source}: {problems[0]}")
-    if config.run.warm_start_plans > 0 and type(comps.planner).straight_plan is Planner.straight_plan:
-        comps.close()
-        raise ConfigError(
-            f"{config.source}: run.warm_start_plans: planner {comps.names['planner']!r} has no straight plan; set 0"
-        )
-    need = comps.planner.required_clearance_m
-    if need > comps.map.max_clearance_m + 1e-9:
-        comps.close()
-        raise ConfigError(
-            f"{config.source}: planner asks for clearance {need} m but map.max_clearance_m is "
-            f"{comps.map.max_clearance_m} m; raise map.max_clearance_m"
-        )
-    return comps
 
 
 @dataclass(frozen=True)
 class StepRecord:
-    """One flown setpoint."""
+    """One flown setpoint (``phase`` "flight", "recovery" or "hold"), or the safe ending's
+    "hover" / "land" (then ``setpoint`` is the hold that was commanded and ``step`` the last
+    flown step's number)."""
 
     step: int
     time_s: float
@@ -120,40 +55,69 @@ class StepRecord:
     setpoint: Setpoint
     replan: int
     events: StepEvents
+    phase: str = "flight"
 
 
 @dataclass
 class StageTimer:
     totals_ms: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
+    samples_ms: dict = field(default_factory=dict)
 
     def add(self, timings_ms: dict) -> None:
         for k, v in timings_ms.items():
             self.totals_ms[k] = self.totals_ms.get(k, 0.0) + v
             self.counts[k] = self.counts.get(k, 0) + 1
+            if k == "plan_ms":
+                self.samples_ms.setdefault(k, []).append(v)
 
     def means(self) -> dict:
         return {k: round(self.totals_ms[k] / self.counts[k], 3) for k in sorted(self.totals_ms)}
+
+    def median(self, key: str) -> Optional[float]:
+        values = self.samples_ms.get(key)
+        return round(statistics.median(values), 3) if values else None
+
+
+class _EpisodeEnd(Exception):
+    """Raised inside the loop's helpers to end the episode with an outcome (not an error)."""
+
+    def __init__(self, outcome: Outcome, reason: str, code: Optional[StopCode] = None, collision_point=None):
+        super().__init__(reason)
+        self.outcome, self.reason, self.code, self.collision_point = outcome, reason, code, collision_point
+
+
+@dataclass
+class _BlockedSpell:
+    """Recoveries tried since the planner last got the vehicle moving."""
+
+    origin_world_m: np.ndarray
+    attempts: dict = field(default_factory=dict)
+    tried: list = field(default_factory=list)
 
 
 class Run:
     """One navigation episode. Passed to every hook as ``run``.
 
-    Attributes hooks may read: ``config``, ``components`` (vehicle, depth, map, planner),
-    ``pipeline``, ``output_dir``, ``goal_world_m``, ``path_estimated`` / ``path_true`` (lists
-    of positions), ``plans`` (count), ``summary`` (after the end).
+    Attributes hooks may read: ``config``, ``components`` (vehicle, depth, map, planner,
+    recoveries), ``pipeline``, ``output_dir``, ``goal_world_m``, ``path_estimated`` /
+    ``path_true`` (lists of positions), ``replans``, ``steps``, ``result`` (the typed
+    :class:`RunSummary`, after the end) and ``summary`` (its dict, as written to summary.json).
     """
 
     def __init__(self, config: RunConfig, components: Components, plugin_manager, output_dir: Optional[Path] = None,
-                 ground_truth_views: bool = False):
+                 ground_truth_views: bool = False, signals=None):
         self.config = config
         self.components = components
+        self.plugin_manager = plugin_manager
         self.hook = plugin_manager.hook
         self.output_dir = output_dir
+        self.signals = signals if signals is not None else NO_GUARD
         self.pipeline = FramePipeline(
             components.vehicle.camera, components.depth, components.map, config.retarget,
             ground_truth_views=ground_truth_views, names=components.names,
         )
+        settings = config.run
         self.goal_world_m: Optional[np.ndarray] = None
         self.path_estimated: list[np.ndarray] = []
         self.path_true: list[np.ndarray] = []
@@ -161,15 +125,45 @@ class Run:
         self.replans = 0
         self.steps = 0
         self.summary: dict = {}
+        self.result: Optional[RunSummary] = None
         self.last_result = None
+        self.recovery_counts: dict[str, int] = {}
+        self.recovery_log: list[dict] = []
+        self.setpoints_clamped = 0
+        self.hook_errors: list[str] = []
         self._stop_request: Optional[str] = None
+        self._spell: Optional[_BlockedSpell] = None
+        self._last_state: Optional[VehicleState] = None
+        self._blind = BlindFlightWatch(settings.blind_frames_max, settings.blind_valid_fraction,
+                                       None if components.vehicle.commands_ignored else settings.frame_timeout_s)
+        self._clock = FrozenClockWatch(settings.frozen_clock_steps)
+        self._planner_takes_deadline = "deadline" in inspect.signature(components.planner.plan).parameters
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to end the episode at the next check (outcome 'stopped'); for hooks
         such as an evaluator that has seen enough frames."""
         self._stop_request = str(reason)
 
-    # -- helpers ------------------------------------------------------------------------------
+    # -- hooks -------------------------------------------------------------------------------
+    def _call_hook(self, name: str, frame: Optional[int] = None, collect: bool = False, **kwargs) -> None:
+        """Call every implementation of hook ``name`` one by one, so that a failure names its
+        plugin; with ``collect`` a failure is recorded and the others still run (run end)."""
+        caller = getattr(self.hook, name)
+        impls = caller.get_hookimpls()
+        if any(getattr(i, "hookwrapper", False) or getattr(i, "wrapper", False) for i in impls):
+            with plugin_call("hook", "(hook wrappers)", frame, what=name):
+                caller(**kwargs)
+            return
+        for impl in reversed(impls):  # pluggy's own calling order
+            try:
+                with plugin_call("hook", impl.plugin_name, frame, what=name):
+                    impl.function(*(kwargs[a] for a in impl.argnames))
+            except PluginFailure as exc:
+                if not collect:
+                    raise
+                self.hook_errors.append(str(exc))
+
+    # -- helpers -----------------------------------------------------------------------------
     def _resolve_goal(self) -> Optional[np.ndarray]:
         goal = self.config.run.goal_m
         vehicle = self.components.vehicle
@@ -185,140 +179,256 @@ class Run:
             raise ConfigError(f"{self.config.source}: run.goal_m: {exc}") from None
         return g
 
+    @property
+    def _vehicle_name(self) -> str:
+        return self.components.names.get("vehicle", "vehicle")
+
     def _plan(self, state: VehicleState, warm_left: int):
         planner = self.components.planner
+        name = self.components.names["planner"]
         t0 = time.perf_counter()
-        try:
+        with plugin_call("planner", name):
             if warm_left > 0:
                 result = planner.straight_plan(state)
+            elif self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
+                result = planner.plan(state, self.goal_world_m, self.components.map,
+                                      deadline=Deadline.after(self.config.run.plan_deadline_s))
             else:
                 result = planner.plan(state, self.goal_world_m, self.components.map)
-        except MonoNavError:
-            raise
-        except Exception as exc:
-            raise PluginFailure(f"planner plugin {self.components.names['planner']!r} failed: {type(exc).__name__}: {exc}") from exc
         self.timer.add({"plan_ms": (time.perf_counter() - t0) * 1e3})
-        if not isinstance(result, (Plan, Stop)):
-            raise PluginFailure(f"planner plugin {self.components.names['planner']!r} returned {type(result).__name__}, expected Plan or Stop")
-        if isinstance(result, Plan) and not result.setpoints:
-            raise PluginFailure(f"planner plugin {self.components.names['planner']!r} returned a Plan without setpoints")
+        self._check_result(result, f"planner plugin {name!r}")
         self.replans += 1
         self.last_result = result
-        self.hook.mononav_plan_computed(run=self, state=state, result=result)
+        self._call_hook("mononav_plan_computed", run=self, state=state, result=result)
         return result
 
-    # -- the loop -----------------------------------------------------------------------------
-    def execute(self) -> dict:
-        """Fly the episode; always lands, closes and returns the summary (never raises for
-        plugin failures: they become outcome 'error')."""
+    @staticmethod
+    def _check_result(result, who: str) -> None:
+        if not isinstance(result, (Plan, Stop)):
+            raise PluginFailure(f"{who} returned {type(result).__name__}, expected Plan or Stop")
+        if isinstance(result, Plan) and not result.setpoints:
+            raise PluginFailure(f"{who} returned a Plan without setpoints")
+
+    def _recover(self, stop: Stop, state: VehicleState) -> Plan:
+        """A recovery's plan after a planner stop, or the end of the episode (recoveries exhausted)."""
+        settings = self.config.run
+        recoveries = self.components.recoveries
+        if not recoveries:
+            raise _EpisodeEnd(Outcome.STOPPED, f"planner stop: {stop.reason}", stop.code)
+        if self._spell is None:
+            self._spell = _BlockedSpell(np.array(state.position_m, dtype=float))
+        spell = self._spell
+        total = sum(self.recovery_counts.values())
+        if total < settings.max_recoveries:
+            flown = np.array(self.path_estimated) if self.path_estimated else np.asarray(state.position_m)[None, :]
+            for name, recovery in recoveries:
+                request = RecoveryRequest(
+                    state=state, goal_world_m=self.goal_world_m, map=self.components.map, stop=stop,
+                    flown_path_world_m=flown, attempt=spell.attempts.get(name, 0), tried=tuple(spell.tried),
+                    min_clearance_m=float(self.components.planner.required_clearance_m),
+                )
+                t0 = time.perf_counter()
+                with plugin_call("recovery", name):
+                    plan = recovery.attempt(request)
+                self.timer.add({"recovery_ms": (time.perf_counter() - t0) * 1e3})
+                if plan is None:
+                    continue
+                if not isinstance(plan, Plan) or not plan.setpoints:
+                    raise PluginFailure(f"recovery plugin {name!r} returned {type(plan).__name__}; expected a Plan with setpoints or None")
+                spell.attempts[name] = spell.attempts.get(name, 0) + 1
+                spell.tried.append(name)
+                self.recovery_counts[name] = self.recovery_counts.get(name, 0) + 1
+                self.recovery_log.append({"recovery": name, "stop_code": stop.code.value,
+                                          "time_s": rounded(self.components.vehicle.clock_s())})
+                self._call_hook("mononav_plan_computed", run=self, state=state, result=plan)
+                return plan
+        tried = ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)) or "none applied"
+        capped = f" (limit of {settings.max_recoveries} recoveries per run reached)" if total >= settings.max_recoveries else ""
+        raise _EpisodeEnd(Outcome.STOPPED, f"planner stop: {stop.reason}; recoveries tried: {tried}{capped}",
+                          StopCode.RECOVERIES_EXHAUSTED)
+
+    def _end_spell_if_moved(self, state: VehicleState) -> None:
+        spell = self._spell
+        if spell is not None and np.linalg.norm(state.position_m - spell.origin_world_m) >= self.config.run.recovery_reset_distance_m:
+            self._spell = None
+
+    def _observe(self) -> VehicleState:
+        """Observe, process the frame, run the watchdogs and the end checks; returns the state."""
+        vehicle = self.components.vehicle
+        settings = self.config.run
+        with plugin_call("vehicle", self._vehicle_name):
+            observation = vehicle.observe()
+            now = vehicle.clock_s()
+        state = observation.state
+        self._last_state = state
+        self.path_estimated.append(np.array(state.position_m, dtype=float))
+        record = self.pipeline.process(observation)
+        if record is not None:
+            self.timer.add(record.timings_ms)
+            self._blind.frame(depth_quality(record.depths), now)
+            self._call_hook("mononav_frame_processed", frame=observation.frame.index, run=self, record=record)
+        if self._stop_request is not None:
+            raise _EpisodeEnd(Outcome.STOPPED, f"stop requested: {self._stop_request}", StopCode.REQUESTED)
+        if self.goal_world_m is not None and np.linalg.norm(state.position_m - self.goal_world_m) <= settings.goal_tolerance_m:
+            raise _EpisodeEnd(Outcome.GOAL_REACHED, f"within {settings.goal_tolerance_m} m of the goal")
+        if vehicle.finished():
+            raise _EpisodeEnd(Outcome.STOPPED, "the vehicle has no more data (end of recording)", StopCode.END_OF_RECORDING)
+        blind = self._blind.check(now)
+        if blind is not None:
+            raise _EpisodeEnd(Outcome.STOPPED, blind, StopCode.BLIND_FLIGHT)
+        if now - self._t_start >= settings.max_time_s:
+            raise _EpisodeEnd(Outcome.TIMEOUT, f"time limit of {settings.max_time_s} s reached", StopCode.TIMEOUT)
+        return state
+
+    def _fly(self, setpoint: Setpoint, state: VehicleState, phase: str) -> None:
+        """Validate and fly one setpoint; record it; end the episode on a collision or landing request."""
+        vehicle = self.components.vehicle
+        who = "recovery" if phase == "recovery" else "planner"
+        try:
+            setpoint, clamped = validate_setpoint(
+                setpoint, vehicle.setpoint_limits, clamp=self.config.run.setpoint_limits == "clamp",
+                check_limits=not vehicle.commands_ignored,
+            )
+        except SetpointRejected as exc:
+            name = self.components.names["planner"] if who == "planner" else (self._spell.tried[-1] if self._spell and self._spell.tried else "?")
+            raise _EpisodeEnd(Outcome.ERROR, f"{who} plugin {name!r} gave an unflyable setpoint: {exc}",
+                              StopCode.INVALID_SETPOINT) from None
+        self.setpoints_clamped += int(clamped)
+        before = vehicle.clock_s()
+        with plugin_call("vehicle", self._vehicle_name):
+            events = vehicle.apply(setpoint)
+            after = vehicle.clock_s()
+            step_state = vehicle.true_state()
+        self.steps += 1
+        rec = StepRecord(self.steps, after, state, step_state, setpoint, self.replans, events, phase)
+        self._call_hook("mononav_step", run=self, record=rec)
+        if step_state is not None:
+            self.path_true.append(np.array(step_state.position_m, dtype=float))
+        if events.collision:
+            raise _EpisodeEnd(Outcome.COLLISION, events.message or "the vehicle hit an obstacle",
+                              collision_point=events.collision_point_world_m)
+        if events.must_land:
+            raise _EpisodeEnd(Outcome.STOPPED, events.message or "the vehicle asked to land", StopCode.VEHICLE_LANDING)
+        frozen = self._clock.step(before, after)
+        if frozen is not None:
+            raise _EpisodeEnd(Outcome.STOPPED, frozen, StopCode.FROZEN_CLOCK)
+        if self._stop_request is not None:
+            raise _EpisodeEnd(Outcome.STOPPED, f"stop requested: {self._stop_request}", StopCode.REQUESTED)
+
+    def _navigate(self) -> None:
+        """The loop proper; ends by raising :class:`_EpisodeEnd` (or a failure)."""
         settings = self.config.run
         vehicle = self.components.vehicle
-        outcome, reason, error = "error", "", None
-        collision_point = None
+        pending: deque = deque()
+        pending_phase = "flight"
+        warm_left = settings.warm_start_plans
+        plan_started_s = self._t_start
+        while True:
+            state = self._observe()
+            now = vehicle.clock_s()
+            if not vehicle.autonomous:
+                # Manual control: keep mapping, hold position; plan afresh once autonomy starts.
+                pending.clear()
+                self._fly(Setpoint(0.0, 0.0, 0.0, state.height_m, HOLD_STEP_S), state, "hold")
+                continue
+            period_over = (settings.replan_period_s is not None and pending_phase == "flight"
+                           and now - plan_started_s >= settings.replan_period_s)
+            if not pending or period_over:
+                if pending_phase == "flight":
+                    self._end_spell_if_moved(state)
+                if settings.max_replans is not None and self.replans >= settings.max_replans:
+                    raise _EpisodeEnd(Outcome.TIMEOUT, f"replan limit of {settings.max_replans} reached", StopCode.TIMEOUT)
+                result = self._plan(state, warm_left)
+                warm_left = max(0, warm_left - 1)
+                if isinstance(result, Stop):
+                    result, pending_phase = self._recover(result, state), "recovery"
+                else:
+                    pending_phase = "flight"
+                pending = deque(result.setpoints)
+                plan_started_s = now
+            self._fly(pending.popleft(), state, pending_phase)
+            if not pending:
+                pending_phase = "flight"
+
+    # -- the episode ---------------------------------------------------------------------------
+    def execute(self) -> dict:
+        """Fly the episode; always lands, closes and returns the summary dict (never raises for
+        plugin failures: they become outcome 'error'; a signal becomes 'interrupted')."""
+        vehicle = self.components.vehicle
+        outcome, reason, error, code, collision_point, failure = Outcome.ERROR, "", None, None, None, None
         wall_start = time.perf_counter()
-        t_start = None
+        self._t_start = None
         started = False
         self.goal_world_m = self._resolve_goal()  # a bad goal is a config error: before anything starts
-        self.hook.mononav_run_start(run=self)
+        landing = Landing()
         try:
-            state = vehicle.start()
-            started = True
-            t_start = vehicle.clock_s()
-            true0 = vehicle.true_state()
-            if true0 is not None:
-                self.path_true.append(np.array(true0.position_m, dtype=float))
-            pending: deque = deque()
-            warm_left = settings.warm_start_plans
-            plan_started_s = t_start
-            while True:
-                observation = vehicle.observe()
-                state = observation.state
-                self.path_estimated.append(np.array(state.position_m, dtype=float))
-                record = self.pipeline.process(observation)
-                if record is not None:
-                    self.timer.add(record.timings_ms)
-                    self.hook.mononav_frame_processed(run=self, record=record)
-                now = vehicle.clock_s()
-                if self._stop_request is not None:
-                    outcome, reason = "stopped", f"stop requested: {self._stop_request}"
-                    break
-                if self.goal_world_m is not None:
-                    if np.linalg.norm(state.position_m - self.goal_world_m) <= settings.goal_tolerance_m:
-                        outcome, reason = "goal_reached", f"within {settings.goal_tolerance_m} m of the goal"
-                        break
-                if vehicle.finished():
-                    outcome, reason = "stopped", "the vehicle has no more data (end of recording)"
-                    break
-                if now - t_start >= settings.max_time_s:
-                    outcome, reason = "timeout", f"time limit of {settings.max_time_s} s reached"
-                    break
-                if not vehicle.autonomous:
-                    # Manual control: keep mapping, hold position; plan afresh once autonomy starts.
-                    pending.clear()
-                    events = vehicle.apply(Setpoint(0.0, 0.0, 0.0, state.height_m, HOLD_STEP_S))
-                    if events.collision or events.must_land:
-                        outcome = "collision" if events.collision else "stopped"
-                        reason = events.message or outcome
-                        collision_point = events.collision_point_world_m
-                        break
-                    continue
-                period_over = settings.replan_period_s is not None and now - plan_started_s >= settings.replan_period_s
-                if not pending or period_over:
-                    if settings.max_replans is not None and self.replans >= settings.max_replans:
-                        outcome, reason = "timeout", f"replan limit of {settings.max_replans} reached"
-                        break
-                    result = self._plan(state, warm_left)
-                    warm_left = max(0, warm_left - 1)
-                    if isinstance(result, Stop):
-                        outcome, reason = "stopped", f"planner stop: {result.reason}"
-                        break
-                    pending = deque(result.setpoints)
-                    plan_started_s = now
-                setpoint = pending.popleft()
-                events = vehicle.apply(setpoint)
-                self.steps += 1
-                step_state = vehicle.true_state()
-                rec = StepRecord(self.steps, vehicle.clock_s(), state, step_state, setpoint, self.replans, events)
-                self.hook.mononav_step(run=self, record=rec)
-                if step_state is not None:
-                    self.path_true.append(np.array(step_state.position_m, dtype=float))
-                if events.collision:
-                    outcome, reason = "collision", events.message or "the vehicle hit an obstacle"
-                    collision_point = events.collision_point_world_m
-                    break
-                if events.must_land:
-                    outcome, reason = "stopped", events.message or "the vehicle asked to land"
-                    break
-                if self._stop_request is not None:
-                    outcome, reason = "stopped", f"stop requested: {self._stop_request}"
-                    break
-        except KeyboardInterrupt:
-            outcome, reason = "interrupted", "interrupted by the user (Ctrl-C)"
-        except MonoNavError as exc:
-            outcome, reason, error = "error", str(exc), str(exc)
-        except Exception as exc:  # a plugin bug must still land the vehicle and save the run
-            outcome, reason, error = "error", f"{type(exc).__name__}: {exc}", f"{type(exc).__name__}: {exc}"
-        finally:
-            landing_error = None
+            try:
+                self._call_hook("mononav_run_start", run=self)
+                with plugin_call("vehicle", self._vehicle_name):
+                    state = vehicle.start()
+                started = True
+                self._last_state = state
+                self._t_start = vehicle.clock_s()
+                self._blind.start(self._t_start)
+                true0 = vehicle.true_state()
+                if true0 is not None:
+                    self.path_true.append(np.array(true0.position_m, dtype=float))
+                self._navigate()
+            except _EpisodeEnd as end:
+                outcome, reason, code, collision_point = end.outcome, end.reason, end.code, end.collision_point
+                if outcome is Outcome.ERROR:
+                    error = reason
+            except RunInterrupted as exc:
+                outcome = Outcome.INTERRUPTED
+                reason = "interrupted by the user (Ctrl-C)" if exc.signal_name == "SIGINT" else f"terminated by {exc.signal_name}"
+            except KeyboardInterrupt:
+                outcome, reason = Outcome.INTERRUPTED, "interrupted by the user (Ctrl-C)"
+            except PluginFailure as exc:
+                outcome, reason, error = Outcome.ERROR, str(exc), str(exc)
+                failure = {"kind": exc.kind, "name": exc.name, "frame": exc.frame}
+            except MonoNavError as exc:
+                outcome, reason, error = Outcome.ERROR, str(exc), str(exc)
+            except MemoryError:
+                outcome, reason = Outcome.ERROR, "out of memory"
+                error = reason
+            except Exception as exc:  # a bug must still land the vehicle and save the run
+                outcome, reason, error = Outcome.ERROR, f"{type(exc).__name__}: {exc}", f"{type(exc).__name__}: {exc}"
+        except KeyboardInterrupt as exc:  # a signal while the handler above ran
+            outcome = Outcome.INTERRUPTED
+            reason = reason or f"terminated by {getattr(exc, 'signal_name', 'SIGINT')}"
+        with self.signals.shielded():
             if started:
-                self._record_end_position()
-                try:
-                    if outcome != "collision":
-                        vehicle.hover(settings.hover_before_land_s)
-                    vehicle.land()
-                except Exception as exc:
-                    landing_error = f"{type(exc).__name__}: {exc}"
-        t_end = self._end_time_s if started else None
-        self.summary = self._summary(outcome, reason, error, collision_point, t_start, t_end,
-                                     time.perf_counter() - wall_start)
-        if started and landing_error:
-            self.summary["landing_error"] = landing_error
-        self.hook.mononav_run_end(run=self, summary=self.summary)
+                landing = self._safe_ending(outcome)
+            t_end = self._end_time_s if started else None
+            self.result = self._summary(outcome, reason, error, code, failure, collision_point, self._t_start, t_end,
+                                        time.perf_counter() - wall_start, landing)
+            self.summary = self.result.to_dict()
+            self._call_hook("mononav_run_end", collect=True, run=self, summary=self.summary)
+            if self.hook_errors:
+                self.summary["hook_errors"] = list(self.hook_errors)
+                self._rewrite_summary()
         return self.summary
 
-    def _record_end_position(self) -> None:
-        """Where the episode ended (before hovering and landing), estimated and true."""
+    def _rewrite_summary(self) -> None:
+        """A hook failed at run end after the recorder wrote summary.json: add the failure there."""
+        if self.output_dir is None:
+            return
+        path = Path(self.output_dir) / "summary.json"
+        if path.exists():
+            import json
+
+            tmp = path.with_suffix(".json.tmp")
+            try:
+                tmp.write_text(json.dumps(self.summary, indent=2))
+                tmp.replace(path)
+            except OSError:
+                pass  # the summary already on disk stays valid
+
+    def _safe_ending(self, outcome: Outcome) -> Landing:
+        """Hover (not after a collision), then land; both recorded as steps with phase hover/land."""
         vehicle = self.components.vehicle
+        settings = self.config.run
+        landing = Landing()
         self._end_time_s = vehicle.clock_s()
         try:
             true = vehicle.true_state()
@@ -326,14 +436,37 @@ class Run:
             true = None
         if true is not None:
             self.path_true.append(np.array(true.position_m, dtype=float))
+        state = self._last_state
+        height = float(state.height_m) if state is not None else 0.0
+        try:
+            if outcome is not Outcome.COLLISION:
+                vehicle.hover(settings.hover_before_land_s)
+                landing.hovered = True
+                self._record_ending("hover", Setpoint(0.0, 0.0, 0.0, height, max(settings.hover_before_land_s, 1e-6)))
+            vehicle.land()
+            landing.landed = True
+            self._record_ending("land", Setpoint(0.0, 0.0, 0.0, 0.0, 1e-6))
+        except BaseException as exc:  # noqa: BLE001 - report whatever stopped the landing
+            landing.error = f"{type(exc).__name__}: {exc}"
+        return landing
 
-    def _summary(self, outcome, reason, error, collision_point, t_start, t_end, wall_s) -> dict:
+    def _record_ending(self, phase: str, setpoint: Setpoint) -> None:
         vehicle = self.components.vehicle
-        gt, gt_error = {}, None
+        try:
+            true = vehicle.true_state()
+        except Exception:
+            true = None
+        rec = StepRecord(self.steps, vehicle.clock_s(), self._last_state, true, setpoint, self.replans,
+                         StepEvents(message=phase), phase)
+        self._call_hook("mononav_step", collect=True, run=self, record=rec)
+
+    def _summary(self, outcome, reason, error, code, failure, collision_point, t_start, t_end, wall_s, landing) -> RunSummary:
+        vehicle = self.components.vehicle
+        gt, extra = {}, {}
         try:
             gt = vehicle.ground_truth_summary() or {}
         except Exception as exc:
-            gt_error = f"{type(exc).__name__}: {exc}"
+            extra["ground_truth_error"] = f"{type(exc).__name__}: {exc}"
         est = np.array(self.path_estimated) if self.path_estimated else np.zeros((0, 3))
         true = np.array(self.path_true) if self.path_true else None
         goal = self.goal_world_m
@@ -350,49 +483,47 @@ class Run:
         progress = progress_to_goal(start, end, goal) if goal is not None and start is not None else None
         progress_est = progress_to_goal(start_est, end_est, goal) if goal is not None and start_est is not None else None
         coll_point = collision_point if collision_point is not None else gt.get("collision_point_world_m")
-        summary = {
-            "outcome": outcome,
-            "reason": reason,
-            "error": error,
-            "progress_to_goal": _round(progress),
-            "progress_to_goal_estimated": _round(progress_est),
-            "collisions": 1 if outcome == "collision" else 0,
-            "collision_point_world_m": _vec(coll_point),
-            "min_clearance_m": _round(gt.get("min_clearance_m")),
-            "distance_m": _round(gt.get("true_distance_m", path_length(true) if true is not None else path_length(est))),
-            "distance_estimated_m": _round(path_length(est)),
-            "frames": self.pipeline.frames,
-            "views_per_frame": len(self.pipeline.retargeter.tables),
-            "replans": self.replans,
-            "steps": self.steps,
-            "sim_time_s": _round(t_end - t_start) if (t_start is not None and t_end is not None and vehicle.is_simulated) else None,
-            "flight_time_s": _round(t_end - t_start) if (t_start is not None and t_end is not None) else None,
-            "wall_time_s": _round(wall_s),
-            "timings_ms": self.timer.means(),
-            "goal_world_m": _vec(goal),
-            "start_world_m": _vec(start),
-            "final_world_m": _vec(end),
-            "final_estimated_world_m": _vec(end_est),
-            "odometry_error_m": _round(float(np.linalg.norm(end_est - end_true))) if end_true is not None and end_est is not None else None,
-            "plugins": dict(self.components.names),
-            "seed": self.config.seed,
-            "field_of_view": self.pipeline.retargeter.field_of_view_report(),
-        }
-        if gt_error is not None:
-            summary["ground_truth_error"] = gt_error
         try:
-            summary["map"] = self.components.map.stats()
+            map_stats = self.components.map.stats()
         except Exception as exc:
-            summary["map"] = {"error": f"{type(exc).__name__}: {exc}"}
-        return summary
-
-
-def _round(v, nd: int = 4):
-    if v is None:
-        return None
-    v = float(v)
-    return round(v, nd) if math.isfinite(v) else None
-
-
-def _vec(v):
-    return None if v is None else [round(float(x), 4) for x in np.asarray(v).reshape(-1)]
+            map_stats = {"error": f"{type(exc).__name__}: {exc}"}
+        flight = rounded(t_end - t_start) if (t_start is not None and t_end is not None) else None
+        return RunSummary(
+            outcome=outcome,
+            reason=reason,
+            error=error,
+            stop_code=code,
+            failure=failure,
+            progress_to_goal=rounded(progress),
+            progress_to_goal_estimated=rounded(progress_est),
+            collisions=1 if outcome is Outcome.COLLISION else 0,
+            collision_point_world_m=vector(coll_point),
+            min_clearance_m=rounded(gt.get("min_clearance_m")),
+            distance_m=rounded(gt.get("true_distance_m", path_length(true) if true is not None else path_length(est))),
+            distance_estimated_m=rounded(path_length(est)),
+            frames=self.pipeline.frames,
+            views_per_frame=len(self.pipeline.retargeter.tables),
+            replans=self.replans,
+            steps=self.steps,
+            recoveries=dict(self.recovery_counts),
+            recovery_log=list(self.recovery_log),
+            setpoints={"flown": self.steps, "clamped": self.setpoints_clamped},
+            depth_quality=self._blind.report(),
+            plan_time_median_ms=self.timer.median("plan_ms"),
+            sim_time_s=flight if vehicle.is_simulated else None,
+            flight_time_s=flight,
+            wall_time_s=rounded(wall_s),
+            timings_ms=self.timer.means(),
+            goal_world_m=vector(goal),
+            start_world_m=vector(start),
+            final_world_m=vector(end),
+            final_estimated_world_m=vector(end_est),
+            odometry_error_m=rounded(float(np.linalg.norm(end_est - end_true))) if end_true is not None and end_est is not None else None,
+            plugins=dict(self.components.names) | ({"recoveries": [n for n, _ in self.components.recoveries]}
+                                                   if self.components.recoveries else {}),
+            seed=self.config.seed,
+            field_of_view=self.pipeline.retargeter.field_of_view_report(),
+            landing=landing,
+            map=map_stats,
+            extra=extra,
+        )

@@ -7,22 +7,37 @@ from pathlib import Path
 from typing import Iterable, Optional
 
 from .config import RunConfig
+from .errors import ConfigError
 from .hooks import make_plugin_manager
-from .loop import Run, build_components
+from .assembly import build_components
+from .loop import Run
 from .plugins import PluginRegistry
 from .progress import ProgressDisplay
 from .recorder import RunRecorder
 
 
 def new_run_dir(config: RunConfig) -> Path:
-    """``output.dir/<timestamp>-<config name>``, made unique with a counter."""
+    """A new, empty ``output.dir/<timestamp>-<config name>[-N]``, created here: the folder is
+    claimed with an atomic ``mkdir``, so concurrent runs of one config never share a folder."""
     stem = Path(config.source).stem if config.source and not config.source.startswith("<") else "run"
-    base = Path(config.output.dir) / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{stem}"
+    parent = Path(config.output.dir)
+    if parent.exists() and not parent.is_dir():
+        raise ConfigError(f"{config.source}: output.dir: {parent} is a file, expected a folder")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{config.source}: output.dir: cannot create {parent} ({exc.strerror or exc})") from None
+    base = parent / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{stem}"
     path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    while True:
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            n += 1
+            path = base.with_name(f"{base.name}-{n}")
+        except OSError as exc:
+            raise ConfigError(f"{config.source}: output.dir: cannot create a run folder in {parent} ({exc.strerror or exc})") from None
 
 
 def execute_run(
@@ -33,8 +48,10 @@ def execute_run(
     progress: bool = False,
     ground_truth_views: bool = False,
     load_installed_hooks: bool = True,
+    signals=None,
 ) -> tuple[dict, Run]:
-    """Fly one episode. ``output_dir`` None runs without writing anything."""
+    """Fly one episode. ``output_dir`` None runs without writing anything. ``signals``: the
+    CLI's :class:`~mononav_core.signals.SignalGuard`, so the safe ending is shielded."""
     pm = make_plugin_manager(registry, load_installed=load_installed_hooks)
     if output_dir is not None:
         pm.register(RunRecorder(Path(output_dir)), name="mononav-recorder")
@@ -43,7 +60,8 @@ def execute_run(
     for i, plugin in enumerate(extra_plugins):
         pm.register(plugin, name=f"extra-{i}")
     components = build_components(config, Path(output_dir) if output_dir is not None else None)
-    run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views)
+    run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views,
+              signals=signals)
     try:
         summary = run.execute()
     finally:

@@ -14,7 +14,13 @@ from mononav_core.runner import execute_run
 
 def fly(tmp_path, registry, overrides=(), output=True, **sections):
     cfg = load_config(write_toy_config(tmp_path, **sections), registry, list(overrides))
-    out = tmp_path / "run" if output else None
+    out = None
+    if output:  # a fresh folder per flight: the recorder refuses a used one (issue 14, D16)
+        out = tmp_path / "run"
+        n = 1
+        while out.exists():
+            n += 1
+            out = tmp_path / f"run-{n}"
     return execute_run(cfg, registry, out)
 
 
@@ -36,7 +42,9 @@ def test_goal_reached_and_summary_is_consistent(tmp_path, registry):
     assert summary["map"]["occupied_cells"] > 0
     # Every hook fired as often as the loop did its work.
     events = summary["toy_hook_events"]
-    assert events == {"run_start": 1, "frame": summary["frames"], "plan": summary["replans"], "step": summary["steps"]}
+    # Steps are the flown setpoints plus the safe ending's hover and land records.
+    assert events == {"run_start": 1, "frame": summary["frames"], "plan": summary["replans"], "step": summary["steps"] + 2}
+    assert summary["landing"] == {"hovered": True, "landed": True, "error": None}
     assert run.components.vehicle.landed and run.components.vehicle.closed >= 1
 
 
@@ -49,8 +57,10 @@ def test_run_folder_contents(tmp_path, registry):
         assert (out / name).stat().st_size > 0, name
     with open(out / "steps.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == summary["steps"]
-    assert float(rows[-1]["time_s"]) <= summary["sim_time_s"] + 1e-6
+    flown = [r for r in rows if r["event"] not in ("hover", "land")]
+    assert len(flown) == summary["steps"]
+    assert [r["event"] for r in rows[-2:]] == ["hover", "land"]  # the landing is on disk
+    assert float(flown[-1]["time_s"]) <= summary["sim_time_s"] + 1e-6
     rec = out / "recording"
     assert len(list((rec / "crazyflie-rgb-images").glob("*.jpg"))) == summary["frames"]
     assert len(list((rec / "crazyflie-poses").glob("*.pose.txt"))) == summary["frames"]

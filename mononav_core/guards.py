@@ -1,0 +1,131 @@
+"""Safety guards of the loop, so that no plugin can forget them.
+
+- :func:`validate_setpoint`: every setpoint is finite, lasts > 0 s and lies within the vehicle's
+  declared :class:`~mononav_core.interfaces.SetpointLimits` before it reaches the vehicle.
+- :class:`BlindFlightWatch`: stop when the views have shown (almost) no valid depth for K frames
+  in a row, or no camera frame arrived for a while.
+- :class:`FrozenClockWatch`: stop when the vehicle clock does not advance over N applied setpoints.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+
+from .types import DepthImage, Setpoint
+
+__all__ = ["SetpointRejected", "validate_setpoint", "depth_quality", "BlindFlightWatch", "FrozenClockWatch"]
+
+
+class SetpointRejected(Exception):
+    """A setpoint that must not be flown; the message says which field and why."""
+
+
+def validate_setpoint(setpoint: Setpoint, limits, clamp: bool = False, check_limits: bool = True) -> tuple[Setpoint, bool]:
+    """(the setpoint to fly, whether it was clamped). Non-finite values and durations <= 0 are
+    always rejected; values outside ``limits`` are clamped when ``clamp`` else rejected.
+    ``check_limits`` False (playback vehicles, whose motion ignores commands) checks only finiteness."""
+    fields = {"vx_m_s": setpoint.vx_m_s, "vy_m_s": setpoint.vy_m_s, "yaw_rate_rad_s": setpoint.yaw_rate_rad_s,
+              "height_m": setpoint.height_m, "duration_s": setpoint.duration_s}
+    for key, value in fields.items():
+        try:
+            finite = math.isfinite(float(value))
+        except (TypeError, ValueError):
+            raise SetpointRejected(f"{key} is not a number ({value!r})") from None
+        if not finite:
+            raise SetpointRejected(f"{key} is not finite ({value})")
+    if setpoint.duration_s <= 0:
+        raise SetpointRejected(f"duration_s must be > 0, got {setpoint.duration_s}")
+    if not check_limits or limits is None:
+        return setpoint, False
+    problems, fixed = [], {}
+    speed = math.hypot(setpoint.vx_m_s, setpoint.vy_m_s)
+    if speed > limits.max_speed_m_s:
+        problems.append(f"speed {speed:.3f} m/s > {limits.max_speed_m_s} m/s")
+        scale = limits.max_speed_m_s / speed
+        fixed.update(vx_m_s=setpoint.vx_m_s * scale, vy_m_s=setpoint.vy_m_s * scale)
+    if abs(setpoint.yaw_rate_rad_s) > limits.max_yaw_rate_rad_s:
+        problems.append(f"|yaw rate| {abs(setpoint.yaw_rate_rad_s):.3f} rad/s > {limits.max_yaw_rate_rad_s} rad/s")
+        fixed["yaw_rate_rad_s"] = math.copysign(limits.max_yaw_rate_rad_s, setpoint.yaw_rate_rad_s)
+    if not limits.min_height_m <= setpoint.height_m <= limits.max_height_m:
+        problems.append(f"height {setpoint.height_m:.3f} m outside [{limits.min_height_m}, {limits.max_height_m}] m")
+        fixed["height_m"] = float(np.clip(setpoint.height_m, limits.min_height_m, limits.max_height_m))
+    if setpoint.duration_s > limits.max_duration_s:
+        problems.append(f"duration {setpoint.duration_s:.3f} s > {limits.max_duration_s} s")
+        fixed["duration_s"] = limits.max_duration_s
+    if not problems:
+        return setpoint, False
+    if not clamp:
+        raise SetpointRejected("outside the vehicle's limits: " + "; ".join(problems))
+    return replace(setpoint, **fixed), True
+
+
+def depth_quality(depths: tuple[DepthImage, ...]) -> dict:
+    """Per-frame figures: best valid-pixel share over the views, and pixels that were neither a
+    depth nor NaN ("no estimate"): +-inf and negative values, which the map ignores."""
+    if not depths:
+        return {"valid_fraction": 0.0, "inf_pixels": 0, "negative_pixels": 0}
+    valid = max(float(np.mean(d.valid)) for d in depths)
+    inf = sum(int(np.count_nonzero(np.isinf(d.depth_m))) for d in depths)
+    with np.errstate(invalid="ignore"):
+        negative = sum(int(np.count_nonzero(d.depth_m < 0)) for d in depths)
+    return {"valid_fraction": valid, "inf_pixels": inf, "negative_pixels": negative}
+
+
+@dataclass
+class BlindFlightWatch:
+    """Counts consecutive frames whose best view has less than ``min_valid_fraction`` valid depth,
+    and the vehicle time since the last frame. ``check`` returns a reason to stop, or None."""
+
+    max_blind_frames: Optional[int]
+    min_valid_fraction: float
+    frame_timeout_s: Optional[float]
+    blind_run: int = 0
+    blind_frames: int = 0
+    frames: int = 0
+    inf_pixels: int = 0
+    negative_pixels: int = 0
+    flagged_frames: int = 0
+    last_frame_s: Optional[float] = None
+
+    def start(self, now_s: float) -> None:
+        self.last_frame_s = now_s
+
+    def frame(self, quality: dict, now_s: float) -> None:
+        self.frames += 1
+        self.last_frame_s = now_s
+        blind = quality["valid_fraction"] < self.min_valid_fraction
+        self.blind_frames += int(blind)
+        self.blind_run = self.blind_run + 1 if blind else 0
+        self.inf_pixels += quality["inf_pixels"]
+        self.negative_pixels += quality["negative_pixels"]
+        self.flagged_frames += int(quality["inf_pixels"] + quality["negative_pixels"] > 0)
+
+    def check(self, now_s: float) -> Optional[str]:
+        if self.max_blind_frames is not None and self.blind_run >= self.max_blind_frames:
+            return (f"blind flight: {self.blind_run} frames in a row with less than "
+                    f"{self.min_valid_fraction:.0%} valid depth in every view")
+        if self.frame_timeout_s is not None and self.last_frame_s is not None and now_s - self.last_frame_s > self.frame_timeout_s:
+            return f"blind flight: no camera frame for {now_s - self.last_frame_s:.2f} s (limit {self.frame_timeout_s} s)"
+        return None
+
+    def report(self) -> dict:
+        return {"frames": self.frames, "blind_frames": self.blind_frames, "frames_with_inf_or_negative": self.flagged_frames,
+                "inf_pixels": self.inf_pixels, "negative_pixels": self.negative_pixels}
+
+
+@dataclass
+class FrozenClockWatch:
+    """Counts consecutive applied setpoints after which the vehicle clock has not advanced."""
+
+    max_steps: int
+    stalled: int = 0
+
+    def step(self, before_s: float, after_s: float) -> Optional[str]:
+        self.stalled = self.stalled + 1 if not after_s > before_s else 0
+        if self.stalled >= self.max_steps:
+            return f"frozen clock: the vehicle clock stayed at {after_s:.3f} s over {self.stalled} setpoints"
+        return None
