@@ -3,17 +3,34 @@
 Contents: config.yaml (resolved), summary.json, steps.csv (one row per flown setpoint),
 frames.csv (one row per processed frame), the map (backend file + PLY), top_down.png, and the
 frames and poses in the MonoNav dataset layout (so the run can be replayed offline).
-summary.json is written before the slower artifacts, so an error there loses nothing.
+
+What a user can rely on (issue 14):
+- The run folder is new: an existing non-empty folder is refused (``overwrite=True`` clears the
+  previous run's artifacts first), so stale frames are never merged with new ones; folders are
+  created atomically, so two runs never share one (:func:`unique_run_folder`).
+- Every CSV row reaches the OS as it is written (no buffering), so a killed process leaves
+  every row up to the last one; a write that fails (disk full) is cut back to the last complete
+  row, recording stops, and the failure is reported in ``summary.json`` (``record_errors``).
+- Every other file is written to a temporary name and renamed, so it is complete or absent.
+- summary.json exists from the start (outcome ``running``), padded to reserve its blocks; if the
+  disk is full at the end it is rewritten in place within that reservation. When even that is
+  impossible the run ends with one line naming the file.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
+import os
+import shutil
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
+from .atomic import write_text_atomic, write_with_atomic
+from .errors import InputError, MonoNavError
 from .hooks import hookimpl
 
 STEP_COLUMNS = [
@@ -21,34 +38,149 @@ STEP_COLUMNS = [
     "vx_m_s", "vy_m_s", "yaw_rate_rad_s", "height_m", "duration_s", "collision", "event",
 ]
 FRAME_COLUMNS = ["frame", "timestamp_s", "x_m", "y_m", "z_m", "valid_depth_fraction", "retarget_ms", "depth_ms", "integrate_ms"]
+SUMMARY = "summary.json"
+SUMMARY_RESERVED_BYTES = 64 * 1024  # a summary is ~3 kB; every write keeps this size so it can be rewritten on a full disk
+# What a previous run left in its folder (cleared by overwrite=True; nothing else is touched).
+RUN_ARTIFACTS = ("config.yaml", SUMMARY, "steps.csv", "frames.csv", "top_down.png", "recording")
+RUN_ARTIFACT_GLOBS = ("map*",)
+
+
+class RecorderError(MonoNavError):
+    """The run folder cannot be written; exit status 1 (the vehicle has landed by then)."""
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+def claim_run_folder(folder, overwrite: bool = False) -> Path:
+    """Create ``folder`` for a run (parents too). An existing empty folder is taken; a non-empty
+    one is refused unless ``overwrite`` (then the previous run's artifacts are removed)."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True)
+        return folder
+    except FileExistsError:
+        if not folder.is_dir():
+            raise InputError(f"{folder}: exists and is not a folder; set output.dir or --output to a folder") from None
+    except OSError as exc:
+        raise InputError(f"{folder}: cannot create the run folder ({_why(exc)}); "
+                         "set output.dir or --output to a writable folder") from None
+    if any(folder.iterdir()):
+        if not overwrite:
+            raise InputError(f"{folder}: run folder exists and is not empty; choose another --output "
+                             "or pass --overwrite to replace the previous run")
+        _clear_previous_run(folder)
+    return folder
+
+
+def unique_run_folder(base) -> Path:
+    """Create and return ``base`` or, if taken, ``base-2``, ``base-3``...: the mkdir is the claim,
+    so concurrent runs of one config never share a folder (no check-then-create race)."""
+    base = Path(base)
+    n = 1
+    while True:
+        path = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        try:
+            path.mkdir(parents=True)
+            return path
+        except FileExistsError:
+            n += 1
+        except OSError as exc:
+            raise InputError(f"{path}: cannot create the run folder ({_why(exc)}); "
+                             "set output.dir or --output to a writable folder") from None
+
+
+def _clear_previous_run(folder: Path) -> None:
+    targets = [folder / name for name in RUN_ARTIFACTS]
+    for pattern in RUN_ARTIFACT_GLOBS:
+        targets.extend(folder.glob(pattern))
+    for path in targets:
+        try:
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            elif path.exists() or path.is_symlink():
+                path.unlink()
+        except OSError as exc:
+            raise InputError(f"{path}: cannot remove the previous run's file ({_why(exc)})") from None
+
+
+class CsvLog:
+    """A CSV file written one complete row at a time, unbuffered. After a failed write the file
+    is cut back to its last complete row and further rows are dropped (``error`` says why)."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = Path(path)
+        self.error: Optional[str] = None
+        self.rows = 0
+        self._fd: Optional[int] = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._good = 0
+        self.write(columns, header=True)
+
+    def write(self, row, header: bool = False) -> bool:
+        if self._fd is None:
+            return False
+        buf = io.StringIO()
+        csv.writer(buf).writerow(row)
+        data = buf.getvalue().encode("utf-8")
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            self.error = f"{self.path.name}: {_why(exc)} after {self.rows} rows; later rows dropped"
+            try:
+                os.ftruncate(self._fd, self._good)
+            except OSError:
+                pass
+            self.close()
+            return False
+        self._good += len(data)
+        if not header:
+            self.rows += 1
+        return True
+
+    def close(self) -> None:
+        if self._fd is not None:
+            fd, self._fd = self._fd, None
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
 
 class RunRecorder:
-    def __init__(self, folder: Path):
-        self.folder = Path(folder)
-        self._steps = None
-        self._frames = None
+    """Claims its folder when made (before any component is built, so a bad folder is one line
+    and nothing has flown); writes it through the run's hooks."""
+
+    def __init__(self, folder: Path, overwrite: bool = False):
+        self.folder = claim_run_folder(folder, overwrite)
+        self._steps: Optional[CsvLog] = None
+        self._frames: Optional[CsvLog] = None
         self._writer = None
         self.record_frames = True
         self.record_views = False
+        self.errors: dict[str, str] = {}
 
     @hookimpl
     def mononav_run_start(self, run):
-        self.folder.mkdir(parents=True, exist_ok=True)
-        (self.folder / "config.yaml").write_text(run.config.to_yaml())
+        try:
+            self._reserve_summary()
+            write_text_atomic(self.folder / "config.yaml", run.config.to_yaml())
+            self._steps = CsvLog(self.folder / "steps.csv", STEP_COLUMNS)
+            self._frames = CsvLog(self.folder / "frames.csv", FRAME_COLUMNS)
+        except OSError as exc:
+            raise RecorderError(f"{self.folder}: cannot write the run folder ({_why(exc)})") from None
         out = run.config.output
         self.record_frames, self.record_views = out.record_frames, out.record_views
-        self._steps_file = open(self.folder / "steps.csv", "w", newline="")
-        self._steps = csv.writer(self._steps_file)
-        self._steps.writerow(STEP_COLUMNS)
-        self._frames_file = open(self.folder / "frames.csv", "w", newline="")
-        self._frames = csv.writer(self._frames_file)
-        self._frames.writerow(FRAME_COLUMNS)
         if self.record_frames or self.record_views:
             from .datasets.mononav import MonoNavWriter
 
             self._writer = MonoNavWriter(self.folder / "recording")
-            self._writer.write_intrinsics(run.components.vehicle.camera)
+            try:
+                self._writer.write_intrinsics(run.components.vehicle.camera)
+            except OSError as exc:
+                self._stop_frames(f"recording/intrinsics.json: {_why(exc)}")
 
     @hookimpl
     def mononav_frame_processed(self, run, record):
@@ -56,31 +188,43 @@ class RunRecorder:
         p = frame.T_world_camera[:3, 3]
         valid = float(np.mean([d.valid.mean() for d in record.depths])) if record.depths else 0.0
         t = record.timings_ms
-        self._frames.writerow([frame.index, f"{frame.timestamp_s:.4f}", *(f"{v:.4f}" for v in p), f"{valid:.4f}",
-                               *(f"{t.get(k, 0.0):.3f}" for k in ("retarget_ms", "depth_ms", "integrate_ms"))])
+        self._frames.write([frame.index, f"{frame.timestamp_s:.4f}", *(f"{v:.4f}" for v in p), f"{valid:.4f}",
+                            *(f"{t.get(k, 0.0):.3f}" for k in ("retarget_ms", "depth_ms", "integrate_ms"))])
         if self._writer is not None:
-            if self.record_frames:
-                self._writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)
-            if self.record_views and record.views:
-                self._writer.write_kinect(frame.index, record.views[0].image, record.depths[0].depth_m,
-                                          camera=record.views[0].camera)
+            try:
+                if self.record_frames:
+                    self._writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)
+                if self.record_views and record.views:
+                    self._writer.write_kinect(frame.index, record.views[0].image, record.depths[0].depth_m,
+                                              camera=record.views[0].camera)
+            except (OSError, InputError) as exc:
+                self._stop_frames(f"frame {frame.index}: {_why(exc) if isinstance(exc, OSError) else exc}")
 
     @hookimpl
     def mononav_step(self, run, record):
         s, t, sp = record.state, record.true_state, record.setpoint
         true = [f"{v:.4f}" for v in (*t.position_m, t.yaw_rad)] if t is not None else ["", "", "", ""]
-        self._steps.writerow([
+        self._steps.write([
             record.step, f"{record.time_s:.4f}", record.replan, *(f"{v:.4f}" for v in (*s.position_m, s.yaw_rad)), *true,
             f"{sp.vx_m_s:.4f}", f"{sp.vy_m_s:.4f}", f"{sp.yaw_rate_rad_s:.4f}", f"{sp.height_m:.4f}", f"{sp.duration_s:.4f}",
             int(record.events.collision), record.events.message,
         ])
 
+    def _stop_frames(self, message: str) -> None:
+        """A frame could not be written (the files written so far are complete): stop recording frames."""
+        self.errors.setdefault("recording", f"{message}; frames after it were not recorded")
+        self._writer = None
+
     @hookimpl(trylast=True)
     def mononav_run_end(self, run, summary):
-        for f in (getattr(self, "_steps_file", None), getattr(self, "_frames_file", None)):
-            if f is not None:
-                f.close()
+        for log in (self._steps, self._frames):
+            if log is not None:
+                log.close()
+                if log.error:
+                    self.errors.setdefault(log.path.name, log.error)
         summary["run_dir"] = str(self.folder)
+        if self.errors:
+            summary["record_errors"] = dict(self.errors)
         self._write_summary(summary)
         artifacts, errors = {}, {}
         out = run.config.output
@@ -102,8 +246,9 @@ class RunRecorder:
                 if run.path_true:
                     paths["true path"] = np.array(run.path_true)
                 start = run.path_true[0] if run.path_true else (run.path_estimated[0] if run.path_estimated else None)
-                plot_top_down(self.folder / "top_down.png", map_.occupied_points(), paths, start, run.goal_world_m,
-                              title=f"{summary['outcome']}: progress {summary.get('progress_to_goal')}")
+                write_with_atomic(self.folder / "top_down.png", lambda tmp: plot_top_down(
+                    tmp, map_.occupied_points(), paths, start, run.goal_world_m,
+                    title=f"{summary['outcome']}: progress {summary.get('progress_to_goal')}"))
                 artifacts["top_down"] = str(self.folder / "top_down.png")
             except Exception as exc:
                 errors["top_down"] = f"{type(exc).__name__}: {exc}"
@@ -112,7 +257,48 @@ class RunRecorder:
             summary["artifact_errors"] = errors
         self._write_summary(summary)
 
+    # -- summary.json ----------------------------------------------------------------------------
+    def _reserve_summary(self) -> None:
+        placeholder = json.dumps({"outcome": "running", "run_dir": str(self.folder)})
+        write_text_atomic(self.folder / SUMMARY, placeholder.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
+
     def _write_summary(self, summary: dict) -> None:
-        tmp = self.folder / "summary.json.tmp"
-        tmp.write_text(json.dumps(summary, indent=2))
-        tmp.replace(self.folder / "summary.json")
+        text = json.dumps(_finite(summary), indent=2, allow_nan=False, default=_jsonable)
+        path = self.folder / SUMMARY
+        try:
+            write_text_atomic(path, text.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
+            return
+        except OSError as exc:
+            first = _why(exc)
+        # Disk full: overwrite the reserved file in place (its blocks exist; JSON allows trailing spaces).
+        data = text.encode("utf-8")
+        size = path.stat().st_size if path.is_file() else 0
+        if len(data) >= size:
+            raise RecorderError(f"{path}: cannot write the run summary ({first})")
+        try:
+            with open(path, "r+b", buffering=0) as f:
+                f.write(data + b" " * (size - len(data) - 1) + b"\n")
+        except OSError as exc:
+            raise RecorderError(f"{path}: cannot write the run summary ({first}; then {_why(exc)})") from None
+
+
+def _finite(value):
+    """NaN / inf (strict JSON has neither) become null, at any depth."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _jsonable(value):
+    """numpy scalars and arrays in a summary (a plugin's stats) as plain JSON values."""
+    if isinstance(value, np.generic):
+        return _finite(value.item())
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"summary value of type {type(value).__name__} is not JSON")

@@ -23,6 +23,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from ..atomic import write_bytes_atomic, write_with_atomic
 from ..camera import KINECT, CameraModel, PinholeCamera, load_intrinsics_json, save_intrinsics_json
 from ..errors import InputError
 from ..frames import T_world_camera_to_mononav_pose, mononav_pose_to_T_world_camera
@@ -62,9 +63,10 @@ def _write_jpeg(path: Path, image_rgb: np.ndarray, quality: int) -> None:
     image_rgb = np.asarray(image_rgb)
     if image_rgb.ndim != 3 or image_rgb.shape[2] != 3 or image_rgb.dtype != np.uint8:
         raise ValueError(f"{path.name}: expected an HxWx3 uint8 RGB image, got {image_rgb.dtype} {image_rgb.shape}")
-    ok = cv2.imwrite(str(path), cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
-        raise InputError(f"{path}: could not write image")
+        raise InputError(f"{path}: could not encode image")
+    write_bytes_atomic(path, encoded.tobytes())  # complete or absent, even on a full disk
 
 
 def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
@@ -97,15 +99,26 @@ class MonoNavWriter:
             raise ValueError(f"frame {index}: T_world_camera must be a 4x4 rigid transform")
         _write_jpeg(self._dir(RGB_DIR) / f"{frame_stem('crazyflie', index)}.rgb.jpg", image_rgb, self.jpeg_quality)
         pose = T_world_camera_to_mononav_pose(T)
-        np.savetxt(self._dir(POSE_DIR) / f"{frame_stem('crazyflie', index)}.pose.txt", pose, fmt="%.18e")
+        write_with_atomic(self._dir(POSE_DIR) / f"{frame_stem('crazyflie', index)}.pose.txt",
+                          lambda tmp: np.savetxt(tmp, pose, fmt="%.18e"))
         if timestamp_s is not None:
-            with open(self.folder / TIMESTAMPS, "a") as f:
-                f.write(f"{int(index):06d} {float(timestamp_s):.6f}\n")
+            self._append_line(self.folder / TIMESTAMPS, f"{int(index):06d} {float(timestamp_s):.6f}\n")
+
+    @staticmethod
+    def _append_line(path: Path, line: str) -> None:
+        """Append one whole line: a failed write is cut back, so the file never ends in half a line."""
+        with open(path, "ab", buffering=0) as f:
+            size = f.tell()
+            try:
+                f.write(line.encode("utf-8"))
+            except OSError:
+                f.truncate(size)
+                raise
 
     def write_intrinsics(self, camera: CameraModel, rms: Optional[float] = None) -> Path:
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self.folder / INTRINSICS
-        save_intrinsics_json(camera, path, rms=rms)
+        write_with_atomic(path, lambda tmp: save_intrinsics_json(camera, tmp, rms=rms))
         return path
 
     def write_kinect(self, index: int, image_rgb: np.ndarray, depth_m: Optional[np.ndarray], camera: Optional[PinholeCamera] = None) -> None:
@@ -117,9 +130,11 @@ class MonoNavWriter:
         if image_rgb is not None:
             _write_jpeg(self._dir(KINECT_RGB_DIR) / f"{frame_stem('kinect', index)}.rgb.jpg", image_rgb, self.jpeg_quality)
         if depth_m is not None:
-            np.save(self._dir(KINECT_DEPTH_DIR) / f"{frame_stem('kinect', index)}.depth.npy", depth_to_millimetres(depth_m))
+            mm = depth_to_millimetres(depth_m)
+            write_with_atomic(self._dir(KINECT_DEPTH_DIR) / f"{frame_stem('kinect', index)}.depth.npy",
+                              lambda tmp: np.save(tmp, mm))
         if camera is not None and camera.pinhole() != KINECT and not (self.folder / KINECT_INTRINSICS).exists():
-            save_intrinsics_json(camera.pinhole(), self.folder / KINECT_INTRINSICS)
+            write_with_atomic(self.folder / KINECT_INTRINSICS, lambda tmp: save_intrinsics_json(camera.pinhole(), tmp))
 
 
 # -- reading ---------------------------------------------------------------------------------------
