@@ -51,8 +51,18 @@ class CrazyflieParams(Params):
     # -- flight ------------------------------------------------------------------------------
     height_m: float = Field(1.0, gt=0, le=3.0, description="Flight height above the floor.")
     setpoint_rate_hz: float = Field(20.0, ge=10.0, le=100.0, description="Hover setpoints per second (>= 10).")
-    yvel_gain: float = Field(0.015, description="Lateral velocity compensation (m/s per deg/s of yaw rate, toward the turn).")
-    yawrate_gain: float = Field(1.25, gt=0, description="Yaw-rate scale 'tuned for Crazyflie'.")
+    # Tracking calibration (hover_command.TrackingCalibration): how this airframe responds to
+    # hover commands; the commands invert it so the calibrated airframe flies the checked path.
+    yvel_gain: float = Field(
+        0.015, allow_inf_nan=False,
+        description="Tracking calibration: lateral velocity lost toward the turn, m/s per deg/s of yaw rate (0: none).",
+    )
+    yawrate_gain: float = Field(
+        1.25, gt=0, allow_inf_nan=False,
+        description="Tracking calibration: commanded / flown yaw rate (1: the airframe tracks yaw rate exactly).",
+    )
+    max_speed_m_s: float = Field(1.0, gt=0, le=3.0, description="Command limit on |vx| and |vy| (clamped).")
+    max_yawrate_deg_s: float = Field(200.0, gt=0, le=720.0, description="Command limit on |yaw rate| (clamped).")
     takeoff_duration_s: float = Field(2.0, gt=0, description="Height ramp from the floor to height_m.")
     takeoff_hold_s: float = Field(2.0, ge=0, description="Hover after the ramp before returning from start().")
     land_duration_s: float = Field(2.0, gt=0, description="Height ramp from the current height to the floor.")
@@ -120,6 +130,13 @@ class CrazyflieParams(Params):
         if lo is not None and not (lo[2] < self.height_m < hi[2]):
             raise ValueError(f"height_m {self.height_m} lies outside the geofence z range [{lo[2]}, {hi[2]}]")
         return self
+
+    def command_limits(self):
+        """The declared command envelope (heights up to the geofence top, else 3 m)."""
+        from .hover_command import CommandLimits
+
+        top = self.geofence_max_m[2] if self.geofence_max_m is not None else 3.0
+        return CommandLimits(self.max_speed_m_s, self.max_yawrate_deg_s, float(top))
 
     def resolved_camera_source(self, config_dir: Path) -> Union[int, str]:
         """A device index, a URL, or a file path resolved against the config folder."""

@@ -114,7 +114,7 @@ class CrazyflieVehicle(Vehicle):
     def _to_command(self, sp: Setpoint) -> HoverCommand:
         p = self.params
         return hover_command(sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, sp.height_m, p.yvel_gain, p.yawrate_gain,
-                             self._yaw_sign)
+                             self._yaw_sign, p.command_limits())
 
     def _command_at(self, now_s: float) -> Optional[HoverCommand]:
         with self._lock:
