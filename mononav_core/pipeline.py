@@ -15,15 +15,11 @@ import numpy as np
 
 from .camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict
 from .config import RetargetSettings
-from .errors import ConfigError, MonoNavError
+from .errors import ConfigError, PluginFailure, plugin_call
 from .geometry import check_rigid
 from .interfaces import GROUND_TRUTH, DepthEstimator, MapBackend
 from .retarget import Retargeter
 from .types import DepthImage, Observation, View
-
-
-class PluginFailure(MonoNavError):
-    """A plugin raised or broke its contract mid-run; the message names the plugin."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +72,17 @@ class FramePipeline:
         slots = len(self.retargeter.tables)
         self._history = [deque(maxlen=max(0, depth.history_frames)) for _ in range(slots)]
         self.frames = 0
+        self._refuse_blind_views(settings)
+
+    def _refuse_blind_views(self, settings: RetargetSettings) -> None:
+        """A view that sees no pixel of the physical camera can never map anything (e.g. yaw 180 deg)."""
+        for i, table in enumerate(self.retargeter.tables):
+            if table.coverage <= 0.0:
+                yaw = settings.views_yaw_deg[i] if i < len(settings.views_yaw_deg) else "?"
+                raise ConfigError(
+                    f"retarget.views_yaw_deg[{i}]: the view at yaw {yaw} deg, pitch {settings.views_pitch_deg} deg "
+                    f"sees nothing of the vehicle camera; choose views within its field of view"
+                )
 
     def _with_ground_truth(self, view: View, observation: Observation) -> View:
         gt = observation.ground_truth
@@ -107,27 +114,22 @@ class FramePipeline:
         depth_name = self.names.get("depth", type(self.depth).__name__)
         for view, history in zip(views, self._history):
             t1 = time.perf_counter()
-            try:
+            with plugin_call("depth", depth_name, frame.index):
                 depth = self.depth.estimate(view, tuple(history))
-            except MonoNavError:
-                raise
-            except Exception as exc:
-                raise PluginFailure(f"depth plugin {depth_name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
             if not isinstance(depth, DepthImage) or depth.depth_m.shape != view.camera.shape:
                 raise PluginFailure(
                     f"depth plugin {depth_name!r} returned {type(depth).__name__} "
-                    f"{getattr(getattr(depth, 'depth_m', None), 'shape', '')}; expected a DepthImage of shape {view.camera.shape}"
+                    f"{getattr(getattr(depth, 'depth_m', None), 'shape', '')} on frame {frame.index}; "
+                    f"expected a DepthImage of shape {view.camera.shape}",
+                    kind="depth", name=depth_name, frame=frame.index,
                 )
             # Pixels of a rotated view that fall outside the physical camera were filled black:
             # whatever the estimator said there is not a measurement.
             depth = self.retargeter.mask_uncovered(depth, view.view_index)
             t2 = time.perf_counter()
             if self.map is not None and np.any(depth.valid):
-                try:
+                with plugin_call("map", self.names.get("map", type(self.map).__name__), frame.index):
                     self.map.integrate(depth, view.T_world_camera, view.image)
-                except Exception as exc:
-                    name = self.names.get("map", type(self.map).__name__)
-                    raise PluginFailure(f"map plugin {name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
             t3 = time.perf_counter()
             t_depth += t2 - t1
             t_integrate += t3 - t2

@@ -60,9 +60,9 @@ def execute_run(
     for i, plugin in enumerate(extra_plugins):
         pm.register(plugin, name=f"extra-{i}")
     components = build_components(config, Path(output_dir) if output_dir is not None else None)
-    run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views,
-              signals=signals)
     try:
+        run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views,
+                  signals=signals)
         summary = run.execute()
     finally:
         components.close()
