@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from mononav_core.interfaces import Context, MapBackend, Params, Planner
-from mononav_core.types import Plan, Setpoint, Stop, VehicleState
+from mononav_core.types import Plan, Setpoint, Stop, StopCode, VehicleState
 
 from .planning_frame import checked_goal, checked_state, place_in_world
 from .primitive_library import PrimitiveLibrary, build_library
@@ -159,10 +159,9 @@ class MotionPrimitivePlanner(Planner):
         clearance = np.asarray(map.clearance(paths.reshape(-1, 3)), dtype=np.float64).reshape(K, M)
         swept = None
         if self.params.collision_check == "exact":
-            from .swept_volume import SweptVolumeCheck
+            from .swept_volume import swept_collisions
 
-            check = SweptVolumeCheck(map.occupied_points(), map.voxel_size_m, self.params.min_clearance_m, paths)
-            swept = check.polylines_collide(paths)
+            swept = swept_collisions(map, paths, self.params.min_clearance_m)
         sel = select_primitive(paths, clearance, self.params.min_clearance_m, self.library.amplitudes_rad_s, goal, swept)
         info = {
             "planning_time_s": time.perf_counter() - t0,
@@ -172,11 +171,16 @@ class MotionPrimitivePlanner(Planner):
         }
         if sel.index is None:
             c = self.params.min_clearance_m
+            # Every primitive starts at the state (t = 0): a start inside the margin rules all out.
+            start_clearance = float(clearance[:, 0].min())
+            if start_clearance < c:
+                why = f"the start is within {c} m of an occupied cell (clearance {start_clearance:.3f} m)"
+                return Stop(reason=why, code=StopCode.START_OCCUPIED, candidates=paths, feasible=sel.feasible, info=info)
             why = f"no feasible primitive: all {K} come closer than {c} m to an occupied cell"
             why += f" (largest clearance {float(sel.min_clearance_m.max()):.3f} m)"
             if swept is not None and np.any(sel.min_clearance_m >= c):
                 why += "; the exact swept-volume check ruled out the rest"
-            return Stop(reason=why, candidates=paths, feasible=sel.feasible, info=info)
+            return Stop(reason=why, code=StopCode.NO_VALID_PATH, candidates=paths, feasible=sel.feasible, info=info)
         k = sel.index
         info.update(amplitude_rad_s=float(self.library.amplitudes_rad_s[k]), chosen_clearance_m=float(sel.min_clearance_m[k]))
         if sel.goal_distance_m is not None:

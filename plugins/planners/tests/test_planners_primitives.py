@@ -11,7 +11,7 @@ from mononav_core.errors import ConfigError
 from mononav_core.interfaces import Context
 from mononav_core.testing.fakes import PointSetMap, wall_points
 from mononav_core.testing.planners import PlannerContract, empty_map, fly_setpoints, state_at
-from mononav_core.types import Plan, Stop
+from mononav_core.types import Plan, Stop, StopCode
 from mononav_planners.primitive_library import build_library, heading_rad
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
 
@@ -136,10 +136,17 @@ def test_symmetric_tie_is_deterministic_and_straight():
 
 def test_stop_reports_candidates_and_reason():
     planner = make(preset="paper-hardware")
-    stop = planner.plan(state_at(), np.array([10.0, 0.0, 0.4]), PointSetMap(wall_points((0.3, -3), (0.3, 3))))
-    assert isinstance(stop, Stop)
+    stop = planner.plan(state_at(), np.array([10.0, 0.0, 0.4]), PointSetMap(wall_points((0.8, -3), (0.8, 3))))
+    assert isinstance(stop, Stop) and stop.code is StopCode.NO_VALID_PATH
     assert "no feasible primitive" in stop.reason and "0.5 m" in stop.reason
     assert stop.candidates.shape == (7, 16, 3) and not stop.feasible.any()
+
+
+def test_start_inside_the_margin_is_start_occupied():
+    stop = make(preset="paper-hardware").plan(state_at(), np.array([10.0, 0.0, 0.4]),
+                                              PointSetMap(wall_points((0.3, -3), (0.3, 3))))
+    assert isinstance(stop, Stop) and stop.code is StopCode.START_OCCUPIED
+    assert "start is within 0.5 m" in stop.reason
 
 
 def test_unknown_space_counts_under_the_occupied_policy():
