@@ -87,7 +87,7 @@ class SuiteModel(Strict):
     base: str = Field(description="Base run config (YAML), relative to the suite file.")
     set: Overrides = Field(default_factory=list, description="Overrides for every episode.")
     seeds: SeedSpec = Field(description="Seeds of every case without its own.")
-    cases: list[CaseModel] = Field(min_length=1)
+    cases: list[dict] = Field(min_length=1, description="World cases (each validated as a CaseModel).")
     variants: dict[str, Overrides] = Field(default_factory=lambda: {"default": []})
 
     @field_validator("seeds")
@@ -251,7 +251,11 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
     common = _override_strings(model.set, suite_dir, f"{path}: set")
     variants = {name: _override_strings(ov, suite_dir, f"{path}: variants.{name}") for name, ov in model.variants.items()}
     cases, names = [], []
-    for i, case in enumerate(model.cases):
+    for i, body in enumerate(model.cases):
+        try:
+            case = validate_model(CaseModel, body, f"cases[{i}]", suite_dir)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
         name = case.name or case.family
         if name in names:
             raise ConfigError(f"{path}: cases[{i}].name: {name!r} repeats; give each case a unique name")
