@@ -34,5 +34,15 @@ def import_open3d():
     global _LOADED
     if _LOADED is None:
         _preload_libusb()
-        _LOADED = importlib.import_module("open3d")
+        try:
+            _LOADED = importlib.import_module("open3d")
+        except ImportError as exc:
+            # Ctrl-C / SIGTERM inside Open3D's own imports surfaces as an ImportError: it is the
+            # interrupt, not a broken install, so the caller must see the interrupt.
+            cause = exc.__context__
+            while cause is not None and not isinstance(cause, KeyboardInterrupt):
+                cause = cause.__context__
+            if cause is not None:
+                raise cause from None
+            raise
     return _LOADED

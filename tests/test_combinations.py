@@ -73,7 +73,10 @@ def test_combination_episode(names, loaded, tmp_path):
     with open(out / "frames.csv") as f:
         assert len(list(csv.DictReader(f))) == summary["frames"]
     with open(out / "steps.csv") as f:
-        assert len(list(csv.DictReader(f))) == summary["steps"]
+        rows = list(csv.DictReader(f))
+    assert len([r for r in rows if r["event"] not in ("hover", "land")]) == summary["steps"]
+    assert [r["event"] for r in rows[-2:]] == (["land"] if summary["outcome"] == "collision" else ["hover", "land"])[-2:]
+    assert summary["landing"]["landed"], summary["landing"]
     if summary["sim_time_s"] is not None:
         longest_plan = 5.0
         assert summary["sim_time_s"] <= EPISODE["max_time_s"] + longest_plan
