@@ -125,3 +125,112 @@ def test_map_voxel_size_is_bounded(tmp_path, registry, map_type):
     path = write_toy_config(tmp_path, map={"type": map_type, "voxel_size_m": 1e-4})
     msg = config_error(path, registry)
     assert ": map.voxel_size_m: " in msg and "greater than or equal to 0.01" in msg
+
+
+# -- D10 / D11 / D13: MonoNav recordings ---------------------------------------------------------
+def mononav_sample(tmp_path, n=4):
+    from mononav_fixture import write_sample
+
+    folder = tmp_path / "rec"
+    write_sample(folder, n=n, kinect=False)
+    return folder
+
+
+def test_binary_pose_file_names_the_file(tmp_path):
+    from mononav_core.datasets.mononav import read_mononav
+
+    folder = mononav_sample(tmp_path)
+    pose = folder / "crazyflie-poses" / "crazyflie_frame-000002.pose.txt"
+    pose.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    with pytest.raises(InputError) as info:
+        read_mononav(folder)
+    assert str(info.value).startswith(f"{pose}: not a text pose file (binary byte 0x89")
+
+
+def test_truncated_jpeg_is_refused_not_fused_as_grey(tmp_path, capfd):
+    from mononav_core.datasets.mononav import read_mononav
+
+    folder = mononav_sample(tmp_path)
+    jpg = folder / "crazyflie-rgb-images" / "crazyflie_frame-000001.rgb.jpg"
+    jpg.write_bytes(jpg.read_bytes()[: len(jpg.read_bytes()) // 2])
+    rec = read_mononav(folder)  # images load lazily: the error comes when the frame is read
+    with pytest.raises(InputError, match=r"crazyflie_frame-000001\.rgb\.jpg: truncated JPEG \(no end-of-image marker"):
+        rec[1].load_image()
+    assert rec[0].load_image().shape == (48, 64, 3)
+    with pytest.warns(UserWarning, match="truncated JPEG"):
+        lenient = read_mononav(folder, lenient=True)
+    assert [f.index for f in lenient] == [0, 2, 3]
+    assert "Corrupt JPEG" not in capfd.readouterr().err  # no libjpeg warnings leak
+
+
+def test_unreadable_image_says_why_not_invalid_jpeg(tmp_path, monkeypatch):
+    from mononav_core.datasets.recording import read_rgb
+
+    image = tmp_path / "x.jpg"
+    image.write_bytes(b"\xff\xd8\xff\xd9")
+
+    def denied(self):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "read_bytes", denied)
+    with pytest.raises(InputError, match=r"x\.jpg: cannot read image \(Permission denied\)"):
+        read_rgb(image)
+
+
+@pytest.mark.parametrize("lines, expected", [
+    ("000000 0.0\n000001 nan\n000002 0.5\n000003 0.75\n", r"crazyflie-timestamps\.txt:2: time of frame 1 is nan"),
+    ("000000 0.0\n000001 0.25\n000001 0.3\n000002 0.5\n000003 0.75\n", r":3: frame 1 given twice \(first on line 2\)"),
+    ("000000 0.0\n000001 -1.1\n000002 0.5\n000003 0.75\n", r"frame 1 at -1\.100000 s is not after frame 0 at 0\.000000 s"),
+    ("000000 0.0\n000001 0.25\n000002 0.25\n000003 0.75\n", r"frame 2 at 0\.250000 s is not after frame 1"),
+])
+def test_bad_timestamps_are_refused(tmp_path, lines, expected):
+    from mononav_core.datasets.mononav import read_mononav
+
+    folder = mononav_sample(tmp_path)
+    (folder / "crazyflie-timestamps.txt").write_text(lines)
+    with pytest.raises(InputError, match=expected):
+        read_mononav(folder)
+    with pytest.warns(UserWarning):
+        lenient = read_mononav(folder, lenient=True)
+    times = [f.timestamp_s for f in lenient]
+    assert all(math.isfinite(t) for t in times) and all(b > a for a, b in zip(times, times[1:]))
+
+
+# -- D14: TUM lists must stay inside the dataset -------------------------------------------------
+@pytest.mark.parametrize("escape", ["../outside.png", "/etc/hostname", "rgb/../../outside.png"])
+def test_tum_paths_outside_the_dataset_are_refused(tmp_path, escape):
+    import cv2
+    from tum_fixture import write_tum
+
+    from mononav_core.datasets.tum import read_tum
+
+    folder = tmp_path / "tum"
+    write_tum(folder, n=3)
+    cv2.imwrite(str(tmp_path / "outside.png"), np.zeros((8, 8, 3), np.uint8))
+    lines = (folder / "rgb.txt").read_text().splitlines()
+    stamp, _ = lines[-1].split()
+    lines[-1] = f"{stamp} {escape}"
+    (folder / "rgb.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=f"image '{escape}' lies outside the dataset folder"):
+        read_tum(folder)
+    with pytest.warns(UserWarning):
+        assert len(read_tum(folder, lenient=True)) == 2
+
+
+# -- D23b: cflib connect failures are one line ---------------------------------------------------
+@pytest.mark.parametrize("uri, expected", [
+    ("usb://0", "Couldn't load link driver: Could not open usb://0"),
+    ("bogus://x", "No driver found or malformed URI: bogus://x"),
+])
+def test_crazyflie_connect_failure_is_one_line_without_traceback(uri, expected, capfd):
+    import time
+
+    from mononav_vehicles.crazyflie.errors import CrazyflieError
+    from mononav_vehicles.crazyflie.link import CrazyflieLink
+
+    link = CrazyflieLink(uri, time.monotonic)
+    with pytest.raises(CrazyflieError) as info:
+        link.connect(2.0)
+    assert str(info.value) == f"cannot connect to the Crazyflie at {uri}: {expected}"
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and expected not in err, err

@@ -28,7 +28,7 @@ from ..camera import KINECT, CameraModel, PinholeCamera, load_intrinsics_json, s
 from ..errors import InputError
 from ..frames import T_world_camera_to_mononav_pose, mononav_pose_to_T_world_camera
 from ..geometry import is_rigid
-from .recording import RecordedFrame, Recording, image_is_readable, skip_or_raise
+from .recording import RecordedFrame, Recording, image_problem, skip_or_raise
 
 RGB_DIR = "crazyflie-rgb-images"
 POSE_DIR = "crazyflie-poses"
@@ -143,9 +143,12 @@ class MonoNavWriter:
 def read_pose_file(path: Path) -> np.ndarray:
     """A 4x4 pose file; InputError naming the file and line when malformed."""
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{path}: cannot read pose file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text pose file (binary byte 0x{exc.object[exc.start]:02x} at offset "
+                         f"{exc.start}); expected 4 lines of 4 numbers") from None
     rows = []
     for line_number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -198,20 +201,48 @@ def _index_files(folder: Path, pattern: re.Pattern) -> dict[int, Path]:
 
 
 def _read_timestamps(path: Path, lenient: bool, skipped: list[str]) -> dict[int, float]:
+    """INDEX -> seconds. NaN/inf times and an index given twice are errors (lenient: skipped);
+    that times increase with the index is checked once the frames are known."""
     out: dict[int, float] = {}
     if not path.exists():
         return out
-    for line_number, line in enumerate(path.read_text().splitlines(), start=1):
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read timestamps ({getattr(exc, 'strerror', None) or 'not UTF-8 text'})") from None
+    first_line: dict[int, int] = {}
+    for line_number, line in enumerate(text.splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         parts = line.split()
         try:
             if len(parts) != 2:
                 raise ValueError
-            out[int(parts[0])] = float(parts[1])
+            index, seconds = int(parts[0]), float(parts[1])
         except ValueError:
             skip_or_raise(f"{path}:{line_number}: expected 'INDEX SECONDS', got {line.strip()[:60]!r}", lenient, skipped)
+            continue
+        if not np.isfinite(seconds):
+            skip_or_raise(f"{path}:{line_number}: time of frame {index} is {parts[1]}; expected finite seconds", lenient, skipped)
+            continue
+        if index in out:
+            skip_or_raise(f"{path}:{line_number}: frame {index} given twice (first on line {first_line[index]})", lenient, skipped)
+            continue
+        out[index], first_line[index] = seconds, line_number
     return out
+
+
+def _check_time_order(frames: list, path: Path, lenient: bool, skipped: list[str]) -> list:
+    """Frames (in index order) whose timestamps strictly increase; a frame going back in time is
+    an error (lenient: dropped), since the loop's clock would run backwards."""
+    kept = []
+    for f in frames:
+        if kept and not f.timestamp_s > kept[-1].timestamp_s:
+            skip_or_raise(f"{path}: frame {f.index} at {f.timestamp_s:.6f} s is not after frame {kept[-1].index} "
+                          f"at {kept[-1].timestamp_s:.6f} s; expected increasing times", lenient, skipped)
+            continue
+        kept.append(f)
+    return kept
 
 
 def read_mononav(
@@ -273,8 +304,9 @@ def read_mononav(
         except InputError as exc:
             skip_or_raise(str(exc), lenient, skipped)
             continue
-        if check and not image_is_readable(images[index]):
-            skip_or_raise(f"{images[index]}: unreadable image (not a valid JPEG)", lenient, skipped)
+        problem = image_problem(images[index]) if check else None
+        if problem is not None:
+            skip_or_raise(problem, lenient, skipped)
             continue
         depth_path = depths.get(index)
         kinect_image = kinect_images.get(index)
@@ -289,6 +321,7 @@ def read_mononav(
                 depth_reader=read_depth_mm_npy,
             )
         )
+    frames = _check_time_order(frames, folder / TIMESTAMPS, lenient, skipped)
     if not frames:
         raise InputError(f"{folder}: no usable frames" + (f" ({len(skipped)} skipped)" if skipped else ""))
     gaps = [b for a, b in zip(frames, frames[1:]) if b.index != a.index + 1]

@@ -23,19 +23,55 @@ class DatasetWarning(UserWarning):
     """A problem in a recording that lenient reading skipped."""
 
 
+_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+_PNG_START, _PNG_END = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
+
+
+def image_bytes(path: Path) -> bytes:
+    """The file's bytes, or InputError saying why it cannot be read or is cut short.
+
+    A truncated JPEG/PNG would decode as a partly grey image (and libjpeg would print warnings),
+    so the end marker is checked before decoding: JPEG ends in EOI (FF D9, trailing padding
+    allowed), PNG in its IEND chunk."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: image file missing") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read image ({exc.strerror or type(exc).__name__})") from None
+    if data.startswith(_JPEG_START):
+        if not data.rstrip(b"\x00\r\n ").endswith(_JPEG_END):
+            raise InputError(f"{path}: truncated JPEG (no end-of-image marker; {len(data)} bytes)")
+    elif data.startswith(_PNG_START):
+        if not data.rstrip(b"\x00").endswith(_PNG_END):
+            raise InputError(f"{path}: truncated PNG (no IEND chunk; {len(data)} bytes)")
+    return data
+
+
 def read_rgb(path: Path) -> np.ndarray:
     """An image file as HxWx3 uint8 RGB, or InputError naming the file."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    data = image_bytes(path)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
-        if not Path(path).exists():
-            raise InputError(f"{path}: image file missing")
         raise InputError(f"{path}: unreadable image (not a valid JPEG/PNG file)")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def image_is_readable(path: Path) -> bool:
     """Cheap decode check (reduced-size decode) used by lenient reading."""
-    return cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_8) is not None
+    return image_problem(path) is None
+
+
+def image_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be used as an image (one line naming it), or None when it decodes."""
+    try:
+        data = image_bytes(path)
+    except InputError as exc:
+        return str(exc)
+    if cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8) is None:
+        return f"{path}: unreadable image (not a valid JPEG/PNG file)"
+    return None
 
 
 @dataclass(frozen=True)

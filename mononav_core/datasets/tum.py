@@ -32,7 +32,7 @@ from ..camera import KINECT, CameraModel, load_intrinsics_json
 from ..errors import InputError
 from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import invert, make_transform
-from .recording import RecordedFrame, Recording, image_is_readable, skip_or_raise
+from .recording import RecordedFrame, Recording, image_bytes, image_problem, skip_or_raise
 
 DEPTH_SCALE = 5000.0  # TUM depth PNG units per metre
 DEFAULT_MAX_DIFFERENCE_S = 0.02
@@ -46,9 +46,11 @@ def is_tum_folder(folder) -> bool:
 def _read_list(path: Path, columns: int, lenient: bool, skipped: list[str]) -> list[tuple[float, list[str]]]:
     """Rows of ``timestamp value...`` with ``columns`` values; file:line errors."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
     rows = []
     for line_number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
@@ -93,6 +95,16 @@ def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np
     return stamps[keep], np.asarray(positions)[order][keep], Rotation.from_quat(np.asarray(quats)[order][keep])
 
 
+def _member(folder: Path, name: str) -> Path | None:
+    """``folder / name`` when ``name`` is a relative path that stays inside the dataset folder
+    (no absolute path, no ``..`` climbing out, no link leading out), else None."""
+    if Path(name).is_absolute():
+        return None
+    root = folder.resolve()
+    path = (folder / name).resolve()
+    return folder / name if path == root or root in path.parents else None
+
+
 def _nearest(sorted_stamps: np.ndarray, t: float) -> int:
     i = int(np.searchsorted(sorted_stamps, t))
     candidates = [j for j in (i - 1, i) if 0 <= j < len(sorted_stamps)]
@@ -122,10 +134,8 @@ def associate_one_to_one(a_stamps: np.ndarray, b_stamps: np.ndarray, max_differe
 
 def read_depth_png(path: Path) -> np.ndarray:
     """A TUM depth PNG (uint16, 5000 per metre, 0 = none) as float32 metres, NaN = none."""
-    data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    data = cv2.imdecode(np.frombuffer(image_bytes(path), np.uint8), cv2.IMREAD_UNCHANGED)  # a cut file is refused
     if data is None:
-        if not Path(path).exists():
-            raise InputError(f"{path}: depth image missing")
         raise InputError(f"{path}: unreadable depth image (expected a 16-bit PNG)")
     if data.ndim != 2 or data.dtype != np.uint16:
         raise InputError(f"{path}: expected a single-channel 16-bit depth PNG, got {data.dtype} {data.shape}")
@@ -180,12 +190,17 @@ def read_tum(
     no_pose = no_depth = 0
     T_tum_cam0_inv = None
     for n, (stamp, (name,)) in enumerate(rgb):
-        image_path = folder / name
+        image_path = _member(folder, name)
+        if image_path is None:
+            skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {name!r} lies outside the dataset folder; "
+                          "expected a path relative to it", lenient, skipped)
+            continue
         if not image_path.is_file():
             skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {image_path} missing", lenient, skipped)
             continue
-        if check and not image_is_readable(image_path):
-            skip_or_raise(f"{image_path}: unreadable image", lenient, skipped)
+        problem = image_problem(image_path) if check else None
+        if problem is not None:
+            skip_or_raise(problem, lenient, skipped)
             continue
         # Pose: interpolate between bracketing samples, each within max_difference_s.
         i = int(np.searchsorted(gt_stamps, stamp))
@@ -207,7 +222,11 @@ def read_tum(
             if k is None:
                 no_depth += 1
                 continue
-            depth_path = folder / depth[k][1][0]
+            depth_path = _member(folder, depth[k][1][0])
+            if depth_path is None:
+                skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth[k][1][0]!r} lies outside "
+                              "the dataset folder; expected a path relative to it", lenient, skipped)
+                continue
             if not depth_path.is_file():
                 skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth_path} missing", lenient, skipped)
                 continue

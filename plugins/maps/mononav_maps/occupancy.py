@@ -30,7 +30,7 @@ from mononav_core.plyio import write_ply_points
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, cells_of_points, unpack
 from .inputs import check_frame
-from .npzfile import save_npz
+from .npzfile import load_npz, save_npz
 from .plymesh import height_colors, write_cubes_ply
 from .rays import hit_and_free_cells
 
@@ -226,11 +226,8 @@ class OccupancyMap(VoxelMap):
     @classmethod
     def load(cls, path: Path, context: Optional[Context] = None) -> "OccupancyMap":
         path = Path(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-            fmt = str(data["format"])
-        except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"{path}: not an occupancy map file ({exc})") from None
+        data = load_npz(path, "an occupancy map")
+        fmt = str(data["format"])
         if fmt != _FORMAT:
             raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
         params = cls.Params(**json.loads(str(data["params"])))

@@ -40,7 +40,7 @@ from mononav_core.plyio import write_ply_points
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, pack, unpack
 from .inputs import CheckedFrame, check_frame
-from .npzfile import save_npz
+from .npzfile import load_npz, save_npz
 from .occupancy import MapFullError
 from .seen_space import SeenSpace, beyond_range, free_depth
 
@@ -315,33 +315,33 @@ class TSDFMap(VoxelMap):
         from mononav_core.camera import camera_from_dict
 
         path = Path(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-            fmt = str(data["format"])
-        except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"{path}: not a tsdf map file ({exc})") from None
+        data = load_npz(path, "a tsdf map")
+        fmt = str(data["format"])
         if fmt not in _READABLE:
             raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
-        m = cls(cls.Params(**json.loads(str(data["params"]))), context)
-        o3c = m._o3c
-        m._frames_integrated = int(data["frames_integrated"])
-        keys = data["block_keys"]
-        if len(keys):
-            buf, _ = m._vbg.hashmap().activate(o3c.Tensor(keys.astype(np.int32)).to(m._device))
-            idx = buf.to(o3c.int64)
-            for name in m._attrs:
-                m._write_voxels(name, idx.cpu().numpy(), data[f"attr_{name}"])
-            m._touched[idx.cpu().numpy()] = data["block_touched"]
-        m._mirror.load_arrays(data, "mirror_")
-        m._field.load_arrays(data, "distance_")
-        if m._seen is not None and "seen_coords" in data:
-            m._seen.store.load_arrays(data, "seen_")
-        for i in range(int(data["window_count"])):
-            color = data[f"window_color_{i}"] if f"window_color_{i}" in data else None
-            camera = camera_from_dict(json.loads(str(data[f"window_camera_{i}"])))
-            depth = data[f"window_depth_{i}"]
-            beyond = data[f"window_beyond_{i}"] if f"window_beyond_{i}" in data else np.zeros(depth.shape, dtype=bool)
-            m._retained.append((CheckedFrame(depth, camera, data[f"window_pose_{i}"], color), beyond))
+        try:
+            m = cls(cls.Params(**json.loads(str(data["params"]))), context)
+            o3c = m._o3c
+            m._frames_integrated = int(data["frames_integrated"])
+            keys = data["block_keys"]
+            if len(keys):
+                buf, _ = m._vbg.hashmap().activate(o3c.Tensor(keys.astype(np.int32)).to(m._device))
+                idx = buf.to(o3c.int64)
+                for name in m._attrs:
+                    m._write_voxels(name, idx.cpu().numpy(), data[f"attr_{name}"])
+                m._touched[idx.cpu().numpy()] = data["block_touched"]
+            m._mirror.load_arrays(data, "mirror_")
+            m._field.load_arrays(data, "distance_")
+            if m._seen is not None and "seen_coords" in data:
+                m._seen.store.load_arrays(data, "seen_")
+            for i in range(int(data["window_count"])):
+                color = data[f"window_color_{i}"] if f"window_color_{i}" in data else None
+                camera = camera_from_dict(json.loads(str(data[f"window_camera_{i}"])))
+                depth = data[f"window_depth_{i}"]
+                beyond = data[f"window_beyond_{i}"] if f"window_beyond_{i}" in data else np.zeros(depth.shape, dtype=bool)
+                m._retained.append((CheckedFrame(depth, camera, data[f"window_pose_{i}"], color), beyond))
+        except KeyError as exc:  # a file of this format without one of its members
+            raise ValueError(f"{path}: damaged tsdf map file (member {exc} missing)") from None
         return m
 
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:

@@ -11,6 +11,7 @@ and all param values ("fully connected"); only then can parameters be written.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
@@ -36,7 +37,33 @@ def ensure_drivers() -> None:
     import cflib.crtp
 
     if not cflib.crtp.CLASSES:
-        cflib.crtp.init_drivers()
+        try:
+            cflib.crtp.init_drivers()
+        except Exception as exc:  # a USB library or permission problem deep in a driver
+            raise CrazyflieError(f"cannot load the Crazyflie link drivers: {_first_line(exc)}") from None
+
+
+def _first_line(message) -> str:
+    text = str(message).strip()
+    return text.splitlines()[0] if text else type(message).__name__
+
+
+class _CflibLogCapture(logging.Handler):
+    """Holds cflib's log records while a link is open. cflib logs its connect failures with
+    full tracebacks (9-26 lines); with no handler configured Python's last-resort handler would
+    print them. With this handler on the ``cflib`` logger they stay off the terminal (a user who
+    configured logging still gets them through the root logger) and the last problem's first
+    line is kept for our one-line errors."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.last: Optional[str] = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.last = _first_line(record.getMessage())
+        except Exception:
+            self.last = _first_line(record.msg)
 
 
 class CrazyflieLink:
@@ -46,7 +73,13 @@ class CrazyflieLink:
                  health_period_ms: int = 100, toc_cache_dir: Optional[Path] = None):
         from cflib.crazyflie import Crazyflie
 
-        ensure_drivers()
+        self._log_capture = _CflibLogCapture()
+        logging.getLogger("cflib").addHandler(self._log_capture)
+        try:
+            ensure_drivers()
+        except BaseException:
+            self._release_log()
+            raise
         self.uri = uri
         self._clock = clock
         self._state_period_ms = state_period_ms
@@ -55,7 +88,11 @@ class CrazyflieLink:
         if toc_cache_dir is not None:
             Path(toc_cache_dir).mkdir(parents=True, exist_ok=True)
             cache = str(toc_cache_dir)
-        self.cf = Crazyflie(rw_cache=cache)
+        try:
+            self.cf = Crazyflie(rw_cache=cache)
+        except Exception as exc:
+            self._release_log()
+            raise CrazyflieError(f"cannot set up the Crazyflie link to {uri}: {_first_line(exc)}") from None
         self.history = StateHistory()
         self.battery_v: Optional[float] = None
         self.last_health_s: Optional[float] = None
@@ -101,7 +138,11 @@ class CrazyflieLink:
         """Open the link and wait until the TOCs and parameters are downloaded."""
         self._connected.clear()
         self._failure = None
-        self.cf.open_link(self.uri)
+        try:
+            self.cf.open_link(self.uri)
+        except Exception as exc:  # cflib reports most failures by callback; some raise
+            self.close()
+            raise CrazyflieError(f"cannot connect to the Crazyflie at {self.uri}: {_first_line(exc)}") from None
         if not self._connected.wait(timeout_s):
             self.close()
             raise CrazyflieError(
@@ -194,5 +235,11 @@ class CrazyflieLink:
         self._log_configs = []
         try:
             self.cf.close_link()
+        except Exception:
+            pass  # closing a link that never opened, or whose radio is gone: nothing left to close
         finally:
             self._open = False
+            self._release_log()
+
+    def _release_log(self) -> None:
+        logging.getLogger("cflib").removeHandler(self._log_capture)
