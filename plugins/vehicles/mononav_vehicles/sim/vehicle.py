@@ -24,7 +24,7 @@ import numpy as np
 from mononav_core.camera import CameraModel
 from mononav_core.errors import ConfigError
 from mononav_core.frames import camera_mount
-from mononav_core.interfaces import GROUND_TRUTH, Context, Vehicle
+from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
 from .dynamics import BodyState, HoverDynamics
@@ -125,6 +125,13 @@ class SimVehicle(Vehicle):
     @property
     def is_simulated(self) -> bool:
         return True
+
+    @property
+    def setpoint_limits(self) -> SetpointLimits:
+        """The simulated airframe's command limits (the loop refuses setpoints beyond them)."""
+        d = self.params.dynamics
+        return SetpointLimits(max_speed_m_s=d.max_speed_m_s, max_yaw_rate_rad_s=math.radians(d.max_yaw_rate_deg_s),
+                              min_height_m=d.min_height_m, max_height_m=d.max_height_m)
 
     @property
     def crashed(self) -> bool:
