@@ -15,6 +15,8 @@ from .plugins import PluginRegistry
 from .progress import ProgressDisplay
 from .recorder import RunRecorder
 
+__all__ = ["execute_run", "new_run_dir"]
+
 
 def new_run_dir(config: RunConfig) -> Path:
     """A new, empty ``output.dir/<timestamp>-<config name>[-N]``, created here: the folder is
