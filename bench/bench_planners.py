@@ -1,11 +1,14 @@
 """Planner benchmark: planning time per replan vs map size, against the original's selection.
 
-    python bench/bench_planners.py                 # 1e4, 1e5, 1e6 occupied voxels
-    python bench/bench_planners.py --sizes 10000 100000 --repeats 20
+    python bench/bench_planners.py                 # 3e4, 1e5, 1e6 occupied voxels
+    python bench/bench_planners.py --sizes 30000 100000 --repeats 20
 
-Maps: the occupancy backend (plugins/maps) built directly from occupied cells shaped like a
-fused TSDF hallway (two wall slabs 2.5 m apart, ``mononav_maps.synthetic.hallway_points``),
-voxel 3/64 m. The vehicle flies along the hallway axis at 0.4 m, the goal 10 m ahead, 0.5 m left.
+Scene (the same at every map size, so the figures vary with the map size alone): the occupancy
+backend (plugins/maps) built directly from occupied cells shaped like a fused TSDF hallway (two
+wall slabs 2.5 m apart and 7.5 m long, ``mononav_maps.synthetic.hallway_points``), voxel 3/64 m,
+its inside observed (``known_box``: a sampling planner that stays in seen space has somewhere
+to go). The map grows with copies of that hallway 30 m to the side, outside every planner's
+search box. The vehicle is in the hallway at x = 1 m, 0.4 m up, the goal 6 m ahead, 0.5 m left.
 
 Measured in the same process, per map size:
 * ``primitives`` (paper-comparison: 11 primitives x 16 points, c 0.2 m): one batched clearance
@@ -15,7 +18,7 @@ Measured in the same process, per map size:
 * the baseline: the original's exhaustive selection, every trajectory point against every
   occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
 * ``rrtstar`` (RRTstar, c 0.2 m, default budget: 10000 state checks, capped at 1 s) and RRTConnect
-  (first solution).
+  (first solution); a row whose planner answered Stop says so (it would time a refusal).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 
 from mononav_core.interfaces import Context
 from mononav_core.testing.planners import state_at
+from mononav_core.types import Plan
 from mononav_planners.primitive_selection import select_primitive
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
 from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
@@ -35,14 +39,27 @@ from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
 VOXEL = 3.0 / 64.0
 
 
-def build_map(n_occupied: int):
-    from mononav_maps.occupancy import OccupancyMap
-    from mononav_maps.synthetic import hallway_length_m, hallway_points
+HALLWAY_M = 7.5  # length of the planning scene
+SCENE_WALL_VOXELS = 2  # thin scene walls, so the smallest map size is mostly the scene
+FILLER_OFFSET_M = 30.0  # filler hallways lie this far to the side (outside every search box)
 
+
+def build_map(n_occupied: int):
+    """The scene hallway plus filler cells up to ``n_occupied``; returns (map, build s, scene cells)."""
+    from mononav_maps.occupancy import OccupancyMap
+    from mononav_maps.synthetic import hallway_points
+
+    per_slice = int(np.sum(hallway_points(10_000, VOXEL, thickness_voxels=SCENE_WALL_VOXELS)[:, 0] == 0.0))  # cells per x
+    scene_n = per_slice * int(round(HALLWAY_M / VOXEL))
+    if n_occupied < scene_n:
+        raise SystemExit(f"--sizes: {n_occupied} is smaller than the scene itself ({scene_n} occupied cells)")
+    scene = hallway_points(scene_n, VOXEL, thickness_voxels=SCENE_WALL_VOXELS)
+    filler = hallway_points(n_occupied - scene_n, VOXEL) + np.array([0.0, FILLER_OFFSET_M, 0.0])
+    inside = (np.array([-0.5, -1.2, 0.1]), np.array([HALLWAY_M, 1.2, 1.0]))  # observed free space (2D planning at 0.4 m)
     params = OccupancyMap.Params(voxel_size_m=VOXEL)
     t0 = time.perf_counter()
-    m = OccupancyMap.from_occupied_points(hallway_points(n_occupied, VOXEL), params)
-    return m, time.perf_counter() - t0, hallway_length_m(n_occupied, VOXEL)
+    m = OccupancyMap.from_occupied_points(np.concatenate([scene, filler]), params, known_box=inside)
+    return m, time.perf_counter() - t0, scene_n
 
 
 def exhaustive_selection(paths: np.ndarray, occupied: np.ndarray, c: float, amplitudes, goal, chunk: int = 20000):
@@ -68,7 +85,7 @@ def timed(fn, repeats: int, clock=time.perf_counter):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[30_000, 100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=50, help="primitive replans per size")
     parser.add_argument("--rrt-repeats", type=int, default=3)
     args = parser.parse_args()
@@ -79,9 +96,9 @@ def main() -> None:
     print(f"primitives: {lib.count} x {lib.points_body_m.shape[1]} points, c = {primitives.required_clearance_m} m")
     rows = []
     for n in args.sizes:
-        m, build_s, length = build_map(n)
-        state = state_at(min(0.4 * length, 8.0), 0.0, 0.4)
-        goal = state.position_m + np.array([10.0, 0.5, 0.0])
+        m, build_s, scene_n = build_map(n)
+        state = state_at(1.0, 0.0, 0.4)
+        goal = state.position_m + np.array([6.0, 0.5, 0.0])
         first_t0 = time.perf_counter()
         primitives.plan(state, goal, m)  # first query fills the map's lazy clearance field here
         first_s = time.perf_counter() - first_t0
@@ -109,15 +126,18 @@ def main() -> None:
             r = rrt.plan(state, goal, m)
             rrt_times.append(time.perf_counter() - t0)
             rrt_checks.append(r.info.get("state_checks", 0))
-            stops.add(r.info.get("stopped_by", type(r).__name__))
+            stops.add(r.info.get("stopped_by") or f"Stop: {getattr(r, 'reason', '')}")
             connect = RRTStarPlanner(RRTStarParams(min_clearance_m=0.2, planner="RRTConnect"), Context(seed=seed))
             t0 = time.perf_counter()
-            connect.plan(state, goal, m)
+            rc = connect.plan(state, goal, m)
             connect_times.append(time.perf_counter() - t0)
+            if not isinstance(rc, Plan):
+                stops.add(f"RRTConnect Stop: {rc.reason}")
         rows.append((n, np.median(t_prim), np.percentile(t_prim, 90), np.median(t_exact), np.median(t_base),
                      np.median(rrt_times), np.median(connect_times)))
         print(
-            f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied):\n"
+            f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied,"
+            f" {scene_n} in the scene):\n"
             f"    primitives  {np.median(t_prim) * 1e3:8.3f} ms median, {np.percentile(t_prim, 90) * 1e3:8.3f} ms p90"
             f"   (chose A = {plan.info['amplitude_rad_s']:+.2f} rad/s, {plan.info['feasible_count']} feasible)\n"
             f"    (CPU time)  {np.median(t_cpu) * 1e3:8.3f} ms median, {np.percentile(t_cpu, 90) * 1e3:8.3f} ms p90\n"
