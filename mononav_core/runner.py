@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 from pathlib import Path
 from typing import Iterable, Optional
 
 from .config import RunConfig
 from .errors import ConfigError
+from .interfaces import Context
 from .hooks import make_plugin_manager
 from .assembly import build_components
 from .loop import Run
@@ -61,11 +63,37 @@ def execute_run(
         pm.register(ProgressDisplay(), name="mononav-progress")
     for i, plugin in enumerate(extra_plugins):
         pm.register(plugin, name=f"extra-{i}")
-    components = build_components(config, Path(output_dir) if output_dir is not None else None)
+    viewer = _build_viewer(config, output_dir)
+    if viewer is not None:
+        pm.register(viewer, name=f"viewer-{config.viewer.name}")
+    try:
+        components = build_components(config, Path(output_dir) if output_dir is not None else None)
+    except BaseException:
+        if viewer is not None:
+            viewer.close()
+        raise
     try:
         run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views,
                   signals=signals)
         summary = run.execute()
     finally:
         components.close()
+        if viewer is not None:
+            try:
+                viewer.close()
+            except Exception as exc:  # the run is saved; a viewer that fails to close is reported
+                logging.getLogger(__name__).warning("closing viewer %r failed: %s: %s", config.viewer.name,
+                                                    type(exc).__name__, exc)
     return summary, run
+
+
+def _build_viewer(config: RunConfig, output_dir: Optional[Path]):
+    """The config's viewer (a hook plugin with params), or None when the run has none."""
+    spec = config.viewer
+    if spec is None:
+        return None
+    context = Context(seed=config.seed, config_dir=config.config_dir, output_dir=Path(output_dir) if output_dir is not None else None)
+    try:
+        return spec.cls(spec.params, context)
+    except (ValueError, TypeError, OSError) as exc:
+        raise ConfigError(f"{config.source}: viewer ({spec.name}): {exc}") from None
