@@ -17,6 +17,8 @@ from mononav_core.camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camer
 from mononav_core.config import ConfigPath
 from mononav_core.interfaces import Params
 
+from .faults import SimFault
+
 WORLD_FAMILIES = (
     "straight-hallway",
     "t-intersection",
@@ -257,6 +259,9 @@ class SimParams(SimSection):
     body_radius_m: float = Field(0.07, gt=0, le=1.0, description="Collision sphere (Crazyflie 2.1 with propellers).")
     physics_step_s: float = Field(0.01, ge=1e-4, le=0.1, description="Integration step (>= 0.1 ms: finer costs time, not accuracy).")
     takeoff_height_m: float = Field(0.4, gt=0, description="Flight height after start() (the paper's goal height: 0.4 m).")
+    faults: list[SimFault] = Field(
+        [], max_length=100, description="Injected faults (camera stall, dropped frames, link loss, ...): see sim/faults.py."
+    )
 
     @model_validator(mode="after")
     def _fits(self):
@@ -272,4 +277,8 @@ class SimParams(SimSection):
                 )
         if self.dynamics.min_height_m >= self.dynamics.max_height_m:
             raise ValueError("dynamics.min_height_m must be below dynamics.max_height_m")
+        odometry_faults = sorted({f.kind for f in self.faults if f.kind in ("pose_jump", "odometry_freeze")})
+        if odometry_faults and not self.odometry.enabled:
+            raise ValueError(f"faults {', '.join(odometry_faults)} act on the odometry: set odometry.enabled: true "
+                             "(disabled odometry reports the true pose)")
         return self

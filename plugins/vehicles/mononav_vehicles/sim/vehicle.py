@@ -28,6 +28,7 @@ from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehic
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
 from .dynamics import BodyState, HoverDynamics
+from .faults import FaultSchedule, jumped
 from .odometry import FlowOdometry
 from .params import SimParams
 
@@ -46,6 +47,7 @@ class _Capture:
     time_s: float
     T_world_body_true: np.ndarray
     T_world_body_est: np.ndarray
+    timestamp_error_s: float = 0.0  # an injected frame_jitter fault
 
 
 class SimVehicle(Vehicle):
@@ -108,6 +110,8 @@ class SimVehicle(Vehicle):
         self._true_distance_m = 0.0
         self.timing_s: dict[str, float] = defaultdict(float)
         self.frames_rendered = 0
+        self.faults = FaultSchedule(p.faults, self.seed)
+        self._duplicate: Optional[Observation] = None  # a frame to deliver once more (duplicate_frames)
 
     # -- properties ---------------------------------------------------------------------------
     @property
@@ -156,10 +160,15 @@ class SimVehicle(Vehicle):
 
     def observe(self) -> Observation:
         self._check_open()
+        if self._duplicate is not None:
+            again, self._duplicate = self._duplicate, None
+            return Observation(state=self._estimated_state(), frame=again.frame, ground_truth=again.ground_truth)
         latency = self.params.camera.latency_s
         newest = None
         while self._pending and self._pending[0].time_s + latency <= self._t + 1e-9:
             newest = self._pending.popleft()
+        if newest is not None and self.faults.link_lost_since_s(self._t) is not None:
+            newest = None  # in flight over a lost link: never arrives
         state = self._estimated_state()
         if newest is None:
             T_true = self._true.T_world_body()
@@ -176,12 +185,15 @@ class SimVehicle(Vehicle):
         frame = Frame(
             image=image,
             camera=self._camera,
-            timestamp_s=newest.time_s,
+            timestamp_s=newest.time_s + newest.timestamp_error_s,
             T_world_camera=newest.T_world_body_est @ self._T_body_camera,
             index=newest.index,
         )
         gt = GroundTruth(newest.T_world_body_true, T_world_camera_true, depth, self.render_depth)
-        return Observation(state=state, frame=frame, ground_truth=gt)
+        observation = Observation(state=state, frame=frame, ground_truth=gt)
+        if self.faults.duplicated(newest.time_s, newest.index):
+            self._duplicate = observation
+        return observation
 
     def apply(self, setpoint: Setpoint) -> StepEvents:
         self._check_open()
@@ -190,9 +202,24 @@ class SimVehicle(Vehicle):
         if self.crashed:
             self._advance(None, float(setpoint.duration_s), navigating=False)
             return self._crash_events("the vehicle has crashed earlier")
-        self._height_command_m = float(setpoint.height_m)
-        hit = self._advance(self.dynamics.clamp(setpoint), float(setpoint.duration_s), navigating=True)
-        return self._crash_events("collision") if hit else StepEvents()
+        lost = self.faults.link_lost_since_s(self._t)
+        if lost is not None:  # the setpoint never arrives: the vehicle holds its height and stops
+            command = (0.0, 0.0, 0.0, self._height_command_m)
+        else:
+            self._height_command_m = float(setpoint.height_m)
+            command = self.dynamics.clamp(setpoint)
+        hit = self._advance(command, float(setpoint.duration_s), navigating=True)
+        if hit:
+            return self._crash_events("collision")
+        if lost is not None:
+            since_s, land_after_s = lost
+            if self._t - since_s >= land_after_s - 1e-9:
+                return StepEvents(message=f"link to the vehicle lost since t={since_s:.2f} s (over {land_after_s:g} s): landing",
+                                  must_land=True)
+            return StepEvents(message=f"link lost since t={since_s:.2f} s: setpoint not received")
+        if self.faults.battery_low(self._t):
+            return StepEvents(message=f"battery low at t={self._t:.2f} s: landing", must_land=True)
+        return StepEvents()
 
     def hover(self, duration_s: float = 0.5) -> None:
         self._check_open()
@@ -239,6 +266,7 @@ class SimVehicle(Vehicle):
             "true_distance_m": float(self._true_distance_m),
             "final_odometry_error_m": float(np.linalg.norm(est - self._true.position_m)),
             "world": self.world.name,
+            **({"faults": list(self.faults.log)} if self.faults.faults else {}),
         }
 
     def validate_goal(self, goal_world_m: np.ndarray) -> None:
@@ -311,7 +339,7 @@ class SimVehicle(Vehicle):
             self._true = states[i + 1]
             self._t += steps[i]
             if command is not None:
-                self._odometry.step(self._true, steps[i])
+                self._odometry_step(steps[i])
             self._capture_due()
         if navigating and command is not None:
             flown = [s.position_m for s in states[: last + 1]]
@@ -323,7 +351,7 @@ class SimVehicle(Vehicle):
             i, fraction, centre, point, _ = contact
             h = steps[i] * fraction
             if h > 0:
-                self._odometry.step(self._true, h)
+                self._odometry_step(h)
             self._t += h
             self._true = HoverDynamics.stopped(replace(self._true, x_m=centre[0], y_m=centre[1], z_m=centre[2]))
             self._crash = (self._t, point)
@@ -331,11 +359,24 @@ class SimVehicle(Vehicle):
         self.timing_s["odometry_and_schedule"] += time.perf_counter() - t2
         return contact is not None
 
+    def _odometry_step(self, dt: float) -> None:
+        """One odometry update, unless an injected fault freezes it; injected pose jumps land here."""
+        if self.faults.odometry_frozen(self._t):
+            self._odometry.estimate = HoverDynamics.stopped(self._odometry.estimate)
+        else:
+            self._odometry.step(self._true, dt)
+        for jump in self.faults.pose_jumps(self._t):
+            e = self._odometry.estimate
+            x, y, z, yaw = jumped(e.x_m, e.y_m, e.z_m, e.yaw_rad, jump)
+            self._odometry.estimate = replace(e, x_m=x, y_m=y, z_m=z, yaw_rad=yaw)
+
     def _capture_due(self):
         while self._next_capture_s <= self._t + 1e-9:
-            self._pending.append(
-                _Capture(self._capture_count, self._t, self._true.T_world_body(), self._odometry.estimate.T_world_body())
-            )
+            index = self._capture_count
+            if not self.faults.capture_lost(self._t, index):
+                self._pending.append(_Capture(index, self._t, self._true.T_world_body(),
+                                              self._odometry.estimate.T_world_body(),
+                                              self.faults.timestamp_error_s(self._t, index)))
             self._capture_count += 1
             self._next_capture_s += self._frame_period_s
         while len(self._pending) > 256:  # nobody is observing: keep memory bounded
