@@ -19,7 +19,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mononav_core.camera import KINECT, WOLFWHOOP_WT05
+from mononav_core.camera import KINECT
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.interfaces import Context
 from mononav_core.retarget import Retargeter
 from mononav_core.testing.depth import hallway_depth, make_view

@@ -245,27 +245,72 @@ CameraModel = Union[PinholeCamera, RadTanCamera, FisheyeCamera]
 # trained on NYU): 640x480, fx = fy = 525, cx 319.5, cy 239.5.
 KINECT = PinholeCamera(width=640, height=480, fx=525.0, fy=525.0, cx=319.5, cy=239.5)
 
-# The demo flight's Wolfwhoop WT05 calibration (shared/datasets/mononav-demo-hallway/intrinsics.json).
-WOLFWHOOP_WT05 = RadTanCamera(
-    width=640,
-    height=480,
-    fx=210.24118591854983,
-    fy=211.4846805698751,
-    cx=318.51182284207556,
-    cy=252.48457990317036,
-    k1=0.19941623511989434,
-    k2=-0.20736409267316344,
-    p1=0.0007040531507409564,
-    p2=0.0008060182732909919,
-    k3=0.047875485130274044,
-)
-
 # The Kinect camera at half resolution: the same field of view and rays, a quarter of the pixels
 # (for CPU-bound runs of estimators that do not need the full image, e.g. the oracle).
 KINECT_HALF = KINECT.scaled(320, 240)
 
-NAMED_CAMERAS: dict[str, CameraModel] = {"kinect": KINECT, "kinect-320x240": KINECT_HALF, "wolfwhoop-wt05": WOLFWHOOP_WT05}
+# The generic cameras the core names itself (depth-network input cameras). A robot's own
+# calibrated cameras come from its plugin through the entry-point group ``mononav.cameras``
+# (name -> a CameraModel instance, or a function returning one).
+NAMED_CAMERAS: dict[str, CameraModel] = {"kinect": KINECT, "kinect-320x240": KINECT_HALF}
+CAMERA_GROUP = "mononav.cameras"
 _MODELS = {cls.model: cls for cls in (PinholeCamera, RadTanCamera, FisheyeCamera)}
+
+# A camera named in a config (one of camera_names()) or given as a mapping (camera_from_dict).
+CameraSpec = Union[str, dict]
+
+
+def _camera_entry_points() -> dict:
+    import importlib.metadata as md
+
+    return {ep.name: ep for ep in md.entry_points(group=CAMERA_GROUP)}
+
+
+def camera_names() -> list[str]:
+    """Every named camera: the core's and those plugins contribute (read from metadata only)."""
+    return sorted(set(NAMED_CAMERAS) | set(_camera_entry_points()))
+
+
+def named_camera(name: str) -> CameraModel:
+    """The camera called ``name``; ValueError (one line, with the closest name) when unknown."""
+    if name in NAMED_CAMERAS:
+        return NAMED_CAMERAS[name]
+    ep = _camera_entry_points().get(name)
+    if ep is None:
+        from .suggest import did_you_mean
+
+        raise ValueError(f"unknown camera {name!r}{did_you_mean(name, camera_names())} "
+                         f"(named cameras: {', '.join(camera_names())})")
+    dist = getattr(getattr(ep, "dist", None), "metadata", {}) or {}
+    who = f"camera entry point {name!r} = {ep.value!r} of {dist.get('Name', '?')}"
+    try:
+        value = ep.load()
+        camera = value() if callable(value) and not isinstance(value, PinholeCamera) else value
+    except Exception as exc:  # a third-party module failing to import
+        raise ValueError(f"{who} failed to load: {type(exc).__name__}: {exc}") from None
+    if not isinstance(camera, PinholeCamera):
+        raise ValueError(f"{who} is a {type(camera).__name__}, expected a mononav_core.camera model")
+    return camera
+
+
+def camera_from_spec(spec: CameraSpec, key: str = "camera") -> CameraModel:
+    """The one parser of a camera given in a config: a name (:func:`camera_names`) or a mapping
+    ``{model, width, height, fx, fy, cx, cy, ...}``. ValueError starting with ``key`` (when not
+    empty) when bad."""
+    where = f"{key}: " if key else ""
+    if isinstance(spec, PinholeCamera):
+        return spec
+    if isinstance(spec, str):
+        try:
+            return named_camera(spec)
+        except ValueError as exc:
+            raise ValueError(f"{where}{exc}; or give a camera mapping") from None
+    if isinstance(spec, dict):
+        try:
+            return camera_from_dict(spec)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}not a camera ({exc})") from None
+    raise ValueError(f"{where}expected a camera name or mapping, got {type(spec).__name__}")
 
 
 def camera_from_dict(data: dict) -> CameraModel:
@@ -274,35 +319,85 @@ def camera_from_dict(data: dict) -> CameraModel:
     model = data.pop("model", "pinhole")
     if model not in _MODELS:
         raise ValueError(f"unknown camera model {model!r}; expected one of {sorted(_MODELS)}")
+    for key in ("width", "height"):
+        value = data.get(key)
+        if isinstance(value, bool) or not (isinstance(value, (int, np.integer))
+                                           or (isinstance(value, float) and value.is_integer())):
+            raise ValueError(f"{key} must be a whole number of pixels, got {value!r}")
+        data[key] = int(value)
+    for key, value in data.items():
+        if key in ("width", "height"):
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not np.isfinite(value):
+            raise ValueError(f"{key} must be a finite number, got {value!r}")
     return _MODELS[model](**data)
 
 
-def load_intrinsics_json(path, width: int = 640, height: int = 480, model: str | None = None) -> CameraModel:
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm")
+
+
+def _image_size(image_dir: Path) -> tuple[int, int]:
+    """(width, height) of the first image in ``image_dir`` (header only)."""
+    from PIL import Image
+
+    image_dir = Path(image_dir)
+    if not image_dir.is_dir():
+        raise ValueError(f"no Width/Height keys and no image folder {image_dir} to take the size from")
+    first = next((p for p in sorted(image_dir.iterdir()) if p.suffix.lower() in _IMAGE_SUFFIXES), None)
+    if first is None:
+        raise ValueError(f"no Width/Height keys and no images in {image_dir} to take the size from")
+    with Image.open(first) as im:
+        return int(im.size[0]), int(im.size[1])
+
+
+def load_intrinsics_json(path, width: int | None = None, height: int | None = None, model: str | None = None,
+                         image_dir=None) -> CameraModel:
     """Read a MonoNav ``intrinsics.json`` (CameraMatrix, DistortionCoefficients, ...).
 
-    The file does not store the image size; MonoNav's cameras are 640x480. Five coefficients
-    are OpenCV radial-tangential, four are OpenCV fisheye (or say ``model``).
+    The image size comes from the file's ``Width``/``Height`` keys, else ``width``/``height``,
+    else the first image of ``image_dir`` (the original's files store no size); with none of
+    them the file is refused (no 640x480 is assumed). ``Model`` (or ``model``) is pinhole,
+    radtan or fisheye; without one, five coefficients are OpenCV radial-tangential and four
+    OpenCV fisheye. Every error is a ValueError starting with the file name.
     """
     path = Path(path)
     try:
         data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise ValueError(f"expected a JSON object, got {type(data).__name__}")
         K = np.asarray(data["CameraMatrix"], dtype=np.float64)
         dist = [float(v) for v in np.asarray(data.get("DistortionCoefficients", []), dtype=np.float64).ravel()]
         if K.shape != (3, 3):
             raise ValueError(f"CameraMatrix must be 3x3, got shape {K.shape}")
-    except (OSError, json.JSONDecodeError, KeyError, ValueError, TypeError) as exc:
-        raise ValueError(f"{path}: not a MonoNav intrinsics.json ({exc})") from None
-    width = int(data.get("Width", width))
-    height = int(data.get("Height", height))
-    base = dict(width=width, height=height, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
-    model = model or data.get("Model") or ("fisheye" if len(dist) == 4 else "radtan" if dist else "pinhole")
-    if model == "fisheye":
-        k = (dist + [0.0] * 4)[:4]
-        return FisheyeCamera(**base, k1=k[0], k2=k[1], k3=k[2], k4=k[3])
-    if model == "radtan":
-        k = (dist + [0.0] * 5)[:5]
-        return RadTanCamera(**base, k1=k[0], k2=k[1], p1=k[2], p2=k[3], k3=k[4])
-    return PinholeCamera(**base)
+        if not (np.isfinite(K).all() and np.isfinite(dist).all()):
+            raise ValueError("CameraMatrix and DistortionCoefficients must be finite numbers")
+        model = model or data.get("Model") or ("fisheye" if len(dist) == 4 else "radtan" if dist else "pinhole")
+        if model not in _MODELS:
+            raise ValueError(f"unknown Model {model!r}; expected one of {sorted(_MODELS)}")
+        if ("Width" in data) != ("Height" in data):
+            raise ValueError("give both Width and Height, or neither")
+        if "Width" in data:
+            size = {"width": data["Width"], "height": data["Height"]}
+        elif width is not None and height is not None:
+            size = {"width": width, "height": height}
+        elif image_dir is not None:
+            w, h = _image_size(Path(image_dir))
+            size = {"width": w, "height": h}
+        else:
+            raise ValueError("no Width/Height keys and no images to take the size from; add \"Width\" and \"Height\"")
+        base = dict(model="pinhole", **size, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
+        base = camera_from_dict(base).to_dict()  # validates sizes and numbers
+        base.pop("model")
+        if model == "fisheye":
+            k = (dist + [0.0] * 4)[:4]
+            return FisheyeCamera(**base, k1=k[0], k2=k[1], k3=k[2], k4=k[3])
+        if model == "radtan":
+            k = (dist + [0.0] * 5)[:5]
+            return RadTanCamera(**base, k1=k[0], k2=k[1], p1=k[2], p2=k[3], k3=k[4])
+        return PinholeCamera(**base)
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, KeyError, ValueError, TypeError) as exc:
+        what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise ValueError(f"{path}: not a MonoNav intrinsics.json ({what})") from None
 
 
 def save_intrinsics_json(camera: CameraModel, path, rms: float | None = None, extra: dict | None = None) -> None:

@@ -222,14 +222,27 @@ def _split_global_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[s
     return known, rest + argv[cut:]
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to the current ``sys.stderr`` (not the one at creation: tests swap it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"mononav: {record.levelname.lower()}: {record.getMessage()}"
+
+
 def _configure_logging(level: str) -> None:
+    """``--log-level``: the core's diagnostics (logger ``mononav_core``) as ``mononav: LEVEL: ...``."""
     root = logging.getLogger("mononav_core")
     root.setLevel(getattr(logging, level.upper()))
-    if not any(getattr(h, "_mononav", False) for h in root.handlers):
-        handler = logging.StreamHandler()  # stderr at call time (tests capture it)
-        handler.setFormatter(logging.Formatter("mononav: %(levelname)s: %(message)s"))
-        handler._mononav = True
-        root.addHandler(handler)
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        root.addHandler(_StderrHandler())
         root.propagate = False
 
 

@@ -11,7 +11,6 @@ Every error is a :class:`ConfigError` with ONE line: ``FILE: dotted.key: what wa
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,15 +114,13 @@ class RetargetSettings(Strict):
     @field_validator("camera")
     @classmethod
     def _known_camera(cls, value):
-        from .camera import NAMED_CAMERAS, camera_from_dict
+        from .camera import camera_from_spec
 
-        if isinstance(value, dict):
+        if value != "auto":
             try:
-                camera_from_dict(value)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"not a camera ({exc}); expected e.g. {{model: pinhole, width: 640, height: 480, fx: 525, fy: 525, cx: 319.5, cy: 239.5}}") from None
-        elif value != "auto" and value not in NAMED_CAMERAS:
-            raise ValueError(f"unknown camera {value!r}{_suggest(value, [*NAMED_CAMERAS, 'auto'])} expected 'auto', a camera mapping or one of {sorted(NAMED_CAMERAS)}")
+                camera_from_spec(value, "")  # the one camera-spec parser (names from plugins too)
+            except ValueError as exc:
+                raise ValueError(f"{exc}; or 'auto'") from None
         return value
 
 
@@ -268,8 +265,9 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
 
 
 def _suggest(word: str, options) -> str:
-    close = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.5)
-    return f"; did you mean {close[0]!r}?" if close else ""
+    from .suggest import did_you_mean
+
+    return did_you_mean(word, options)
 
 
 def _describe_error(err: dict, model: type[BaseModel]) -> tuple[str, str]:

@@ -13,15 +13,39 @@ import abc
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, Optional, Sequence
+from typing import TYPE_CHECKING, ClassVar, Optional, Sequence
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from .camera import CameraModel, PinholeCamera
+
+if TYPE_CHECKING:
+    from .datasets.recording import Recording
 from .types import Deadline, DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState, View
 
 GROUND_TRUTH = "ground_truth"
+# A vehicle that plays a recorded dataset back (``Vehicle.playback_params`` /
+# ``Vehicle.playback_recording``); ``mononav reconstruct`` and ``replay`` use whichever
+# installed vehicle provides it.
+PLAYBACK = "playback"
+
+
+@dataclass(frozen=True)
+class PlaybackRequest:
+    """What the core's dataset commands ask of a playback vehicle.
+
+    ``path``: the recording folder; ``format``: "auto" or a layout name the vehicle knows;
+    ``lenient``: skip unreadable frames; ``stride`` / ``max_frames``: frame selection (None: all);
+    ``recorded_depth``: the recording's own depth will be fused, so play the images that match it.
+    """
+
+    path: Path
+    format: str = "auto"
+    lenient: bool = False
+    stride: Optional[int] = None
+    max_frames: Optional[int] = None
+    recorded_depth: bool = False
 
 
 class Params(BaseModel):
@@ -221,6 +245,17 @@ class Recovery(Component):
         """Setpoints that may unblock the planner, or None."""
 
 
+class Viewer(Component):
+    """A visualiser for one run, selected by the config's ``viewer: {type: NAME, ...}`` section
+    (or ``mononav run --viewer NAME[:MODE]``) from the entry-point group ``mononav.viewers``.
+
+    It is a hook plugin with parameters: the runner builds it as ``cls(params, context)`` (with
+    ``context.output_dir`` the run folder) and registers the instance with the run's plugin
+    manager, so its methods marked with ``mononav_core.hooks.hookimpl`` receive the lifecycle
+    hooks (``mononav_run_start``, ``mononav_frame_processed``, ...). ``close()`` is called after
+    the run. Off when the section is absent: a run without a viewer pays nothing for it."""
+
+
 @dataclass(frozen=True)
 class SetpointLimits:
     """What a vehicle accepts; the loop refuses (or, with ``run.setpoint_limits: clamp``, clamps)
@@ -324,3 +359,15 @@ class Vehicle(Component):
     def finished(self) -> bool:
         """True when the vehicle has nothing more to give (end of a recording)."""
         return False
+
+    # -- playback (vehicles that provide PLAYBACK) ---------------------------------------------
+    @classmethod
+    def playback_params(cls, request: PlaybackRequest) -> dict:
+        """Params (a config section body, without ``type``) that make this vehicle play
+        ``request.path``. Only vehicles whose ``provides`` has :data:`PLAYBACK` implement it."""
+        raise NotImplementedError(f"{cls.__name__} does not play recordings (it does not provide {PLAYBACK!r})")
+
+    def playback_recording(self) -> "Optional[Recording]":
+        """The recording being played (:class:`mononav_core.datasets.recording.Recording`), or
+        None for a vehicle that does not play one."""
+        return None

@@ -13,13 +13,15 @@ from typing import Optional
 
 import numpy as np
 
-from .camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict
+from .camera import CameraModel, PinholeCamera, camera_from_spec
 from .config import RetargetSettings
 from .errors import ConfigError, PluginFailure, plugin_call
 from .geometry import check_rigid
 from .interfaces import GROUND_TRUTH, DepthEstimator, MapBackend
 from .retarget import Retargeter
 from .types import DepthImage, Observation, View
+
+__all__ = ["FramePipeline", "FrameRecord", "PluginFailure", "resolve_view_camera"]
 
 
 @dataclass(frozen=True)
@@ -36,15 +38,11 @@ def resolve_view_camera(settings: RetargetSettings, depth: DepthEstimator, vehic
     """The pinhole camera views are rendered in: the config's, else the estimator's, else the
     vehicle camera without distortion."""
     cam = settings.camera
-    if isinstance(cam, dict):
-        try:
-            return camera_from_dict(cam).pinhole()
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"retarget.camera: {exc}") from None
     if cam != "auto":
-        if cam not in NAMED_CAMERAS:
-            raise ConfigError(f"retarget.camera: unknown camera {cam!r}; expected 'auto', a camera dict or one of {sorted(NAMED_CAMERAS)}")
-        return NAMED_CAMERAS[cam].pinhole()
+        try:
+            return camera_from_spec(cam, "retarget.camera").pinhole()
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     wanted = depth.input_camera
     return wanted if wanted is not None else vehicle_camera.pinhole()
 

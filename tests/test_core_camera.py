@@ -7,9 +7,11 @@ import pytest
 
 from core_helpers import DEMO
 from mononav_core.camera import (
-    KINECT, WOLFWHOOP_WT05, FisheyeCamera, PinholeCamera, RadTanCamera, camera_from_dict, load_intrinsics_json,
+    KINECT, FisheyeCamera, PinholeCamera, RadTanCamera, camera_from_dict, load_intrinsics_json,
     save_intrinsics_json,
 )
+
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 
 MODELS = [
     KINECT,
@@ -84,6 +86,7 @@ def test_bad_intrinsics_file_names_the_file(tmp_path):
 
 @pytest.mark.skipif(not DEMO.exists(), reason="shared demo dataset (../shared/datasets/mononav-demo-hallway) not present")
 def test_demo_intrinsics_match_shipped_wolfwhoop_numbers():
-    cam = load_intrinsics_json(DEMO / "intrinsics.json")
+    # The original's file has no size keys: the size comes from its images.
+    cam = load_intrinsics_json(DEMO / "intrinsics.json", image_dir=DEMO / "crazyflie-rgb-images")
     assert isinstance(cam, RadTanCamera)
     assert cam == WOLFWHOOP_WT05

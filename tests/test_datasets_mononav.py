@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mononav_core.camera import KINECT, WOLFWHOOP_WT05
+from mononav_core.camera import KINECT
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.datasets import detect_format, read_recording
 from mononav_core.datasets.mononav import (
     MonoNavWriter,

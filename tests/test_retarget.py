@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mononav_core.camera import KINECT, WOLFWHOOP_WT05, FisheyeCamera, PinholeCamera
+from mononav_core.camera import KINECT, FisheyeCamera, PinholeCamera
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.geometry import make_transform, transform_points
 from mononav_core.retarget import Retargeter, view_rotation
 from mononav_core.types import DepthImage, Frame
@@ -186,7 +187,7 @@ def edge_curvatures(gray: np.ndarray, valid: np.ndarray, min_extent_px: float) -
 def test_demo_hallway_edges_are_straight_in_every_view():
     from mononav_core.camera import load_intrinsics_json
 
-    cam = load_intrinsics_json(DEMO / "intrinsics.json")
+    cam = load_intrinsics_json(DEMO / "intrinsics.json", image_dir=DEMO / "crazyflie-rgb-images")
     r = Retargeter(cam, KINECT, THREE_VIEWS)
     files = sorted((DEMO / "crazyflie-rgb-images").glob("*.jpg"))[::10]
     assert len(files) >= 5

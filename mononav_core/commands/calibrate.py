@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import logging
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..errors import InputError
+
+log = logging.getLogger(__name__)
 
 MIN_VIEWS = 3  # fewer views leave the intrinsics under-determined
 _SUBPIX_CRITERIA = (3, 100, 1e-4)  # cv2.TERM_CRITERIA_EPS | MAX_ITER, 100 iterations, 1e-4 px
@@ -159,17 +162,18 @@ def _expand(patterns: Sequence[str]) -> list[Path]:
 
 
 def _target_camera(name: str):
-    from ..camera import NAMED_CAMERAS, load_intrinsics_json
+    from ..camera import camera_from_spec, camera_names, load_intrinsics_json
 
-    if name in NAMED_CAMERAS:
-        return NAMED_CAMERAS[name].pinhole()
     path = Path(name)
     if path.suffix == ".json":
         try:
             return load_intrinsics_json(path).pinhole()
         except ValueError as exc:
             raise InputError(str(exc)) from None
-    raise InputError(f"--target {name!r}: expected one of {sorted(NAMED_CAMERAS)} or an intrinsics .json file")
+    try:
+        return camera_from_spec(name, "--target").pinhole()
+    except ValueError as exc:
+        raise InputError(f"{exc} or an intrinsics .json file (named: {', '.join(camera_names())})") from None
 
 
 def _positive(kind):
@@ -199,7 +203,7 @@ def run_calibrate(args) -> int:
     square_m = args.square_mm / 1000.0
     result = calibrate_images(images, names, args.cols, args.rows, square_m, model=args.model)
     for name in result.rejected:
-        print(f"mononav: warning: {name}: chessboard not found, image not used", file=sys.stderr)
+        log.warning("%s: chessboard not found, image not used", name)
     cam = result.camera
     K_new, roi = new_camera_matrix(cam)
     output = Path(args.output)

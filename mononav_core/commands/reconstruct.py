@@ -17,15 +17,19 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import os
+import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-from ..errors import ConfigError, InputError
-from ..interfaces import GROUND_TRUTH, DepthEstimator, Params
+from ..errors import ConfigError, InputError, MonoNavError
+from ..interfaces import GROUND_TRUTH, PLAYBACK, DepthEstimator, Params, PlaybackRequest
+from ..progress import progress_enabled
 from ..types import DepthImage, Setpoint, View
 
 RECORDED_DEPTH = "recorded"
@@ -37,7 +41,10 @@ DEFAULT_CONFIG = {
     "planner": {"type": "primitives"},
     "retarget": {"camera": "kinect"},
 }
-_IGNORED_SETPOINT = Setpoint(0.0, 0.0, 0.0, 0.0, 0.0)  # the dataset vehicle ignores commands
+_IGNORED_SETPOINT = Setpoint(0.0, 0.0, 0.0, 0.0, 0.0)  # a playback vehicle ignores commands
+# What reconstruct writes into its output folder (an earlier run's are never merged with new ones).
+OUTPUT_NAMES = ("reconstruct.json", "top_down.png", "config.yaml", "kinect-rgb-images", "kinect-depth-images")
+log = logging.getLogger(__name__)
 
 
 class RecordedDepth(DepthEstimator):
@@ -60,22 +67,53 @@ def registry_with_recorded_depth(registry=None):
     return registry
 
 
+def find_player(registry, preferred: Optional[str] = None) -> str:
+    """The vehicle plugin that plays recordings: ``preferred`` when given (it must provide
+    ``playback``), else the one installed vehicle that provides it (imported to ask)."""
+    from ..plugins import PluginRegistry  # noqa: F401  (type of registry)
+
+    def plays(name: str) -> bool:
+        return PLAYBACK in getattr(registry.load("vehicles", name), "provides", frozenset())
+
+    if preferred is not None:
+        if not plays(preferred):
+            raise ConfigError(f"vehicle {preferred!r} does not play recordings (it does not provide {PLAYBACK!r})")
+        return preferred
+    players, broken = [], []
+    for name in registry.names("vehicles"):
+        try:
+            if plays(name):
+                players.append(name)
+        except MonoNavError as exc:  # a broken robot plugin must not block offline work: say so
+            broken.append(name)
+            log.warning("%s (skipped while looking for a playback vehicle)", exc)
+    if not players:
+        extra = f"; broken: {', '.join(broken)}" if broken else ""
+        raise ConfigError(f"no installed vehicle plugin provides {PLAYBACK!r} (installed: "
+                          f"{', '.join(registry.names('vehicles')) or 'none'}{extra}); install mononav-vehicles")
+    if len(players) > 1:
+        raise ConfigError(f"several vehicle plugins play recordings ({', '.join(players)}); choose one with --player NAME")
+    return players[0]
+
+
 def recording_config(
     dataset,
     config_path: Optional[Path],
     overrides: Sequence[str],
     registry,
-    vehicle: Optional[dict] = None,
+    request: Optional[PlaybackRequest] = None,
     use_recorded_depth: bool = False,
     base: Optional[dict] = None,
     source: str = "<defaults>",
     config_dir: Optional[Path] = None,
+    player: Optional[str] = None,
 ):
     """A validated config whose vehicle plays ``dataset``.
 
     The config comes from ``config_path``, else ``base``, else :data:`DEFAULT_CONFIG`; its
-    vehicle section is replaced by the ``dataset`` vehicle (keeping its keys if it already was
-    one), then ``--set`` overrides apply (so ``vehicle.stride=2`` works).
+    vehicle section is replaced by a playback vehicle's (keeping its keys if it already was
+    one: ``player``, else the config's vehicle when it plays recordings, else the installed
+    one that does), then ``--set`` overrides apply (so ``vehicle.stride=2`` works).
     """
     from ..config import apply_overrides, load_yaml, resolve_config
 
@@ -85,11 +123,20 @@ def recording_config(
     else:
         data = copy.deepcopy(base if base is not None else DEFAULT_CONFIG)
         config_dir = Path(config_dir) if config_dir is not None else Path.cwd()
+    request = request if request is not None else PlaybackRequest(Path(dataset))
+    request = replace(request, path=Path(dataset), recorded_depth=use_recorded_depth or request.recorded_depth)
     old = data.get("vehicle")
-    section = dict(old) if isinstance(old, dict) and old.get("type") == "dataset" else {"type": "dataset"}
-    section["path"] = str(Path(dataset).resolve())
-    section.update(vehicle or {})
-    data["vehicle"] = section
+    old_type = old.get("type") if isinstance(old, dict) else None
+    if player is None and isinstance(old_type, str) and old_type in registry.names("vehicles"):
+        try:
+            if PLAYBACK in getattr(registry.load("vehicles", old_type), "provides", frozenset()):
+                player = old_type
+        except MonoNavError:
+            pass  # the config's (live) vehicle is broken here: it is replaced anyway
+    player = find_player(registry, player)
+    section = {k: v for k, v in old.items() if k != "type"} if old_type == player else {}
+    section.update(registry.load("vehicles", player).playback_params(request))
+    data["vehicle"] = {"type": player, **section}
     if use_recorded_depth:
         data["depth"] = {"type": RECORDED_DEPTH}
     try:
@@ -99,18 +146,12 @@ def recording_config(
     return resolve_config(data, registry, source=source, config_dir=config_dir)
 
 
-def vehicle_overrides(args, use_recorded_depth: bool) -> dict:
-    """Dataset-vehicle keys from command-line options."""
-    out = {}
-    if getattr(args, "format", None) and args.format != "auto":
-        out["format"] = args.format
-    if getattr(args, "lenient", False):
-        out["lenient"] = True
-    if getattr(args, "stride", None):
-        out["stride"] = args.stride
-    if getattr(args, "max_frames", None):
-        out["stop"] = args.max_frames
-    return out
+def playback_request(args, use_recorded_depth: bool) -> PlaybackRequest:
+    """The frame selection of the command-line options (the path is filled in later)."""
+    fmt = getattr(args, "format", None) or "auto"
+    return PlaybackRequest(path=Path("."), format=fmt, lenient=bool(getattr(args, "lenient", False)),
+                           stride=getattr(args, "stride", None), max_frames=getattr(args, "max_frames", None),
+                           recorded_depth=use_recorded_depth)
 
 
 def check_writable(folder: Path, what: str = "--output") -> None:
@@ -123,6 +164,28 @@ def check_writable(folder: Path, what: str = "--output") -> None:
         raise InputError(f"{folder}: cannot write there (read-only); choose another folder with {what}")
 
 
+def prepare_output(folder: Path, overwrite: bool = False, names: Sequence[str] = OUTPUT_NAMES,
+                   what: str = "--output") -> None:
+    """Make ``folder`` ready for a command's outputs, in one line when it cannot be: a file in
+    the way, no write permission, or an earlier run's outputs there (refused unless
+    ``overwrite``, which removes them first so stale frames never mix with new ones)."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder}: {what} is a file, expected a folder")
+    check_writable(folder, what)
+    stale = [n for n in names if (folder / n).exists()]
+    if stale and not overwrite:
+        raise InputError(f"{folder}: already holds outputs of an earlier run ({', '.join(stale)}); "
+                         f"pass --overwrite to replace them or choose another {what}")
+    for n in stale:
+        target = folder / n
+        shutil.rmtree(target) if target.is_dir() and not target.is_symlink() else target.unlink()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{folder}: cannot create the {what} folder ({exc.strerror or exc})") from None
+
+
 def identity_view_index(pipeline) -> Optional[int]:
     """The view whose pose is the frame's (the one the MonoNav kinect-* folders hold), if any."""
     for i, table in enumerate(pipeline.retargeter.tables):
@@ -131,33 +194,35 @@ def identity_view_index(pipeline) -> Optional[int]:
     return None
 
 
-def reconstruct(config, output: Path, progress: bool = False, write_derived: bool = True, stream=None) -> dict:
+def reconstruct(config, output: Path, progress: bool = False, write_derived: bool = True, stream=None,
+                overwrite: bool = False) -> dict:
     """Fuse every frame of the config's dataset vehicle; write the outputs; return the figures."""
     from ..datasets.mononav import MonoNavWriter
     from ..loop import StageTimer, build_components
     from ..pipeline import FramePipeline
 
     output = Path(output)
-    check_writable(output)
-    output.mkdir(parents=True, exist_ok=True)
+    prepare_output(output, overwrite=overwrite)
     components = build_components(config, output)
     try:
         vehicle = components.vehicle
-        recording = getattr(vehicle, "recording", None)
-        if components.names["depth"] == RECORDED_DEPTH and not (recording is not None and GROUND_TRUTH in vehicle.provides):
+        recording = vehicle.playback_recording()
+        if recording is None:
+            raise ConfigError(f"{config.source}: vehicle {components.names['vehicle']!r} plays no recording "
+                              f"(reconstruct needs a vehicle that provides {PLAYBACK!r})")
+        if components.names["depth"] == RECORDED_DEPTH and GROUND_TRUTH not in vehicle.provides:
             raise InputError(
-                f"{config.components['vehicle'].params.path}: --use-recorded-depth needs depth in the camera of the "
+                f"{recording.path}: --use-recorded-depth needs depth in the camera of the "
                 "played images (TUM depth, or MonoNav kinect-depth-images with vehicle.images=kinect)"
             )
         pipeline = FramePipeline(vehicle.camera, components.depth, components.map, config.retarget, names=components.names)
         derived_view = identity_view_index(pipeline) if write_derived else None
         writer = MonoNavWriter(output) if derived_view is not None else None
         if write_derived and derived_view is None:
-            print("mononav: warning: no un-rotated view (retarget.views_yaw_deg has no 0 at pitch 0): kinect-* folders not written",
-                  file=stream or sys.stderr)
+            log.warning("no un-rotated view (retarget.views_yaw_deg has no 0 at pitch 0): kinect-* folders not written")
         timer = StageTimer()
         positions, valid_fractions, frame_indices = [], [], []
-        total = len(recording) if recording is not None else None
+        total = len(recording)
         from tqdm import tqdm
 
         bar = tqdm(total=total, unit="frame", desc="reconstruct", disable=not progress, file=stream or sys.stderr)
@@ -184,18 +249,18 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
 
         occupied = map_.occupied_points()
         plot_top_down(output / "top_down.png", occupied, {"camera path": path}, path[0] if len(path) else None, None,
-                      title=f"{Path(str(config.components['vehicle'].params.path)).name}: {len(path)} frames, "
+                      title=f"{Path(recording.path).name}: {len(path)} frames, "
                             f"{components.names['depth']} depth, {components.names['map']} map")
         artifacts["top_down"] = str(output / "top_down.png")
         if writer is not None:
             artifacts["derived"] = [str(output / "kinect-rgb-images"), str(output / "kinect-depth-images")]
         (output / "config.yaml").write_text(config.to_yaml())
         summary = {
-            "dataset": str(config.components["vehicle"].params.path),
-            "format": recording.format if recording is not None else None,
+            "dataset": str(recording.path),
+            "format": recording.format,
             "frames": len(path),
             "frame_indices": [int(i) for i in frame_indices],
-            "skipped": list(recording.skipped) if recording is not None else [],
+            "skipped": list(recording.skipped),
             "plugins": dict(components.names),
             "view_camera": pipeline.view_camera.to_dict(),
             "views_per_frame": len(pipeline.retargeter.tables),
@@ -231,31 +296,42 @@ def add_dataset_arguments(p) -> None:
     p.add_argument("--lenient", action="store_true", help="skip frames with missing or malformed files (with a warning)")
     p.add_argument("--stride", type=int, help="use every N-th frame")
     p.add_argument("--max-frames", type=int, help="use at most this many frames (from the start)")
+    p.add_argument("--player", metavar="VEHICLE", help="the vehicle plugin that plays the recording "
+                   "(default: the installed one that provides 'playback')")
+    p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run in the output folder")
+
+
+def check_dataset_folder(dataset: Path, what: str = "dataset") -> None:
+    """One line when the recording folder is missing or cannot be read."""
+    if not dataset.exists():
+        raise InputError(f"{dataset}: {what} folder not found")
+    if not dataset.is_dir():
+        raise InputError(f"{dataset}: {what} is a file, expected a recording folder")
+    try:
+        next(iter(os.scandir(dataset)), None)
+    except OSError as exc:
+        raise InputError(f"{dataset}: cannot read the {what} folder ({exc.strerror or exc})") from None
 
 
 def run_reconstruct(args) -> int:
+    from ..cli import _registry
+
     dataset = Path(args.dataset)
-    if not dataset.is_dir():
-        raise InputError(f"{dataset}: dataset folder not found")
+    check_dataset_folder(dataset)
     if (dataset / "recording").is_dir() and (dataset / "config.yaml").is_file():
         dataset = dataset / "recording"  # a run folder: its recorded frames
     if args.stride is not None and args.stride < 1:
         raise InputError(f"--stride: expected a positive integer, got {args.stride}")
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames: expected a positive integer, got {args.max_frames}")
-    registry = registry_with_recorded_depth()
-    vehicle = vehicle_overrides(args, args.use_recorded_depth)
-    if args.use_recorded_depth:
-        from ..datasets import detect_format
-
-        fmt = args.format if args.format != "auto" else detect_format(dataset)
-        if fmt == "mononav":
-            vehicle["images"] = "kinect"  # the MonoNav depth is in the kinect camera, with its own images
-    config = recording_config(dataset, args.config, args.overrides, registry, vehicle, args.use_recorded_depth)
+    registry = registry_with_recorded_depth(_registry(args))
+    request = playback_request(args, args.use_recorded_depth)
+    config = recording_config(dataset, args.config, args.overrides, registry, request, args.use_recorded_depth,
+                              player=args.player)
     output = Path(args.output) if args.output else dataset
-    progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+    progress = progress_enabled(config.output.progress)
     write_derived = not args.no_derived and not (args.use_recorded_depth and output.resolve() == dataset.resolve())
-    summary = reconstruct(config, output, progress=progress, write_derived=write_derived)
+    summary = reconstruct(config, output, progress=progress, write_derived=write_derived, overwrite=args.overwrite)
     print(
         f"frames={summary['frames']} depth={summary['plugins']['depth']} map={summary['plugins']['map']} "
         f"valid_depth={summary['valid_depth_fraction_mean']} occupied_points={summary['occupied_points']} "

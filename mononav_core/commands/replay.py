@@ -29,20 +29,26 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError, MonoNavError
+from ..errors import ConfigError, InputError, MonoNavError
+from ..progress import progress_enabled
 from ..types import Plan, Stop
 from .reconstruct import (
     _IGNORED_SETPOINT,
     _json_default,
     add_dataset_arguments,
     check_writable,
+    prepare_output,
+    playback_request,
     recording_config,
     registry_with_recorded_depth,
-    vehicle_overrides,
 )
 
 CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "result", "chosen_index",
                "feasible", "candidates", "reason"]
+
+
+# What replay writes (an earlier replay's are replaced only with --overwrite).
+REPLAY_OUTPUTS = ("replay.csv", "replay.json", "replay.mp4", "frames", "config.yaml")
 
 
 def find_run(folder: Path) -> Optional[dict]:
@@ -137,6 +143,7 @@ def replay(
     every: int = 1,
     progress: bool = False,
     stream=None,
+    overwrite: bool = False,
 ) -> dict:
     """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames."""
     from tqdm import tqdm
@@ -147,13 +154,15 @@ def replay(
     if mode not in ("incremental", "final"):
         raise ValueError(f"mode must be incremental or final, got {mode!r}")
     output = Path(output)
-    check_writable(output)
-    output.mkdir(parents=True, exist_ok=True)
+    prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS)
     components = build_components(config, output, uses_depth=(mode != "final"))
     drawer = writer = None
     try:
         vehicle, planner = components.vehicle, components.planner
-        recording = vehicle.recording
+        recording = vehicle.playback_recording()
+        if recording is None:
+            raise ConfigError(f"{config.source}: vehicle {components.names['vehicle']!r} plays no recording "
+                              f"(replay needs a vehicle that provides 'playback')")
         map_ = components.map
         map_source = "incremental"
         pipeline = FramePipeline(vehicle.camera, components.depth, map_, config.retarget, names=components.names)
@@ -244,7 +253,7 @@ def replay(
             key = str(r["chosen_index"]) if r["chosen_index"] != "" else "path"
             chosen_counts[key] = chosen_counts.get(key, 0) + 1
         summary = {
-            "dataset": str(config.components["vehicle"].params.path),
+            "dataset": str(recording.path),
             "mode": mode,
             "map_source": map_source,
             "steps": len(rows),
@@ -282,23 +291,20 @@ def run_replay(args) -> int:
             raise InputError(f"--{name.replace('_', '-')}: expected a positive integer, got {value}")
     if args.fps <= 0:
         raise InputError(f"--fps: expected a positive number, got {args.fps}")
-    registry = registry_with_recorded_depth()
+    from ..cli import _registry
+
+    registry = registry_with_recorded_depth(_registry(args))
     run = find_run(source)
     dataset = run["recording"] if run else source
-    vehicle = vehicle_overrides(args, args.use_recorded_depth)
-    if args.use_recorded_depth:
-        from ..datasets import detect_format
-
-        if (args.format if args.format != "auto" else detect_format(dataset)) == "mononav":
-            vehicle["images"] = "kinect"
+    request = playback_request(args, args.use_recorded_depth)
     base = None
     if run and args.config is None:
         from ..config import load_yaml
 
         base = load_yaml(run["config"])
-    config = recording_config(dataset, args.config, args.overrides, registry, vehicle, args.use_recorded_depth,
+    config = recording_config(dataset, args.config, args.overrides, registry, request, args.use_recorded_depth,
                               base=base, source=str(run["config"]) if base is not None else "<defaults>",
-                              config_dir=source if base is not None else None)
+                              config_dir=source if base is not None else None, player=args.player)
     goal = None
     if run and config.run.goal_m == "vehicle" and run["summary"].get("goal_world_m") is not None:
         goal = np.asarray(run["summary"]["goal_world_m"], dtype=float)  # the live run's goal
@@ -310,9 +316,10 @@ def run_replay(args) -> int:
             raise InputError(f"{source / 'summary.json'}: the run saved no map (artifacts.map missing)")
         map_file = Path(saved)
     output = Path(args.output) if args.output else source / "replay"
-    progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+    progress = progress_enabled(config.output.progress)
     summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
-                     video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress)
+                     video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
+                     overwrite=args.overwrite)
     print(f"steps={summary['steps']} plans={summary['plans']} stops={summary['stops']} mode={mode} "
           f"map={summary['map_source']} chosen={summary['chosen_counts']}")
     print(f"outputs: {output}")

@@ -271,7 +271,7 @@ def read_mononav(
         if not intrinsics.exists():
             raise InputError(f"{intrinsics}: missing (the raw camera calibration; write one with `mononav calibrate`)")
         try:
-            camera = load_intrinsics_json(intrinsics)
+            camera = load_intrinsics_json(intrinsics, image_dir=folder / RGB_DIR)  # the original's has no size
         except ValueError as exc:
             raise InputError(str(exc)) from None
     skipped: list[str] = []
@@ -285,7 +285,7 @@ def read_mononav(
     if depths:
         kinect_json = folder / KINECT_INTRINSICS
         try:
-            depth_camera = load_intrinsics_json(kinect_json).pinhole() if kinect_json.exists() else KINECT
+            depth_camera = load_intrinsics_json(kinect_json, image_dir=folder / KINECT_RGB_DIR).pinhole() if kinect_json.exists() else KINECT
         except ValueError as exc:
             raise InputError(str(exc)) from None
     timestamps = _read_timestamps(folder / TIMESTAMPS, lenient, skipped)

@@ -171,7 +171,7 @@ def read_tum(
     if camera is None:
         intrinsics = folder / "intrinsics.json"
         try:
-            camera = load_intrinsics_json(intrinsics) if intrinsics.exists() else KINECT
+            camera = load_intrinsics_json(intrinsics, image_dir=folder / "rgb") if intrinsics.exists() else KINECT
         except ValueError as exc:
             raise InputError(str(exc)) from None
     skipped: list[str] = []

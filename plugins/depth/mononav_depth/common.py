@@ -2,28 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Union
-
 import numpy as np
 
-from mononav_core.camera import NAMED_CAMERAS, PinholeCamera, camera_from_dict
+from mononav_core.camera import CameraSpec, PinholeCamera, camera_from_spec
 from mononav_core.errors import InputError
 from mononav_core.types import View
 
-# Param type of ``input_camera``: a named camera ("kinect") or a camera dict (model, width, ...).
-CameraSpec = Union[str, dict]
+__all__ = ["CameraSpec", "resolve_input_camera", "validate_camera_spec", "check_view_image"]
 
 
 def resolve_input_camera(spec: CameraSpec, key: str = "input_camera") -> PinholeCamera:
     """The pinhole camera a params value names; ValueError (pydantic shows it as one line) if bad."""
-    if isinstance(spec, str):
-        if spec not in NAMED_CAMERAS:
-            raise ValueError(f"{key}: unknown camera {spec!r}; expected one of {sorted(NAMED_CAMERAS)} or a camera dict")
-        return NAMED_CAMERAS[spec].pinhole()
-    try:
-        return camera_from_dict(spec).pinhole()
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{key}: not a camera ({exc})") from None
+    return camera_from_spec(spec, key).pinhole()
 
 
 def validate_camera_spec(spec: CameraSpec) -> CameraSpec:

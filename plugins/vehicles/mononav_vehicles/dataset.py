@@ -26,7 +26,7 @@ from mononav_core.datasets import read_recording
 from mononav_core.errors import InputError
 from mononav_core.frames import camera_mount
 from mononav_core.geometry import invert
-from mononav_core.interfaces import GROUND_TRUTH, Params, Vehicle
+from mononav_core.interfaces import GROUND_TRUTH, PLAYBACK, Params, PlaybackRequest, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
 
@@ -63,12 +63,36 @@ class DatasetVehicle(Vehicle):
     """Plays recorded frames and poses; see the module docstring."""
 
     Params = DatasetParams
-    provides = frozenset({GROUND_TRUTH})  # per instance: only when the recording has matching depth
+    provides = frozenset({PLAYBACK, GROUND_TRUTH})  # ground truth per instance: only with matching depth
 
     @classmethod
     def combination_test_params(cls):
         """A small generated recording with depth (written once to the temp folder)."""
         return {"path": str(synthetic_recording()), "images": "kinect"}
+
+    @classmethod
+    def playback_params(cls, request: PlaybackRequest) -> dict:
+        """The core's dataset commands: play ``request.path``; with recorded depth, a MonoNav
+        recording plays its kinect images (the camera its depth is in)."""
+        out: dict = {"path": str(Path(request.path).resolve())}
+        if request.format != "auto":
+            out["format"] = request.format
+        if request.lenient:
+            out["lenient"] = True
+        if request.stride:
+            out["stride"] = int(request.stride)
+        if request.max_frames:
+            out["stop"] = int(request.max_frames)
+        if request.recorded_depth:
+            from mononav_core.datasets import detect_format
+
+            fmt = request.format if request.format != "auto" else detect_format(request.path)
+            if fmt == "mononav":
+                out["images"] = "kinect"
+        return out
+
+    def playback_recording(self):
+        return self.recording
 
     def __init__(self, params=None, context=None):
         super().__init__(params, context)
@@ -76,7 +100,9 @@ class DatasetVehicle(Vehicle):
         kwargs = {}
         if p.intrinsics is not None:
             try:
-                kwargs["camera"] = load_intrinsics_json(p.intrinsics)
+                # A file without size keys takes it from the recording's images (MonoNav, TUM).
+                images = next((d for d in (Path(p.path) / "crazyflie-rgb-images", Path(p.path) / "rgb") if d.is_dir()), None)
+                kwargs["camera"] = load_intrinsics_json(p.intrinsics, image_dir=images)
             except ValueError as exc:
                 raise InputError(str(exc)) from None
         fmt = p.format
@@ -106,7 +132,7 @@ class DatasetVehicle(Vehicle):
         # Depth is ground truth for the played images only when it is in their camera.
         self._depth_matches = recording.has_depth and (p.images == "kinect" or recording.format == "tum")
         if not self._depth_matches:
-            self.provides = frozenset()
+            self.provides = frozenset({PLAYBACK})
         self._T_body_camera = camera_mount(np.radians(p.camera_pitch_down_deg))
         self._T_camera_body = invert(self._T_body_camera)
         self._cursor = 0

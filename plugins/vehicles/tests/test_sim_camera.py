@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mononav_core.camera import KINECT, WOLFWHOOP_WT05, PinholeCamera
+from mononav_core.camera import KINECT, PinholeCamera
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.geometry import pose_2d, transform_points
 from mononav_core.interfaces import Context
 from mononav_core.types import Setpoint

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mononav_core.camera import WOLFWHOOP_WT05
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.interfaces import Context
 from mononav_core.types import Setpoint
 from mononav_vehicles.sim import SimVehicle

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mononav_core.camera import WOLFWHOOP_WT05
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.interfaces import Context
 from mononav_core.testing.vehicles import VehicleContract
 from mononav_vehicles.sim import SimVehicle

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from mononav_core.camera import WOLFWHOOP_WT05, save_intrinsics_json
+from mononav_core.camera import save_intrinsics_json
+from mononav_vehicles.cameras import WOLFWHOOP_WT05  # the vehicles plugin's named camera
 from mononav_core.config import validate_model
 from mononav_core.errors import ConfigError, InputError
 from mononav_core.geometry import pose_2d

@@ -25,7 +25,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from mononav_core.camera import NAMED_CAMERAS, CameraModel, load_intrinsics_json
+from mononav_core.camera import CameraModel, camera_from_spec, load_intrinsics_json
 from mononav_core.errors import ConfigError
 from mononav_core.frames import camera_mount
 from mononav_core.interfaces import Context, Vehicle
@@ -83,15 +83,14 @@ class CrazyflieVehicle(Vehicle):
         if p.intrinsics_path is not None:
             path = self.context.resolve_path(p.intrinsics_path)
             try:
-                return load_intrinsics_json(path)
+                # The original's intrinsics.json has no size: the capture size when asked for.
+                return load_intrinsics_json(path, width=p.capture_width, height=p.capture_height)
             except ValueError as exc:
                 raise ConfigError(f"vehicle.intrinsics_path: {exc}") from None
-        if p.camera_name not in NAMED_CAMERAS:
-            raise ConfigError(
-                f"vehicle.camera_name: unknown camera {p.camera_name!r}; expected one of {sorted(NAMED_CAMERAS)} "
-                "or set vehicle.intrinsics_path"
-            )
-        return NAMED_CAMERAS[p.camera_name]
+        try:
+            return camera_from_spec(p.camera_name, "vehicle.camera_name")
+        except ValueError as exc:
+            raise ConfigError(f"{exc} (or set vehicle.intrinsics_path)") from None
 
     # -- Vehicle interface: properties -----------------------------------------------------------
     @property

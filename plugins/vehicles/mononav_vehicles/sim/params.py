@@ -13,7 +13,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from mononav_core.camera import NAMED_CAMERAS, CameraModel, PinholeCamera, camera_from_dict, load_intrinsics_json
+from mononav_core.camera import CameraModel, PinholeCamera, camera_from_dict, camera_from_spec, load_intrinsics_json
 from mononav_core.config import ConfigPath
 from mononav_core.interfaces import Params
 
@@ -166,14 +166,13 @@ def resolve_camera(spec, config_dir: Optional[Path] = None) -> CameraModel:
     if isinstance(spec, dict):
         return camera_from_dict(spec)
     if isinstance(spec, str):
-        if spec in NAMED_CAMERAS:
-            return NAMED_CAMERAS[spec]
         if spec.endswith(".json"):
             p = Path(spec).expanduser()
             if not p.is_absolute() and config_dir is not None:
                 p = Path(config_dir) / p
             return load_intrinsics_json(p)
-        raise ValueError(f"unknown camera {spec!r}; expected one of {sorted(NAMED_CAMERAS)}, a camera dict or an intrinsics.json path")
+        # Named cameras: the core's and those plugins contribute (wolfwhoop-wt05: this distribution's).
+        return camera_from_spec(spec, "camera")
     raise ValueError(f"expected a camera name, dict or intrinsics.json path, got {type(spec).__name__}")
 
 
