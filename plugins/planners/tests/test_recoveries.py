@@ -106,6 +106,20 @@ def test_back_off_retraces_the_flown_path_backwards_at_slow_speed():
     assert np.abs(path[:, 1]).max() < 1e-9  # on the flown line
 
 
+def test_back_off_is_not_spent_on_the_jitter_of_a_hover():
+    """The estimate wanders a few cm while the vehicle hovers and yaws (a scan): the retreat
+    still goes its distance back along where the vehicle came from."""
+    rng = np.random.default_rng(3)
+    jitter = np.concatenate([np.zeros((80, 2)), np.full((80, 1), Z)], axis=1)
+    jitter[:, :2] += np.cumsum(rng.normal(0, 0.01, size=(80, 2)), axis=0).clip(-0.06, 0.06)
+    flown = np.concatenate([hallway_flown(), jitter])
+    here = jitter[-1]
+    state = state_at(here[0], here[1], Z)
+    plan = BackOffRecovery(BackOffRecovery.Params(distance_m=0.6)).attempt(request(state, blocked_hallway(), flown=flown))
+    path, _ = assert_flies_its_path(plan, state)
+    assert path[-1, 0] < -0.45 and abs(path[-1, 1]) < 0.07
+
+
 def test_back_off_follows_a_bent_path_and_keeps_the_heading():
     # Flown: along +y, then turned to +x; the vehicle now heads +x at (1, 1).
     leg1 = np.stack([np.zeros(11), np.linspace(0, 1, 11), np.full(11, Z)], axis=1)

@@ -34,6 +34,9 @@ class BackOffParams(Params):
     min_distance_m: float = Field(0.15, gt=0, description="Refuse when less than this can be retraced safely.")
     speed_m_s: float = Field(0.2, gt=0, le=1.0, description="Retreat speed (slow: the camera looks the other way).")
     step_s: float = Field(0.1, gt=0, le=1.0, description="Longest setpoint duration.")
+    path_resolution_m: float = Field(
+        0.2, gt=0, le=1.0, description="Flown points closer than this to the previous waypoint are skipped (estimate jitter)."
+    )
     body_radius_m: float = Field(0.07, gt=0, description="The clearance of the retreat never goes below this.")
     max_attempts: int = Field(2, ge=1, description="Retreats per blocked spell.")
     on_codes: list[StopCode] = Field(
@@ -41,15 +44,20 @@ class BackOffParams(Params):
     )
 
 
-def _retrace(start_m: np.ndarray, flown_m: np.ndarray, from_index: int, distance_m: float) -> tuple[np.ndarray, list[int]]:
+def _retrace(start_m: np.ndarray, flown_m: np.ndarray, from_index: int, distance_m: float,
+             resolution_m: float) -> tuple[np.ndarray, list[int]]:
     """Waypoints from ``start_m`` back along ``flown_m[from_index::-1]`` over ``distance_m``, and
-    the flown index each waypoint after the start came from (-1 for an interpolated end)."""
+    the flown index each waypoint after the start came from. Flown points closer than
+    ``resolution_m`` to the last waypoint are skipped: the estimate jitters while the vehicle
+    hovers or yaws in place, and retracing that jitter would spend the distance going nowhere."""
     points, owners = [start_m], []
     left = distance_m
     last = start_m
     for i in range(from_index, -1, -1):
         q = flown_m[i]
         step = float(np.linalg.norm(q[:2] - last[:2]))
+        if step < resolution_m and i > 0:
+            continue
         if step < 1e-6:
             continue
         if step >= left:
@@ -88,7 +96,7 @@ class BackOffRecovery(Recovery):
         if clearance_here < p.body_radius_m:
             return None
         start_index = len(flown) - 1 if self._resume_index is None else min(self._resume_index, len(flown) - 1)
-        waypoints, owners = _retrace(here, flown, start_index, p.distance_m)
+        waypoints, owners = _retrace(here, flown, start_index, p.distance_m, p.path_resolution_m)
         waypoints[:, 2] = state.height_m  # the height is held; the flown path's is the estimate's
         if len(waypoints) < 2:
             return None
