@@ -5,9 +5,8 @@ Our frames (docs/conventions.md):
 - ``body``: FLU (forward, left, up).
 - ``camera``: optical RDF (right, down, forward), as OpenCV.
 
-Foreign frames handled here:
-- the Crazyflie state estimate: FLU world, roll/pitch/yaw in degrees, with cflib's
-  ``stabilizer.pitch`` sign inverted (the original MonoNav code negated it);
+Foreign frames handled here (a robot's own conventions live in its plugin, e.g.
+``mononav_vehicles.crazyflie.frames``):
 - the MonoNav dataset world: Open3D/OpenCV style RDF (x right, y down, z forward), whose
   pose files map camera (RDF) points into that world. Facts from
   shared/datasets/mononav-demo-hallway/README.md: position (-y, -z, x) and rotation
@@ -17,9 +16,11 @@ Foreign frames handled here:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .geometry import invert, make_transform
+
+__all__ = ["M_RDF_FROM_FLU", "R_BODY_CAMERA_FORWARD", "T_BODY_CAMERA_FORWARD", "T_WORLD_MONONAV_WORLD", "camera_mount",
+           "mononav_pose_to_T_world_camera", "T_world_camera_to_mononav_pose"]
 
 # p_rdf = M_RDF_FROM_FLU @ p_flu  (x_rdf = -y_flu, y_rdf = -z_flu, z_rdf = x_flu)
 M_RDF_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
@@ -41,15 +42,6 @@ def camera_mount(pitch_down_rad: float = 0.0, translation_body_m=(0.0, 0.0, 0.0)
     return make_transform(rotation_y(pitch_down_rad) @ R_BODY_CAMERA_FORWARD, translation_body_m)
 
 
-def crazyflie_state_to_T_world_body(x_m, y_m, z_m, roll_deg, pitch_deg, yaw_deg) -> np.ndarray:
-    """T_world_body from a Crazyflie state estimate (stateEstimate.x/y/z, stabilizer.roll/pitch/yaw).
-
-    cflib reports pitch with the opposite sign of a right-handed FLU rotation, hence -pitch.
-    """
-    R = Rotation.from_euler("xyz", [roll_deg, -pitch_deg, yaw_deg], degrees=True).as_matrix()
-    return make_transform(R, (x_m, y_m, z_m))
-
-
 def mononav_pose_to_T_world_camera(pose_rdf: np.ndarray) -> np.ndarray:
     """A MonoNav dataset pose (camera RDF -> RDF world) as our T_world_camera (camera -> FLU world)."""
     return T_WORLD_MONONAV_WORLD @ np.asarray(pose_rdf, dtype=np.float64)
@@ -58,9 +50,3 @@ def mononav_pose_to_T_world_camera(pose_rdf: np.ndarray) -> np.ndarray:
 def T_world_camera_to_mononav_pose(T_world_camera: np.ndarray) -> np.ndarray:
     """Inverse of :func:`mononav_pose_to_T_world_camera`."""
     return invert(T_WORLD_MONONAV_WORLD) @ np.asarray(T_world_camera, dtype=np.float64)
-
-
-def crazyflie_state_to_mononav_pose(x_m, y_m, z_m, roll_deg, pitch_deg, yaw_deg) -> np.ndarray:
-    """The original MonoNav pose-file matrix for a Crazyflie state, camera looking forward."""
-    T_world_body = crazyflie_state_to_T_world_body(x_m, y_m, z_m, roll_deg, pitch_deg, yaw_deg)
-    return T_world_camera_to_mononav_pose(T_world_body @ T_BODY_CAMERA_FORWARD)

@@ -41,15 +41,6 @@ def test_forward_camera_axes_in_body():
     assert np.allclose(R @ [0, 1, 0], [0, 0, -1])  # image down = body down
 
 
-def test_crazyflie_state_to_mononav_pose_matches_dataset_readme():
-    # README: position (-y, -z, x) and rotation M R M^T, R from Euler 'xyz' (roll, -pitch, yaw).
-    x, y, z, roll, pitch, yaw = 1.5, -0.4, 1.0, 3.0, -5.0, 40.0
-    pose = frames.crazyflie_state_to_mononav_pose(x, y, z, roll, pitch, yaw)
-    R = Rotation.from_euler("xyz", [roll, -pitch, yaw], degrees=True).as_matrix()
-    assert np.allclose(pose[:3, 3], [-y, -z, x])
-    assert np.allclose(pose[:3, :3], M @ R @ M.T)
-
-
 def test_mononav_pose_round_trip_and_height():
     T_world_camera = pose_2d(2.0, 1.0, 1.07, 0.3) @ frames.T_BODY_CAMERA_FORWARD
     pose = frames.T_world_camera_to_mononav_pose(T_world_camera)

@@ -10,12 +10,8 @@ import pytest
 from pydantic import ValidationError
 from scipy.spatial.transform import Rotation
 
-from mononav_core.frames import (
-    T_BODY_CAMERA_FORWARD,
-    crazyflie_state_to_mononav_pose,
-    crazyflie_state_to_T_world_body,
-    mononav_pose_to_T_world_camera,
-)
+from mononav_core.frames import T_BODY_CAMERA_FORWARD, mononav_pose_to_T_world_camera
+from mononav_vehicles.crazyflie.frames import crazyflie_state_to_mononav_pose, crazyflie_state_to_T_world_body
 from mononav_core.geometry import invert
 from mononav_vehicles.crazyflie.hover_command import hover_command
 from mononav_vehicles.crazyflie.manual import KEY_BINDINGS, manual_primitive
@@ -143,3 +139,12 @@ def test_params_defaults_are_the_paper_hardware_and_bad_values_are_named():
     assert CrazyflieParams(camera_source="2").resolved_camera_source(Path("/x")) == 2
     assert CrazyflieParams(camera_source="v.avi").resolved_camera_source(Path("/x")) == "/x/v.avi"
     assert CrazyflieParams(camera_source="rtsp://h/s").resolved_camera_source(Path("/x")) == "rtsp://h/s"
+
+
+def test_crazyflie_state_to_mononav_pose_matches_dataset_readme():
+    # README: position (-y, -z, x) and rotation M R M^T, R from Euler 'xyz' (roll, -pitch, yaw).
+    x, y, z, roll, pitch, yaw = 1.5, -0.4, 1.0, 3.0, -5.0, 40.0
+    pose = crazyflie_state_to_mononav_pose(x, y, z, roll, pitch, yaw)
+    R = Rotation.from_euler("xyz", [roll, -pitch, yaw], degrees=True).as_matrix()
+    assert np.allclose(pose[:3, 3], [-y, -z, x])
+    assert np.allclose(pose[:3, :3], M @ R @ M.T)

@@ -146,3 +146,25 @@ def test_staleness_counts_from_the_flight_start_when_nothing_came():
     assert staleness("camera", None, 10.0, 10.5, 1.0) is None
     assert staleness("camera", None, 10.0, 11.5, 1.0).startswith("camera timeout")
     assert staleness("camera", 11.2, 10.0, 11.5, 1.0) is None
+
+
+class _Part:
+    def __init__(self, fails: bool):
+        self.fails, self.closed = fails, False
+
+    def close(self):
+        self.closed = True
+        if self.fails:
+            raise OSError("device gone")
+
+
+def test_close_reports_a_failing_part_after_closing_the_others(tmp_path):
+    from mononav_vehicles.crazyflie.errors import CrazyflieError
+
+    vehicle = support.build_vehicle(tmp_path, "radio://0/80/2M/E7E7E7E7E7")
+    keys, frames, link = _Part(False), _Part(True), _Part(False)
+    vehicle._keys, vehicle._frames, vehicle._link = keys, frames, link
+    with pytest.raises(CrazyflieError, match="closing the Crazyflie failed: camera: OSError: device gone"):
+        vehicle.close()
+    assert keys.closed and frames.closed and link.closed  # one failure does not leave the radio open
+    vehicle.close()  # safe to call twice

@@ -17,7 +17,7 @@ pytest.importorskip("cv2")
 import crazyflie_test_support as support  # noqa: E402
 fake = support.fake
 
-from mononav_core.frames import crazyflie_state_to_T_world_body  # noqa: E402
+from mononav_vehicles.crazyflie.frames import crazyflie_state_to_T_world_body  # noqa: E402
 from mononav_core.types import Setpoint  # noqa: E402
 from mononav_vehicles.crazyflie.errors import CrazyflieError  # noqa: E402
 

@@ -32,6 +32,8 @@ STATE_VARIABLES = (
 HEALTH_VARIABLES = ("pm.vbat", "kalman.varPX", "kalman.varPY", "kalman.varPZ")
 
 
+_log = logging.getLogger(__name__)
+
 def ensure_drivers() -> None:
     """Load cflib's link drivers once (calling init_drivers twice would list them twice)."""
     import cflib.crtp
@@ -230,13 +232,13 @@ class CrazyflieLink:
             try:
                 if self.cf.link is not None:
                     conf.stop()
-            except Exception:
-                pass
+            except Exception as exc:  # the link is closed just below either way
+                _log.debug("stopping log block %s failed: %s", getattr(conf, "name", "?"), _first_line(exc))
         self._log_configs = []
         try:
             self.cf.close_link()
-        except Exception:
-            pass  # closing a link that never opened, or whose radio is gone: nothing left to close
+        except Exception as exc:  # a link that never opened, or whose radio is gone: nothing left to close
+            _log.debug("closing the link failed: %s", _first_line(exc))
         finally:
             self._open = False
             self._release_log()

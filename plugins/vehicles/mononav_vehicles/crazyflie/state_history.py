@@ -16,7 +16,7 @@ from typing import Optional
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from mononav_core.frames import crazyflie_state_to_T_world_body
+from mononav_vehicles.crazyflie.frames import crazyflie_state_to_T_world_body
 
 
 @dataclass(frozen=True)

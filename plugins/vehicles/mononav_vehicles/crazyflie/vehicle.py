@@ -396,15 +396,18 @@ class CrazyflieVehicle(Vehicle):
         if self._closed:
             return
         self._closed = True
+        problems: list[str] = []
         try:
             if self._started and not self._landed:
                 self.land()
         finally:
             if self._streamer is not None:
                 self._streamer.stop()
-            for part in (self._keys, self._frames, self._link):
+            for what, part in (("keyboard", self._keys), ("camera", self._frames), ("radio link", self._link)):
                 if part is not None:
                     try:
                         part.close()
-                    except Exception:
-                        pass
+                    except Exception as exc:  # close the other parts first; report every failure below
+                        problems.append(f"{what}: {type(exc).__name__}: {exc}")
+        if problems:  # reached only when landing did not raise (its error goes first)
+            raise CrazyflieError("closing the Crazyflie failed: " + "; ".join(problems))
