@@ -165,6 +165,8 @@ class RunConfig:
     output: OutputSettings
     raw: dict = field(default_factory=dict)
     recoveries: tuple[ComponentSpec, ...] = ()
+    faults: tuple = ()  # mononav_core.faults.FaultSpec entries (fault injection; empty normally)
+    viewer: Optional[ComponentSpec] = None
 
     def dump(self) -> dict:
         """The fully resolved config (defaults filled in), ready for YAML."""
@@ -172,6 +174,9 @@ class RunConfig:
         for section in PLUGIN_SECTIONS:
             out[section] = self.components[section].dump()
         out["recoveries"] = [spec.dump() for spec in self.recoveries]
+        if self.faults:
+            out["faults"] = [f.model_dump(mode="json") for f in self.faults]
+        out["viewer"] = self.viewer.dump() if self.viewer is not None else None
         out["retarget"] = self.retarget.model_dump(mode="json")
         out["run"] = self.run.model_dump(mode="json")
         out["output"] = self.output.model_dump(mode="json")
@@ -181,7 +186,7 @@ class RunConfig:
         return yaml.safe_dump(self.dump(), sort_keys=False)
 
 
-TOP_LEVEL = {"seed", "run", "retarget", "output", "recoveries", *PLUGIN_SECTIONS}
+TOP_LEVEL = {"seed", "run", "retarget", "output", "recoveries", "viewer", "faults", *PLUGIN_SECTIONS}
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -334,12 +339,29 @@ def resolve_config(
         for section in PLUGIN_SECTIONS:
             components[section] = _resolve_component(section, data.get(section), registry, config_dir)
         recoveries = _resolve_recoveries(data.get("recoveries"), registry, config_dir)
+        viewer = (None if data.get("viewer") in (None, False)
+                  else _resolve_component("viewer", data.get("viewer"), registry, config_dir, kind="viewers"))
         run = validate_model(RunSettings, data.get("run") or {}, "run", config_dir)
         retarget = validate_model(RetargetSettings, data.get("retarget") or {}, "retarget", config_dir)
         output = validate_model(OutputSettings, data.get("output") or {}, "output", config_dir)
+        faults = _resolve_faults(data.get("faults"), config_dir)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
-    return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data, recoveries=recoveries)
+    return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data, recoveries=recoveries,
+                     viewer=viewer, faults=faults)
+
+
+def _resolve_faults(body, config_dir: Path) -> tuple:
+    """``faults:``: a list of ``{target, kind, at_frame, ...}`` entries (see mononav_core.faults)."""
+    from .faults import FaultSpec
+
+    if body is None:
+        return ()
+    if not isinstance(body, list):
+        raise ConfigError(f"faults: expected a list of {{target: depth|map|planner|vehicle, kind: ..., at_frame: N}}, "
+                          f"got {type(body).__name__}")
+    return tuple(validate_model(FaultSpec, item if isinstance(item, dict) else {"kind": item}, f"faults[{i}]", config_dir)
+                 for i, item in enumerate(body))
 
 
 def _resolve_recoveries(body, registry: PluginRegistry, config_dir: Path) -> tuple[ComponentSpec, ...]:
