@@ -12,10 +12,10 @@ original's attribute dictionary, so everything else (``provides``, ``requires``,
 ``params``, properties, plain attributes, ``isinstance``) is the original's; only the targeted
 method misbehaves, for the frames the entry names.
 
-Frames: ``at_frame`` / ``frames`` count the camera frame being processed. Depth faults read it
-from the view (``View.frame_index``); for the other targets the caller passes ``frame_index``
-(a callable giving the current frame, as the loop knows it), else the target method's calls are
-counted from 0. Kinds (and the targets they fit):
+Frames: ``at_frame`` / ``frames`` count camera frames. Depth faults read the frame from the view
+(``View.frame_index``); the other targets use the index of the newest frame the vehicle has
+delivered (0 before the first), which the wrapper reads from ``vehicle.observe()`` results
+(the caller may pass ``frame_index``, a callable, instead). Kinds (and the targets they fit):
 
 - ``raise`` (any): raise ``exception`` (RuntimeError, OSError, MemoryError, SystemExit,
   KeyboardInterrupt) naming the fault.
@@ -104,17 +104,40 @@ def parse_faults(body) -> tuple[FaultSpec, ...]:
     return tuple(FaultSpec.model_validate(item) for item in body)
 
 
-def apply_faults(components: dict, faults, frame_index: Optional[Callable[[], int]] = None) -> dict:
+class _NewestFrame:
+    """The index of the newest frame ``vehicle.observe()`` delivered (the frame the loop is on)."""
+
+    def __init__(self):
+        self.index = 0
+
+    def __call__(self) -> int:
+        return self.index
+
+    def seen(self, observation) -> None:
+        frame = getattr(observation, "frame", None)
+        if frame is not None:
+            self.index = int(frame.index)
+
+
+def apply_faults(components: dict, faults, context=None, *, frame_index: Optional[Callable[[], int]] = None) -> dict:
     """``components`` (section -> component) with every component a fault targets wrapped.
 
-    Components no fault targets are returned as they are; the input dict is not changed. A
-    fault whose ``method`` the component lacks is a ValueError naming it."""
+    Components no fault targets are returned as they are (the vehicle is also wrapped, without
+    faults of its own, to follow the frame index when faults of other targets need it); the input
+    dict is not changed. A fault whose ``method`` the component lacks is a ValueError naming it.
+    ``context`` (the run's Context) is accepted for the assembly's call; the faults draw nothing
+    random."""
+    faults = tuple(faults)
     out = dict(components)
+    tracker = None
+    if frame_index is None and "vehicle" in out and any(f.target != "depth" for f in faults):
+        tracker = _NewestFrame()
+        frame_index = tracker
     for target in FAULT_TARGETS:
         mine = [f for f in faults if f.target == target]
-        if not mine or target not in out:
+        if target not in out or not (mine or (target == "vehicle" and tracker is not None)):
             continue
-        out[target] = _wrap(out[target], mine, frame_index)
+        out[target] = _wrap(out[target], mine, frame_index, tracker if target == "vehicle" else None)
     return out
 
 
@@ -123,16 +146,17 @@ def unwrap(component):
     return getattr(component, "_faults_original", component)
 
 
-def _wrap(component, faults: list[FaultSpec], frame_index):
+def _wrap(component, faults: list[FaultSpec], frame_index, tracker: Optional[_NewestFrame] = None):
     base = type(unwrap(component))
     for f in faults:
         if not callable(getattr(base, f.call, None)):
             raise ValueError(f"faults: {f.target} plugin {base.__name__} has no method {f.call!r}")
     counters: dict[str, int] = {}
     methods = {}
-    for name in sorted({f.call for f in faults}):
+    names = {f.call for f in faults} | ({"observe"} if tracker is not None else set())
+    for name in sorted(names):
         methods[name] = _faulty_method(getattr(base, name), name, [f for f in faults if f.call == name],
-                                       frame_index, counters)
+                                       frame_index, counters, tracker if name == "observe" else None)
     cls = type(f"Faulty{base.__name__}", (base,), {**methods, "__module__": base.__module__,
                                                     "__qualname__": f"Faulty{base.__qualname__}"})
     wrapped = object.__new__(cls)
@@ -144,10 +168,11 @@ def _wrap(component, faults: list[FaultSpec], frame_index):
     return wrapped
 
 
-def _faulty_method(method, name: str, faults: list[FaultSpec], frame_index, counters: dict):
+def _faulty_method(method, name: str, faults: list[FaultSpec], frame_index, counters: dict,
+                   tracker: Optional[_NewestFrame] = None):
     @functools.wraps(method)
     def call(self, *args, **kwargs):
-        frame = _frame_of(args, kwargs, frame_index, counters, name)
+        frame = _frame_of(args, kwargs, frame_index, counters, name) if faults else 0
         active = [f for f in faults if f.active(frame)]
         for f in active:
             if f.kind == "raise":
@@ -157,6 +182,8 @@ def _faulty_method(method, name: str, faults: list[FaultSpec], frame_index, coun
         t0 = time.perf_counter()
         result = method(self, *args, **kwargs)
         elapsed = time.perf_counter() - t0
+        if tracker is not None:
+            tracker.seen(result)
         for f in active:
             if f.kind == "slow":
                 time.sleep((f.factor - 1.0) * elapsed)

@@ -148,13 +148,14 @@ def test_hang_and_slow_sleep_as_configured(tmp_path, registry, monkeypatch):
     slept = []
     monkeypatch.setattr(faults_module.time, "sleep", slept.append)
     _, built = components(tmp_path, registry)
+    n = iter(range(100))  # frame_index: each call is on the next frame
     out = apply_faults(built, [FaultSpec(target="map", kind="hang", at_frame=1, frames=1, duration_s=12.5),
-                               FaultSpec(target="planner", kind="slow", factor=3.0)])
+                               FaultSpec(target="planner", kind="slow", factor=3.0)], frame_index=lambda: next(n))
     camera = built["vehicle"].camera
     frame = DepthImage(np.full(camera.shape, 2.0, np.float32), camera)
-    out["map"].integrate(frame, np.eye(4))  # call 0: no fault
+    out["map"].integrate(frame, np.eye(4))  # frame 0: no fault
     assert slept == []
-    out["map"].integrate(frame, np.eye(4))  # call 1: hangs
+    out["map"].integrate(frame, np.eye(4))  # frame 1: hangs
     assert slept == [12.5]
     out["map"].integrate(frame, np.eye(4))
     assert slept == [12.5]
@@ -191,3 +192,25 @@ def test_plan_kinds(tmp_path, registry, kind):
         assert all(s.duration_s == 0.0 for s in plan.setpoints)
     clean = unwrap(planner).straight_plan(state)
     assert all(math.isfinite(s.vx_m_s) and s.duration_s > 0 for s in clean.setpoints)
+
+
+def test_planner_faults_follow_the_vehicles_frames(tmp_path, registry):
+    """Without frame_index the frame is the newest one vehicle.observe() delivered."""
+    _, built = components(tmp_path, registry)
+    out = apply_faults(built, [FaultSpec(target="planner", kind="raise", at_frame=3)], None)
+    vehicle, planner = out["vehicle"], out["planner"]
+    assert unwrap(vehicle) is built["vehicle"]  # wrapped only to follow the frames
+    state = vehicle.start()
+    goal = np.array([5.0, 0.0, 0.5])
+    seen = []
+    with pytest.raises(InjectedFault) as info:
+        for _ in range(50):
+            obs = vehicle.observe()
+            if obs.frame is not None:
+                seen.append(obs.frame.index)
+            planner.plan(obs.state, goal, built["map"])
+            from mononav_core.types import Setpoint
+
+            vehicle.apply(Setpoint(0.2, 0, 0, 0.5, 0.1))
+    assert seen and seen[-1] >= 3 and f"at frame {seen[-1]}" in str(info.value)
+    assert all(i < 3 for i in seen[:-1])
