@@ -165,7 +165,9 @@ class PluginRegistry:
         if kind not in KINDS and kind != "hooks":
             raise ValueError(f"unknown plugin kind {kind!r}")
         value = f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', getattr(obj, '__name__', '?'))}"
-        self._infos[(kind, name)] = PluginInfo(kind, name, value, distribution, "-")
+        info = PluginInfo(kind, name, value, distribution, "-")
+        _check_kind(kind, obj, info)  # the same contract as an entry point's
+        self._infos[(kind, name)] = info
         self._classes[(kind, name)] = obj
 
     # -- queries ---------------------------------------------------------------------------------
@@ -200,14 +202,16 @@ class PluginRegistry:
             obj = info.entry_point.load()
         except Exception as exc:  # any import-time failure of a third-party module
             raise PluginError(f"plugin {info.describe()} failed to import: {type(exc).__name__}: {exc}") from exc
-        if kind in KINDS:
-            base = KINDS[kind]
-            if not (isinstance(obj, type) and issubclass(obj, base)):
-                raise PluginError(
-                    f"plugin {info.describe()} is not a subclass of mononav_core.interfaces.{base.__name__}"
-                )
+        _check_kind(kind, obj, info)
         self._classes[key] = obj
         return obj
+
+
+def _check_kind(kind: str, obj, info: PluginInfo) -> None:
+    """A component must subclass its kind's interface (hook plugins are checked by pluggy)."""
+    base = KINDS.get(kind)
+    if base is not None and not (isinstance(obj, type) and issubclass(obj, base)):
+        raise PluginError(f"plugin {info.describe()} is not a subclass of mononav_core.interfaces.{base.__name__}")
 
 
 def unknown_name_message(kind: str, name: str, installed: list[str]) -> str:

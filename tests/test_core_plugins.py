@@ -52,8 +52,11 @@ def test_selecting_a_broken_plugin_is_a_config_error(tmp_path, registry):
 
 
 def test_wrong_base_class_is_rejected(registry):
-    registry.register("planners", "not-a-planner", dict)
-    # A class registered in process is trusted; an entry point is checked at load time:
+    # A class registered in process is held to the same contract as an entry point...
+    with pytest.raises(PluginError, match="'not-a-planner'.*not a subclass of mononav_core.interfaces.Planner"):
+        registry.register("planners", "not-a-planner", dict)
+    assert "not-a-planner" not in registry.names("planners")
+    # ...which is checked at load time:
     from importlib.metadata import EntryPoint
 
     ep = EntryPoint(name="liar", value="collections:OrderedDict", group="mononav.planners")

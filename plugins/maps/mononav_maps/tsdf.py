@@ -1,8 +1,9 @@
 """TSDF map on Open3D's tensor VoxelBlockGrid, with the original MonoNav's defaults and
 obstacle filter.
 
-Defaults (the original's): voxel 3/64 m, blocks of 16^3 voxels, truncation 8 voxels, depth_max
-7 m, weight threshold 3.0. A voxel is an obstacle when tsdf < 0, weight > threshold (strictly,
+Defaults: the original's voxel 3/64 m, truncation 8 voxels and weight threshold 3.0, depth_max
+7 m; blocks of 16^3 voxels are ours (the original used ``block_resolution=1``, one voxel per
+block, with ``block_count=50000``): a memory-layout choice, the integration rule is Open3D's either way. A voxel is an obstacle when tsdf < 0, weight > threshold (strictly,
 as Open3D compares) and its centre lies in the height band.
 
 ``known``: a TSDF keeps only the truncation band around surfaces, so voxels with a measurement

@@ -2,7 +2,12 @@
 
 Eq. (2) (Simon & Majumdar 2023): among the primitives whose every checked point keeps at least
 c from every occupied cell, take the one whose closest point comes nearest the goal. Without a
-goal, take the primitive with the largest clearance (the original's exploration mode).
+goal, take the primitive with the largest clearance: the original's exploration mode in
+spirit, not exactly (utils.choose_primitive of the MonoNav release): there the clearance is the
+raw distance to the nearest obstacle voxel, uncapped, and ties keep the first primitive found;
+here it is the map's clearance, capped at ``map.max_clearance_m`` (1.0 m by default), so in open
+space every primitive ties at the cap and the tie-break below (gentlest turn) decides. The
+original also requires a distance strictly above c where eq. (2) here takes >= c.
 
 Ties are broken deterministically: scores within ``TIE_TOLERANCE`` of the best are equal, and
 among equals the gentlest turn (smallest |amplitude|) wins, then the lower index (rightmost).
