@@ -41,6 +41,32 @@ def cells_of_points(points_m: np.ndarray, voxel_size_m: float) -> np.ndarray:
     return np.floor(np.asarray(points_m, dtype=np.float64) / voxel_size_m + 0.5).astype(np.int64)
 
 
+def unique_keys(coords: np.ndarray, dense_max: int = 1 << 22):
+    """(N, 3) integer coordinates -> (distinct packed keys (U,), inverse (N,)) like
+    ``np.unique(pack(coords), return_inverse=True)`` but, when the coordinates' box holds at most
+    ``dense_max`` entries, through a byte grid over the box instead of a sort (the keys then come
+    in the box's x-major order, not sorted)."""
+    coords = np.asarray(coords, dtype=np.int64).reshape(-1, 3)
+    if len(coords) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    lo = coords.min(axis=0)
+    shape = coords.max(axis=0) - lo + 1
+    size = int(shape[0]) * int(shape[1]) * int(shape[2])
+    if size > dense_max:
+        unique, inverse = np.unique(pack(coords), return_inverse=True)
+        return unique, inverse.reshape(-1)
+    c = coords - lo
+    lin = (c[:, 0] * shape[1] + c[:, 1]) * shape[2] + c[:, 2]
+    mark = np.zeros(size, dtype=bool)
+    mark[lin] = True
+    ulin = np.flatnonzero(mark)
+    table = np.empty(size, dtype=np.int64)
+    table[ulin] = np.arange(len(ulin))
+    x, rest = np.divmod(ulin, shape[1] * shape[2])
+    y, z = np.divmod(rest, shape[2])
+    return pack(np.stack([x, y, z], axis=1) + lo), table[lin]
+
+
 class BlockStore:
     """Blocks of ``block_size``^3 cells with named fields, each field a (capacity, B, B, B) pool.
 
@@ -127,8 +153,7 @@ class BlockStore:
         blocks, local = self.split(cells)
         if len(blocks) == 0:
             return np.zeros(0, dtype=np.int64), local
-        keys = pack(blocks)
-        unique, inverse = np.unique(keys, return_inverse=True)
+        unique, inverse = unique_keys(blocks)
         get = self._slot_of.get
         if create:
             missing = [k for k in unique.tolist() if k not in self._slot_of]
@@ -156,7 +181,7 @@ class BlockStore:
     def missing_blocks(self, cells: np.ndarray) -> np.ndarray:
         """(K, 3) coordinates of the distinct blocks of ``cells`` that do not exist yet."""
         blocks, _ = self.split(cells)
-        keys = np.unique(pack(blocks))
+        keys, _ = unique_keys(blocks)
         missing = [k for k in keys.tolist() if k not in self._slot_of]
         return unpack(np.array(missing, dtype=np.int64))
 

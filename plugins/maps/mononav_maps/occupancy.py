@@ -28,7 +28,7 @@ from mononav_core.interfaces import Context
 from mononav_core.plyio import write_ply_points
 
 from .base import VoxelMap, VoxelMapParams
-from .blockstore import BlockStore, cells_of_points, unpack
+from .blockstore import BlockStore, cells_of_points, pack, unpack
 from .inputs import check_frame
 from .npzfile import load_npz, save_npz
 from .plymesh import height_colors, write_cubes_ply
@@ -56,6 +56,9 @@ class OccupancyParams(VoxelMapParams):
     occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
     max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
     on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
+    coarse_carving: bool = Field(
+        True, description="where rays are denser than cells, carve with one ray per tile of rays (a subset of the exact "
+        "rule's free cells, never more; false: every ray carves its whole length)")
 
     @model_validator(mode="after")
     def _check_probabilities(self):
@@ -83,15 +86,17 @@ class OccupancyMap(VoxelMap):
     # -- integration ------------------------------------------------------------------------------
     def integrate(self, depth, T_world_camera, color=None) -> None:
         frame = check_frame(depth, T_world_camera, color, self.params.depth_max_m)
-        hits, free = hit_and_free_cells(frame, self.params.ray_stride_px, self.voxel_size_m)
-        cells = unpack(np.concatenate([hits, free]))
+        hit_cells, free_cells = hit_and_free_cells(frame, self.params.ray_stride_px, self.voxel_size_m,
+                                                   coarse=self.params.coarse_carving)
+        cells = np.concatenate([hit_cells, free_cells])
         self._make_room(cells)  # may raise MapFullError before anything changed
         index = self._frames_integrated + 1
-        delta = np.concatenate([np.full(len(hits), self._l_hit), np.full(len(free), self._l_miss)]).astype(np.int32)
+        delta = np.full(len(cells), self._l_miss, dtype=np.int32)
+        delta[:len(hit_cells)] = self._l_hit
         self._apply(cells, delta, +1, index, born_before=None)
         self._frames_integrated = index
         if self.params.window_frames is not None:
-            self._window.append((index, hits, free))
+            self._window.append((index, pack(hit_cells), pack(free_cells)))
             while len(self._window) > self.params.window_frames:
                 old_index, old_hits, old_free = self._window.popleft()
                 old_cells = unpack(np.concatenate([old_hits, old_free]))
@@ -126,14 +131,16 @@ class OccupancyMap(VoxelMap):
             keep = slots >= 0
             keep[keep] = store.born[slots[keep]] <= born_before
             slots, local, cells, delta = slots[keep], local[keep], cells[keep], delta[keep]
-        lo_pool, n_pool = store.pool["logodds"], store.pool["count"]
-        idx = (slots, local[:, 0], local[:, 1], local[:, 2])
-        old_l, old_n = lo_pool[idx], n_pool[idx]
+        n_pool = store.pool["count"]
+        lo_flat, n_flat = store.pool["logodds"].reshape(-1), n_pool.reshape(-1)  # views: flat indices are cheaper
+        B = _BLOCK
+        idx = (slots * B + local[:, 0]) * (B * B) + local[:, 1] * B + local[:, 2]
+        old_l, old_n = lo_flat[idx], n_flat[idx]
         new_l = old_l + delta
         if self.params.window_frames is None:
             np.clip(new_l, self._l_min, self._l_max, out=new_l)
         new_n = np.maximum(old_n + count_delta, 0)
-        lo_pool[idx], n_pool[idx] = new_l, new_n
+        lo_flat[idx], n_flat[idx] = new_l, new_n
         changed = ((old_n > 0) & (old_l > self._l_occ)) != ((new_n > 0) & (new_l > self._l_occ))
         if self.unknown_policy == "occupied":
             changed |= (old_n > 0) != (new_n > 0)
