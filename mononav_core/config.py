@@ -406,3 +406,19 @@ def load_config(path, registry: PluginRegistry, overrides: Optional[list[str]] =
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     return resolve_config(data, registry, source=str(path), config_dir=path.resolve().parent)
+
+
+def load_section(path, section: str, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> ComponentSpec:
+    """One component section of a YAML config file (``"planner"``, ``"map"``, ...), read,
+    overridden and validated exactly as :func:`load_config` would, without resolving the rest:
+    for tools that need one component (e.g. ``mononav primitives`` draws the planner's library)."""
+    if section not in PLUGIN_SECTIONS:
+        raise ConfigError(f"load_section: unknown section {section!r}{_suggest(section, PLUGIN_SECTIONS)} "
+                          f"(component sections: {', '.join(PLUGIN_SECTIONS)})")
+    path = Path(path)
+    data = load_yaml(path)
+    try:
+        data = apply_overrides(data, overrides or [])
+        return _resolve_component(section, data.get(section), registry, path.resolve().parent)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

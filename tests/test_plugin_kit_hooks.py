@@ -130,3 +130,16 @@ def test_plugins_into_a_closed_pipe_prints_no_traceback():
     proc.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     assert proc.returncode == 141  # the write did meet the closed pipe (128 + SIGPIPE, as a shell reports)
+
+
+def test_load_section_validates_one_section_only(tmp_path, registry):
+    from mononav_core.config import load_section
+    from mononav_core.errors import ConfigError
+
+    path = write_toy_config(tmp_path, map={"type": "no-such-map"})
+    spec = load_section(path, "planner", registry, ["planner={type: toy-straight}"])
+    assert spec.name == "toy-straight" and spec.section == "planner"  # the broken map section is not read
+    with pytest.raises(ConfigError, match=r"toy.yaml: map.type: unknown maps plugin 'no-such-map'"):
+        load_section(path, "map", registry)
+    with pytest.raises(ConfigError, match="unknown section 'planer'; did you mean 'planner'"):
+        load_section(path, "planer", registry)

@@ -11,31 +11,19 @@ from mononav_core.errors import ConfigError, InputError
 from .primitive_library import PrimitiveLibrary, yaw_rate_rad_s
 
 
-def primitives_params_from_config(config_path: Path, overrides: list[str]):
-    """The validated ``planner`` section of a run config, which must select ``primitives``."""
-    from mononav_core.config import apply_overrides, load_yaml, validate_model
+def primitives_params_from_config(config_path: Path, overrides: list[str], registry=None):
+    """The validated ``planner`` section of a run config, which must select the primitives planner
+    (or a subclass of it), read with the core's public ``load_section``."""
+    from mononav_core.config import load_section
+    from mononav_core.plugins import PluginRegistry
 
-    from .primitives import PrimitivesParams
+    from .primitives import MotionPrimitivePlanner
 
-    config_path = Path(config_path)
-    data = load_yaml(config_path)
-    try:
-        data = apply_overrides(data, overrides)
-    except ConfigError as exc:
-        raise ConfigError(f"{config_path}: {exc}") from None
-    section = data.get("planner")
-    if isinstance(section, str):
-        section = {"type": section}
-    if not isinstance(section, dict):
-        raise ConfigError(f"{config_path}: planner: missing section; expected {{type: primitives, ...}}")
-    body = dict(section)
-    name = body.pop("type", None)
-    if name != "primitives":
-        raise ConfigError(f"{config_path}: planner.type: is {name!r}; 'mononav primitives' draws the 'primitives' planner's library")
-    try:
-        return validate_model(PrimitivesParams, body, "planner", config_path.resolve().parent)
-    except ConfigError as exc:
-        raise ConfigError(f"{config_path}: {exc}") from None
+    spec = load_section(config_path, "planner", registry if registry is not None else PluginRegistry(), overrides)
+    if not issubclass(spec.cls, MotionPrimitivePlanner):
+        raise ConfigError(f"{config_path}: planner.type: is {spec.name!r}; 'mononav primitives' draws the "
+                          "'primitives' planner's library")
+    return spec.params
 
 
 def plot_library(library: PrimitiveLibrary, min_clearance_m: float, out_path: Path, title: str = "") -> Path:
