@@ -1,0 +1,202 @@
+"""``mononav view``: a recording built after the fact from a run folder or a dataset.
+
+A run folder (what ``mononav run`` writes) gives the recorded frames and poses, the steps
+(estimated and true path, phases, events), the per-frame timings and valid-depth share, the
+final map (``map_occupied.ply``) and the summary (outcome, stop code, recoveries). A MonoNav
+or TUM recording gives its frames, camera poses and, where it has them, depth images. What a
+run folder does not keep (the candidates of each replan) is only in a live ``flight.rrd``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import json
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from mononav_core.errors import InputError
+from mononav_core.frames import T_BODY_CAMERA_FORWARD
+from mononav_core.geometry import invert
+
+from . import entities as E
+from .settings import ViewerParams
+
+
+T_CAMERA_BODY = invert(T_BODY_CAMERA_FORWARD)
+
+
+def is_run_folder(folder: Path) -> bool:
+    return (folder / "config.yaml").is_file() and ((folder / "steps.csv").is_file() or (folder / "recording").is_dir())
+
+
+def read_ply_points(path: Path) -> np.ndarray:
+    """(N, 3) float vertices of a binary little-endian or ASCII PLY (the map exports)."""
+    types = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
+             "char": "i1", "int8": "i1", "ushort": "<u2", "short": "<i2", "uint": "<u4", "int": "<i4"}
+    try:
+        with open(path, "rb") as f:
+            if f.readline().strip() != b"ply":
+                raise InputError(f"{path}: not a PLY file")
+            fmt, count, props, in_vertex = None, 0, [], False
+            while True:
+                line = f.readline()
+                if not line:
+                    raise InputError(f"{path}: PLY header without end_header")
+                words = line.decode("ascii", "replace").split()
+                if not words:
+                    continue
+                if words[0] == "format":
+                    fmt = words[1]
+                elif words[0] == "element":
+                    in_vertex = words[1] == "vertex"
+                    if in_vertex:
+                        count = int(words[2])
+                elif words[0] == "property" and in_vertex:
+                    if words[1] == "list" or words[1] not in types:
+                        raise InputError(f"{path}: unsupported vertex property {' '.join(words[1:])}")
+                    props.append((words[2], types[words[1]]))
+                elif words[0] == "end_header":
+                    break
+            if fmt == "binary_little_endian":
+                data = np.frombuffer(f.read(count * np.dtype(props).itemsize), dtype=props, count=count)
+                return np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
+            if fmt == "ascii":
+                names = [n for n, _ in props]
+                rows = np.loadtxt(f, max_rows=count, ndmin=2)
+                return rows[:, [names.index("x"), names.index("y"), names.index("z")]].astype(np.float64)
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc})") from None
+    raise InputError(f"{path}: unsupported PLY format {fmt!r}")
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            return list(csv.DictReader(f))
+    except (OSError, csv.Error, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
+
+
+def _float(row: dict, key: str) -> Optional[float]:
+    try:
+        v = float(row.get(key, ""))
+    except (TypeError, ValueError):
+        return None
+    return v if np.isfinite(v) else None
+
+
+def _T_from_xyz_yaw(x, y, z, yaw) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def build_recording(source: Path, rrd_path: Path, params: Optional[ViewerParams] = None, mode: str = "save",
+                    stride: int = 1, map_ply: Optional[Path] = None) -> dict:
+    """Write ``rrd_path`` from ``source`` (run folder or dataset); returns counts of what was logged."""
+    from mononav_core.datasets import read_recording
+
+    from .hooks import open_stream
+    from .logger import FlightLogger
+
+    params = params or ViewerParams()
+    source = Path(source)
+    if not source.is_dir():
+        raise InputError(f"{source}: not found (expected a run folder or a MonoNav / TUM dataset folder)")
+    run = is_run_folder(source)
+    summary: dict = {}
+    if run:
+        try:
+            summary = json.loads((source / "summary.json").read_text()) if (source / "summary.json").is_file() else {}
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{source / 'summary.json'}: cannot read ({type(exc).__name__}: {exc})") from None
+        rec_dir = source / "recording"
+        recording = read_recording(rec_dir, lenient=True) if (rec_dir / "crazyflie-rgb-images").is_dir() else None
+    else:
+        recording = read_recording(source, lenient=True)
+    if recording is not None:
+        recording = recording.select(stride=max(1, int(stride)))
+    stream, served = open_stream(params, mode, rrd_path, views=1, recording_id=source.name)
+    lg = FlightLogger(stream, params)
+    lg.at(0.0, 0)
+    lg.world(summary.get("goal_world_m"))
+    lg.event(f"built by mononav view from {'run folder' if run else 'dataset'} {source.name}")
+    counts = {"frames": 0, "steps": 0, "map_points": 0}
+
+    frames_csv = {int(r["frame"]): r for r in _rows(source / "frames.csv") if r.get("frame", "").isdigit()} if run else {}
+    if recording is not None:
+        for f in recording:
+            lg.at(f.timestamp_s, f.index)
+            lg.fisheye(f.load_image())
+            depth = f.load_depth() if f.has_depth else None
+            image = f.load_depth_image() if depth is not None and f.depth_image_path is not None else None
+            if depth is not None:
+                lg.view(0, image, depth, recording.depth_camera, f.T_world_camera)
+            else:
+                lg.camera_pose(f.T_world_camera)
+            row = frames_csv.get(f.index)
+            if row is not None:
+                lg.timings({k: v for k in ("retarget_ms", "depth_ms", "integrate_ms") if (v := _float(row, k)) is not None})
+                share = _float(row, "valid_depth_fraction")
+                if share is not None and depth is None:
+                    lg.rec.log(f"{E.PLOT_VALID}/view0", lg.rr.Scalars(share))
+            if not run:  # a dataset's path is its camera track (a forward camera: body = camera axes turned to FLU)
+                lg.vehicle(f.T_world_camera @ T_CAMERA_BODY)
+            counts["frames"] += 1
+
+    steps = _rows(source / "steps.csv") if run else []
+    frame_times = sorted((float(f.timestamp_s), f.index) for f in recording) if recording is not None else []
+    start = None
+    goal = np.asarray(summary["goal_world_m"]) if summary.get("goal_world_m") else None
+    last_replan = None
+    for row in steps:
+        t = _float(row, "time_s")
+        if t is None:
+            continue
+        k = bisect.bisect_right(frame_times, (t, float("inf")))
+        lg.at(t, frame_times[k - 1][1] if k else 0)
+        x, y, z, yaw = (_float(row, k) for k in ("x_m", "y_m", "z_m", "yaw_rad"))
+        if None in (x, y, z, yaw):
+            continue
+        true = [_float(row, k) for k in ("true_x_m", "true_y_m", "true_z_m")]
+        true = None if None in true else np.array(true)
+        lg.vehicle(_T_from_xyz_yaw(x, y, z, yaw), true)
+        here = true if true is not None else np.array([x, y, z])
+        start = here if start is None else start
+        if goal is not None:
+            from mononav_core.metrics import progress_to_goal
+
+            lg.progress(progress_to_goal(start, here, goal))
+        if row.get("replan") != last_replan:
+            last_replan = row.get("replan")
+        if row.get("event"):
+            lg.event(f"step {row.get('step')}: {row['event']}")
+        counts["steps"] += 1
+
+    end_t = summary.get("sim_time_s") or summary.get("flight_time_s")
+    lg.at(end_t if end_t is not None else lg.time_s)
+    for entry in summary.get("recovery_log") or []:
+        lg.at(entry.get("time_s"))
+        lg.event(f"recovery {entry.get('recovery')} after stop [{entry.get('stop_code')}]", "WARN")
+    lg.at(end_t if end_t is not None else lg.time_s)
+    ply = Path(map_ply) if map_ply is not None else source / "map_occupied.ply"
+    if map_ply is not None and not ply.is_file():
+        raise InputError(f"{ply}: --map file not found")
+    if (run or map_ply is not None) and ply.is_file() and params.max_map_points > 0:
+        points = read_ply_points(ply)
+        lg.map_points(points, float((summary.get("map") or {}).get("voxel_size_m", 0.05)))
+        counts["map_points"] = int(min(len(points), params.max_map_points))
+    if summary:
+        lg.outcome(summary)
+    stream.flush()
+    if mode != "serve":
+        stream.disconnect()
+    counts["served"] = served
+    return counts
