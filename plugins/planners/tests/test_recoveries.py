@@ -82,15 +82,55 @@ def test_yaw_scan_turns_left_right_and_back_in_place_at_a_bounded_rate():
 
 def test_yaw_scan_refuses_in_collision_out_of_attempts_or_for_other_stops():
     m = blocked_hallway()
-    scan = YawScanRecovery(YawScanRecovery.Params(max_attempts=2))
-    assert scan.attempt(request(state_at(0.0, 0.0, Z), m, attempt=1)) is not None
-    assert scan.attempt(request(state_at(0.0, 0.0, Z), m, attempt=2)) is None
+    scan = YawScanRecovery(YawScanRecovery.Params(max_attempts=1))
+    assert scan.attempt(request(state_at(0.0, 0.0, Z), m, attempt=0)) is not None
+    assert scan.attempt(request(state_at(0.0, 0.0, Z), m, attempt=1)) is None
+    # The second attempt turns only toward a heading that is clearly more open: none here.
+    assert YawScanRecovery().attempt(request(state_at(0.0, 0.0, Z), m, attempt=1)) is None
     assert scan.attempt(request(state_at(0.52, 0.0, Z), m)) is None  # 3 cm from the wall: body radius 7 cm
     assert scan.attempt(request(state_at(0.0, 0.0, Z), m, stop=INSIDE)) is None  # not in on_codes
     assert YawScanRecovery(YawScanRecovery.Params(on_codes=["start_occupied"])).attempt(
         request(state_at(0.0, 0.0, Z), m, stop=INSIDE)) is not None
     with pytest.raises(ValidationError):
         YawScanRecovery.Params(angles_deg=[0.0])
+
+
+def wall_ahead_open_on(side: int):
+    """A corridor (walls at y = +-0.8) blocked at x = 1 m; the wall on ``side`` ends at x = -0.3 m,
+    so the way on is an opening beside the vehicle, outside a forward camera's view."""
+    return np.concatenate([
+        wall_points((-3.0, -side * 0.8), (1.0, -side * 0.8), spacing_m=0.05),
+        wall_points((-3.0, side * 0.8), (-0.3, side * 0.8), spacing_m=0.05),
+        wall_points((1.0, -side * 0.8), (1.0, side * 0.8), spacing_m=0.05),
+    ])
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_after_the_scan_yaw_scan_faces_the_opening(side):
+    m = PointSetMap(wall_ahead_open_on(side))
+    state = state_at(0.0, 0.0, Z, yaw_rad=0.2)
+    goal_other_side = np.array([10.0, -side * 3.0, Z])  # the goal is behind the wall: the opening still wins
+    r = RecoveryRequest(state=state, goal_world_m=goal_other_side, map=m, stop=BLOCKED,
+                        flown_path_world_m=np.asarray(state.position_m)[None], attempt=1, min_clearance_m=0.5)
+    plan = YawScanRecovery().attempt(r)
+    path, yaw = assert_flies_its_path(plan, state)
+    assert np.ptp(path, axis=0).max() < 1e-12
+    turn = yaw - 0.2
+    assert np.sign(turn) == side and abs(turn) <= math.radians(75) + 1e-9
+    assert plan.info["open_m"] >= plan.info["open_ahead_m"] + 0.5
+    # Along the new heading the map is open for the whole look-ahead at c.
+    d = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    assert m.clearance(state.position_m + np.linspace(0.05, 2.0, 40)[:, None] * d).min() >= 0.5
+
+
+def test_face_open_prefers_the_goal_side_when_both_are_open():
+    pts = np.concatenate([wall_points((1.0, -0.4), (1.0, 0.4), spacing_m=0.05)])  # a short wall ahead only
+    m = PointSetMap(pts)
+    for goal_y, sign in [(3.0, 1), (-3.0, -1)]:
+        r = RecoveryRequest(state=state_at(0.0, 0.0, Z), goal_world_m=np.array([5.0, goal_y, Z]), map=m, stop=BLOCKED,
+                            flown_path_world_m=np.zeros((1, 3)), attempt=1, min_clearance_m=0.5)
+        plan = YawScanRecovery().attempt(r)
+        assert plan is not None and np.sign(plan.info["turn_rad"]) == sign
 
 
 # -- back-off -----------------------------------------------------------------------------------

@@ -1,10 +1,16 @@
-"""``yaw-scan``: yaw in place to look at the sides, then back (Nav2's Spin, for mapping).
+"""``yaw-scan``: yaw in place to look at the sides, then face the most open way (Nav2's Spin, for
+mapping).
 
 The camera sees about 62 degrees, so a blocked fan says nothing about an opening beside the
-view. Turning +75 degrees, then -150, then +75 brings both sides into view and ends at the
-original heading; the planner is then asked again with the sides mapped. A hovering body does
-not move while it yaws, so the scan is safe wherever the vehicle is not already in collision:
-it is refused when the current clearance is below the body radius.
+view. The first attempt of a blocked spell turns +75 degrees, then -150, then +75: both sides
+come into view and the scan ends at the original heading, and the planner is asked again with
+the sides mapped. If it is still blocked, the second attempt (``face_open``) turns toward the
+heading, within the scanned range, along which the map shows the longest stretch of observed
+space keeping the clearance c (ties go to the heading nearer the goal), so that a planner
+whose candidates all start along the current heading (MonoNav's fan) can take the opening the
+scan found. A hovering body does not move while it yaws, so both are safe wherever the vehicle
+is not already in collision: they are refused when the current clearance is below the body
+radius.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+import numpy as np
 from pydantic import Field, field_validator
 
 from mononav_core.interfaces import Params, Recovery, RecoveryRequest
@@ -34,7 +41,10 @@ class YawScanParams(Params):
     step_s: float = Field(0.1, gt=0, le=1.0, description="Setpoint duration (the scan is flown as steps of this).")
     dwell_s: float = Field(0.3, ge=0, le=5.0, description="Hover after each move (a few frames at each extreme).")
     body_radius_m: float = Field(0.07, gt=0, description="Refuse to yaw when the current clearance is below this.")
-    max_attempts: int = Field(1, ge=1, description="Scans per blocked spell (the map already learned the sides).")
+    max_attempts: int = Field(2, ge=1, description="Attempts per blocked spell: the scan, then (face_open) the turn.")
+    face_open: bool = Field(True, description="After a scan, turn toward the most open observed heading.")
+    look_ahead_m: float = Field(2.5, gt=0, le=10.0, description="How far along a heading its open stretch is measured.")
+    min_gain_m: float = Field(0.5, gt=0, description="Turn only when the best heading is open this much farther than the current one.")
     on_codes: list[StopCode] = Field(
         [StopCode(c) for c in SCAN_CODES], min_length=1, description="Planner stop codes the scan answers."
     )
@@ -60,14 +70,61 @@ class YawScanRecovery(Recovery):
         clearance = float(request.map.clearance(state.position_m[None])[0])
         if clearance < p.body_radius_m:
             return None
-        height = state.height_m
+        if request.attempt == 0:
+            return self._scan(state, clearance)
+        return self._face_open(request, clearance) if p.face_open else None
+
+    def _yaw(self, angle_rad: float, height_m: float) -> list[Setpoint]:
+        """n equal steps of step_s, the rate trimmed so that the move ends exactly at the angle."""
+        p = self.params
+        n = max(1, math.ceil(abs(angle_rad) / (p.yaw_rate_rad_s * p.step_s) - 1e-9))
+        out = [Setpoint(0.0, 0.0, angle_rad / (n * p.step_s), height_m, p.step_s)] * n
+        if p.dwell_s > 0:
+            out.append(Setpoint(0.0, 0.0, 0.0, height_m, p.dwell_s))
+        return out
+
+    def _scan(self, state, clearance: float) -> Plan:
         setpoints: list[Setpoint] = []
-        for angle in p.angles_deg:
-            a = math.radians(angle)
-            n = max(1, math.ceil(abs(a) / (p.yaw_rate_rad_s * p.step_s) - 1e-9))
-            # n equal steps of step_s, the rate trimmed so the move ends exactly at the angle.
-            setpoints += [Setpoint(0.0, 0.0, a / (n * p.step_s), height, p.step_s)] * n
-            if p.dwell_s > 0:
-                setpoints.append(Setpoint(0.0, 0.0, 0.0, height, p.dwell_s))
+        for angle in self.params.angles_deg:
+            setpoints += self._yaw(math.radians(angle), state.height_m)
         return recovery_plan(state, setpoints, "yaw-scan", clearance_m=clearance,
-                             end_yaw_change_rad=math.radians(sum(p.angles_deg)))
+                             end_yaw_change_rad=math.radians(sum(self.params.angles_deg)))
+
+    def _scanned_range_rad(self) -> tuple[float, float]:
+        heading = np.cumsum(np.radians(self.params.angles_deg))
+        return min(0.0, float(heading.min())), max(0.0, float(heading.max()))
+
+    def open_stretch_m(self, map, position_m: np.ndarray, headings_rad: np.ndarray, c: float) -> np.ndarray:
+        """For each world heading, the distance from ``position_m`` along it over which the map is
+        observed and keeps clearance ``c`` (sampled at half a cell, up to ``look_ahead_m``)."""
+        step = 0.5 * float(map.voxel_size_m)
+        r = np.arange(1, int(self.params.look_ahead_m / step) + 1) * step
+        d = np.stack([np.cos(headings_rad), np.sin(headings_rad)], axis=1)
+        pts = np.empty((len(headings_rad), len(r), 3))
+        pts[..., :2] = position_m[:2] + d[:, None, :] * r[None, :, None]
+        pts[..., 2] = position_m[2]
+        flat = pts.reshape(-1, 3)
+        ok = (np.asarray(map.clearance(flat)) >= c) & np.asarray(map.known(flat), dtype=bool)
+        ok = ok.reshape(len(headings_rad), len(r))
+        first_bad = np.where(ok.all(axis=1), len(r), np.argmin(ok, axis=1))
+        return np.where(first_bad > 0, r[np.maximum(first_bad - 1, 0)], 0.0)
+
+    def _face_open(self, request: RecoveryRequest, clearance: float) -> Optional[Plan]:
+        p, state = self.params, request.state
+        lo, hi = self._scanned_range_rad()
+        offsets = np.radians(np.arange(math.degrees(lo), math.degrees(hi) + 1e-9, 5.0))
+        headings = state.yaw_rad + offsets
+        open_m = self.open_stretch_m(request.map, np.asarray(state.position_m), headings, request.min_clearance_m)
+        here = float(self.open_stretch_m(request.map, np.asarray(state.position_m), np.array([state.yaw_rad]),
+                                         request.min_clearance_m)[0])
+        score = open_m.copy()
+        if request.goal_world_m is not None:
+            to_goal = np.asarray(request.goal_world_m)[:2] - np.asarray(state.position_m)[:2]
+            bearing = math.atan2(to_goal[1], to_goal[0])
+            score = score + 0.2 * np.cos(headings - bearing)  # ties: nearer the goal
+        best = int(np.argmax(score))
+        if open_m[best] < here + p.min_gain_m or abs(offsets[best]) < math.radians(5.0):
+            return None
+        return recovery_plan(state, self._yaw(float(offsets[best]), state.height_m), "yaw-scan",
+                             clearance_m=clearance, turn_rad=float(offsets[best]), open_m=float(open_m[best]),
+                             open_ahead_m=here)
