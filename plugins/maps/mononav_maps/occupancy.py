@@ -31,6 +31,7 @@ from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, cells_of_points, pack, unpack
 from .inputs import check_frame
 from .npzfile import load_npz, save_npz
+from .octomap_bt import write_bt
 from .plymesh import height_colors, write_cubes_ply
 from .rays import hit_and_free_cells
 
@@ -56,6 +57,7 @@ class OccupancyParams(VoxelMapParams):
     occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
     max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
     on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
+    export_bt: bool = Field(True, description="export_ply also writes the map as OctoMap's .bt (octovis, ROS)")
     coarse_carving: bool = Field(
         True, description="where rays are denser than cells, carve with one ray per tile of rays (a subset of the exact "
         "rule's free cells, never more; false: every ray carves its whole length)")
@@ -247,14 +249,37 @@ class OccupancyMap(VoxelMap):
         return m
 
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
+        """``{stem}_occupied.ply``, ``{stem}_cubes.ply`` and, with ``export_bt``, ``{stem}.bt``."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         points = self.occupied_points()
         colors = height_colors(points[:, 2], self.params.obstacle_min_z_m, self.params.obstacle_max_z_m)
-        return [
+        out = [
             write_ply_points(folder / f"{stem}_occupied.ply", points, colors),
             write_cubes_ply(folder / f"{stem}_cubes.ply", points, self.voxel_size_m, colors),
         ]
+        if self.params.export_bt:
+            out.append(self.export_bt(folder / f"{stem}.bt"))
+        return out
+
+    def known_cell_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cells (N, 3) int64, occupied (N,) bool) of every observed cell, whatever its height
+        (the obstacle band is the planner's view; a file of the map keeps everything)."""
+        coords = self._store.block_coords()
+        if not len(coords):
+            return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=bool)
+        slots = self._store.slots_of_blocks(coords)
+        count = self._store.pool["count"][slots]
+        b, x, y, z = np.nonzero(count > 0)
+        cells = coords[b] * _BLOCK + np.stack([x, y, z], axis=1)
+        occupied = self._store.pool["logodds"][slots][b, x, y, z] > self._l_occ
+        return cells, occupied
+
+    def export_bt(self, path: Path) -> Path:
+        """The map in OctoMap's binary tree format (octovis, ROS); see ``octomap_bt`` for the
+        half-voxel offset between the two grids."""
+        cells, occupied = self.known_cell_states()
+        return write_bt(path, cells, occupied, self.voxel_size_m)
 
     def stats(self) -> dict:
         self._sync_all()
