@@ -11,6 +11,7 @@ import yaml
 from mononav_core.bench.suite import load_suite
 from mononav_core.config import resolve_config
 from mononav_core.errors import ConfigError
+from mononav_core.plugins import PluginRegistry
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -40,8 +41,7 @@ def test_shipped_suites_validate_with_the_documented_sizes():
     assert all(e.family == "dead-end" for e in standard.episodes if e.expect == "stop")
     paper = load_suite(REPO / "benchmarks" / "paper-t.yaml")
     ep = paper.episodes[0]
-    config = resolve_config(paper.config_data(ep), __import__("mononav_core.plugins", fromlist=["x"]).PluginRegistry(),
-                            config_dir=paper.base_path.parent)
+    config = resolve_config(paper.config_data(ep), PluginRegistry(), config_dir=paper.base_path.parent)
     assert config.run.goal_m == [10.0, 5.0, 0.4]
     assert config.components["vehicle"].params.world.family == "t-intersection"
     assert len(load_suite(REPO / "benchmarks" / "smoke.yaml").episodes) == 2

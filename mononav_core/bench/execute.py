@@ -13,7 +13,7 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Callable, Iterable, Optional
+from typing import Optional
 
 from ..errors import ConfigError, MonoNavError
 from .suite import Episode, Suite
@@ -182,7 +182,11 @@ def _ray_init(workers: Optional[int], address: Optional[str]):
         except Exception as exc:
             raise ConfigError(f"--address {address}: cannot join the Ray cluster ({one_line(exc)})") from None
     else:
-        ray.init(num_cpus=workers or os.cpu_count() or 1, object_store_memory=100 * 1024**2, **quiet)
+        try:
+            # Episodes pass small dicts: a small object store suits small machines and CI.
+            ray.init(num_cpus=workers or os.cpu_count() or 1, object_store_memory=100 * 1024**2, **quiet)
+        except Exception as exc:
+            raise MonoNavError(f"cannot start a local Ray instance ({one_line(exc)}); --workers 0 flies without Ray") from None
     return ray
 
 
@@ -194,7 +198,6 @@ def run_suite(
     resume: bool = False,
     keep_runs: bool = False,
     progress: bool = True,
-    on_row: Optional[Callable[[dict], None]] = None,
 ) -> tuple[list[dict], bool]:
     """Fly every episode not yet recorded in ``out_dir``; returns (rows of this suite, interrupted).
 
@@ -235,8 +238,6 @@ def run_suite(
             f.flush()
             mine.append(row)
             bar.update(row)
-            if on_row is not None:
-                on_row(row)
 
         try:
             if workers == 0 and not address:
