@@ -161,6 +161,7 @@ class RunRecorder:
         self.record_frames = True
         self.record_views = False
         self.errors: dict[str, str] = {}
+        self._recorded: set[int] = set()  # frame indices in the recording
 
     @hookimpl
     def mononav_run_start(self, run):
@@ -190,7 +191,8 @@ class RunRecorder:
         t = record.timings_ms
         self._frames.write([frame.index, f"{frame.timestamp_s:.4f}", *(f"{v:.4f}" for v in p), f"{valid:.4f}",
                             *(f"{t.get(k, 0.0):.3f}" for k in ("retarget_ms", "depth_ms", "integrate_ms"))])
-        if self._writer is not None:
+        if self._writer is not None and frame.index not in self._recorded:  # a re-delivered frame is recorded once
+            self._recorded.add(frame.index)
             try:
                 if self.record_frames:
                     self._writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)

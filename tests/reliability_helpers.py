@@ -1,0 +1,142 @@
+"""Configs and checks shared by the reliability suite (tests/test_reliability_*.py).
+
+Tiny episodes: the simulator with a 64x48 pinhole camera and the toy third-party depth / map /
+planner, or the dataset vehicle playing the small synthetic recording; a few simulated seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from core_helpers import TOY_SITE
+
+SMALL_PINHOLE = {"model": "pinhole", "width": 64, "height": 48, "fx": 40.0, "fy": 40.0, "cx": 31.5, "cy": 23.5}
+TOYS = {"depth": {"type": "toy-truth"}, "map": {"type": "toy-points"}, "planner": {"type": "toy-straight"}}
+
+
+def sim_config(faults=(), vehicle_faults=(), run=None, **sections) -> dict:
+    data = {
+        "seed": 1,
+        "vehicle": {"type": "sim", "world": {"family": "straight-hallway"},
+                    "camera": {"intrinsics": SMALL_PINHOLE, "render_scale": 1.0}, "faults": list(vehicle_faults)},
+        **TOYS,
+        "retarget": {"camera": SMALL_PINHOLE},
+        "run": {"warm_start_plans": 1, "max_time_s": 5, **(run or {})},
+        "output": {"dir": "runs"},
+    }
+    if faults:
+        data["faults"] = list(faults)
+    data.update(sections)
+    return data
+
+
+def dataset_config(faults=(), run=None, **sections) -> dict:
+    from mononav_core.plugins import PluginRegistry
+
+    params = PluginRegistry().load("vehicles", "dataset").combination_test_params()
+    data = {
+        "seed": 1,
+        "vehicle": {"type": "dataset", **params},
+        **TOYS,
+        # warm start 0: the planner's plan() runs on every replan (the playback ignores commands);
+        # a goal beyond the recording: the playback runs to its end (stopped, end_of_recording)
+        "run": {"warm_start_plans": 0, "max_time_s": 5, "goal_m": [50.0, 0.0, 1.0], **(run or {})},
+        "output": {"dir": "runs"},
+    }
+    if faults:
+        data["faults"] = list(faults)
+    data.update(sections)
+    return data
+
+
+CONFIGS = {"sim": sim_config, "dataset": dataset_config}
+
+
+def write_config(folder: Path, data: dict, name: str = "cfg.yaml") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def fly(tmp_path: Path, registry, data: dict, name: str = "run"):
+    """Run in this process; returns (summary, run folder)."""
+    from mononav_core.config import load_config
+    from mononav_core.runner import execute_run
+
+    config = load_config(write_config(tmp_path, data), registry)
+    out = tmp_path / name
+    summary, _ = execute_run(config, registry, out, load_installed_hooks=False)
+    return summary, out
+
+
+def cli_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TOY_SITE), env.get("PYTHONPATH")]))
+    env["MONONAV_DISABLE_PLUGINS"] = "rerun"  # a viewer would only slow the subprocess runs
+    return env
+
+
+def start_cli(*args, cwd=None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mononav_core.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=cwd, env=cli_env())
+
+
+def wait_for(predicate, timeout_s: float = 60.0, proc: subprocess.Popen | None = None) -> None:
+    """Poll until ``predicate()`` (test plumbing: the run folder is written row by row)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the run ended before the moment came (rc {proc.returncode}): {proc.stderr.read()}")
+        time.sleep(0.05)
+    raise AssertionError("the moment never came")
+
+
+def csv_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def check_safe_ending(out: Path, summary: dict | None = None, started: bool = True) -> dict:
+    """The promised ending: hovering then landed, recorded in summary.json and steps.csv; every
+    recorded file complete and loadable. Returns the saved summary."""
+    saved = json.loads((out / "summary.json").read_text())
+    if summary is not None:
+        assert saved["outcome"] == summary["outcome"] and saved["reason"] == summary["reason"]
+    if started:
+        assert saved["landing"] == {"hovered": True, "landed": True, "error": None}, saved["landing"]
+    steps = csv_rows(out / "steps.csv")
+    if started:
+        assert [r["event"] for r in steps[-2:]] == ["hover", "land"], steps[-3:]
+    header = (out / "steps.csv").read_text().splitlines()[0].split(",")
+    assert all(len(r) == len(header) and None not in r for r in steps)
+    frames = csv_rows(out / "frames.csv")
+    assert len(frames) == saved["frames"]
+    rec = out / "recording"
+    if not frames:  # the run ended before its first frame was processed: nothing was recorded
+        assert not list(rec.glob("crazyflie-rgb-images/*.jpg"))
+    elif rec.exists():
+        from mononav_core.datasets.mononav import read_mononav
+
+        recording = read_mononav(rec)  # strict: every file present and well formed
+        assert [f.index for f in recording] == sorted({int(r["frame"]) for r in frames})
+        for f in recording:
+            assert cv2.imread(str(f.image_path)) is not None
+        for pose in (rec / "crazyflie-poses").glob("*.txt"):
+            assert np.loadtxt(pose).shape == (4, 4)
+    assert not list(out.rglob(".*.tmp*")), "temporary files left behind"
+    return saved
