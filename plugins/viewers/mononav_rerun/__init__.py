@@ -1,8 +1,9 @@
-"""mononav-rerun: a MonoNav hook plugin that shows a flight in the Rerun viewer.
+"""mononav-rerun: see a MonoNav flight in the Rerun viewer.
 
-Switched on per run with ``MONONAV_VIEWER=rerun[:MODE[:ADDRESS]]`` (see :mod:`.settings`);
-``mononav view RUN_OR_DATASET`` builds a recording after the fact. Importing this package
-imports neither rerun nor numpy-heavy code: ``mononav`` loads every hook plugin at start.
+``viewer: {type: rerun, mode: save|spawn|serve|connect}`` in a config (or ``mononav run CONFIG
+--viewer rerun[:MODE]``) records the run as ``flight.rrd`` (:mod:`.viewer`);
+``mononav view RUN_OR_DATASET`` builds a recording after the fact (:mod:`.offline`).
+Importing this package imports neither rerun nor anything heavy.
 """
 
 __version__ = "0.1.0"

@@ -15,7 +15,7 @@ def _run(args) -> int:
     from mononav_core.errors import InputError
 
     from .offline import build_recording, is_run_folder
-    from .settings import ViewerParams, resolve_mode
+    from .settings import RerunParams, resolve_mode
 
     source = Path(args.source)
     if not source.is_dir():
@@ -23,7 +23,7 @@ def _run(args) -> int:
     if args.stride < 1:
         raise InputError(f"--stride: expected an integer >= 1, got {args.stride}")
     try:
-        params = ViewerParams(mode=args.mode, address=args.address, image_scale=args.image_scale,
+        params = RerunParams(mode=args.mode, address=args.address, image_scale=args.image_scale,
                               max_map_points=args.max_map_points)
     except ValidationError as exc:
         err = exc.errors()[0]

@@ -13,7 +13,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import entities as E
-from .settings import ViewerParams
+from .settings import RerunParams
 
 # Height colour ramp (blue, cyan, green, yellow, red) for map points: floor to ceiling.
 _RAMP = np.array([[48, 18, 160], [30, 150, 220], [60, 200, 90], [240, 210, 40], [220, 50, 30]], dtype=np.float64)
@@ -22,6 +22,7 @@ INFEASIBLE_RGB = np.array([220, 50, 40])
 CHOSEN_RGB = (255, 230, 0)
 PATH_ESTIMATED_RGB = (80, 160, 255)
 PATH_TRUE_RGB = (255, 255, 255)
+PATH_PERIOD_S = 0.25
 
 
 def height_colors(z_m: np.ndarray, lo_m: float = 0.0, hi_m: float = 2.5) -> np.ndarray:
@@ -58,17 +59,18 @@ def thin(points: np.ndarray, cap: int) -> np.ndarray:
 class FlightLogger:
     """Writes one flight into ``rec`` (a ``rerun.RecordingStream``)."""
 
-    def __init__(self, rec, params: Optional[ViewerParams] = None):
+    def __init__(self, rec, params: Optional[RerunParams] = None):
         import rerun as rr
 
         self.rr = rr
         self.rec = rec
-        self.params = params or ViewerParams()
+        self.params = params or RerunParams()
         self.frame_index = 0
         self.time_s = 0.0
         self._est: list = []
         self._true: list = []
         self._last_map_s: Optional[float] = None
+        self._last_path_s: Optional[float] = None
         self._camera_logged: set = set()
 
     # -- time -------------------------------------------------------------------------------
@@ -105,11 +107,16 @@ class FlightLogger:
 
         h, w = image.shape[:2]
         size = (max(1, int(round(w * s))), max(1, int(round(h * s))))
-        return cv2.resize(image, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_AREA)
+        return cv2.resize(image, size, interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR)
 
     def _color(self, path: str, image_rgb: np.ndarray) -> None:
+        import cv2
+
         img = self._scaled(np.ascontiguousarray(image_rgb, dtype=np.uint8))
-        self.rec.log(path, self.rr.Image(img, color_model="RGB").compress(jpeg_quality=self.params.jpeg_quality))
+        # OpenCV's encoder: a few times faster than the SDK's own compress() here.
+        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
+        if ok:
+            self.rec.log(path, self.rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"))
 
     def fisheye(self, image_rgb: np.ndarray) -> None:
         self._color(E.FISHEYE, image_rgb)
@@ -155,12 +162,20 @@ class FlightLogger:
         T = np.asarray(T_world_body, dtype=np.float64)
         self.rec.log(E.VEHICLE, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         self._est.append(T[:3, 3].astype(np.float32))
-        if len(self._est) > 1:
-            self.rec.log(E.PATH_ESTIMATED, rr.LineStrips3D([np.array(self._est)], colors=[PATH_ESTIMATED_RGB], radii=0.02))
         if true_position_m is not None:
             self._true.append(np.asarray(true_position_m, dtype=np.float32))
-            if len(self._true) > 1:
-                self.rec.log(E.PATH_TRUE, rr.LineStrips3D([np.array(self._true)], colors=[PATH_TRUE_RGB], radii=0.02))
+        if self._last_path_s is None or self.time_s - self._last_path_s >= PATH_PERIOD_S:
+            self.paths()
+
+    def paths(self) -> None:
+        """The flown paths so far (logged every PATH_PERIOD_S of vehicle time and at the end:
+        each row holds the whole path, so logging every step would grow as steps squared)."""
+        rr = self.rr
+        self._last_path_s = self.time_s
+        if len(self._est) > 1:
+            self.rec.log(E.PATH_ESTIMATED, rr.LineStrips3D([np.array(self._est)], colors=[PATH_ESTIMATED_RGB], radii=0.02))
+        if len(self._true) > 1:
+            self.rec.log(E.PATH_TRUE, rr.LineStrips3D([np.array(self._true)], colors=[PATH_TRUE_RGB], radii=0.02))
 
     def progress(self, value: Optional[float]) -> None:
         if value is not None and np.isfinite(value):
@@ -241,6 +256,7 @@ class FlightLogger:
                                                    colors=[(255, 0, 0)], labels=["collision"]))
 
     def outcome(self, summary: dict) -> None:
+        self.paths()
         outcome = summary.get("outcome", "?")
         level = "INFO" if outcome == "goal_reached" else ("ERROR" if outcome in ("error", "collision") else "WARN")
         code = f" [{summary['stop_code']}]" if summary.get("stop_code") else ""

@@ -22,7 +22,7 @@ from mononav_core.frames import T_BODY_CAMERA_FORWARD
 from mononav_core.geometry import invert
 
 from . import entities as E
-from .settings import ViewerParams
+from .settings import RerunParams
 
 
 T_CAMERA_BODY = invert(T_BODY_CAMERA_FORWARD)
@@ -98,15 +98,15 @@ def _T_from_xyz_yaw(x, y, z, yaw) -> np.ndarray:
     return T
 
 
-def build_recording(source: Path, rrd_path: Path, params: Optional[ViewerParams] = None, mode: str = "save",
+def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] = None, mode: str = "save",
                     stride: int = 1, map_ply: Optional[Path] = None) -> dict:
     """Write ``rrd_path`` from ``source`` (run folder or dataset); returns counts of what was logged."""
     from mononav_core.datasets import read_recording
 
-    from .hooks import open_stream
+    from .stream import open_stream
     from .logger import FlightLogger
 
-    params = params or ViewerParams()
+    params = params or RerunParams()
     source = Path(source)
     if not source.is_dir():
         raise InputError(f"{source}: not found (expected a run folder or a MonoNav / TUM dataset folder)")

@@ -1,0 +1,157 @@
+"""The ``rerun`` viewer (entry point ``mononav.viewers: rerun``): one instance per run.
+
+The runner builds it from the config's ``viewer:`` section (or ``--viewer rerun[:MODE]``),
+registers it with the run's plugin manager and closes it after the run. Without the section
+it is never imported, so a run without a viewer pays nothing for it.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Optional
+
+from mononav_core.hooks import hookimpl
+from mononav_core.interfaces import Viewer
+
+from .settings import RerunParams, resolve_mode
+
+log = logging.getLogger("mononav_core.viewer")
+
+
+def world_mesh(vehicle):
+    """The simulator's true world from its public ``world.vertices_m`` / ``world.triangles``
+    (None, None for vehicles without one)."""
+    world = getattr(vehicle, "world", None)
+    v, t = getattr(world, "vertices_m", None), getattr(world, "triangles", None)
+    return (v, t) if v is not None and t is not None else (None, None)
+
+
+class RerunViewer(Viewer):
+    """Every stage of the pipeline on the ``sim_time`` and ``frame`` timelines (see
+    :mod:`mononav_rerun.entities` for the entity paths and docs/viewer.md for the panels)."""
+
+    Params = RerunParams
+
+    def __init__(self, params: Optional[RerunParams] = None, context=None):
+        super().__init__(params, context)
+        self.mode = resolve_mode(self.params)
+        out = self.context.output_dir
+        self.path: Optional[Path] = Path(out) / self.params.file_name if out is not None else None
+        self.served: Optional[str] = None
+        self.rec = None
+        self.logger = None
+        self._recoveries_seen = 0
+        self._start_m = None
+
+    @classmethod
+    def combination_test_params(cls):
+        return {"mode": "save"}
+
+    # -- hooks -------------------------------------------------------------------------------
+    @hookimpl
+    def mononav_run_start(self, run):
+        if self.path is None and self.mode == "save":
+            log.warning("viewer rerun: mode save, but this run writes no folder: nothing is recorded")
+            return
+        from .logger import FlightLogger
+        from .stream import open_stream
+
+        views = len(run.pipeline.retargeter.tables)
+        self.rec, self.served = open_stream(self.params, self.mode, self.path, views,
+                                            recording_id=Path(run.output_dir).name if run.output_dir else None)
+        if self.rec is None:
+            return
+        self.logger = FlightLogger(self.rec, self.params)
+        self.logger.at(0.0, 0)
+        vertices, triangles = world_mesh(run.components.vehicle)
+        self.logger.world(run.goal_world_m, vertices, triangles)
+        names = ", ".join(f"{k} {v}" for k, v in run.components.names.items())
+        self.logger.event(f"run started ({names}; viewer mode {self.mode})")
+        if self.served:
+            print(f"mononav: web viewer at {self.served} while this process runs", flush=True)
+
+    @hookimpl
+    def mononav_frame_processed(self, run, record):
+        lg = self.logger
+        if lg is None:
+            return
+        frame = record.observation.frame
+        lg.at(record.observation.state.time_s, frame.index)
+        lg.fisheye(frame.image)
+        for i, (view, depth) in enumerate(zip(record.views, record.depths)):
+            lg.view(i, view.image, depth.depth_m, view.camera, view.T_world_camera)
+        lg.timings({k: v for k, v in record.timings_ms.items() if k != "ground_truth_ms"})
+
+    @hookimpl
+    def mononav_plan_computed(self, run, state, result):
+        lg = self.logger
+        if lg is None:
+            return
+        from mononav_core.types import Stop
+
+        from .logger import plan_clearances
+
+        lg.at(state.time_s)
+        required = float(run.components.planner.required_clearance_m)
+        if len(run.recovery_log) > self._recoveries_seen:  # the loop logs a recovery just before its plan
+            entry = run.recovery_log[-1]
+            self._recoveries_seen = len(run.recovery_log)
+            lg.event(f"recovery {entry['recovery']} after stop [{entry['stop_code']}]", "WARN")
+        else:
+            samples = getattr(run.timer, "samples_ms", {}).get("plan_ms")
+            if samples:
+                lg.timings({"plan_ms": samples[-1]})
+        clearance = plan_clearances(result, run.components.map)
+        if isinstance(result, Stop):
+            lg.event(f"replan {run.replans}: planner stop [{result.code.value}] {result.reason}", "WARN")
+            lg.candidates(result.candidates, result.feasible, None, clearance, required)
+        else:
+            chosen = result.info.get("chosen_clearance_m") if isinstance(result.info, dict) else None
+            if chosen is None and clearance is not None and result.chosen_index is not None:
+                chosen = float(clearance[result.chosen_index])
+            lg.candidates(result.candidates, result.feasible, result.path_world_m, clearance, required, chosen)
+        if lg.map_due():
+            lg.map_snapshot(run.components.map, state.height_m)
+
+    @hookimpl
+    def mononav_step(self, run, record):
+        lg = self.logger
+        if lg is None:
+            return
+        from mononav_core.metrics import progress_to_goal
+
+        lg.at(record.time_s)
+        true = record.true_state.position_m if record.true_state is not None else None
+        if record.phase in ("hover", "land"):
+            lg.event(f"{record.phase} (safe ending)")
+            return
+        lg.vehicle(record.state.T_world_body, true)
+        here = true if true is not None else record.state.position_m
+        if self._start_m is None:
+            self._start_m = run.path_true[0] if (true is not None and run.path_true) else run.path_estimated[0]
+        if run.goal_world_m is not None:
+            lg.progress(progress_to_goal(self._start_m, here, run.goal_world_m))
+
+    @hookimpl
+    def mononav_run_end(self, run, summary):
+        lg = self.logger
+        if lg is None:
+            return
+        lg.at(summary.get("sim_time_s") or summary.get("flight_time_s"))
+        if self.params.max_map_points > 0:  # the final map, whatever the period
+            try:
+                height = float(run.path_estimated[-1][2]) if run.path_estimated else 0.0
+                lg.map_snapshot(run.components.map, height)
+            except Exception as exc:  # a map that fails here must not cost the recording
+                lg.event(f"final map snapshot failed: {type(exc).__name__}: {exc}", "WARN")
+        lg.outcome(summary)
+        self.rec.flush()
+
+    def close(self) -> None:
+        """Ends the file (its footer) and the live stream; ``serve`` keeps serving until the
+        process exits."""
+        if self.rec is not None and self.mode != "serve":
+            self.rec.flush()
+            self.rec.disconnect()
+        self.logger = None
