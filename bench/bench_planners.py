@@ -18,7 +18,12 @@ Measured in the same process, per map size:
 * the baseline: the original's exhaustive selection, every trajectory point against every
   occupied voxel (numpy, chunked), then eq. (2); its choice is compared with ours;
 * ``rrtstar`` (RRTstar, c 0.2 m, default budget: 10000 state checks, capped at 1 s) and RRTConnect
-  (first solution); a row whose planner answered Stop says so (it would time a refusal).
+  (first solution); a row whose planner answered Stop says so (it would time a refusal);
+* ``horizon`` (receding-horizon search over segment sequences, c 0.2 m, depth 2; a fresh planner
+  per replan: no cached route, no stall count). The line to the goal is open in this scene, so it
+  is guided by the straight distance and computes no route; the route through observed free
+  space (``route.plan_route``, what it adds per replan when the line is blocked or unseen) is
+  timed alone.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ from mononav_core.testing.planners import state_at
 from mononav_core.types import Plan
 from mononav_planners.primitive_selection import select_primitive
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
+from mononav_planners.horizon import HorizonParams, HorizonPlanner
+from mononav_planners.route import plan_route
 from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
 
 VOXEL = 3.0 / 64.0
@@ -133,8 +140,27 @@ def main() -> None:
             connect_times.append(time.perf_counter() - t0)
             if not isinstance(rc, Plan):
                 stops.add(f"RRTConnect Stop: {rc.reason}")
+        times, result = [], None
+        for _ in range(max(3, args.repeats // 5)):
+            planner = HorizonPlanner(HorizonParams(min_clearance_m=0.2, route_every_replans=1), Context())
+            t0 = time.perf_counter()
+            result = planner.plan(state, goal, m)
+            times.append(time.perf_counter() - t0)
+        horizon = (np.median(times), result)
+        hp = HorizonParams()
+        t_route, route = timed(lambda: plan_route(m, state.position_m[:2], goal[:2], 0.4, 0.2, hp.route_cell_m,
+                                                  hp.route_margin_m, hp.route_max_cells, hp.unseen_penalty_m,
+                                                  state.position_m[None, :2], hp.body_radius_m), max(3, args.repeats // 5))
+
+        def describe(result):
+            if isinstance(result, Plan):
+                i = result.info
+                route_ms = f", route {i['route_time_s'] * 1e3:.1f} ms" if i.get("route_computed") else ", no route computed"
+                return f"plan, guided by {i.get('guidance')}{route_ms}"
+            return f"Stop: {result.reason}"
+
         rows.append((n, np.median(t_prim), np.percentile(t_prim, 90), np.median(t_exact), np.median(t_base),
-                     np.median(rrt_times), np.median(connect_times)))
+                     np.median(rrt_times), np.median(connect_times), horizon[0], np.median(t_route)))
         print(
             f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied,"
             f" {scene_n} in the scene):\n"
@@ -146,12 +172,18 @@ def main() -> None:
             f" same choice and feasibility: {'yes' if same else 'NO'}\n"
             f"    exact fcl   {np.median(t_exact) * 1e3:8.1f} ms   (chose index {getattr(plan_exact, 'chosen_index', None)})\n"
             f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks, stopped by {'/'.join(sorted(stops))})\n"
-            f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms"
+            f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms\n"
+            f"    horizon     {horizon[0] * 1e3:8.1f} ms   ({describe(horizon[1])})\n"
+            f"    route alone {np.median(t_route) * 1e3:8.1f} ms   "
+            f"({'length %.1f m' % route.length_m if route is not None else 'no route'})"
         )
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
         print(f"growth {first[0]} -> {last[0]} voxels: primitives x{last[1] / first[1]:.2f}, exhaustive x{last[4] / first[4]:.1f},"
-              f" RRTstar x{last[5] / first[5]:.2f}, RRTConnect x{last[6] / first[6]:.2f}")
+              f" RRTstar x{last[5] / first[5]:.2f}, RRTConnect x{last[6] / first[6]:.2f}, horizon x{last[7] / first[7]:.2f},"
+              f" route x{last[8] / first[8]:.2f}")
+    print("per replan against the paper's single-step selection (primitives): "
+          + ", ".join(f"{r[0]}: horizon {r[7] / r[1]:.0f}x, horizon + route {(r[7] + r[8]) / r[1]:.0f}x" for r in rows))
     worst = max(r[1] for r in rows)
     print(f"primitives worst median {worst * 1e3:.3f} ms per replan (target <= 2 ms): {'ok' if worst <= 2e-3 else 'MISSED'}")
 
