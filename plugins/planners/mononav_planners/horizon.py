@@ -60,6 +60,8 @@ class HorizonParams(Params):
     route_every_replans: int = Field(3, ge=1, description="Recompute the route every this many replans (1: every replan); "
                                      "the local search runs every replan on the current map.")
     lookahead_m: float = Field(1.5, gt=0, description="Heading target: the route point this far ahead.")
+    arrived_m: float = Field(0.5, gt=0, description="With no reachable frontier, stop (no_progress) this close to the "
+                             "reachable observed point nearest the goal.")
     body_radius_m: float = Field(0.25, ge=0, description="Space this close to the start and flown path counts as observed.")
     stall_replans: int = Field(15, ge=1, description="Stop (no_progress) after this many replans without getting stall_progress_m closer.")
     stall_progress_m: float = Field(0.25, gt=0, description="What counts as getting closer to the goal (straight distance).")
@@ -174,7 +176,9 @@ class HorizonPlanner(Planner):
             ahead = np.repeat(goal[None, :2], len(xy), axis=0)
         else:
             cost = route.cost_to_go(xy)
-            ahead = route.carrot_xy_m(xy, p.lookahead_m)
+            # Close to the route's end, face the goal itself: beyond a frontier, that is where to look.
+            ahead = route.carrot_xy_m(xy, p.lookahead_m) if route.length_m >= p.lookahead_m \
+                else np.repeat(goal[None, :2], len(xy), axis=0)
         direction = ahead - xy
         want = np.arctan2(direction[:, 1], direction[:, 0])
         far = np.linalg.norm(direction, axis=1) > 1e-6
@@ -242,6 +246,11 @@ class HorizonPlanner(Planner):
         if route is not None:
             info["route_length_m"] = route.length_m
             info["route_target_world_m"] = [*route.target_xy_m.tolist(), height]
+            here = float(np.linalg.norm(route.target_xy_m - state.position_m[:2]))
+            if route.kind == "nearest" and here <= p.arrived_m:
+                return Stop(f"the goal is not reachable through observed free space: the vehicle is {here:.2f} m from "
+                            "the reachable observed point nearest to it, and no observed frontier is reachable",
+                            code=StopCode.NO_PROGRESS, info=info)
         t_route = time.perf_counter()
 
         # Level by level: every child of the expanded nodes, one batched clearance query per level.

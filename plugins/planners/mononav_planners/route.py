@@ -74,6 +74,8 @@ class Route:
         """(N, 2) points -> (N, 2) the route point ``lookahead_m`` past the route point closest to each."""
         pts = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         r = self.route_xy_m
+        if len(r) > 2:  # every third cell is dense enough for a look-ahead of a metre or more
+            r = np.concatenate([r[:-1:3], r[-1:]])
         if len(r) < 2:
             return np.repeat(self.target_xy_m[None], len(pts), axis=0)
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(r, axis=0), axis=1))])

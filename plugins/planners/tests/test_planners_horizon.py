@@ -93,15 +93,16 @@ def test_boxed_in_yaws_in_place_or_stops_without_yaw():
     corners = [(-h, -h), (h, -h), (h, h), (-h, h), (-h, -h)]
     m = PointSetMap(np.concatenate([wall_points(a, b) for a, b in zip(corners[:-1], corners[1:])]))
     goal = np.array([5.0, 0.0, 0.4])
-    stop = make(min_clearance_m=0.5, yaw_in_place_rate_rad_s=0.0).plan(state_at(), goal, m)
+    # The local search alone (with the route, the sealed box is "goal not reachable", see the route tests).
+    stop = make(min_clearance_m=0.5, yaw_in_place_rate_rad_s=0.0, route=False).plan(state_at(), goal, m)
     assert isinstance(stop, Stop) and stop.code is StopCode.NO_VALID_PATH
-    plan = make(min_clearance_m=0.5).plan(state_at(), goal, m)
+    plan = make(min_clearance_m=0.5, route=False).plan(state_at(), goal, m)
     assert isinstance(plan, Plan) and all(sp.vx_m_s == 0.0 for sp in plan.setpoints)
     np.testing.assert_allclose(plan.path_world_m[:, :2], 0.0, atol=1e-12)
 
 
 def test_no_progress_stops_after_stall_replans():
-    planner = make(stall_replans=4)
+    planner = make(stall_replans=4, route=False)
     h = 0.6
     corners = [(-h, -h), (h, -h), (h, h), (-h, h), (-h, -h)]
     m = PointSetMap(np.concatenate([wall_points(a, b) for a, b in zip(corners[:-1], corners[1:])]))

@@ -7,7 +7,7 @@ import numpy as np
 from mononav_core.interfaces import Context
 from mononav_core.testing.fakes import PointSetMap, wall_points
 from mononav_core.testing.planners import state_at
-from mononav_core.types import Plan
+from mononav_core.types import Plan, StopCode
 from mononav_planners.horizon import HorizonParams, HorizonPlanner
 from mononav_planners.route import plan_route
 
@@ -104,3 +104,27 @@ def test_horizon_follows_the_route_round_a_t_intersection_turn():
             break
     assert np.linalg.norm(state.position_m[:2] - goal[:2]) < 1.0, f"ended at {state.position_m} after {step + 1} plans"
     assert "route:goal" in guidance, guidance
+
+
+def test_horizon_stops_at_the_end_of_a_dead_end():
+    """A closed corridor with the goal behind its end wall: the search flies to the reachable
+    point nearest the goal and stops there with no_progress (recoveries, then landing, follow)."""
+    walls = np.concatenate([
+        wall_points((-1.5, -1.25), (6.0, -1.25)), wall_points((-1.5, 1.25), (6.0, 1.25)),
+        wall_points((6.0, -1.25), (6.0, 1.25)), wall_points((-1.5, -1.25), (-1.5, 1.25)),
+    ])
+    m = PointSetMap(walls, known_box=(np.array([-1.5, -1.25, -1.0]), np.array([6.0, 1.25, 3.0])))
+    goal = np.array([8.0, 0.0, HEIGHT])
+    planner = HorizonPlanner(HorizonParams(), Context(seed=0))
+    state = state_at(0.0, 0.0, HEIGHT, 0.0)
+    for step in range(40):
+        result = planner.plan(state, goal, m)
+        if not isinstance(result, Plan):
+            break
+        assert m.clearance(result.path_world_m).min() >= C
+        end = result.path_world_m[result.flown_points - 1]
+        yaw = state.yaw_rad + sum(sp.yaw_rate_rad_s * sp.duration_s for sp in result.setpoints)
+        state = state_at(end[0], end[1], HEIGHT, yaw)
+    assert not isinstance(result, Plan), "never stopped in the dead end"
+    assert result.code is StopCode.NO_PROGRESS and "not reachable" in result.reason, result.reason
+    assert state.position_m[0] > 6.0 - C - 0.6, f"stopped early at {state.position_m}"
