@@ -200,6 +200,21 @@ class BlockStore:
         slot = self._slot_of.get(int(pack(np.asarray(block_coord).reshape(1, 3))[0]))
         return None if slot is None else self.pool[name][slot]
 
+    def has_block(self, key: int) -> bool:
+        return key in self._slot_of
+
+    def ensure_keys(self, keys: np.ndarray, stamp: int | None = None) -> np.ndarray:
+        """Slots of the blocks with packed ``keys`` (distinct), created where missing."""
+        klist = keys.tolist()
+        missing = [k for k in klist if k not in self._slot_of]
+        if missing:
+            self._create(missing, stamp)
+        get = self._slot_of.__getitem__
+        slots = np.fromiter((get(k) for k in klist), dtype=np.int64, count=len(klist))
+        if stamp is not None:
+            self.stamp[slots] = stamp
+        return slots
+
     def ensure_blocks(self, block_coords: np.ndarray, stamp: int | None = None) -> np.ndarray:
         """Create the blocks that are missing; returns their slots."""
         keys = pack(block_coords)

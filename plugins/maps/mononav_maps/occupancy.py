@@ -28,7 +28,7 @@ from mononav_core.interfaces import Context
 from mononav_core.plyio import write_ply_points
 
 from .base import VoxelMap, VoxelMapParams
-from .blockstore import BlockStore, cells_of_points, pack, unpack
+from .blockstore import BlockStore, cells_of_points, pack, unique_keys, unpack
 from .inputs import check_frame
 from .npzfile import load_npz, save_npz
 from .octomap_bt import write_bt
@@ -38,6 +38,7 @@ from .rays import hit_and_free_cells
 _SCALE = 1000  # log-odds units per stored integer
 _FORMAT = "mononav-occupancy-v1"
 _BLOCK = 8
+_SHIFT = 3  # log2(_BLOCK): cell >> _SHIFT is its block, cell & 7 its place in it (floor division for negatives too)
 
 
 def _logodds(p: float) -> int:
@@ -57,7 +58,6 @@ class OccupancyParams(VoxelMapParams):
     occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
     max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
     on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
-    export_bt: bool = Field(True, description="export_ply also writes the map as OctoMap's .bt (octovis, ROS)")
     coarse_carving: bool = Field(
         True, description="where rays are denser than cells, carve with one ray per tile of rays (a subset of the exact "
         "rule's free cells, never more; false: every ray carves its whole length)")
@@ -84,18 +84,20 @@ class OccupancyMap(VoxelMap):
         self._l_occ = _logodds(p.occupied_probability)
         self._store = BlockStore(_BLOCK, {"logodds": (np.int32, 0), "count": (np.int32, 0)})
         self._window: deque = deque()  # (frame index, hit keys, free keys)
+        self._ray_cache: dict = {}  # (camera, stride) -> its subsampled unit rays (cameras are rebuilt per frame)
 
     # -- integration ------------------------------------------------------------------------------
     def integrate(self, depth, T_world_camera, color=None) -> None:
         frame = check_frame(depth, T_world_camera, color, self.params.depth_max_m)
         hit_cells, free_cells = hit_and_free_cells(frame, self.params.ray_stride_px, self.voxel_size_m,
-                                                   coarse=self.params.coarse_carving)
+                                                   coarse=self.params.coarse_carving, ray_cache=self._ray_cache)
         cells = np.concatenate([hit_cells, free_cells])
-        self._make_room(cells)  # may raise MapFullError before anything changed
+        blocks = unique_keys(cells >> _SHIFT)  # one pass over the cells' blocks, for room and slots
+        self._make_room(blocks[0])  # may raise MapFullError before anything changed
         index = self._frames_integrated + 1
         delta = np.full(len(cells), self._l_miss, dtype=np.int32)
         delta[:len(hit_cells)] = self._l_hit
-        self._apply(cells, delta, +1, index, born_before=None)
+        self._apply(cells, delta, +1, index, born_before=None, blocks=blocks)
         self._frames_integrated = index
         if self.params.window_frames is not None:
             self._window.append((index, pack(hit_cells), pack(free_cells)))
@@ -105,38 +107,41 @@ class OccupancyMap(VoxelMap):
                 old_delta = np.concatenate([np.full(len(old_hits), self._l_hit), np.full(len(old_free), self._l_miss)])
                 self._apply(old_cells, -old_delta.astype(np.int32), -1, None, born_before=old_index)
 
-    def _make_room(self, cells: np.ndarray) -> None:
-        missing = self._store.missing_blocks(cells)
-        excess = len(self._store) + len(missing) - self.params.max_blocks
+    def _make_room(self, block_keys: np.ndarray) -> None:
+        """Evict (or refuse) before a frame whose cells lie in the blocks ``block_keys`` (packed, distinct)."""
+        have = self._store.has_block
+        n_missing = sum(1 for k in block_keys.tolist() if not have(k))
+        excess = len(self._store) + n_missing - self.params.max_blocks
         if excess <= 0:
             return
-        if self.params.on_full == "error" or len(missing) > self.params.max_blocks:
+        if self.params.on_full == "error" or n_missing > self.params.max_blocks:
             raise MapFullError(
-                f"occupancy map full: {len(self._store)} blocks + {len(missing)} new > max_blocks "
+                f"occupancy map full: {len(self._store)} blocks + {n_missing} new > max_blocks "
                 f"{self.params.max_blocks} (raise map max_blocks or set on_full: evict)"
             )
-        blocks, _ = self._store.split(cells)
-        victims = self._store.oldest_blocks(excess, np.unique(blocks, axis=0))
+        victims = self._store.oldest_blocks(excess, unpack(block_keys))
         self._field.mark_dirty_blocks(victims, _BLOCK)
         self._store.remove_blocks(victims)
 
-    def _apply(self, cells, delta, count_delta, stamp, born_before) -> None:
-        """Add ``delta`` log-odds and ``count_delta`` observations to ``cells`` (unique)."""
+    def _apply(self, cells, delta, count_delta, stamp, born_before, blocks=None) -> None:
+        """Add ``delta`` log-odds and ``count_delta`` observations to ``cells`` (unique);
+        ``blocks``: their ``unique_keys(cells >> _SHIFT)`` when the caller has it."""
         if not len(cells):
             return
         store = self._store
         if count_delta > 0:
-            slots, local = store.locate(cells, create=True, stamp=stamp)
+            keys, inverse = blocks if blocks is not None else unique_keys(cells >> _SHIFT)
+            slots = store.ensure_keys(keys, stamp=stamp)[inverse]
         else:
             # Removing an old frame: skip blocks evicted (and maybe re-created) since it was added.
-            slots, local = store.locate(cells)
+            slots, _ = store.locate(cells)
             keep = slots >= 0
             keep[keep] = store.born[slots[keep]] <= born_before
-            slots, local, cells, delta = slots[keep], local[keep], cells[keep], delta[keep]
+            slots, cells, delta = slots[keep], cells[keep], delta[keep]
         n_pool = store.pool["count"]
         lo_flat, n_flat = store.pool["logodds"].reshape(-1), n_pool.reshape(-1)  # views: flat indices are cheaper
-        B = _BLOCK
-        idx = (slots * B + local[:, 0]) * (B * B) + local[:, 1] * B + local[:, 2]
+        local = cells & (_BLOCK - 1)
+        idx = (slots << (3 * _SHIFT)) | (local[:, 0] << (2 * _SHIFT)) | (local[:, 1] << _SHIFT) | local[:, 2]
         old_l, old_n = lo_flat[idx], n_flat[idx]
         new_l = old_l + delta
         if self.params.window_frames is None:
@@ -249,18 +254,14 @@ class OccupancyMap(VoxelMap):
         return m
 
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
-        """``{stem}_occupied.ply``, ``{stem}_cubes.ply`` and, with ``export_bt``, ``{stem}.bt``."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         points = self.occupied_points()
         colors = height_colors(points[:, 2], self.params.obstacle_min_z_m, self.params.obstacle_max_z_m)
-        out = [
+        return [
             write_ply_points(folder / f"{stem}_occupied.ply", points, colors),
             write_cubes_ply(folder / f"{stem}_cubes.ply", points, self.voxel_size_m, colors),
         ]
-        if self.params.export_bt:
-            out.append(self.export_bt(folder / f"{stem}.bt"))
-        return out
 
     def known_cell_states(self) -> tuple[np.ndarray, np.ndarray]:
         """(cells (N, 3) int64, occupied (N,) bool) of every observed cell, whatever its height

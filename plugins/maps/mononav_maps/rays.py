@@ -53,11 +53,20 @@ class Rays:
     spacing_rad: float
 
 
-def frame_rays(frame: CheckedFrame, stride_px: int, voxel_size_m: float) -> Rays:
+def frame_rays(frame: CheckedFrame, stride_px: int, voxel_size_m: float, ray_cache: dict | None = None) -> Rays:
+    """``ray_cache``: a dict the caller keeps, holding each camera's subsampled unit rays (the
+    validated frame's camera is a new object each time, so its own cache does not last)."""
     s = int(stride_px)
     off = s // 2
     depth = frame.depth_m[off::s, off::s]
-    rays_camera = frame.camera.ray_directions()[off::s, off::s]
+    key = (frame.camera, s)
+    rays_camera = None if ray_cache is None else ray_cache.get(key)
+    if rays_camera is None:
+        rays_camera = np.ascontiguousarray(frame.camera.ray_directions()[off::s, off::s])
+        if ray_cache is not None:
+            if len(ray_cache) >= 4:
+                ray_cache.clear()
+            ray_cache[key] = rays_camera
     R, t = frame.T_world_camera[:3, :3], frame.T_world_camera[:3, 3]
     valid = depth > 0
     range_m = np.zeros(depth.shape)
@@ -181,9 +190,9 @@ class _CellSet:
 
 
 def hit_and_free_cells(frame: CheckedFrame, stride_px: int, voxel_size_m: float, coarse: bool = True,
-                       spacing_voxels: float = 0.5, border: bool = True):
+                       spacing_voxels: float = 0.5, border: bool = True, ray_cache: dict | None = None):
     """(hits (N, 3), free (M, 3)): the distinct cells a frame hits and crosses (see the module doc)."""
-    rays = frame_rays(frame, stride_px, voxel_size_m)
+    rays = frame_rays(frame, stride_px, voxel_size_m, ray_cache)
     empty = np.zeros((0, 3), dtype=np.int64)
     if len(rays.hits) == 0:
         return empty, empty

@@ -56,14 +56,6 @@ def test_empty_map_and_out_of_range_cells():
         encode_bt(np.array([[KEY_OFFSET, 0, 0]]), np.array([True]), 0.05)
 
 
-def test_export_ply_writes_the_bt_unless_switched_off(tmp_path):
-    m = _room_map()
-    names = {p.name for p in m.export_ply(tmp_path / "a", "map")}
-    assert "map.bt" in names
-    m2 = OccupancyMap(OccupancyMap.Params(ray_stride_px=2, export_bt=False))
-    assert not any(p.suffix == ".bt" for p in m2.export_ply(tmp_path / "b", "map"))
-
-
 def test_octomap_reads_the_bt_with_the_same_cell_states(tmp_path):
     pyoctomap = pytest.importorskip("pyoctomap", reason="pyoctomap (the maps plugin's peer extra) is not installed")
     m = _room_map()
