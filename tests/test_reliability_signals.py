@@ -1,0 +1,114 @@
+"""The reliability suite, subprocess part (issue 14 item 3): ``mononav run``'s exit status and
+its ending under signals at several moments (import, warm start, mid-flight, saving), a plugin
+fault's exit status, and concurrent runs of one config.
+
+Moments are made deterministic with injected ``hang`` faults: the run waits inside a plugin
+while the test watches the run folder (rows reach the disk as they are written) and signals."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+
+from reliability_helpers import check_safe_ending, csv_rows, sim_config, start_cli, wait_for, write_config
+
+STATUS = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}
+FIRST_FRAME = 4  # the simulator's first processed frame (earlier ones go by during the takeoff)
+
+
+def finish(proc, timeout_s=120):
+    out, err = proc.communicate(timeout=timeout_s)
+    return proc.returncode, out, err
+
+
+def summary_written(out):
+    path = out / "summary.json"
+    try:
+        return json.loads(path.read_text())["outcome"] != "running"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_signal_during_import_is_quiet(tmp_path, sig):
+    """Nothing has started: the process ends without a traceback and leaves no half run."""
+    cfg = write_config(tmp_path, sim_config())
+    proc = start_cli("run", cfg, "--output", tmp_path / "out")
+    time.sleep(0.3)  # python is importing numpy / the CLI
+    proc.send_signal(getattr(signal, sig))
+    rc, _, err = finish(proc)
+    assert "Traceback" not in err, err
+    assert rc in (STATUS[sig], -getattr(signal, sig)), (rc, err)
+    summary = tmp_path / "out" / "summary.json"
+    if summary.exists():  # the signal came later than meant: then the ending must be complete
+        check_safe_ending(tmp_path / "out", started=json.loads(summary.read_text()).get("landing") is not None)
+
+
+@pytest.mark.parametrize("sig, moment", [
+    ("SIGHUP", "warm start"),
+    ("SIGTERM", "mid-flight"),
+    ("SIGINT", "mid-flight"),
+])
+def test_signal_lands_and_saves(tmp_path, sig, moment):
+    if moment == "warm start":  # the first straight plan never returns
+        fault, ready = {"target": "planner", "kind": "hang", "method": "straight_plan", "at_frame": 0}, 1
+    else:  # the depth plugin hangs a few frames into the flight
+        fault, ready = {"target": "depth", "kind": "hang", "at_frame": FIRST_FRAME + 4}, 4
+    out = tmp_path / "out"
+    cfg = write_config(tmp_path, sim_config(faults=[fault], run={"max_time_s": 60}))
+    proc = start_cli("run", cfg, "--output", out)
+    wait_for(lambda: len(csv_rows(out / "frames.csv")) >= ready, proc=proc)
+    time.sleep(0.3)  # inside the hang
+    proc.send_signal(getattr(signal, sig))
+    rc, stdout, err = finish(proc)
+    assert rc == STATUS[sig], (rc, err)
+    saved = check_safe_ending(out)
+    assert saved["outcome"] == "interrupted" and sig in saved["reason"] or saved["reason"].startswith("interrupted by the user")
+    assert "Traceback" not in err
+    assert (out / "map.npz").exists() or saved["artifacts"].get("map")
+
+
+@pytest.mark.parametrize("signals_sent", [["SIGTERM"], ["SIGINT", "SIGINT"]], ids=["SIGTERM", "double-SIGINT"])
+def test_signal_while_saving_is_deferred_until_everything_is_saved(tmp_path, signals_sent):
+    out = tmp_path / "out"
+    faults = [{"target": "map", "kind": "hang", "method": "save", "duration_s": 3.0}]
+    cfg = write_config(tmp_path, sim_config(faults=faults, run={"max_time_s": 3}))
+    proc = start_cli("run", cfg, "--output", out)
+    wait_for(lambda: summary_written(out), proc=proc)  # the first summary is written before the map
+    for sig in signals_sent:
+        time.sleep(0.3)
+        proc.send_signal(getattr(signal, sig))
+    rc, _, err = finish(proc)
+    assert rc == STATUS[signals_sent[0]], (rc, err)
+    assert "received while landing and saving; finishing that first" in err
+    saved = check_safe_ending(out)
+    assert saved["outcome"] == "timeout"  # the flight had ended; the signal only waited for the saving
+    assert "map" in saved["artifacts"] and "Traceback" not in err
+
+
+def test_plugin_fault_exit_status_and_one_line(tmp_path):
+    out = tmp_path / "out"
+    cfg = write_config(tmp_path, sim_config(faults=[{"target": "depth", "kind": "raise", "at_frame": FIRST_FRAME + 2}]))
+    rc, stdout, err = finish(start_cli("run", cfg, "--output", out))
+    assert rc == 1
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("mononav: error: depth plugin 'toy-truth' failed on frame ") and "Traceback" not in err
+    assert "outcome=error" in stdout
+    check_safe_ending(out)
+
+
+def test_three_concurrent_runs_never_share_a_folder(tmp_path):
+    cfg = write_config(tmp_path, sim_config(run={"max_time_s": 2}))
+    procs = [start_cli("run", cfg) for _ in range(3)]
+    results = [finish(p) for p in procs]
+    assert [rc for rc, _, _ in results] == [0, 0, 0], [err for _, _, err in results]
+    folders = sorted((tmp_path / "runs").iterdir())
+    assert len(folders) == 3
+    printed = sorted(line.split("outputs: ", 1)[1] for _, out, _ in results for line in out.splitlines()
+                     if line.startswith("outputs: "))
+    assert printed == sorted(str(f) for f in folders)
+    for folder in folders:
+        check_safe_ending(folder)
