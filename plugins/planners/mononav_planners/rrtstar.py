@@ -270,8 +270,10 @@ class RRTStarPlanner(Planner):
                         code=StopCode.TIMEOUT if timed_out else StopCode.NO_VALID_PATH, info=info)
         if not result.exact and not goal_substituted:
             through = " through seen space" if seen_rule else ""
-            return Stop(f"{p.planner} found no collision-free path{through} to the goal ({result.status})",
-                        code=StopCode.NO_VALID_PATH, info=info)
+            timed_out = result.stopped_by == "time"
+            cap = f", ended by the {p.time_budget_s} s time cap" if timed_out else ""
+            return Stop(f"{p.planner} found no collision-free path{through} to the goal ({result.status}{cap})",
+                        code=StopCode.TIMEOUT if timed_out else StopCode.NO_VALID_PATH, info=info)
         length = PolylinePath(path_world).length_m
         info["path_length_m"] = length
         if length < MIN_PROGRESS_M:
