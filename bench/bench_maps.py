@@ -147,7 +147,7 @@ def old_eager_refresh(field) -> int:
     order = np.lexsort((tiles[:, 2], tiles[:, 1], tiles[:, 0]))
     affected, tiles = affected[order], tiles[order]
     starts = np.flatnonzero(np.any(np.diff(tiles, axis=0) != 0, axis=1)) + 1
-    cap = np.float32(field.max_clearance_m)
+    cap = np.float32(field.field_cap_m)  # the field stores one cell past the reported cap (clearance.py)
     for group in np.split(affected, starts):
         b_lo, b_hi = group.min(axis=0), group.max(axis=0)
         lo = b_lo * B - R
