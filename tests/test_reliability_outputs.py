@@ -154,6 +154,9 @@ def test_disk_full_mid_run_keeps_a_valid_summary_and_whole_files(tmp_path, regis
     assert saved["record_errors"] == summary["record_errors"]
     frames = len(list((out / "recording" / "crazyflie-rgb-images").glob("*.jpg")))
     assert 0 < frames < summary["frames"]
+    from mononav_core.datasets.mononav import read_mononav
+
+    assert len(read_mononav(out / "recording")) == frames  # strict reading: every frame is whole
 
 
 def test_disk_full_before_the_run_is_one_line(tmp_path, registry, small_disk):

@@ -30,6 +30,11 @@ from ..frames import T_world_camera_to_mononav_pose, mononav_pose_to_T_world_cam
 from ..geometry import is_rigid
 from .recording import RecordedFrame, Recording, image_problem, skip_or_raise
 
+__all__ = ["RGB_DIR", "POSE_DIR", "KINECT_RGB_DIR", "KINECT_DEPTH_DIR", "INTRINSICS", "KINECT_INTRINSICS",
+           "TIMESTAMPS", "DEFAULT_FRAME_PERIOD_S", "DEPTH_SCALE_MM", "POSE_TOLERANCE", "frame_stem",
+           "is_mononav_folder", "depth_to_millimetres", "MonoNavWriter", "read_pose_file",
+           "read_depth_mm_npy", "read_mononav"]
+
 RGB_DIR = "crazyflie-rgb-images"
 POSE_DIR = "crazyflie-poses"
 KINECT_RGB_DIR = "kinect-rgb-images"
@@ -97,12 +102,19 @@ class MonoNavWriter:
         T = np.asarray(T_world_camera, dtype=np.float64)
         if T.shape != (4, 4) or not is_rigid(T, POSE_TOLERANCE):
             raise ValueError(f"frame {index}: T_world_camera must be a 4x4 rigid transform")
-        _write_jpeg(self._dir(RGB_DIR) / f"{frame_stem('crazyflie', index)}.rgb.jpg", image_rgb, self.jpeg_quality)
+        image_path = self._dir(RGB_DIR) / f"{frame_stem('crazyflie', index)}.rgb.jpg"
+        pose_path = self._dir(POSE_DIR) / f"{frame_stem('crazyflie', index)}.pose.txt"
         pose = T_world_camera_to_mononav_pose(T)
-        write_with_atomic(self._dir(POSE_DIR) / f"{frame_stem('crazyflie', index)}.pose.txt",
-                          lambda tmp: np.savetxt(tmp, pose, fmt="%.18e"))
-        if timestamp_s is not None:
-            self._append_line(self.folder / TIMESTAMPS, f"{int(index):06d} {float(timestamp_s):.6f}\n")
+        _write_jpeg(image_path, image_rgb, self.jpeg_quality)
+        try:
+            write_with_atomic(pose_path, lambda tmp: np.savetxt(tmp, pose, fmt="%.18e"))
+            if timestamp_s is not None:
+                self._append_line(self.folder / TIMESTAMPS, f"{int(index):06d} {float(timestamp_s):.6f}\n")
+        except BaseException:
+            # All or nothing: an image without its pose would make the recording unreadable.
+            for path in (pose_path, image_path):
+                path.unlink(missing_ok=True)
+            raise
 
     @staticmethod
     def _append_line(path: Path, line: str) -> None:
