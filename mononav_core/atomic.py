@@ -10,6 +10,8 @@ import os
 from pathlib import Path
 from typing import Callable, Iterator
 
+__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic", "write_with_atomic"]
+
 
 def _tmp_name(path: Path) -> Path:
     # Hidden, per process, and keeping the suffix (writers such as matplotlib pick the format by it).

@@ -19,6 +19,10 @@ from typing import ClassVar, Union
 
 import numpy as np
 
+__all__ = ["PinholeCamera", "RadTanCamera", "FisheyeCamera", "CameraModel", "KINECT", "KINECT_HALF",
+           "NAMED_CAMERAS", "CAMERA_GROUP", "CameraSpec", "camera_names", "named_camera", "camera_from_spec",
+           "camera_from_dict", "load_intrinsics_json", "save_intrinsics_json"]
+
 _NEWTON_ITERATIONS = 30
 
 

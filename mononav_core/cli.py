@@ -19,6 +19,8 @@ from . import __version__
 from .errors import MonoNavError
 from .plugins import DISABLE_ENV, KINDS
 
+__all__ = ["main", "build_parser", "add_config_arguments", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
+
 EXIT_RUN_ERROR = 1
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a killed writer

@@ -22,6 +22,10 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from .errors import ConfigError, PluginError
 from .plugins import SECTION_KIND, PluginRegistry, unknown_name_message
 
+__all__ = ["PLUGIN_SECTIONS", "ConfigPath", "Strict", "RunSettings", "RetargetSettings", "OutputSettings",
+           "ComponentSpec", "RunConfig", "TOP_LEVEL", "parse_yaml", "load_yaml", "apply_overrides",
+           "validate_model", "resolve_config", "load_config", "load_section"]
+
 PLUGIN_SECTIONS = ("vehicle", "depth", "map", "planner")
 
 

@@ -30,6 +30,9 @@ from scipy.spatial import cKDTree
 
 from .camera import PinholeCamera
 
+__all__ = ["PAPER_ZOEDEPTH_MAV", "DepthMetrics", "ground_truth_mask", "depth_to_points",
+           "point_cloud_distance", "compute_depth_metrics", "DepthMetricsAccumulator"]
+
 # The MonoNav paper, Table 1: ZoeDepth (ZoeD_N) on the MAV camera images.
 PAPER_ZOEDEPTH_MAV = {
     "delta1": 0.62,

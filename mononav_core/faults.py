@@ -40,6 +40,9 @@ from typing import Callable, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+__all__ = ["FAULT_TARGETS", "DEFAULT_METHOD", "ANY_TARGET_KINDS", "DEPTH_KINDS", "PLAN_KINDS", "FAULT_KINDS",
+           "EXCEPTIONS", "InjectedFault", "FaultSpec", "parse_faults", "apply_faults", "unwrap"]
+
 FAULT_TARGETS = ("depth", "map", "planner", "vehicle")
 # The call each target's faults act on unless ``method`` names another.
 DEFAULT_METHOD = {"depth": "estimate", "map": "integrate", "planner": "plan", "vehicle": "observe"}

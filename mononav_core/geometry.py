@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["RIGID_TOLERANCE", "make_transform", "invert", "transform_points", "rotation_x", "rotation_y",
+           "rotation_z", "pose_2d", "yaw_of", "is_rigid", "check_rigid"]
+
 RIGID_TOLERANCE = 1e-5
 
 

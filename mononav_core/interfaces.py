@@ -13,7 +13,7 @@ import abc
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, Optional, Sequence
+from typing import TYPE_CHECKING, ClassVar, Generic, Optional, Sequence, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -23,6 +23,10 @@ from .camera import CameraModel, PinholeCamera
 if TYPE_CHECKING:
     from .datasets.recording import Recording
 from .types import Deadline, DepthImage, Observation, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState, View
+
+__all__ = ["GROUND_TRUTH", "PLAYBACK", "PlaybackRequest", "Params", "Context", "P", "Component",
+           "DepthEstimator", "MapBackend", "Planner", "RecoveryRequest", "Recovery", "Viewer",
+           "SetpointLimits", "Vehicle"]
 
 GROUND_TRUTH = "ground_truth"
 # A vehicle that plays a recorded dataset back (``Vehicle.playback_params`` /
@@ -82,15 +86,23 @@ class Context:
         return np.random.default_rng([int(self.seed), *words])
 
 
-class Component(abc.ABC):
-    """Common base: parameters, capabilities, lifecycle."""
+P = TypeVar("P", bound=BaseModel)
 
-    Params: ClassVar[type[Params]] = Params
+
+class Component(abc.ABC, Generic[P]):
+    """Common base: parameters, capabilities, lifecycle.
+
+    Generic in its params model, so ``class Creep(Planner[CreepParams])`` gives ``self.params``
+    the type ``CreepParams`` without re-annotating it (plain ``class Creep(Planner)`` works too).
+    """
+
+    Params: ClassVar[type[BaseModel]] = Params
+    params: P
     requires: ClassVar[frozenset[str]] = frozenset()
     provides: ClassVar[frozenset[str]] = frozenset()
 
-    def __init__(self, params: Optional[BaseModel] = None, context: Optional[Context] = None):
-        self.params = params if params is not None else self.Params()
+    def __init__(self, params: Optional[P] = None, context: Optional[Context] = None):
+        self.params = params if params is not None else self.Params()  # type: ignore[assignment]
         self.context = context if context is not None else Context()
 
     def close(self) -> None:
@@ -104,7 +116,7 @@ class Component(abc.ABC):
         return {}
 
 
-class DepthEstimator(Component):
+class DepthEstimator(Component[P]):
     """Turns a view into metric depth.
 
     ``input_camera``: the pinhole camera the estimator wants its views in (for a learned model,
@@ -123,7 +135,7 @@ class DepthEstimator(Component):
         """Metric z-depth of ``view`` in ``view.camera`` (NaN where there is no estimate)."""
 
 
-class MapBackend(Component):
+class MapBackend(Component[P]):
     """A 3D map fused from depth images, answering planner queries in the world frame.
 
     ``clearance(points)`` is the distance (m) from each point to the nearest occupied cell,
@@ -185,7 +197,7 @@ class MapBackend(Component):
         """Statistics for the run summary: at least ``occupied_cells`` and ``bytes``."""
 
 
-class Planner(Component):
+class Planner(Component[P]):
     """Chooses what to fly next.
 
     ``plan(state, goal, map)``: ``goal_world_m`` is a (3,) world point or None (undirected
@@ -231,7 +243,7 @@ class RecoveryRequest:
     min_clearance_m: float = 0.0
 
 
-class Recovery(Component):
+class Recovery(Component[P]):
     """A behaviour the loop tries when the planner stops, before it lands (as Nav2's behaviour
     server: spin, back up, ...). Configured as an ordered list in the ``recoveries`` section.
 
@@ -245,7 +257,7 @@ class Recovery(Component):
         """Setpoints that may unblock the planner, or None."""
 
 
-class Viewer(Component):
+class Viewer(Component[P]):
     """A visualiser for one run, selected by the config's ``viewer: {type: NAME, ...}`` section
     (or ``mononav run --viewer NAME[:MODE]``) from the entry-point group ``mononav.viewers``.
 
@@ -269,7 +281,7 @@ class SetpointLimits:
     max_duration_s: float = 5.0
 
 
-class Vehicle(Component):
+class Vehicle(Component[P]):
     """A robot (or simulator, or recording) that observes and flies setpoints.
 
     The loop calls: ``start()`` (connect, take off), then repeatedly ``observe()`` and

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["progress_to_goal"]
+
 
 def progress_to_goal(start_m, final_m, goal_m) -> float:
     """The paper's progress: 1 - |x_T - x_g| / |x_0 - x_g| (1 = at the goal, 0 = no closer).

@@ -11,6 +11,8 @@ from __future__ import annotations
 import ctypes
 import importlib
 
+__all__ = ["import_open3d"]
+
 _LOADED = None
 
 

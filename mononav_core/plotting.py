@@ -7,6 +7,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+__all__ = ["draw_top_down", "plot_top_down"]
+
 
 def _figure(size=(8, 8)):
     import matplotlib

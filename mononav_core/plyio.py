@@ -7,6 +7,8 @@ from typing import Optional
 
 import numpy as np
 
+__all__ = ["write_ply_points"]
+
 
 def write_ply_points(path, points: np.ndarray, colors: Optional[np.ndarray] = None) -> Path:
     """Write (N, 3) float points and optional (N, 3) uint8 colours as binary little-endian PLY."""

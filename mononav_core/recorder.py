@@ -33,6 +33,10 @@ from .atomic import write_text_atomic, write_with_atomic
 from .errors import InputError, MonoNavError
 from .hooks import hookimpl
 
+__all__ = ["STEP_COLUMNS", "FRAME_COLUMNS", "SUMMARY", "SUMMARY_RESERVED_BYTES", "RUN_ARTIFACTS",
+           "RUN_ARTIFACT_GLOBS", "RecorderError", "claim_run_folder", "unique_run_folder", "CsvLog",
+           "RunRecorder"]
+
 STEP_COLUMNS = [
     "step", "time_s", "replan", "x_m", "y_m", "z_m", "yaw_rad", "true_x_m", "true_y_m", "true_z_m", "true_yaw_rad",
     "vx_m_s", "vy_m_s", "yaw_rate_rad_s", "height_m", "duration_s", "collision", "event",

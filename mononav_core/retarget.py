@@ -22,6 +22,8 @@ from .camera import CameraModel, PinholeCamera
 from .geometry import make_transform, rotation_x, rotation_y
 from .types import DepthImage, Frame, View
 
+__all__ = ["view_rotation", "RemapTable", "build_remap", "Retargeter"]
+
 # cv2.remap has no area filter; "area" is accepted for configs and samples bilinearly.
 _INTERPOLATION = {"linear": cv2.INTER_LINEAR, "nearest": cv2.INTER_NEAREST, "area": cv2.INTER_LINEAR}
 

@@ -15,6 +15,9 @@ import numpy as np
 from .camera import CameraModel, PinholeCamera
 from .geometry import yaw_of
 
+__all__ = ["VehicleState", "GroundTruth", "Frame", "Observation", "View", "DepthImage", "Setpoint", "Plan",
+           "StopCode", "Stop", "Deadline", "StepEvents"]
+
 
 @dataclass(frozen=True)
 class VehicleState:

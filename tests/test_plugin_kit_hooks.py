@@ -143,3 +143,16 @@ def test_load_section_validates_one_section_only(tmp_path, registry):
         load_section(path, "map", registry)
     with pytest.raises(ConfigError, match="unknown section 'planer'; did you mean 'planner'"):
         load_section(path, "planer", registry)
+
+
+def test_third_party_plugin_against_every_installed_map(registry, tmp_path):
+    from mononav_core.testing.combinations import combination_params, run_combination
+
+    params = combination_params(registry, fixed={"vehicle": "toy-corridor", "depth": "toy-truth", "planner": "toy-straight"})
+    maps = {p.values[0].names["map"] for p in params}
+    assert maps == set(registry.names("maps")) and "toy-points" in maps
+    toy = next(p.values[0] for p in params if p.values[0].names["map"] == "toy-points")
+    summary = run_combination(toy, tmp_path)
+    assert summary["replans"] >= 1
+    with pytest.raises(ValueError, match="unknown sections"):
+        combination_params(registry, fixed={"planer": "x"})

@@ -10,6 +10,8 @@ from pathlib import Path
 
 from ..errors import InputError
 
+__all__ = ["detect_format", "read_recording"]
+
 
 def detect_format(folder) -> str:
     """'mononav' or 'tum' from the folder's contents; InputError when neither."""

@@ -18,6 +18,9 @@ import numpy as np
 from ..camera import CameraModel
 from ..errors import InputError
 
+__all__ = ["DatasetWarning", "image_bytes", "read_rgb", "image_is_readable", "image_problem",
+           "RecordedFrame", "Recording", "skip_or_raise"]
+
 
 class DatasetWarning(UserWarning):
     """A problem in a recording that lenient reading skipped."""

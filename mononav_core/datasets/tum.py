@@ -34,6 +34,9 @@ from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import invert, make_transform
 from .recording import RecordedFrame, Recording, image_bytes, image_problem, skip_or_raise
 
+__all__ = ["DEPTH_SCALE", "DEFAULT_MAX_DIFFERENCE_S", "WORLD_MODES", "is_tum_folder", "associate_one_to_one",
+           "read_depth_png", "read_tum"]
+
 DEPTH_SCALE = 5000.0  # TUM depth PNG units per metre
 DEFAULT_MAX_DIFFERENCE_S = 0.02
 WORLD_MODES = ("first_camera", "tum")

@@ -34,6 +34,9 @@ from ..geometry import pose_2d
 from ..interfaces import GROUND_TRUTH, DepthEstimator
 from ..types import DepthImage, View
 
+__all__ = ["Box", "render_box_world_depth", "hallway_depth", "hallway_depth_set", "textured_image",
+           "make_view", "DepthEstimatorContract"]
+
 # A hallway as an axis-aligned box in the world frame (z up): ``(min_xyz, max_xyz)``.
 Box = tuple[Sequence[float], Sequence[float]]
 

@@ -14,6 +14,8 @@ from scipy.spatial import cKDTree
 
 from ..interfaces import Context, MapBackend, Params
 
+__all__ = ["PointSetMap", "wall_points"]
+
 
 class PointSetMap(MapBackend):
     """Occupied points given up front; everything is known unless ``known_box`` limits it."""

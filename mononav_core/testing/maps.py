@@ -24,6 +24,9 @@ from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import make_transform, pose_2d
 from ..types import DepthImage
 
+__all__ = ["CAMERA", "ROOM_LO", "ROOM_HI", "EYE_Z", "camera_pose", "box_room_depth", "wall_depth",
+           "room_views", "wall_distance_inside", "snapshot", "assert_same", "MapBackendContract"]
+
 CAMERA = PinholeCamera(width=96, height=72, fx=48.0, fy=48.0, cx=47.5, cy=35.5)  # 90 x 74 deg
 ROOM_LO = np.array([-2.03, -1.98, 0.0])
 ROOM_HI = np.array([2.97, 2.01, 2.6])

@@ -24,6 +24,8 @@ from ..geometry import pose_2d, transform_points
 from ..types import Plan, Setpoint, Stop, VehicleState
 from .fakes import PointSetMap, wall_points
 
+__all__ = ["state_at", "empty_map", "flown_end_body", "fly_setpoints", "PlannerContract"]
+
 
 def state_at(x_m=0.0, y_m=0.0, z_m=0.4, yaw_rad=0.0) -> VehicleState:
     return VehicleState(0.0, pose_2d(x_m, y_m, z_m, yaw_rad))

@@ -29,6 +29,8 @@ from ..geometry import is_rigid
 from ..interfaces import GROUND_TRUTH, Vehicle
 from ..types import Frame, Observation, Setpoint, StepEvents, VehicleState
 
+__all__ = ["VehicleContract"]
+
 
 class VehicleContract:
     """Base test class: subclass it and provide the ``make_vehicle`` fixture (``() -> Vehicle``)."""
