@@ -22,6 +22,9 @@ from .errors import PluginError
 from .suggest import did_you_mean
 from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery, Vehicle
 
+__all__ = ["KINDS", "SECTION_KIND", "HOOK_GROUP", "group_of", "PluginInfo", "DISABLE_ENV", "parse_disabled",
+           "PluginRegistry", "unknown_name_message"]
+
 KINDS: dict[str, type[Component]] = {
     "depth": DepthEstimator,
     "maps": MapBackend,
