@@ -3,8 +3,9 @@
 Cell ``(i, j, k)`` has its centre at ``(i, j, k) * voxel_size`` (the maps in this package all
 use that convention, which is also where Open3D's VoxelBlockGrid samples its voxels). A block of
 ``B`` cells per side holds cells ``[b * B, (b + 1) * B)`` on each axis. Lookups go through a
-Python dict from a packed block key to a slot of the pool, after ``np.unique`` over the queried
-blocks, so their cost depends on the number of distinct blocks touched, not on the map size.
+Python dict from a packed block key to a slot of the pool, after de-duplicating the queried
+blocks (``unique_keys``), so their cost depends on the number of distinct blocks touched, not on
+the map size.
 """
 
 from __future__ import annotations
@@ -135,7 +136,7 @@ class BlockStore:
         keys = list(keys)
         need = len(keys) - len(self._free)
         if need > 0:
-            self._grow(max(self._capacity * 2, self._capacity + need))
+            self._grow(max(self._capacity + self._capacity // 2, self._capacity + need))  # x1.5: less slack than doubling
         for k in keys:
             slot = self._free.pop()
             self._slot_of[k] = slot

@@ -36,7 +36,9 @@ from .plymesh import height_colors, write_cubes_ply
 from .rays import hit_and_free_cells
 
 _SCALE = 1000  # log-odds units per stored integer
-_FORMAT = "mononav-occupancy-v1"
+_FORMAT = "mononav-occupancy-v2"
+_FORMAT_V1 = "mononav-occupancy-v1"  # int32 log-odds + int32 count whatever the window; still loads
+_UNKNOWN = np.int16(-32768)  # without a window: the log-odds value of a cell never observed
 _BLOCK = 8
 _SHIFT = 3  # log2(_BLOCK): cell >> _SHIFT is its block, cell & 7 its place in it (floor division for negatives too)
 
@@ -82,7 +84,12 @@ class OccupancyMap(VoxelMap):
         self._l_min = _logodds(p.clamp_min_probability)
         self._l_max = _logodds(p.clamp_max_probability)
         self._l_occ = _logodds(p.occupied_probability)
-        self._store = BlockStore(_BLOCK, {"logodds": (np.int32, 0), "count": (np.int32, 0)})
+        # Without a window a cell is one int16 (clamped log-odds fit; _UNKNOWN marks unobserved
+        # cells): 2 bytes. A window keeps exact sums and observation counts: 2 x int32.
+        self._windowed = p.window_frames is not None
+        fields = ({"logodds": (np.int32, 0), "count": (np.int32, 0)} if self._windowed
+                  else {"logodds": (np.int16, _UNKNOWN)})
+        self._store = BlockStore(_BLOCK, fields)
         self._window: deque = deque()  # (frame index, hit keys, free keys)
         self._ray_cache: dict = {}  # (camera, stride) -> its subsampled unit rays (cameras are rebuilt per frame)
 
@@ -138,19 +145,27 @@ class OccupancyMap(VoxelMap):
             keep = slots >= 0
             keep[keep] = store.born[slots[keep]] <= born_before
             slots, cells, delta = slots[keep], cells[keep], delta[keep]
-        n_pool = store.pool["count"]
-        lo_flat, n_flat = store.pool["logodds"].reshape(-1), n_pool.reshape(-1)  # views: flat indices are cheaper
+        lo_flat = store.pool["logodds"].reshape(-1)  # a view: flat indices are cheaper
         local = cells & (_BLOCK - 1)
         idx = (slots << (3 * _SHIFT)) | (local[:, 0] << (2 * _SHIFT)) | (local[:, 1] << _SHIFT) | local[:, 2]
-        old_l, old_n = lo_flat[idx], n_flat[idx]
-        new_l = old_l + delta
-        if self.params.window_frames is None:
+        old_l = lo_flat[idx]
+        if self._windowed:
+            n_pool = store.pool["count"]
+            n_flat = n_pool.reshape(-1)
+            old_n = n_flat[idx]
+            new_l = old_l + delta  # the exact window sum, clamped when read
+            new_n = np.maximum(old_n + count_delta, 0)
+            lo_flat[idx], n_flat[idx] = new_l, new_n
+            was_known, is_known = old_n > 0, new_n > 0
+        else:
+            was_known = old_l != _UNKNOWN
+            new_l = np.where(was_known, old_l, 0).astype(np.int32) + delta
             np.clip(new_l, self._l_min, self._l_max, out=new_l)
-        new_n = np.maximum(old_n + count_delta, 0)
-        lo_flat[idx], n_flat[idx] = new_l, new_n
-        changed = ((old_n > 0) & (old_l > self._l_occ)) != ((new_n > 0) & (new_l > self._l_occ))
+            lo_flat[idx] = new_l
+            is_known = True
+        changed = (was_known & (old_l > self._l_occ)) != (is_known & (new_l > self._l_occ))
         if self.unknown_policy == "occupied":
-            changed |= (old_n > 0) != (new_n > 0)
+            changed |= was_known != is_known
         changed &= self._in_band(cells)
         self._field.mark_dirty(cells[changed])
         if count_delta < 0:
@@ -159,28 +174,33 @@ class OccupancyMap(VoxelMap):
             if empty.any():
                 store.remove_blocks(store.coords_of_slots(touched[empty]))
 
+    def _states(self, logodds: np.ndarray, get_count) -> tuple[np.ndarray, np.ndarray]:
+        """(known, occupied) of stored values; ``get_count()`` reads the counts (window only)."""
+        known = (get_count() > 0) if self._windowed else (logodds != _UNKNOWN)
+        return known, known & (logodds > self._l_occ)
+
     # -- queries ---------------------------------------------------------------------------------
     def _sync(self) -> None:
         """Nothing derived to catch up: the grid is updated at integration, the clearance field
         refreshes itself per query."""
 
     def _obstacle_region(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
-        count = self._store.region("count", lo, shape)
-        occupied = (count > 0) & (self._store.region("logodds", lo, shape) > self._l_occ)
+        known, occupied = self._states(self._store.region("logodds", lo, shape),
+                                       lambda: self._store.region("count", lo, shape))
         if self.unknown_policy == "occupied":
-            occupied |= count == 0
+            occupied |= ~known
         occupied &= self._band_mask(int(lo[2]), int(shape[2]))[None, None, :]
         return occupied
 
     def _known_cells(self, cells: np.ndarray) -> np.ndarray:
-        return self._store.get("count", cells) > 0
+        return self._states(self._store.get("logodds", cells), lambda: self._store.get("count", cells))[0]
 
     def _occupied_cells(self) -> np.ndarray:
         coords = self._store.block_coords()
         if not len(coords):
             return np.zeros((0, 3), dtype=np.int64)
         slots = self._store.slots_of_blocks(coords)
-        mask = (self._store.pool["count"][slots] > 0) & (self._store.pool["logodds"][slots] > self._l_occ)
+        mask = self._states(self._store.pool["logodds"][slots], lambda: self._store.pool["count"][slots])[1]
         b, x, y, z = np.nonzero(mask)
         cells = coords[b] * _BLOCK + np.stack([x, y, z], axis=1)
         return cells[self._in_band(cells)]
@@ -188,7 +208,9 @@ class OccupancyMap(VoxelMap):
     def probability(self, points_world_m: np.ndarray) -> np.ndarray:
         """Occupancy probability at world points (0.5 where unknown)."""
         cells = cells_of_points(np.asarray(points_world_m, dtype=np.float64).reshape(-1, 3), self.voxel_size_m)
-        l = np.clip(self._store.get("logodds", cells), self._l_min, self._l_max) / _SCALE
+        raw = self._store.get("logodds", cells)
+        known = self._states(raw, lambda: self._store.get("count", cells))[0]
+        l = np.where(known, np.clip(raw, self._l_min, self._l_max), 0) / _SCALE
         return 1.0 / (1.0 + np.exp(-l))
 
     # -- building maps directly -------------------------------------------------------------------
@@ -211,12 +233,14 @@ class OccupancyMap(VoxelMap):
             box = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
             slots, local = store.locate(box, create=True, stamp=0)
             store.pool["logodds"][slots, local[:, 0], local[:, 1], local[:, 2]] = m._l_min
-            store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
+            if m._windowed:
+                store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
             if m.unknown_policy == "occupied":
                 m._field.mark_dirty(box[m._in_band(box)])
         slots, local = store.locate(occupied, create=True, stamp=0)
         store.pool["logodds"][slots, local[:, 0], local[:, 1], local[:, 2]] = m._l_max
-        store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
+        if m._windowed:
+            store.pool["count"][slots, local[:, 0], local[:, 1], local[:, 2]] = 1
         m._field.mark_dirty(occupied[m._in_band(occupied)])
         if len(store) > m.params.max_blocks:
             raise MapFullError(f"from_occupied_points: {len(store)} blocks exceed max_blocks {m.params.max_blocks}")
@@ -242,11 +266,14 @@ class OccupancyMap(VoxelMap):
         path = Path(path)
         data = load_npz(path, "an occupancy map")
         fmt = str(data["format"])
-        if fmt != _FORMAT:
+        if fmt not in (_FORMAT, _FORMAT_V1):
             raise ValueError(f"{path}: format {fmt!r}, expected {_FORMAT!r}")
         params = cls.Params(**json.loads(str(data["params"])))
         m = cls(params, context)
         m._frames_integrated = int(data["frames_integrated"])
+        if fmt == _FORMAT_V1 and not m._windowed:  # v1 kept a count: unobserved cells become _UNKNOWN
+            data = dict(data)
+            data["cells_logodds"] = np.where(np.asarray(data["cells_count"]) > 0, data["cells_logodds"], _UNKNOWN).astype(np.int16)
         m._store.load_arrays(data, "cells_")
         m._field.load_arrays(data, "distance_")
         for i, index in enumerate(data["window_index"].tolist()):
@@ -270,11 +297,9 @@ class OccupancyMap(VoxelMap):
         if not len(coords):
             return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=bool)
         slots = self._store.slots_of_blocks(coords)
-        count = self._store.pool["count"][slots]
-        b, x, y, z = np.nonzero(count > 0)
-        cells = coords[b] * _BLOCK + np.stack([x, y, z], axis=1)
-        occupied = self._store.pool["logodds"][slots][b, x, y, z] > self._l_occ
-        return cells, occupied
+        known, occupied = self._states(self._store.pool["logodds"][slots], lambda: self._store.pool["count"][slots])
+        b, x, y, z = np.nonzero(known)
+        return coords[b] * _BLOCK + np.stack([x, y, z], axis=1), occupied[b, x, y, z]
 
     def export_bt(self, path: Path) -> Path:
         """The map in OctoMap's binary tree format (octovis, ROS); see ``octomap_bt`` for the
@@ -288,7 +313,7 @@ class OccupancyMap(VoxelMap):
         out = {
             "backend": "occupancy",
             "occupied_cells": int(len(self._occupied_cells())),
-            "known_cells": int(np.count_nonzero(self._store.pool["count"][self._store.slots_of_blocks(self._store.block_coords())] > 0)) if len(self._store) else 0,
+            "known_cells": int(len(self.known_cell_states()[0])),
             "blocks": len(self._store),
             "max_blocks": self.params.max_blocks,
             "bytes": int(self._store.nbytes + self._field.nbytes + window_bytes),

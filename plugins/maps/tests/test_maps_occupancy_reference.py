@@ -154,3 +154,27 @@ def test_dense_and_sorted_cell_sets_agree(monkeypatch):
     for a, b in zip(dense, sparse):
         np.testing.assert_array_equal(np.sort(pack(a)), np.sort(pack(b)))
     assert len(unpack(pack(dense[1]))) > 1000
+
+
+def test_two_bytes_per_cell_without_window_and_v1_files_still_load(tmp_path):
+    """Without a window a cell is one int16; a map saved in the v1 layout (int32 log-odds and
+    count) loads with the same cell states and queries."""
+    m = OccupancyMap(OccupancyMap.Params(ray_stride_px=2))
+    for depth, T in _room_frames(CAMERA, 3):
+        m.integrate(depth, T)
+    assert m._store.block_bytes == 2 * 8**3
+    cells, occ = m.known_cell_states()
+    path = m.save(tmp_path / "v2")
+    data = dict(np.load(path))
+    raw = data["cells_logodds"]
+    data["format"] = np.array("mononav-occupancy-v1")
+    data["cells_count"] = (raw != -32768).astype(np.int32)
+    data["cells_logodds"] = np.where(raw != -32768, raw, 0).astype(np.int32)
+    np.savez(tmp_path / "v1.npz", **data)
+    old = OccupancyMap.load(tmp_path / "v1.npz")
+    c2, o2 = old.known_cell_states()
+    np.testing.assert_array_equal(np.sort(pack(cells)), np.sort(pack(c2)))
+    np.testing.assert_array_equal(occ[np.argsort(pack(cells))], o2[np.argsort(pack(c2))])
+    probes = np.random.default_rng(0).uniform([-2, -2, 0.2], [3, 2, 2.4], size=(200, 3))
+    np.testing.assert_array_equal(old.probability(probes), m.probability(probes))
+    np.testing.assert_array_equal(old.clearance(probes), m.clearance(probes))
