@@ -56,6 +56,20 @@ def blocked_hallway():
     return PointSetMap(np.concatenate(pts))
 
 
+def test_setpoint_path_is_the_integral_of_mixed_setpoints():
+    """The closed form for constant body velocity and yaw rate (arcs), against numerical integration."""
+    from mononav_core.types import Setpoint
+    from mononav_planners.recoveries.motion import setpoint_path
+
+    rng = np.random.default_rng(5)
+    sps = [Setpoint(rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(-1, 1) * (k % 3 != 0), Z, rng.uniform(0.05, 0.5))
+           for k in range(20)]
+    state = state_at(0.0, 0.0, Z, yaw_rad=-0.7)
+    path = setpoint_path(state, sps)
+    xy, _ = fly_setpoints(sps, yaw0_rad=-0.7, substeps=2000)
+    np.testing.assert_allclose(path[:, :2], xy, atol=1e-6)
+
+
 # -- registration ------------------------------------------------------------------------------
 def test_the_three_recoveries_are_registered_and_refuse_unknown_keys():
     registry = PluginRegistry()

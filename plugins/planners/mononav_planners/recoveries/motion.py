@@ -39,16 +39,6 @@ def setpoint_path(state: VehicleState, setpoints: Sequence[Setpoint]) -> np.ndar
     return np.array(out)
 
 
-def densify(path_world_m: np.ndarray, spacing_m: float) -> np.ndarray:
-    """The polyline with points at most ``spacing_m`` apart (its vertices included)."""
-    pts = [path_world_m[:1]]
-    for a, b in zip(path_world_m[:-1], path_world_m[1:]):
-        n = max(1, int(math.ceil(np.linalg.norm(b - a) / spacing_m)))
-        t = np.arange(1, n + 1)[:, None] / n
-        pts.append(a + t * (b - a))
-    return np.concatenate(pts)
-
-
 def check_spacing_m(map: MapBackend) -> float:
     """Spacing of the clearance samples along a checked segment: half a cell, at most 2 cm."""
     return min(0.02, 0.5 * float(map.voxel_size_m))
