@@ -21,6 +21,7 @@ pre-registered depth images fit without undistortion.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -100,12 +101,14 @@ def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np
 
 def _member(folder: Path, name: str) -> Path | None:
     """``folder / name`` when ``name`` is a relative path that stays inside the dataset folder
-    (no absolute path, no ``..`` climbing out, no link leading out), else None."""
-    if Path(name).is_absolute():
+    (no absolute path, no ``..`` climbing out of it), else None. The test is on the name, so a
+    folder the user linked into the dataset (rgb -> /data/rgb) still reads."""
+    if Path(name).is_absolute() or os.path.isabs(name):
         return None
-    root = folder.resolve()
-    path = (folder / name).resolve()
-    return folder / name if path == root or root in path.parents else None
+    normal = os.path.normpath(name)
+    if normal == ".." or normal.startswith(".." + os.sep):
+        return None
+    return folder / normal
 
 
 def _nearest(sorted_stamps: np.ndarray, t: float) -> int:
