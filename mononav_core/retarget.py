@@ -53,11 +53,44 @@ class RemapTable:
         return float(np.mean(np.isfinite(self.map_x)))
 
 
+def _imageable(source: CameraModel, rays_camera: np.ndarray) -> np.ndarray:
+    """Rays the source model can image (its ``project`` is finite there): in front of the camera
+    and inside the radius where the distortion stays one-to-one."""
+    x, y, z = rays_camera[:, 0], rays_camera[:, 1], rays_camera[:, 2]
+    if source.model == "fisheye":
+        theta = np.arctan2(np.hypot(x, y), z)
+        return theta < min(source._theta_limit, np.pi / 2 + 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = (x * x + y * y) / (z * z)
+    return (z > 1e-9) & (r2 <= source._normalized_limit() ** 2)
+
+
 def build_remap(source: CameraModel, target: PinholeCamera, R_camera_view: np.ndarray) -> RemapTable:
+    """Where each target pixel of the view rotated by ``R_camera_view`` samples the source image.
+
+    The lookup is OpenCV's own (``cv2.initUndistortRectifyMap``, ``cv2.fisheye.initUndistortRectifyMap``
+    for the fisheye model; its ``R`` takes source-camera rays into the view, so ``R_camera_view.T``).
+    The masks stay ours: pixels whose ray the model cannot image (behind the camera, past the
+    fold-over radius) or that land outside the source image are NaN in ``map_x``/``map_y``.
+    OpenCV cannot represent rays at or behind the image plane; a fisheye sees some of those
+    (theta up to 90 deg and more), and they are projected with the camera model instead.
+    """
     rays_view = target.ray_directions().reshape(-1, 3)
     rays_camera = rays_view @ R_camera_view.T
-    uv = source.project(rays_camera)
-    outside = ~np.isfinite(uv).all(axis=1)
+    size = (target.width, target.height)
+    R = np.ascontiguousarray(R_camera_view.T, dtype=np.float64)
+    K_new = target.K.astype(np.float64)
+    if source.model == "fisheye":
+        mx, my = cv2.fisheye.initUndistortRectifyMap(source.K, source.distortion, R, K_new, size, cv2.CV_32FC1)
+    else:
+        dist = getattr(source, "distortion", np.zeros(5))
+        mx, my = cv2.initUndistortRectifyMap(source.K, dist, R, K_new, size, cv2.CV_32FC1)
+    uv = np.stack([mx.ravel(), my.ravel()], axis=1).astype(np.float64)
+    ok = _imageable(source, rays_camera)
+    behind = ok & (rays_camera[:, 2] <= 1e-9)
+    if behind.any():
+        uv[behind] = source.project(rays_camera[behind])
+    outside = ~ok | ~np.isfinite(uv).all(axis=1)
     outside |= (uv[:, 0] < -0.5) | (uv[:, 0] > source.width - 0.5) | (uv[:, 1] < -0.5) | (uv[:, 1] > source.height - 0.5)
     uv[outside] = np.nan
     map_x = uv[:, 0].reshape(target.shape).astype(np.float32)

@@ -118,3 +118,29 @@ def test_unprojection_equals_cv2_undistortPoints(camera):
     np.testing.assert_allclose(ours[converged], theirs[converged], atol=1e-8)
     # And ours always projects back onto the pixel, converged or not.
     np.testing.assert_allclose(camera.project(rays), pixels, atol=1e-6)
+
+
+def _remap_by_projection(source, target, R):
+    """The lookup computed directly with the camera model (what build_remap did before OpenCV)."""
+    rays = target.ray_directions().reshape(-1, 3) @ R.T
+    uv = source.project(rays)
+    out = ~np.isfinite(uv).all(axis=1)
+    out |= (uv[:, 0] < -0.5) | (uv[:, 0] > source.width - 0.5) | (uv[:, 1] < -0.5) | (uv[:, 1] > source.height - 0.5)
+    uv[out] = np.nan
+    return uv[:, 0].reshape(target.shape).astype(np.float32), uv[:, 1].reshape(target.shape).astype(np.float32)
+
+
+@pytest.mark.parametrize("source", [RADTAN, FISHEYE, KINECT.scaled(320, 240)], ids=["radtan", "fisheye", "pinhole"])
+@pytest.mark.parametrize("yaw_deg, pitch_deg", [(0, 0), (45, 10), (-60, 0), (95, 0)])
+def test_opencv_remap_equals_the_camera_model(source, yaw_deg, pitch_deg):
+    from mononav_core.retarget import build_remap, view_rotation
+
+    target = KINECT.scaled(160, 120)
+    R = view_rotation(yaw_deg, pitch_deg)
+    table = build_remap(source, target, R)
+    ref_x, ref_y = _remap_by_projection(source, target, R)
+    # Same masks (behind the camera, past the fold-over radius, outside the image) and the same
+    # sample positions: float32-exact on these cameras (fisheye at 95 deg sees behind its image plane).
+    np.testing.assert_array_equal(np.isnan(table.map_x), np.isnan(ref_x))
+    np.testing.assert_allclose(table.map_x, ref_x, atol=1e-3, equal_nan=True)
+    np.testing.assert_allclose(table.map_y, ref_y, atol=1e-3, equal_nan=True)
