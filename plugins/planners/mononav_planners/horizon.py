@@ -52,6 +52,9 @@ class HorizonParams(Params):
     clearance_weight: float = Field(1.0, ge=0, description="Metres of progress one metre of clearance below soft_clearance_m is worth.")
     heading_weight_m_per_rad: float = Field(0.3, ge=0, description="Cost of the final heading's angle to the way ahead.")
     height_m: Optional[float] = Field(None, gt=0, description="Flight height; null holds the state's height at plan time.")
+    stay_in_seen: bool = Field(True, description="Moving segments stay in observed space (map.known) or within "
+                               "body_radius_m of the start and flown path; false: unobserved space is as the map's "
+                               "unknown policy says.")
     route: bool = Field(True, description="Guide by a route through observed free space (false: the straight distance).")
     route_cell_m: float = Field(0.1, gt=0, description="Cell of the route grid.")
     route_margin_m: float = Field(2.0, ge=0, description="The route grid extends this far around vehicle and goal.")
@@ -105,6 +108,7 @@ class HorizonPlanner(Planner):
         # arc (clearance is 1-Lipschitz). Yaw in place does not move: it needs c only.
         steps = np.linalg.norm(np.diff(self.library.poses_body[:, :, :2], axis=1), axis=2)
         self.required_m = self.params.min_clearance_m + 0.5 * steps.max(axis=1)
+        self._moving = steps.max(axis=1) > 0
         self._flown = FlownPath()
         self._best_distance_m = np.inf
         self._stalled_replans = 0
@@ -253,6 +257,11 @@ class HorizonPlanner(Planner):
                             code=StopCode.NO_PROGRESS, info=info)
         t_route = time.perf_counter()
 
+        own = None
+        if p.stay_in_seen:
+            reach = p.depth * float(np.abs(self.library.poses_body[:, -1, :2]).max()) + p.body_radius_m
+            start_xy = state.position_m[:2]
+            own = self._flown.own_space(start_xy, p.body_radius_m, start_xy - reach, start_xy + reach)
         # Level by level: every child of the expanded nodes, one batched clearance query per level.
         # A child is feasible when its parent is and every one of its checked points (its start,
         # the parent's end, included) keeps the segment's required clearance.
@@ -272,6 +281,19 @@ class HorizonPlanner(Planner):
             clear = np.asarray(map.clearance(pts.reshape(-1, 3)), dtype=np.float64).reshape(P, K, N)
             seg_clear = clear.min(axis=2)
             feasible = seg_clear >= self.required_m[None, :]
+            if own is not None:
+                # Moving segments stay in observed space (or the vehicle's own): unobserved space
+                # has no obstacles in the map, so its clearance says nothing.
+                moving = self._moving[None, :] & feasible
+                if np.any(moving):
+                    cand = pts[moving][:, 1:]  # (n, N-1, 3): point 0 is the parent's end, checked already
+                    flat = cand.reshape(-1, 3)
+                    seen = np.asarray(map.known(flat), dtype=bool)
+                    if not np.all(seen):
+                        seen[~seen] = own.contains(flat[~seen, :2])
+                    ok = seen.reshape(cand.shape[:2]).all(axis=1)
+                    idx = np.argwhere(moving)
+                    feasible[idx[~ok, 0], idx[~ok, 1]] = False
             node_clear = np.minimum(seg_clear, parent_clear[:, None])
             first = np.where(parent_first[:, None] >= 0, parent_first[:, None], np.arange(K)[None, :])
             levels.append([pts, feasible, None])

@@ -7,7 +7,9 @@ of the rasterised ``map.occupied_points()``: one pass for the whole box, where a
 clearance field for every cell would bring its whole extent up to date each replan). From
 the vehicle's cell the search finds every free cell it can reach; the target is the goal when it
 is reached, otherwise the reached *frontier* cell (a free cell with an unobserved neighbour)
-nearest to the goal, otherwise the reached cell nearest to it. A second search from the target
+nearest to the goal (unless even that one lies more than ``frontier_slack_m`` farther from the
+goal than the reached cell nearest to it: a dead end's frontiers lie behind the vehicle),
+otherwise the reached cell nearest to it. A second search from the target
 gives a cost-to-go over all reached cells; cells it does not reach take the value of their
 nearest reached cell plus the distance to it (plus a penalty when they are unobserved), so the
 local search can score any end point.
@@ -153,6 +155,7 @@ def plan_route(
     unseen_penalty_m: float = 1.0,
     own_space_xy_m: Optional[np.ndarray] = None,
     own_radius_m: float = 0.25,
+    frontier_slack_m: float = 1.0,
 ) -> Optional[Route]:
     """The route from ``start_xy_m`` toward ``goal_xy_m``; None when no free cell lies within two
     cells of the start (the start itself is inside the margin or unobserved).
@@ -196,7 +199,11 @@ def plan_route(
     else:
         unseen_neighbour = ndimage.binary_dilation(~known, structure=np.ones((3, 3), dtype=bool), border_value=0)
         frontier = reached & unseen_neighbour
-        pool, kind = (frontier, "frontier") if np.any(frontier) else (reached, "nearest")
+        nearest = float(np.min(np.where(reached, d_goal, np.inf)))
+        # A frontier is worth exploring only toward the goal: one much farther from the goal than
+        # the reachable point nearest to it leads away (a dead end's frontiers are behind the vehicle).
+        useful = frontier & (d_goal <= nearest + frontier_slack_m)
+        pool, kind = (useful, "frontier") if np.any(useful) else (reached, "nearest")
         target = np.unravel_index(int(np.argmin(np.where(pool, d_goal, np.inf))), (nx, ny))
     t = int(np.ravel_multi_index(target, (nx, ny)))
     to_target, predecessors = dijkstra(graph, indices=t, return_predecessors=True)

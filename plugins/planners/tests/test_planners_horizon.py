@@ -118,3 +118,18 @@ def test_library_has_slow_speeds_and_yaw_in_place():
     assert {0.25, 0.5} <= set(lib.speeds_m_s.tolist()) and lib.kinds.count("yaw") == 2
     with pytest.raises(Exception, match="odd"):
         HorizonParams(amplitude_count=4)
+
+
+def test_moving_segments_stay_in_observed_space():
+    # Only the space ahead-left is observed; the goal lies to the right, in unobserved space.
+    box = (np.array([-0.5, -0.3, -1.0]), np.array([4.0, 3.0, 3.0]))
+    m = PointSetMap(np.zeros((0, 3)), known_box=box)
+    goal = np.array([0.0, -6.0, 0.4])
+    # Guided by the straight line (no route), so only the seen rule keeps it out of the unobserved right.
+    plan = make(route=False).plan(state_at(), goal, m)
+    assert isinstance(plan, Plan)
+    pts = plan.path_world_m
+    away = np.linalg.norm(pts[:, :2], axis=1) > 0.25  # the vehicle's own space around the start
+    assert np.all(m.known(pts[away])), "a checked point of the sequence lies in unobserved space"
+    free = make(stay_in_seen=False, route=False).plan(state_at(), goal, m)
+    assert not np.all(m.known(free.path_world_m[np.linalg.norm(free.path_world_m[:, :2], axis=1) > 0.25]))
