@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from reliability_helpers import check_safe_ending, csv_rows, sim_config, start_cli, wait_for, write_config
+from reliability_helpers import check_safe_ending, csv_rows, dataset_config, sim_config, start_cli, wait_for, write_config
 
 STATUS = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}
 FIRST_FRAME = 4  # the simulator's first processed frame (earlier ones go by during the takeoff)
@@ -71,6 +71,20 @@ def test_signal_lands_and_saves(tmp_path, sig, moment):
     assert (out / "map.npz").exists() or saved["artifacts"].get("map")
 
 
+def test_sigterm_mid_playback_lands_and_saves(tmp_path):
+    """The dataset vehicle: the same ending (its hover and land are bookkeeping, still recorded)."""
+    out = tmp_path / "out"
+    cfg = write_config(tmp_path, dataset_config(faults=[{"target": "depth", "kind": "hang", "at_frame": 3}]))
+    proc = start_cli("run", cfg, "--output", out)
+    wait_for(lambda: len(csv_rows(out / "frames.csv")) >= 3, proc=proc)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    rc, _, err = finish(proc)
+    assert rc == 143 and "Traceback" not in err, (rc, err)
+    saved = check_safe_ending(out)
+    assert saved["outcome"] == "interrupted" and saved["frames"] == 3
+
+
 @pytest.mark.parametrize("signals_sent", [["SIGTERM"], ["SIGINT", "SIGINT"]], ids=["SIGTERM", "double-SIGINT"])
 def test_signal_while_saving_is_deferred_until_everything_is_saved(tmp_path, signals_sent):
     out = tmp_path / "out"
@@ -112,3 +126,30 @@ def test_three_concurrent_runs_never_share_a_folder(tmp_path):
     assert printed == sorted(str(f) for f in folders)
     for folder in folders:
         check_safe_ending(folder)
+
+
+def test_full_disk_is_one_line_from_the_cli(tmp_path):
+    """No room for the run summary: one line naming it, never a traceback or a torn file."""
+    import subprocess
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({res.stderr.strip() or res.returncode}): disk-full test needs it")
+    try:
+        with open(disk / "filler", "wb") as f:
+            try:
+                while True:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+            except OSError:
+                pass
+        cfg = write_config(tmp_path, sim_config())
+        rc, _, err = finish(start_cli("run", cfg, "--output", disk / "run"))
+        assert rc in (1, 2) and "Traceback" not in err, (rc, err)
+        assert err.strip().splitlines()[-1] == (f"mononav: error: {disk / 'run' / 'summary.json'}: cannot write the run "
+                                                "summary (No space left on device)"), err
+        assert not (disk / "run" / "summary.json").exists()
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
