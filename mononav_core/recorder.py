@@ -269,23 +269,31 @@ class RunRecorder:
         write_text_atomic(self.folder / SUMMARY, placeholder.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
 
     def _write_summary(self, summary: dict) -> None:
-        text = json.dumps(_finite(summary), indent=2, allow_nan=False, default=_jsonable)
-        path = self.folder / SUMMARY
-        try:
-            write_text_atomic(path, text.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
-            return
-        except OSError as exc:
-            first = _why(exc)
-        # Disk full: overwrite the reserved file in place (its blocks exist; JSON allows trailing spaces).
-        data = text.encode("utf-8")
-        size = path.stat().st_size if path.is_file() else 0
-        if len(data) >= size:
-            raise RecorderError(f"{path}: cannot write the run summary ({first})")
-        try:
-            with open(path, "r+b", buffering=0) as f:
-                f.write(data + b" " * (size - len(data) - 1) + b"\n")
-        except OSError as exc:
-            raise RecorderError(f"{path}: cannot write the run summary ({first}; then {_why(exc)})") from None
+        write_summary(self.folder, summary)
+
+
+def write_summary(folder, summary: dict) -> Path:
+    """Write ``folder/summary.json`` so it is always valid JSON: temp-then-rename, padded to
+    SUMMARY_RESERVED_BYTES; on a full disk it is rewritten in place within the blocks it
+    already holds. RecorderError (one line) when neither is possible."""
+    text = json.dumps(_finite(summary), indent=2, allow_nan=False, default=_jsonable)
+    path = Path(folder) / SUMMARY
+    try:
+        write_text_atomic(path, text.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
+        return path
+    except OSError as exc:
+        first = _why(exc)
+    # Disk full: overwrite the reserved file in place (its blocks exist; JSON allows trailing spaces).
+    data = text.encode("utf-8")
+    size = path.stat().st_size if path.is_file() else 0
+    if len(data) >= size:
+        raise RecorderError(f"{path}: cannot write the run summary ({first})")
+    try:
+        with open(path, "r+b", buffering=0) as f:
+            f.write(data + b" " * (size - len(data) - 1) + b"\n")
+    except OSError as exc:
+        raise RecorderError(f"{path}: cannot write the run summary ({first}; then {_why(exc)})") from None
+    return path
 
 
 def _finite(value):

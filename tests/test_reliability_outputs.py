@@ -165,3 +165,12 @@ def test_disk_full_before_the_run_is_one_line(tmp_path, registry, small_disk):
         fly(tmp_path, registry, small_disk / "run")
     assert str(info.value) == f"{small_disk / 'run' / 'summary.json'}: cannot write the run summary (No space left on device)"
     assert not (small_disk / "run" / "summary.json").exists()  # absent, never torn
+
+
+def test_write_summary_is_strict_json_of_reserved_size(tmp_path):
+    from mononav_core.recorder import SUMMARY_RESERVED_BYTES, write_summary
+
+    path = write_summary(tmp_path, {"a": float("nan"), "b": np.float32(1.5), "c": [np.inf, 2], "d": np.arange(2)})
+    assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}")) == {
+        "a": None, "b": 1.5, "c": [None, 2], "d": [0, 1]}
+    assert path.stat().st_size == SUMMARY_RESERVED_BYTES
