@@ -46,7 +46,7 @@ class HorizonParams(Params):
     segment_duration_s: float = Field(1.0, gt=0, description="Duration of one segment: what one plan flies.")
     setpoint_rate_hz: float = Field(10.0, gt=0, le=100, description="Setpoints per second; the checked points are their boundaries.")
     depth: int = Field(2, ge=1, le=3, description="Segments per sequence (the tree's depth).")
-    beam_width: int = Field(12, ge=1, description="Nodes expanded at levels past the second (best scores first).")
+    beam_width: int = Field(8, ge=1, description="Nodes of a level expanded into the next (best scores first).")
     min_clearance_m: float = Field(0.5, ge=0, description="Clearance c the whole flown sequence keeps from occupied cells.")
     soft_clearance_m: float = Field(0.8, ge=0, description="Below this, a sequence pays clearance_weight per metre missing.")
     clearance_weight: float = Field(1.0, ge=0, description="Metres of progress one metre of clearance below soft_clearance_m is worth.")
@@ -305,9 +305,7 @@ class HorizonPlanner(Planner):
             leaves = (level, score, first.reshape(-1), node_clear.reshape(-1))
             if level + 1 < p.depth:
                 order = np.lexsort((np.arange(len(score)), score))
-                keep = order[np.isfinite(score[order])]
-                if level >= 1:
-                    keep = keep[: p.beam_width]
+                keep = order[np.isfinite(score[order])][: p.beam_width]
                 parents = end[keep]
                 parent_clear = node_clear.reshape(-1)[keep]
                 parent_first = first.reshape(-1)[keep]
