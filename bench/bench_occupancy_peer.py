@@ -46,6 +46,7 @@ from mononav_maps.occupancy import OccupancyMap  # noqa: E402
 from test_maps_occupancy_reference import ReferenceOccupancy, agreement  # noqa: E402
 
 VOXEL = 0.05
+GRID_SHIFT = VOXEL / 2
 EYE_Z = 1.0
 PARAMS = dict(voxel_size_m=VOXEL, hit_probability=0.7, miss_probability=0.4, clamp_min_probability=0.12,
               clamp_max_probability=0.97, occupied_probability=0.5, depth_max_m=7.0, max_blocks=400_000)
@@ -102,7 +103,9 @@ def octomap_points(depth: DepthImage, T: np.ndarray, stride: int):
     rc = frame.camera.ray_directions()[off::stride, off::stride][valid]
     r = d[valid].astype(np.float64) / rc[:, 2]
     ends = T[:3, 3] + (rc @ T[:3, :3].T) * r[:, None]
-    return np.ascontiguousarray(ends, dtype=np.float64), np.ascontiguousarray(T[:3, 3], dtype=np.float64)
+    # Shifted by half a voxel: OctoMap's cell [k, k + 1) * v is then our cell k (centre k * v),
+    # so both maps voxelise the scene on the same grid and their cells compare one to one.
+    return np.ascontiguousarray(ends + GRID_SHIFT, dtype=np.float64), np.ascontiguousarray(T[:3, 3] + GRID_SHIFT, dtype=np.float64)
 
 
 def timed(fn):
@@ -127,7 +130,7 @@ def octomap_cells(tree, band=None):
     for it in tree.begin_leafs():
         n = max(1, int(round(it.getSize() / res)))
         c = np.asarray(it.getCoordinate(), dtype=np.float64)
-        lo = np.floor((c - 0.5 * n * res) / res + 0.5).astype(np.int64)  # corner key (offset removed)
+        lo = np.floor((c - 0.5 * n * res) / res + 0.5).astype(np.int64)  # corner key minus 32768 = our cell (GRID_SHIFT)
         if n == 1:
             keys.append(lo[None])
         else:
@@ -138,7 +141,7 @@ def octomap_cells(tree, band=None):
         return np.zeros((0, 3), np.int64), np.zeros(0, bool)
     k, o = np.concatenate(keys), np.concatenate(occ)
     if band is not None:
-        z = (k[:, 2] + 0.5) * res  # OctoMap's cell centres
+        z = k[:, 2] * res  # our cell centres (GRID_SHIFT)
         keep = (z >= band[0]) & (z <= band[1])
         k, o = k[keep], o[keep]
     return k, o
@@ -211,7 +214,7 @@ def bench_replan(pyoctomap, frames: int) -> dict:
     scene = Scene(16.0)
     ours = OccupancyMap(OccupancyMap.Params(ray_stride_px=8, **PARAMS))
     tree = new_octree(pyoctomap)
-    lo, hi = np.array([-1.6, -1.3, 0.0]), np.array([16.1, 1.3, 2.6])
+    lo, hi = np.array([-1.6, -1.3, 0.0]) + GRID_SHIFT, np.array([16.1, 1.3, 2.6]) + GRID_SHIFT
     tree.dynamicEDT_generate(1.0, lo, hi, False)
     rng = np.random.default_rng(0)
     t_ours, t_oct = [], []
@@ -227,7 +230,7 @@ def bench_replan(pyoctomap, frames: int) -> dict:
         def oct_replan():
             tree.insertPointCloud(pts, origin, -1.0, False, False)
             tree.dynamicEDT_update(True)
-            return np.array([tree.dynamicEDT_getDistance(p) for p in q])
+            return np.array([tree.dynamicEDT_getDistance(p) for p in q + GRID_SHIFT])
 
         t_ours.append(timed(ours_replan)[0])
         t_oct.append(timed(oct_replan)[0])
@@ -303,10 +306,10 @@ def bench_noise(pyoctomap, frames: int) -> None:
         phantom = int(np.sum((sn == 2) & (se != 2)))
         cleared = int(np.sum((se == 2) & (sn == 1)))
         print(f"  {name:8s}: exact map {occ_exact:6d} occupied; noisy map {int(np.sum(sn == 2)):6d} occupied, "
-              f"{phantom:6d} phantom (occupied where the exact map is free or unknown), "
-              f"{cleared:5d} real surface cells cleared ({100 * cleared / max(occ_exact, 1):.1f} %), "
-              f"state agreement {100 * np.mean(se == sn):.1f} %")
-        return phantom, cleared
+              f"{phantom:6d} phantom (occupied where the exact map is free or unknown; {phantom / max(occ_exact, 1):.2f} per "
+              f"real surface cell), {cleared:5d} real surface cells cleared ({100 * cleared / max(occ_exact, 1):.1f} %), "
+              f"{occ_exact - cleared} kept; state agreement {100 * np.mean(se == sn):.1f} %")
+        return phantom, cleared, occ_exact
 
     def ours_band(m):
         c, o = m.known_cell_states()
@@ -314,10 +317,19 @@ def bench_noise(pyoctomap, frames: int) -> None:
         keep = (z >= band[0]) & (z <= band[1])
         return c[keep], o[keep]
 
-    ours = compare("ours", *ours_band(maps["exact"]), *ours_band(maps["noisy"]))
-    theirs = compare("OctoMap", *octomap_cells(trees["exact"], band), *octomap_cells(trees["noisy"], band))
-    print(f"  phantom cells ours / OctoMap = {ours[0] / max(theirs[0], 1):.2f}; cleared ours / OctoMap = "
-          f"{ours[1] / max(theirs[1], 1):.2f}")
+    ours_exact, oct_exact = ours_band(maps["exact"]), octomap_cells(trees["exact"], band)
+    ours = compare("ours", *ours_exact, *ours_band(maps["noisy"]))
+    theirs = compare("OctoMap", *oct_exact, *octomap_cells(trees["noisy"], band))
+    print(f"  phantom cells ours / OctoMap = {ours[0] / max(theirs[0], 1):.2f}; per real surface cell "
+          f"{(ours[0] / ours[2]) / max(theirs[0] / theirs[2], 1e-9):.2f}; real surface cells kept ours / OctoMap = "
+          f"{(ours[2] - ours[1]) / max(theirs[2] - theirs[1], 1):.2f}")
+    o_keys = pack(oct_exact[0])
+    order = np.argsort(o_keys)
+    a = agreement(*ours_exact, o_keys[order], oct_exact[1][order])
+    print(f"  exact depth, ours vs OctoMap on the same grid: {100 * a['agree']:.1f} % of {a['cells']} cells agree; "
+          f"{a['a_occ_b_free']} occupied in ours and free in OctoMap, {a['a_free_b_occ']} the other way; "
+          f"{a['only_b_known']} known only to OctoMap (its exact traversal reaches cells a ray only clips), "
+          f"{a['only_a_known']} only to ours")
 
 
 def main() -> int:
