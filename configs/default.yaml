@@ -5,8 +5,11 @@
 # A fish-eye camera (the demo flight's Wolfwhoop WT05 calibration) renders a textured hallway;
 # frames are retargeted to the Kinect camera ZoeD_N was trained on; the oracle depth estimator
 # returns ground truth corrupted by an error model calibrated to the paper's Table 1 figures for
-# ZoeDepth on this camera; depth is fused into a TSDF and the paper's motion primitives
-# (paper-hardware preset: 0.5 m/s, 7 primitives, 0.5 m clearance) pick the way to the goal.
+# ZoeDepth on this camera; depth is fused into a TSDF. The planner is `horizon`: a receding-
+# horizon search over sequences of two 1 s segments (0.5 and 0.25 m/s, turns, yaw in place),
+# guided by a route through the observed free space, keeping c = 0.5 m; when it stops, the
+# recoveries below are tried in order before the vehicle lands. The paper's planner and its
+# stop-and-land are configs/paper.yaml.
 # `mononav config show configs/default.yaml` prints every parameter with its default.
 seed: 0
 
@@ -26,8 +29,13 @@ map:
   type: tsdf                     # or occupancy (knows explored from unexplored space)
 
 planner:
-  type: primitives               # or rrtstar (OMPL)
-  preset: paper-hardware
+  type: horizon                  # or primitives (the paper's, see configs/paper.yaml), rrtstar (OMPL)
+  min_clearance_m: 0.5
+
+recoveries:                      # tried in order when the planner stops (docs/planners.md)
+  - {type: escape-margin}        # a start inside the margin: climb the clearance to c
+  - {type: yaw-scan}             # look to the sides (the view is 62 degrees) and face the open way
+  - {type: back-off}             # retrace the flown (known free) path
 
 retarget:
   camera: auto                   # the depth estimator's input camera (Kinect for oracle / ZoeDepth)
