@@ -16,7 +16,26 @@ from __future__ import annotations
 from . import entities as E
 
 
-def flight_blueprint(views: int = 1):
+def eye_for(start_world_m, goal_world_m):
+    """A 3D camera behind and above the start, looking at the middle of the way to the goal."""
+    import numpy as np
+
+    if goal_world_m is None:
+        return None
+    start = np.asarray(start_world_m if start_world_m is not None else (0.0, 0.0, 0.0), dtype=float)
+    goal = np.asarray(goal_world_m, dtype=float)
+    ahead = goal[:2] - start[:2]
+    n = float(np.linalg.norm(ahead))
+    if n < 1e-6:
+        return None
+    ahead /= n
+    mid = (start + goal) / 2
+    eye = [start[0] - 0.3 * n * ahead[0], start[1] - 0.3 * n * ahead[1], start[2] + 0.6 * n]
+    return eye, mid.tolist()
+
+
+def flight_blueprint(views: int = 1, eye=None):
+    """``eye``: (position, look target) in the world frame for the 3D panel, or None (Rerun picks)."""
     import rerun.blueprint as rrb
 
     view_panels = []
@@ -31,7 +50,8 @@ def flight_blueprint(views: int = 1):
         rrb.TextLogView(name="events: stops, recoveries, outcome", origin=E.EVENTS),
         row_shares=[3, 3, 2],
     )
-    world = rrb.Spatial3DView(name="world: map, paths, candidates", origin=E.WORLD)
+    controls = rrb.EyeControls3D(position=eye[0], look_target=eye[1], eye_up=[0, 0, 1]) if eye else None
+    world = rrb.Spatial3DView(name="world: map, paths, candidates", origin=E.WORLD, eye_controls=controls)
     plots = rrb.Horizontal(
         rrb.TimeSeriesView(name="stage timings (ms)", origin=E.PLOT_TIMING),
         rrb.TimeSeriesView(name="clearance (m)", origin=E.PLOT_CLEARANCE),

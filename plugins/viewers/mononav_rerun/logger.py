@@ -47,6 +47,28 @@ def candidate_colors(feasible: np.ndarray, clearance_m: Optional[np.ndarray], re
     return rgb.astype(np.uint8)
 
 
+def mesh_edges(vertices_m, triangles, crease_deg: float = 10.0) -> np.ndarray:
+    """(E, 2, 3) float32 segments: the mesh's outline and creases (edges whose two faces meet at
+    more than ``crease_deg``, or with one face), each once; the diagonals that split a flat wall
+    into triangles are left out."""
+    v = np.asarray(vertices_m, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    face = np.tile(np.arange(len(t)), 3)
+    keys, inverse, counts = np.unique(e, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    keep = counts != 2
+    two = np.flatnonzero(counts == 2)
+    if len(two):
+        order = np.argsort(inverse, kind="stable")
+        starts = np.searchsorted(inverse[order], two)
+        f1, f2 = face[order[starts]], face[order[starts + 1]]
+        keep[two] = np.abs(np.sum(n[f1] * n[f2], axis=1)) < np.cos(np.radians(crease_deg))
+    return v[keys[keep]].astype(np.float32)
+
+
 def thin(points: np.ndarray, cap: int) -> np.ndarray:
     """At most ``cap`` points, evenly strided (deterministic: the same map gives the same picture)."""
     if cap <= 0:
@@ -87,11 +109,9 @@ class FlightLogger:
         rr = self.rr
         self.rec.log(E.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if mesh_vertices_m is not None and mesh_triangles is not None and len(mesh_triangles):
-            v = np.asarray(mesh_vertices_m, dtype=np.float32)
-            colors = height_colors(v[:, 2])
-            self.rec.log(E.WORLD_MESH, rr.Mesh3D(vertex_positions=v, triangle_indices=np.asarray(mesh_triangles, dtype=np.uint32),
-                                                 vertex_colors=np.concatenate([colors, np.full((len(v), 1), 90, np.uint8)], axis=1)),
-                         static=True)
+            # As a wireframe: the hallway's walls and ceiling as a solid would hide everything inside.
+            self.rec.log(E.WORLD_MESH, rr.LineStrips3D(mesh_edges(mesh_vertices_m, mesh_triangles), colors=[(160, 160, 170)],
+                                                       radii=0.008), static=True)
         if goal_world_m is not None:
             self.rec.log(E.GOAL, rr.Points3D([np.asarray(goal_world_m, dtype=np.float32)], radii=0.15,
                                              colors=[(255, 0, 255)], labels=["goal"]), static=True)

@@ -123,7 +123,11 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
         recording = read_recording(source, lenient=True)
     if recording is not None:
         recording = recording.select(stride=max(1, int(stride)))
-    stream, served = open_stream(params, mode, rrd_path, views=1, recording_id=source.name)
+    from .blueprint import eye_for
+
+    first = np.asarray(recording[0].T_world_camera)[:3, 3] if recording is not None and len(recording) else None
+    stream, served = open_stream(params, mode, rrd_path, views=1, recording_id=source.name,
+                                 eye=eye_for(summary.get("start_world_m", first), summary.get("goal_world_m")))
     lg = FlightLogger(stream, params)
     lg.at(0.0, 0)
     lg.world(summary.get("goal_world_m"))

@@ -11,7 +11,7 @@ from .settings import DEFAULT_CONNECT_URL
 
 
 def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recording_id: Optional[str] = None,
-                who: str = "viewer (rerun)"):
+                who: str = "viewer (rerun)", eye=None):
     """A RecordingStream writing ``rrd_path`` (when given) and, for spawn / serve / connect, a
     second sink; the saved blueprint goes to both. Returns (stream or None, served URL or None).
     A viewer that cannot be started or reached is one ConfigError line naming the mode."""
@@ -38,5 +38,5 @@ def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recordi
         raise ConfigError(f"{who}: mode {mode!r} failed: {type(exc).__name__}: {exc}") from None
     if not sinks:
         return None, None
-    rec.set_sinks(*sinks, default_blueprint=flight_blueprint(views))
+    rec.set_sinks(*sinks, default_blueprint=flight_blueprint(views, eye))
     return rec, served

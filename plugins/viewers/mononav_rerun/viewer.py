@@ -57,9 +57,15 @@ class RerunViewer(Viewer):
         from .logger import FlightLogger
         from .stream import open_stream
 
+        from .blueprint import eye_for
+
         views = len(run.pipeline.retargeter.tables)
+        # Not started yet: the simulator's world says where it will start (others: the origin).
+        start_xy = getattr(getattr(run.components.vehicle, "world", None), "start_xy_m", None)
+        start = (float(start_xy[0]), float(start_xy[1]), 0.0) if start_xy is not None else None
         self.rec, self.served = open_stream(self.params, self.mode, self.path, views,
-                                            recording_id=Path(run.output_dir).name if run.output_dir else None)
+                                            recording_id=Path(run.output_dir).name if run.output_dir else None,
+                                            eye=eye_for(start, run.goal_world_m))
         if self.rec is None:
             return
         self.logger = FlightLogger(self.rec, self.params)

@@ -147,3 +147,24 @@ def test_the_plugin_is_switched_off_like_any_other(tmp_path, monkeypatch, capsys
     assert main(["plugins", "--json", "--kind", "viewers"]) == 0
     listed = json.loads(capsys.readouterr().out)
     assert {(r["name"], r["status"]) for r in listed if r["distribution"] == "mononav-rerun"} == {("rerun", "disabled")}
+
+
+@pytest.mark.slow
+def test_the_served_web_viewer_shows_the_flight_headless(flight, tmp_path):
+    """Rerun's web viewer, served here and opened by headless Chromium (software WebGL), lays
+    the flight out: the loading screen is one colour (>= 99 % of its pixels), the viewer's
+    panels are not. Needs Debian's chromium and websocket-client (not in CI's install)."""
+    from mononav_rerun.screenshot import missing, screenshot
+
+    why = missing()
+    if why:
+        pytest.skip(f"no headless browser here: {why}")
+    import imageio.v3 as iio
+    import numpy as np
+
+    _, out = flight
+    png = screenshot(out / "flight.rrd", tmp_path / "viewer.png", wait_s=25)
+    pixels = iio.imread(png)[..., :3].reshape(-1, 3)
+    assert pixels.shape[0] == 1600 * 1000
+    _, counts = np.unique(pixels, axis=0, return_counts=True)
+    assert counts.max() / len(pixels) < 0.95, "the page still shows Rerun's loading screen"

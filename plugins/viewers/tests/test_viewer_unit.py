@@ -71,3 +71,20 @@ def test_readback_fails_on_a_file_that_is_not_a_recording(tmp_path):
     bad.write_bytes(b"RRF2" + b"\x00garbage" * 50)
     with pytest.raises(RuntimeError, match="rrd verify"):
         verify(bad)
+
+
+def test_the_world_mesh_is_drawn_by_its_outline_without_the_diagonals_of_flat_faces():
+    from mononav_rerun.logger import mesh_edges
+
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    assert len(mesh_edges(square, np.array([[0, 1, 2], [0, 2, 3]]))) == 4
+    cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    faces = []
+    for axis in range(3):
+        for side in (0, 1):
+            quad = [i for i, p in enumerate(cube) if p[axis] == side]  # 4 corners, in bit order
+            a, b, c, d = quad
+            faces += [[a, b, d], [a, d, c]]
+    segments = mesh_edges(cube, np.array(faces))
+    assert len(segments) == 12  # a box's 12 edges, no face diagonals
+    assert np.allclose(np.linalg.norm(segments[:, 0] - segments[:, 1], axis=1), 1.0)

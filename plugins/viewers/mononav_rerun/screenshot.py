@@ -1,0 +1,150 @@
+"""A PNG of the web viewer showing a recording, taken with headless Chromium (for docs and the
+screenshot test).
+
+    python -m mononav_rerun.screenshot RUN/flight.rrd docs/figures/viewer.png [--wait-s 40]
+
+Three local processes: a static file server for the .rrd (with CORS, the viewer fetches it
+from another port), Rerun's web viewer (``python -m rerun --web-viewer``), and Chromium
+headless with software WebGL (SwiftShader), driven over the DevTools protocol
+(``websocket-client``): it waits ``wait_s`` (the viewer's wasm loads and renders in software)
+and captures the page. Needs Debian's ``chromium`` (``apt-get install chromium``).
+"""
+
+from __future__ import annotations
+
+import base64
+import functools
+import http.server
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.parse
+import urllib.request
+from pathlib import Path
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome")
+
+
+def find_browser():
+    return next((p for p in map(shutil.which, BROWSERS) if p), None)
+
+
+def missing() -> str | None:
+    """Why a screenshot cannot be taken here, or None."""
+    if find_browser() is None:
+        return "no Chromium on PATH (Debian: apt-get install chromium)"
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        return "websocket-client is not installed (pip install websocket-client)"
+    return None
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _CorsHandler(http.server.SimpleHTTPRequestHandler):
+    def end_headers(self):
+        self.send_header("Access-Control-Allow-Origin", "*")
+        super().end_headers()
+
+    def log_message(self, *args):
+        pass
+
+
+def _wait_http(url: str, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            urllib.request.urlopen(url, timeout=2).read(1)
+            return
+        except Exception:
+            if time.monotonic() > end:
+                raise RuntimeError(f"{url}: not reachable after {timeout_s} s")
+            time.sleep(0.2)
+
+
+def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | None = None) -> Path:
+    """Write ``png``: the web viewer with ``rrd`` loaded, after ``wait_s`` seconds; ``when``
+    (e.g. ``frame@40``) puts the time cursor there (the viewer URL's ``#when=`` fragment)."""
+    why = missing()
+    if why:
+        raise RuntimeError(why)
+    import websocket
+
+    rrd, png = Path(rrd).resolve(), Path(png)
+    env = dict(os.environ, CI=os.environ.get("CI") or "1")  # Rerun's analytics stay off (see docs/viewer.md)
+    files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_CorsHandler, directory=str(rrd.parent)))
+    threading.Thread(target=files.serve_forever, daemon=True).start()
+    web_port, grpc_port, cdp_port = _free_port(), _free_port(), _free_port()
+    procs = []
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "rerun", "--web-viewer", "--bind", "127.0.0.1",
+                                       "--port", str(grpc_port), "--web-viewer-port", str(web_port)],
+                                      env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        _wait_http(f"http://127.0.0.1:{web_port}/", 30)
+        procs.append(subprocess.Popen([find_browser(), "--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
+                                       "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist",
+                                       f"--window-size={size[0]},{size[1]}", f"--remote-debugging-port={cdp_port}",
+                                       "--remote-allow-origins=*", "--user-data-dir=" + str(png.parent / ".chromium-profile"),
+                                       "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        _wait_http(f"http://127.0.0.1:{cdp_port}/json/version", 30)
+        tabs = json.load(urllib.request.urlopen(f"http://127.0.0.1:{cdp_port}/json"))
+        page = next(t for t in tabs if t.get("type") == "page")
+        ws = websocket.create_connection(page["webSocketDebuggerUrl"], timeout=120)
+        ids = iter(range(1, 10**6))
+
+        def call(method, **params):
+            i = next(ids)
+            ws.send(json.dumps({"id": i, "method": method, "params": params}))
+            while True:
+                reply = json.loads(ws.recv())
+                if reply.get("id") == i:
+                    if "error" in reply:
+                        raise RuntimeError(f"Chromium {method}: {reply['error']}")
+                    return reply.get("result", {})
+
+        call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
+        file_url = f"http://127.0.0.1:{files.server_address[1]}/{urllib.parse.quote(rrd.name)}"
+        data_url = file_url + (f"#when={when}" if when else "")  # the fragment belongs to the data URL
+        call("Page.navigate", url=f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(data_url, safe='')}")
+        time.sleep(wait_s)
+        data = call("Page.captureScreenshot", format="png")["data"]
+        ws.close()
+        png.parent.mkdir(parents=True, exist_ok=True)
+        png.write_bytes(base64.b64decode(data))
+        return png
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        files.shutdown()
+        shutil.rmtree(png.parent / ".chromium-profile", ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("rrd", type=Path)
+    ap.add_argument("png", type=Path)
+    ap.add_argument("--wait-s", type=float, default=40.0)
+    ap.add_argument("--when", help="time cursor, e.g. frame@40 or sim_time@12s")
+    args = ap.parse_args(argv)
+    print(screenshot(args.rrd, args.png, args.wait_s, when=args.when))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
