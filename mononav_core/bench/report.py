@@ -254,8 +254,9 @@ def plot(report: dict, path: Path) -> Optional[Path]:
     variants = report["variants"]
     cases = [c for c in report["cases"] if any(r["case"] == c for r in nav["rows"])]
     get = {(r["variant"], r["case"]): r for r in nav["rows"]}
-    fig, axes = plt.subplots(1, 3, figsize=(max(12, 2.2 * len(cases) + 6), 4.2),
-                             gridspec_kw={"width_ratios": [max(len(cases), 1), max(len(cases), 1), max(len(variants), 1) * 0.8]})
+    fig = plt.figure(figsize=(max(10.0, 1.6 * len(cases) + 2), 8.0))
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.2, 1.0])
+    axes = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, :])]
     width = 0.8 / max(len(variants), 1)
     x = np.arange(len(cases))
     for i, v in enumerate(variants):
@@ -281,7 +282,7 @@ def plot(report: dict, path: Path) -> Optional[Path]:
     axes[2].set_xticks(range(1, len(variants) + 1))
     axes[2].set_xticklabels(variants, rotation=30, ha="right", fontsize=8)
     axes[2].set_ylim(-0.05, 1.05)
-    axes[2].set_title("progress per episode", fontsize=10)
+    axes[2].set_title("progress to goal per episode (box: quartiles; points: episodes)", fontsize=10)
     axes[2].grid(axis="y", alpha=0.3)
     fig.suptitle(f"{report.get('suite') or 'benchmark'}: navigable cases", fontsize=11)
     fig.tight_layout()
