@@ -45,8 +45,8 @@ def test_signal_during_import_is_quiet(tmp_path, sig):
     summary = tmp_path / "out" / "summary.json"
     if summary.exists():  # the signal came later than meant: then the ending must be complete
         saved = json.loads(summary.read_text())
-        if saved["outcome"] != "running":  # a summary exists only once the run began; the vehicle had
-            check_safe_ending(tmp_path / "out", started=saved.get("flight_time_s") is not None)  # started if timed
+        assert saved["outcome"] != "running", "the run folder was made but the run never ended"
+        check_safe_ending(tmp_path / "out", started=saved.get("flight_time_s") is not None)  # timed once started
 
 
 @pytest.mark.parametrize("sig, moment", [
