@@ -71,7 +71,7 @@ def _cmd_run(args) -> int:
     if summary["outcome"] == "error":
         print(f"mononav: error: {summary.get('error')}", file=sys.stderr)
         return EXIT_RUN_ERROR
-    if summary["outcome"] == "interrupted" or signals.first_signal:  # a signal deferred while saving counts too
+    if summary["outcome"] == "interrupted":
         return exit_status_for(signals.first_signal)
     return 0
 
