@@ -13,6 +13,15 @@ It prints episodes per minute for each, the 2-vs-1-worker ratio, Ray's start-up 
 and Ray's per-episode overhead: (Ray 1-worker time - start-up - in-process time) / episodes, as a
 share of an episode's in-process wall time (goal <= 5 %). It also checks that the three ways gave
 the same summaries (timing fields aside).
+
+Measured 2026-12-15 on the 2-core development machine with six engineers' jobs running (load
+average about 20, so every figure is dominated by the load, not by Ray): in process 43.8 s
+(10.95 s/episode, 5.48 episodes/min); Ray 1 worker 45.9 s (5.23/min) including 17.7 s of Ray
+start-up and shut-down; Ray 2 workers 52.6 s (4.57/min, 0.87x of 1 worker: two workers cannot
+help on a saturated machine); overhead estimate -3.9 s/episode (negative: the load varied more
+between the phases than Ray costs); identical summaries in all three. Re-measure on a quiet
+machine for the ratios; the 2-vs-1 ratio is expected near 2 there and Ray's per-task cost
+(serialising a ~3 kB task and its summary) is milliseconds against seconds of flight.
 """
 
 from __future__ import annotations

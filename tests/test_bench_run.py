@@ -107,3 +107,23 @@ def test_ctrl_c_keeps_finished_episodes_and_resume_flies_only_the_rest(tmp_path,
     rows = read_rows(out / "episodes.jsonl")
     assert sorted(r["seed"] for r in rows) == [0, 1, 2]
     assert json.loads((out / "report.json").read_text())["episodes"] == 3
+
+
+def test_command_line_variant_keep_runs_and_the_paired_report(tmp_path, capsys):
+    suite = tiny_suite(tmp_path, [3])
+    out = tmp_path / "out"
+    assert main(["bench", str(suite), "--workers", "0", "--out", str(out), "--no-progress", "--no-png", "--keep-runs",
+                 "--variant", "default", "--variant", "short:run.max_time_s=0.5"]) == 0
+    rows = {r["variant"]: r for r in read_rows(out / "episodes.jsonl")}
+    assert set(rows) == {"default", "short"}
+    assert rows["short"]["overrides"][-2:] == ["run.max_time_s=0.5", "seed=3"]
+    # Half the flight time covers less ground: the variant's override reached the episode.
+    assert rows["short"]["summary"]["distance_m"] < rows["default"]["summary"]["distance_m"]
+    for r in rows.values():
+        run_dir = Path(r["run_dir"])
+        assert run_dir == out / "runs" / "straight-hallway" / r["variant"] / "seed-3"
+        assert json.loads((run_dir / "summary.json").read_text())["seed"] == 3
+    md = (out / "report.md").read_text()
+    assert "Paired: `short` minus `default` (1 (case, seed) pairs flown by both)" in md
+    manifest = json.loads((out / "suite.json").read_text())
+    assert manifest["variant_overrides"]["short"] == ["run.max_time_s=0.5"]

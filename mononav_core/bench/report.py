@@ -202,7 +202,7 @@ def to_markdown(report: dict) -> str:
     if "navigable" in report:
         out += ["## Navigable cases", ""] + _md_table(report["navigable"]["rows"], dead_end=False) + [""]
         for p in report["navigable"].get("paired", []):
-            out += [f"### Paired: `{p['variant']}` minus `{p['baseline']}` ({p['pairs']} episodes flown by both"
+            out += [f"### Paired: `{p['variant']}` minus `{p['baseline']}` ({p['pairs']} (case, seed) pairs flown by both"
                     + (f"; {p['skipped_with_error']} left out for an error" if p["skipped_with_error"] else "") + ")", "",
                     "| difference | mean | 95 % CI (bootstrap over pairs) |", "|---|---|---|",
                     f"| progress | {p['progress_diff']['mean']:+.3f} | [{p['progress_diff']['ci95'][0]:+.3f}, {p['progress_diff']['ci95'][1]:+.3f}] |",
