@@ -125,7 +125,7 @@ def run_combination(combo: Combination, folder: Path, seed: int = 7, episode: Op
         rows = list(csv.DictReader(f))
     assert len([r for r in rows if r["event"] not in ("hover", "land")]) == summary["steps"]
     ending = ["land"] if summary["outcome"] == "collision" else ["hover", "land"]
-    assert [r["event"] for r in rows[-2:]] == ending[-2:]
+    assert [r["event"] for r in rows[-len(ending):]] == ending, [r["event"] for r in rows[-3:]]
     assert summary["landing"]["landed"], summary["landing"]
     if summary["sim_time_s"] is not None and "max_time_s" in run_section:
         assert summary["sim_time_s"] <= run_section["max_time_s"] + LONGEST_PLAN_S
