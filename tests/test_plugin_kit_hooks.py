@@ -156,3 +156,25 @@ def test_third_party_plugin_against_every_installed_map(registry, tmp_path):
     assert summary["replans"] >= 1
     with pytest.raises(ValueError, match="unknown sections"):
         combination_params(registry, fixed={"planer": "x"})
+
+
+def test_global_flags_anywhere_and_log_level(tmp_path, capsys):
+    from mononav_core.cli import main
+
+    assert main(["plugins", "--kind", "hooks", "--log-level", "debug"]) == 0
+    assert main(["--log-level", "loud", "plugins"]) == 2
+    err = capsys.readouterr().err
+    assert "--log-level" in err and "invalid choice: 'loud'" in err and "Traceback" not in err
+    # A diagnostic through logging reaches stderr as one "mononav: warning:" line, and is silenced
+    # by --log-level error.
+    import logging
+
+    from mononav_core.cli import _configure_logging
+
+    _configure_logging("warning")
+    logging.getLogger("mononav_core.commands.reconstruct").warning("no un-rotated view")
+    assert capsys.readouterr().err.strip() == "mononav: warning: no un-rotated view"
+    _configure_logging("error")
+    logging.getLogger("mononav_core.commands.reconstruct").warning("hidden")
+    assert capsys.readouterr().err == ""
+    _configure_logging("warning")
