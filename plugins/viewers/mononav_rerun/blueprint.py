@@ -34,8 +34,9 @@ def eye_for(start_world_m, goal_world_m):
     return eye, mid.tolist()
 
 
-def flight_blueprint(views: int = 1, eye=None):
-    """``eye``: (position, look target) in the world frame for the 3D panel, or None (Rerun picks)."""
+def flight_blueprint(views: int = 1, eye=None, playback_speed=None):
+    """``eye``: (position, look target) in the world frame for the 3D panel, or None (Rerun picks);
+    ``playback_speed``: the time panel's (None: the viewer's 1x)."""
     import rerun.blueprint as rrb
 
     view_panels = []
@@ -60,4 +61,4 @@ def flight_blueprint(views: int = 1, eye=None):
         rrb.TimeSeriesView(name="feasible candidates", origin=E.PLOT_FEASIBLE),
     )
     layout = rrb.Vertical(rrb.Horizontal(world, right, column_shares=[3, 2]), plots, row_shares=[3, 1])
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline=E.TIME), collapse_panels=True)
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline=E.TIME, playback_speed=playback_speed), collapse_panels=True)

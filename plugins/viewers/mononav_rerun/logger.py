@@ -264,8 +264,8 @@ class FlightLogger:
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, height_m)], axis=1)
         known = np.asarray(map_backend.known(pts), dtype=bool)
-        self.rec.log(E.MAP_KNOWN, self.rr.Points3D(pts[known].astype(np.float32), colors=[(150, 150, 150, 60)],
-                                                   radii=cell * 0.45))
+        self.rec.log(E.MAP_KNOWN, self.rr.Points3D(pts[known].astype(np.float32), colors=[(190, 190, 200)],
+                                                   radii=cell * 0.15))
 
     # -- events -----------------------------------------------------------------------------
     def event(self, text: str, level: str = "INFO") -> None:

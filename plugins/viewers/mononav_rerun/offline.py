@@ -199,8 +199,8 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
         counts["map_points"] = int(min(len(points), params.max_map_points))
     if summary:
         lg.outcome(summary)
-    stream.flush()
-    if mode != "serve":
-        stream.disconnect()
+    from .stream import finish_stream
+
+    finish_stream(stream, mode)
     counts["served"] = served
     return counts

@@ -72,9 +72,12 @@ def _wait_http(url: str, timeout_s: float) -> None:
             time.sleep(0.2)
 
 
-def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | None = None) -> Path:
+def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | None = None,
+               playback_speed: float | None = None, views: int = 1, eye=None) -> Path:
     """Write ``png``: the web viewer with ``rrd`` loaded, after ``wait_s`` seconds; ``when``
-    (e.g. ``frame@40``) puts the time cursor there (the viewer URL's ``#when=`` fragment)."""
+    (e.g. ``frame@40``) puts the time cursor there (the viewer URL's ``#when=`` fragment).
+    With ``playback_speed`` the flight blueprint is sent again (an .rbl beside a copy of the
+    recording) with that speed, so that software rendering gets further into the flight."""
     why = missing()
     if why:
         raise RuntimeError(why)
@@ -115,7 +118,15 @@ def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | No
         call("Emulation.setDeviceMetricsOverride", width=size[0], height=size[1], deviceScaleFactor=1, mobile=False)
         file_url = f"http://127.0.0.1:{files.server_address[1]}/{urllib.parse.quote(rrd.name)}"
         data_url = file_url + (f"#when={when}" if when else "")  # the fragment belongs to the data URL
-        call("Page.navigate", url=f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(data_url, safe='')}")
+        query = f"url={urllib.parse.quote(data_url, safe='')}"
+        if playback_speed is not None:
+            from .blueprint import flight_blueprint
+
+            rbl = rrd.parent / (rrd.stem + ".screenshot.rbl")
+            flight_blueprint(views, eye, playback_speed).save("mononav", str(rbl))
+            rbl_url = f"http://127.0.0.1:{files.server_address[1]}/{urllib.parse.quote(rbl.name)}"
+            query += f"&url={urllib.parse.quote(rbl_url, safe='')}"
+        call("Page.navigate", url=f"http://127.0.0.1:{web_port}/?{query}")
         time.sleep(wait_s)
         data = call("Page.captureScreenshot", format="png")["data"]
         ws.close()
@@ -141,8 +152,12 @@ def main(argv=None) -> int:
     ap.add_argument("png", type=Path)
     ap.add_argument("--wait-s", type=float, default=40.0)
     ap.add_argument("--when", help="time cursor, e.g. frame@40 or sim_time@12s")
+    ap.add_argument("--playback-speed", type=float, help="resend the flight blueprint with this playback speed")
+    ap.add_argument("--eye", type=float, nargs=6, metavar=("X", "Y", "Z", "TX", "TY", "TZ"),
+                    help="3D eye and look target of the resent blueprint")
     args = ap.parse_args(argv)
-    print(screenshot(args.rrd, args.png, args.wait_s, when=args.when))
+    eye = (args.eye[:3], args.eye[3:]) if args.eye else None
+    print(screenshot(args.rrd, args.png, args.wait_s, when=args.when, playback_speed=args.playback_speed, eye=eye))
     return 0
 
 

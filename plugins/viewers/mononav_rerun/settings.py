@@ -21,6 +21,9 @@ from mononav_core.interfaces import Params
 
 MODES = ("save", "spawn", "serve", "connect")
 DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"  # the viewer's default gRPC address
+# A live viewer that went away must not hold the end of a run: Rerun gives up on an unreachable
+# gRPC sink after about 8 s and drops its messages (the file sink is unaffected).
+FLUSH_TIMEOUT_S = 10.0
 
 
 class RerunParams(Params):

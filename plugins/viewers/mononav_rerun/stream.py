@@ -40,3 +40,22 @@ def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recordi
         return None, None
     rec.set_sinks(*sinks, default_blueprint=flight_blueprint(views, eye))
     return rec, served
+
+
+def finish_stream(rec, mode: str, disconnect: bool = True) -> Optional[str]:
+    """Flush (bounded) and, except for ``serve``, close the stream: the file gets its footer.
+    A live sink that never connected makes Rerun's flush raise; that costs the live view only,
+    so it is reported (returned and logged) and the file is still closed."""
+    import logging
+
+    from .settings import FLUSH_TIMEOUT_S
+
+    problem = None
+    try:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    except RuntimeError as exc:
+        problem = f"viewer (rerun): the live {mode} stream failed ({exc}); the file is still written"
+        logging.getLogger("mononav_core.viewer").warning(problem)
+    if disconnect and mode != "serve":
+        rec.disconnect()
+    return problem

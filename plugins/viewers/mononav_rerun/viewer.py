@@ -152,12 +152,17 @@ class RerunViewer(Viewer):
             except Exception as exc:  # a map that fails here must not cost the recording
                 lg.event(f"final map snapshot failed: {type(exc).__name__}: {exc}", "WARN")
         lg.outcome(summary)
-        self.rec.flush()
+        from .stream import finish_stream
+
+        finish_stream(self.rec, self.mode, disconnect=False)
 
     def close(self) -> None:
         """Ends the file (its footer) and the live stream; ``serve`` keeps serving until the
         process exits."""
-        if self.rec is not None and self.mode != "serve":
-            self.rec.flush()
-            self.rec.disconnect()
+        if self.rec is not None:
+            from .stream import finish_stream
+
+            finish_stream(self.rec, self.mode)
+            if self.mode != "serve":
+                self.rec = None
         self.logger = None

@@ -88,3 +88,27 @@ def test_the_world_mesh_is_drawn_by_its_outline_without_the_diagonals_of_flat_fa
     segments = mesh_edges(cube, np.array(faces))
     assert len(segments) == 12  # a box's 12 edges, no face diagonals
     assert np.allclose(np.linalg.norm(segments[:, 0] - segments[:, 1], axis=1), 1.0)
+
+
+def test_connect_to_a_viewer_that_is_not_there_still_writes_the_file_and_ends(tmp_path):
+    import socket
+
+    from mononav_rerun.logger import FlightLogger
+    from mononav_rerun.readback import entity_rows
+    from mononav_rerun.stream import finish_stream, open_stream
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    params = RerunParams(mode="connect", address=f"rerun+http://127.0.0.1:{port}/proxy")
+    rec, served = open_stream(params, "connect", tmp_path / "flight.rrd", views=1)
+    assert served is None
+    lg = FlightLogger(rec, params)
+    lg.at(0.5, 3)
+    lg.event("hello")
+    lg.timings({"plan_ms": 1.5})
+    problem = finish_stream(rec, "connect")  # bounded: Rerun gives the unreachable sink up
+    assert problem is None or "the file is still written" in problem
+    verify(tmp_path / "flight.rrd")
+    rows = entity_rows(tmp_path / "flight.rrd")
+    assert rows["/events"] == 1 and rows["/plots/timing_ms/plan_ms"] == 1 and rows["/viewport"] == 1
