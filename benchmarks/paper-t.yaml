@@ -3,9 +3,9 @@
 # through the narrow view left after undistortion.
 #
 #   mononav bench benchmarks/paper-t.yaml --out runs/bench-paper-t
-#   mononav bench benchmarks/paper-t.yaml --out runs/bench-paper-t-prims --variant primitives
+#   mononav bench benchmarks/paper-t.yaml --out runs/bench-paper-t-paper --variant paper
 name: paper-t
-description: t-intersection, the paper's goal (10, 5, 0.4) m, primitives vs RRT* vs exact depth
+description: t-intersection, the paper's goal (10, 5, 0.4) m; default config vs the paper's planner vs RRT*
 base: ../configs/default.yaml
 seeds: 10
 cases:
@@ -14,6 +14,8 @@ cases:
     world: {random_obstacles: 0, obstacles: []}
     set: {run.goal_m: [10.0, 5.0, 0.4]}
 variants:
-  primitives: []                         # the default config (paper-hardware primitives, c = 0.5 m)
+  default: []                            # the default config (its planner and recoveries)
+  paper:                                 # the paper's planner: paper-hardware primitives, no recoveries
+    planner: {type: primitives, preset: paper-hardware}
+    recoveries: []
   rrtstar: {planner: {type: rrtstar}}    # a whole section replaced
-  exact-depth: [depth.noise=none]        # the oracle without its ZoeDepth error profile

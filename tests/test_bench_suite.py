@@ -26,7 +26,7 @@ def base_suite(**extra) -> dict:
     body = {"base": str(REPO / "configs" / "default.yaml"), "seeds": 2,
             "cases": [{"family": "straight-hallway", "world": {"random_obstacles": 2, "obstacles": []}},
                       {"name": "dead", "family": "dead-end", "expect": "stop", "seeds": [7]}],
-            "variants": {"default": [], "rrt": {"planner": {"type": "rrtstar"}}, "c02": ["planner.preset=paper-comparison"]}}
+            "variants": {"default": [], "rrt": {"planner": {"type": "rrtstar"}}, "c02": ["planner={type: primitives, preset: paper-comparison}"]}}
     body.update(extra)
     return body
 
@@ -58,7 +58,7 @@ def test_episodes_are_cases_x_variants_x_seeds_with_ordered_overrides(tmp_path):
     assert data["planner"] == {"type": "rrtstar"}  # a whole section replaced
     assert data["vehicle"]["world"] == {**data["vehicle"]["world"], "family": "straight-hallway", "random_obstacles": 2, "obstacles": []}
     # The base config is untouched by an episode.
-    assert suite.base["planner"]["type"] == "primitives"
+    assert suite.base == yaml.safe_load((REPO / "configs" / "default.yaml").read_text())
 
 
 def test_variant_selection_and_definition_from_the_command_line(tmp_path):
