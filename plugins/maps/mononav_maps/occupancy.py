@@ -6,6 +6,11 @@ reached stay unknown. Log-odds are stored as integers in units of 1/1000 so that
 window can subtract a frame's contribution exactly. Defaults of the hit/miss/clamp
 probabilities are OctoMap's (Hornung et al., Autonomous Robots 2013): 0.7, 0.4, 0.12, 0.97.
 
+Storage: without a window a cell is one int16 (the clamped log-odds; -32768 marks a cell never
+observed), 1 KiB per block of 8^3 cells; a window keeps int32 sums and int32 observation counts.
+How a frame's cells are found quickly (coarse carving, de-duplication without sorting) is in
+``rays``.
+
 Sliding window (``window_frames: N``): each frame's hit and free cells are kept; when a frame
 leaves the window its updates are subtracted (cost: one frame's cells, memory: N frames' cells).
 Without a window, clamping is applied at every update (OctoMap's rule, so the map can change
@@ -58,7 +63,7 @@ class OccupancyParams(VoxelMapParams):
     clamp_min_probability: float = Field(0.12, gt=0.0, lt=0.5)
     clamp_max_probability: float = Field(0.97, gt=0.5, lt=1.0)
     occupied_probability: float = Field(0.5, gt=0.0, lt=1.0, description="a cell is occupied above this")
-    max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (4 KiB each)")
+    max_blocks: int = Field(50000, ge=1, description=f"memory limit in blocks of {_BLOCK}^3 cells (1 KiB each; 4 KiB with a window)")
     on_full: Literal["evict", "error"] = Field("evict", description="at max_blocks: drop the least recently seen blocks, or raise")
     coarse_carving: bool = Field(
         True, description="where rays are denser than cells, carve with one ray per tile of rays (a subset of the exact "
