@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,3 +122,16 @@ def test_report_of_a_folder_without_episodes_is_one_line(tmp_path, capsys):
     assert main(["bench", "report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no episodes file" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bench", "report"], "bench report: expected the results folder"),
+    (["bench", "no-such-suite.yaml"], "no-such-suite.yaml: cannot read config"),
+    (["bench", "benchmarks/smoke.yaml", "--workers", "-1"], "--workers -1: expected 0 (in this process) or a positive number"),
+    (["bench", "benchmarks/smoke.yaml", "--variant", "fast:planner"], "--variant fast: 'planner': expected KEY=VALUE"),
+])
+def test_command_mistakes_are_one_line(argv, message, capsys, monkeypatch):
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

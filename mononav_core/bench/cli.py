@@ -36,7 +36,9 @@ def add_bench_command(subparsers) -> None:
 
 
 def cmd_bench(args) -> int:
-    if args.suite == "report" and args.report_dir is not None:
+    if args.suite == "report" and not Path("report").is_file():
+        if args.report_dir is None:
+            raise ConfigError("bench report: expected the results folder, e.g. mononav bench report runs/bench-standard")
         return cmd_report(Path(args.report_dir), png=not args.no_png)
     if args.report_dir is not None:
         raise ConfigError(f"bench: unexpected argument {args.report_dir!r}; expected `mononav bench SUITE.yaml` or `mononav bench report DIR`")
