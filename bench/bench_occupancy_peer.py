@@ -340,7 +340,9 @@ def main() -> int:
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     pyoctomap = import_octomap()
-    print(f"pyoctomap {getattr(pyoctomap, '__version__', '?')}, numpy {np.__version__}")
+    libs = pyoctomap.get_package_info().get("lib_files", []) if hasattr(pyoctomap, "get_package_info") else []
+    octomap_version = next((f.split(".so.")[1] for f in sorted(libs) if f.startswith("liboctomap.so.") and f.count(".") == 4), "?")
+    print(f"pyoctomap {getattr(pyoctomap, '__version__', '?')} (OctoMap {octomap_version}), numpy {np.__version__}")
     q = args.quick
     results = {}
     t_start = time.perf_counter()
