@@ -2,7 +2,8 @@
 
 The rule (what the occupancy map says): a ray through a valid pixel hits the cell of its end
 point; it crosses the cells of its samples at ``t = (k + 1/2) v`` for ``k < floor((r - v) / v)``
-(one voxel apart, stopping a voxel short of the hit, so a surface never carves itself); a cell
+(one voxel apart, the last at least 1.5 voxels short of the hit, so a surface never carves
+itself); a cell
 both hit and crossed in one frame counts as hit (OctoMap's rule); each cell is updated once per
 frame however many rays reach it (OctoMap's ``discretize`` idea, done here on the cells).
 
@@ -12,9 +13,10 @@ How it is computed cheaply:
   writes 1, each hit 2, and one ``flatnonzero`` lists the distinct cells. Boxes too large for
   that (very small voxels, long ranges) fall back to sorting packed keys.
 * Coarse carving (``coarse=True``): where the rays are denser than the cells, neighbouring rays
-  cross the same cells, so a tile of 2^j x 2^j rays carves the stretch of the range where the
-  spacing of its tiles is at most ``spacing_voxels`` voxels with ONE of its rays, and only up to
-  the shortest free stretch of the tile's rays; finer tiles carve the rest. Every carved sample
+  cross the same cells, so a tile of 2^j x 2^j rays carves, with ONE of its rays, the stretch of
+  the range over which neighbouring tiles' rays are at most ``spacing_voxels`` (1/2) voxels
+  apart, and only up to the shortest free stretch of the tile's rays; finer tiles (and at last
+  every ray) carve the rest, and the rays on the image's edge carve their whole length. Every carved sample
   is therefore a sample of the exact rule (it lies on a real ray, short of that ray's own hit):
   the free cells are a subset of the exact rule's, never more, so a surface is never cleared
   that the exact rule would keep. What can be missed are cells only the skipped rays reached,
