@@ -178,3 +178,24 @@ def test_global_flags_anywhere_and_log_level(tmp_path, capsys):
     logging.getLogger("mononav_core.commands.reconstruct").warning("hidden")
     assert capsys.readouterr().err == ""
     _configure_logging("warning")
+
+
+def test_live_run_line_is_a_tqdm_status_line_and_the_switch():
+    import io
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from mononav_core.progress import ProgressDisplay, progress_enabled
+    from mononav_core.testing.planners import state_at
+    from mononav_core.types import Stop
+
+    stream = io.StringIO()
+    display = ProgressDisplay(stream)
+    run = SimpleNamespace(goal_world_m=np.array([3.0, 4.0, 0.4]), pipeline=SimpleNamespace(frames=12), replans=3)
+    display.mononav_plan_computed(run=run, state=state_at(), result=Stop("x"))
+    display.mononav_run_end(run=run, summary={})
+    text = stream.getvalue()
+    assert "frames=  12 replans=   3" in text and "goal  5.00 m" in text and "[stop]" in text and text.endswith("\n")
+    assert progress_enabled("on") and not progress_enabled("off")
+    assert not progress_enabled("auto", io.StringIO())  # not a terminal
