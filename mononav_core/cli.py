@@ -217,7 +217,7 @@ def _builtin_command_names(parser) -> set:
 
 def _split_global_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     """The global flags, wherever they stand (``mononav run x.yaml --disable-plugin y`` too)."""
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)  # never swallow a command's --log...
     _add_global_arguments(pre)
     cut = argv.index("--") if "--" in argv else len(argv)
     known, rest = pre.parse_known_args(argv[:cut])
