@@ -79,6 +79,19 @@ class StageTimer:
         return round(statistics.median(values), 3) if values else None
 
 
+def _densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """The polyline through ``points`` sampled at most ``spacing_m`` apart (a sparse path must not
+    step over a wall between its vertices)."""
+    if len(points) < 2 or spacing_m <= 0:
+        return points
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
+        t = np.arange(1, n + 1)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
 class _EpisodeEnd(Exception):
     """Raised inside the loop's helpers to end the episode with an outcome (not an error)."""
 
@@ -130,6 +143,7 @@ class Run:
         self.recovery_counts: dict[str, int] = {}
         self.recovery_log: list[dict] = []
         self.setpoints_clamped = 0
+        self.warm_start_cut_at: Optional[int] = None  # the replan whose straight warm-start plan was not clear
         self.hook_errors: list[str] = []
         self._stop_request: Optional[str] = None
         self._spell: Optional[_BlockedSpell] = None
@@ -188,19 +202,41 @@ class Run:
         name = self.components.names["planner"]
         t0 = time.perf_counter()
         with plugin_call("planner", name):
-            if warm_left > 0:
-                result = planner.straight_plan(state)
-            elif self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
-                result = planner.plan(state, self.goal_world_m, self.components.map,
-                                      deadline=Deadline.after(self.config.run.plan_deadline_s))
-            else:
-                result = planner.plan(state, self.goal_world_m, self.components.map)
+            warm = planner.straight_plan(state) if warm_left > 0 else None
+        if warm is not None and not self._path_keeps_clearance(warm):
+            # The paper flies its warm-start plans unchecked; here a straight plan must clear what
+            # the first frames already mapped, else the warm start ends and the planner decides.
+            self.warm_start_cut_at = self.replans
+            warm = None
+        if warm is not None:
+            result = warm
+        else:
+            with plugin_call("planner", name):
+                if self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
+                    result = planner.plan(state, self.goal_world_m, self.components.map,
+                                          deadline=Deadline.after(self.config.run.plan_deadline_s))
+                else:
+                    result = planner.plan(state, self.goal_world_m, self.components.map)
         self.timer.add({"plan_ms": (time.perf_counter() - t0) * 1e3})
         self._check_result(result, f"planner plugin {name!r}")
         self.replans += 1
         self.last_result = result
         self._call_hook("mononav_plan_computed", run=self, state=state, result=result)
         return result
+
+    def _path_keeps_clearance(self, plan, floor_m: Optional[float] = None) -> bool:
+        """Whether every point of ``plan.path_world_m`` keeps ``floor_m`` (default: the planner's
+        required clearance) from the map's occupied cells."""
+        if not isinstance(plan, Plan):
+            return True
+        points = _densified(np.asarray(plan.path_world_m, dtype=float).reshape(-1, 3),
+                            0.5 * float(self.components.map.voxel_size_m))
+        if not len(points):
+            return True
+        need = float(self.components.planner.required_clearance_m) if floor_m is None else floor_m
+        with plugin_call("map", self.components.names.get("map", "map")):
+            clearance = np.asarray(self.components.map.clearance(points), dtype=float)
+        return bool(np.all(clearance >= need - 1e-9))
 
     @staticmethod
     def _check_result(result, who: str) -> None:
@@ -235,6 +271,16 @@ class Run:
                     continue
                 if not isinstance(plan, Plan) or not plan.setpoints:
                     raise PluginFailure(f"recovery plugin {name!r} returned {type(plan).__name__}; expected a Plan with setpoints or None")
+                # The core holds every recovery to one rule, whoever wrote it: its path never comes
+                # closer to an obstacle than min(c, the clearance where it starts).
+                with plugin_call("map", self.components.names.get("map", "map")):
+                    here = float(np.asarray(self.components.map.clearance(np.asarray(state.position_m, float)[None, :]))[0])
+                floor = min(float(self.components.planner.required_clearance_m), here)
+                if not self._path_keeps_clearance(plan, floor):
+                    self.recovery_log.append({"recovery": name, "stop_code": stop.code.value, "rejected":
+                                              f"its path comes closer than {floor:.3f} m to an occupied cell",
+                                              "time_s": rounded(self.components.vehicle.clock_s())})
+                    continue
                 spell.attempts[name] = spell.attempts.get(name, 0) + 1
                 spell.tried.append(name)
                 self.recovery_counts[name] = self.recovery_counts.get(name, 0) + 1
@@ -339,7 +385,7 @@ class Run:
                 if settings.max_replans is not None and self.replans >= settings.max_replans:
                     raise _EpisodeEnd(Outcome.TIMEOUT, f"replan limit of {settings.max_replans} reached", StopCode.TIMEOUT)
                 result = self._plan(state, warm_left)
-                warm_left = max(0, warm_left - 1)
+                warm_left = 0 if self.warm_start_cut_at is not None else max(0, warm_left - 1)
                 if isinstance(result, Stop):
                     result, pending_phase = self._recover(result, state), "recovery"
                 else:
@@ -463,6 +509,8 @@ class Run:
     def _summary(self, outcome, reason, error, code, failure, collision_point, t_start, t_end, wall_s, landing) -> RunSummary:
         vehicle = self.components.vehicle
         gt, extra = {}, {}
+        if self.warm_start_cut_at is not None:
+            extra["warm_start_cut_at_replan"] = self.warm_start_cut_at
         try:
             gt = vehicle.ground_truth_summary() or {}
         except Exception as exc:

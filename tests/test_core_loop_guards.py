@@ -337,3 +337,30 @@ def test_a_second_signal_while_saving_does_not_lose_the_summary(tmp_path):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["outcome"] == "interrupted" and summary["landing"]["landed"]
     assert (tmp_path / "run" / "map.ply").exists()
+
+
+def test_warm_start_plans_must_clear_what_is_already_mapped(tmp_path, registry):
+    # A wall 1.2 m ahead: three blind 0.5 m warm-start plans would fly into it (the paper flies them unchecked).
+    summary, run = fly(tmp_path, registry, vehicle={"end_x_m": 1.2}, planner={"min_clearance_m": 0.3},
+                       run={"warm_start_plans": 3, "goal_m": [5, 0, 0.5]})
+    assert summary["outcome"] == "stopped" and summary["collisions"] == 0
+    assert summary["warm_start_cut_at_replan"] == 1  # the second straight plan was refused, the planner stopped
+    assert summary["min_clearance_m"] >= 0.3 - 0.06
+
+
+class Lunge(Recovery):
+    """A careless recovery: straight ahead into whatever blocked the planner."""
+
+    def attempt(self, request):
+        s = request.state
+        ahead = s.position_m + 5.0 * s.T_world_body[:3, 0]
+        return Plan(tuple(Setpoint(0.5, 0.0, 0.0, s.height_m, 0.1) for _ in range(100)), np.stack([s.position_m, ahead]))
+
+
+def test_the_core_refuses_a_recovery_whose_path_comes_too_close(tmp_path, registry):
+    registry.register("recoveries", "lunge", Lunge)
+    summary, run = fly(tmp_path, registry, planner={"lookahead_m": 3.0, "min_clearance_m": 0.5},
+                       run={"goal_m": [20, 0, 0.5], "max_time_s": 60}, recoveries=[{"type": "lunge"}])
+    assert summary["outcome"] == "stopped" and summary["stop_code"] == "recoveries_exhausted"
+    assert summary["recoveries"] == {} and "comes closer than" in summary["recovery_log"][0]["rejected"]
+    assert summary["collisions"] == 0
