@@ -76,7 +76,8 @@ def test_variant_selection_and_definition_from_the_command_line(tmp_path):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"seeds": 0}, r"suite.yaml: seeds: .*positive seed count"),
+    ({"seeds": 0}, r"suite.yaml: seeds: expected a seed count .*a count must be positive"),
+    ({"seeds": True}, r"suite.yaml: seeds: expected a seed count \(10\), a list of seeds"),
     ({"cases": []}, r"suite.yaml: cases: "),
     ({"variants": {}}, r"suite.yaml: variants: .*at least one variant"),
     ({"bogus": 1}, r"suite.yaml: bogus: unknown key"),

@@ -10,7 +10,7 @@
     variants:                              # name -> overrides (the first is the paired baseline)
       default: []
       rrtstar: ["planner={type: rrtstar}"] # a whole section, as with --set
-      c02: {planner.preset: paper-comparison}
+      paper: {planner: {type: primitives, preset: paper-hardware}, recoveries: []}
 
 An episode is (case, variant, seed). Its config is the base config with, in order: the suite's
 ``set``, the case's world (keys of ``vehicle.world`` replaced, family included), the case's
@@ -51,13 +51,21 @@ def _seed_list(spec) -> list[int]:
 
 
 def _check_seeds(value):
-    if isinstance(value, bool):
-        raise ValueError("expected a count, a list of non-negative integers or {start, count}")
+    """Before parsing: a positive count, a list of distinct non-negative integers, or {start, count}."""
+    expected = "expected a seed count (10), a list of seeds ([0, 4, 9]) or {start: 100, count: 10}"
+    if isinstance(value, dict):
+        count, start = value.get("count"), value.get("start", 0)
+        if set(value) - {"start", "count"} or any(isinstance(v, bool) or not isinstance(v, int) for v in (count, start)) \
+                or count < 1 or start < 0:
+            raise ValueError(f"{expected} (count >= 1, start >= 0)")
+        return Seeds(start=start, count=count)
+    if isinstance(value, bool) or not isinstance(value, (int, list)):
+        raise ValueError(expected)
     if isinstance(value, int) and value < 1:
-        raise ValueError("expected a positive seed count")
+        raise ValueError(f"{expected}; a count must be positive")
     if isinstance(value, list):
-        if not value or any(isinstance(s, bool) or s < 0 for s in value):
-            raise ValueError("expected a non-empty list of non-negative integers")
+        if not value or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in value):
+            raise ValueError(f"{expected}; seeds are non-negative integers")
         if len(set(value)) != len(value):
             raise ValueError("seeds repeat")
     return value
@@ -75,7 +83,7 @@ class CaseModel(Strict):
         "goal", description="goal: navigable; stop: the right outcome is a stop without collision (reported apart)."
     )
 
-    @field_validator("seeds")
+    @field_validator("seeds", mode="before")
     @classmethod
     def _valid_seeds(cls, value):
         return value if value is None else _check_seeds(value)
@@ -90,7 +98,7 @@ class SuiteModel(Strict):
     cases: list[dict] = Field(min_length=1, description="World cases (each validated as a CaseModel).")
     variants: dict[str, Overrides] = Field(default_factory=lambda: {"default": []})
 
-    @field_validator("seeds")
+    @field_validator("seeds", mode="before")
     @classmethod
     def _valid_seeds(cls, value):
         return _check_seeds(value)
