@@ -192,6 +192,11 @@ class MapBackend(Component[P]):
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:
         """Write a PLY point cloud (and a mesh where the backend has one); returns the files."""
 
+    def export_formats(self, folder: Path, stem: str = "map") -> list[Path]:
+        """Write the map in other tools' formats (e.g. OctoMap's ``.bt``) into ``folder``; the run
+        recorder saves them beside the PLY. Returns the files; default: none."""
+        return []
+
     @abc.abstractmethod
     def stats(self) -> dict:
         """Statistics for the run summary: at least ``occupied_cells`` and ``bytes``."""

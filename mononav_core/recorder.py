@@ -244,6 +244,12 @@ class RunRecorder:
                 artifacts["ply"] = [str(p) for p in map_.export_ply(self.folder, "map")]
             except Exception as exc:
                 errors["ply"] = f"{type(exc).__name__}: {exc}"
+            try:
+                exported = [str(p) for p in map_.export_formats(self.folder, "map")]
+                if exported:
+                    artifacts["map_formats"] = exported
+            except Exception as exc:
+                errors["map_formats"] = f"{type(exc).__name__}: {exc}"
         if out.plot:
             try:
                 from .plotting import plot_top_down

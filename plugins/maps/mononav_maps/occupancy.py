@@ -306,6 +306,10 @@ class OccupancyMap(VoxelMap):
         b, x, y, z = np.nonzero(known)
         return coords[b] * _BLOCK + np.stack([x, y, z], axis=1), occupied[b, x, y, z]
 
+    def export_formats(self, folder: Path, stem: str = "map") -> list[Path]:
+        """OctoMap's ``.bt`` beside the PLY (octovis and ROS tools read it)."""
+        return [self.export_bt(Path(folder) / f"{stem}.bt")]
+
     def export_bt(self, path: Path) -> Path:
         """The map in OctoMap's binary tree format (octovis, ROS); see ``octomap_bt`` for the
         half-voxel offset between the two grids."""

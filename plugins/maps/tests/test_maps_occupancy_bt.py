@@ -3,6 +3,9 @@ extra) and by the package's own decoder."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -79,3 +82,23 @@ def test_octomap_reads_the_bt_with_the_same_cell_states(tmp_path):
     unseen = ~np.isin(probes @ [1 << 20, 1 << 10, 1], cells @ [1 << 20, 1 << 10, 1])
     assert unseen.sum() > 400
     assert all(tree.search((c + 0.5) * v) is None for c in probes[unseen])
+
+
+def test_a_run_with_the_occupancy_map_saves_map_bt(tmp_path):
+    from mononav_core.config import load_config
+    from mononav_core.plugins import PluginRegistry
+    from mononav_core.runner import execute_run
+
+    repo = Path(__file__).resolve().parents[3]
+    registry = PluginRegistry()
+    config = load_config(repo / "configs" / "default.yaml", registry,
+                         ["map={type: occupancy}", "run.max_time_s=2", "run.warm_start_plans=1"])
+    summary, run = execute_run(config, registry, tmp_path / "run")
+    saved = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert saved["artifacts"]["map_formats"] == [str(tmp_path / "run" / "map.bt")]
+    resolution, (keys, sizes, occupied) = decode_bt((tmp_path / "run" / "map.bt").read_bytes())
+    assert resolution == pytest.approx(config.components["map"].params.voxel_size_m)
+    # The file holds exactly the run's map: every known cell, occupied ones as occupied leaves.
+    cells, cell_occupied = run.components.map.known_cell_states()
+    assert int(np.sum(sizes[occupied] ** 3)) == int(cell_occupied.sum()) > 0
+    assert int(np.sum(sizes ** 3)) == len(cells)
