@@ -48,6 +48,9 @@ class HorizonParams(Params):
     depth: int = Field(2, ge=1, le=3, description="Segments per sequence (the tree's depth).")
     beam_width: int = Field(8, ge=1, description="Nodes of a level expanded into the next (best scores first).")
     min_clearance_m: float = Field(0.5, ge=0, description="Clearance c the whole flown sequence keeps from occupied cells.")
+    extension_m: float = Field(0.5, ge=0, description="Straight extension past every moving segment's end, checked "
+                               "(clearance c), never flown: room ahead to stop and turn (the paper's primitives: 1.0 m).")
+    extension_samples: int = Field(3, ge=1, description="Checked points along the extension.")
     soft_clearance_m: float = Field(0.8, ge=0, description="Below this, a sequence pays clearance_weight per metre missing.")
     clearance_weight: float = Field(1.0, ge=0, description="Metres of progress one metre of clearance below soft_clearance_m is worth.")
     heading_weight_m_per_rad: float = Field(0.3, ge=0, description="Cost of the final heading's angle to the way ahead.")
@@ -135,6 +138,19 @@ class HorizonPlanner(Planner):
             R = level_rotation(yaw)
             out[n, ..., :2] = lib[..., :2] @ R.T + (x, y)
             out[n, ..., 2] = lib[..., 2] + yaw
+        return out
+
+    def _extension(self, end_pose: np.ndarray, height_m: float) -> np.ndarray:
+        """(P, K, 3) end poses -> (P, K, E, 3) points along the final heading of moving segments
+        (yaw segments: E copies of the end point, which is checked already)."""
+        p = self.params
+        E = p.extension_samples if p.extension_m > 0 else 0
+        d = p.extension_m * np.arange(1, E + 1) / max(E, 1)
+        d = np.where(self._moving[None, :, None], d[None, None, :], 0.0)  # (1, K, E)
+        out = np.empty(end_pose.shape[:2] + (E, 3))
+        out[..., 0] = end_pose[..., None, 0] + d * np.cos(end_pose[..., None, 2])
+        out[..., 1] = end_pose[..., None, 1] + d * np.sin(end_pose[..., None, 2])
+        out[..., 2] = height_m
         return out
 
     def _setpoints(self, k: int, height_m: float) -> tuple[Setpoint, ...]:
@@ -278,9 +294,17 @@ class HorizonPlanner(Planner):
             poses = self._children(parents)  # (P, K, N, 3) x, y, yaw
             P, _, N, _ = poses.shape
             pts = np.concatenate([poses[..., :2], np.full((P, K, N, 1), height)], axis=-1)
-            clear = np.asarray(map.clearance(pts.reshape(-1, 3)), dtype=np.float64).reshape(P, K, N)
-            seg_clear = clear.min(axis=2)
+            ext = self._extension(poses[:, :, -1], height)  # (P, K, E, 3): checked, never flown
+            E = ext.shape[2]
+            both = np.concatenate([pts, ext], axis=2).reshape(-1, 3)
+            clear = np.asarray(map.clearance(both), dtype=np.float64).reshape(P, K, N + E)
+            seg_clear = clear[:, :, :N].min(axis=2)
             feasible = seg_clear >= self.required_m[None, :]
+            if E:
+                # A moving segment must also leave c free along the extension ahead of its end:
+                # room to stop and turn when what lies ahead is mapped closer than it looked.
+                ext_ok = clear[:, :, N:].min(axis=2) >= p.min_clearance_m
+                feasible &= ext_ok | ~self._moving[None, :]
             if own is not None:
                 # Moving segments stay in observed space (or the vehicle's own): unobserved space
                 # has no obstacles in the map, so its clearance says nothing.
@@ -296,7 +320,7 @@ class HorizonPlanner(Planner):
                     feasible[idx[~ok, 0], idx[~ok, 1]] = False
             node_clear = np.minimum(seg_clear, parent_clear[:, None])
             first = np.where(parent_first[:, None] >= 0, parent_first[:, None], np.arange(K)[None, :])
-            levels.append([pts, feasible, None])
+            levels.append([pts, feasible, None, ext])
             if not np.any(feasible):
                 break
             end = poses[:, :, -1].reshape(-1, 3)
@@ -350,6 +374,9 @@ class HorizonPlanner(Planner):
         for level, row, k in reversed(nodes):
             pts = levels[level][0][row, k]
             segments.append(pts if not segments else pts[1:])
+        level, row, k = nodes[0]
+        if self._moving[k] and levels[level][3].shape[2]:
+            segments.append(levels[level][3][row, k])  # the last segment's extension (checked, not flown)
         path = np.concatenate(segments)
         path[0] = state.position_m
         return path, [int(k) for _, _, k in reversed(nodes)]

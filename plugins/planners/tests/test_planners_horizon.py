@@ -74,8 +74,16 @@ def test_checked_sequence_is_the_flown_sequence(scene):
     assert len(sequence) == 3 and sequence[0] == plan.chosen_index
     assert plan.setpoints == planner._setpoints(sequence[0], 0.4)
     setpoints = sum((planner._setpoints(k, 0.4) for k in sequence), ())
-    flown, _ = fly_from(state, setpoints)
-    np.testing.assert_allclose(plan.path_world_m[:, :2], flown, atol=1e-4)
+    flown, yaw = fly_from(state, setpoints)
+    np.testing.assert_allclose(plan.path_world_m[: len(flown), :2], flown, atol=1e-4)
+    # After the sequence: its last segment's straight extension (checked, never flown).
+    rest = plan.path_world_m[len(flown):, :2]
+    if planner.library.speeds_m_s[sequence[-1]] > 0:
+        assert len(rest) == planner.params.extension_samples
+        heading = np.array([np.cos(state.yaw_rad + yaw), np.sin(state.yaw_rad + yaw)])
+        np.testing.assert_allclose(rest[-1], flown[-1] + planner.params.extension_m * heading, atol=1e-4)
+    else:
+        assert len(rest) == 0
     assert plan.flown_points == len(plan.setpoints) + 1
     np.testing.assert_allclose(plan.path_world_m[0], state.position_m)
 
@@ -120,6 +128,20 @@ def test_library_has_slow_speeds_and_yaw_in_place():
         HorizonParams(amplitude_count=4)
 
 
+def test_moving_segments_keep_room_ahead():
+    """A wall 1.3 m ahead: no moving segment ends closer than c + the extension to it, so the
+    vehicle keeps room to stop and turn (the first segments straight at it are infeasible)."""
+    m = PointSetMap(wall_points((1.3, -4.0), (1.3, 4.0)))
+    planner = make(min_clearance_m=0.5)
+    plan = planner.plan(state_at(), np.array([10.0, 0.0, 0.4]), m)
+    assert isinstance(plan, Plan)
+    straight_fast = [k for k in range(planner.library.count)
+                     if planner.library.speeds_m_s[k] == 0.5 and not planner.library.yaw_rates_rad_s[k].any()][0]
+    assert not plan.feasible[straight_fast]  # its end, 0.5 m ahead, is 0.8 m from the wall: < 0.5 + 0.5
+    assert m.clearance(plan.path_world_m).min() >= 0.5
+    assert isinstance(make(min_clearance_m=0.5, extension_m=0.0).plan(state_at(), np.array([10.0, 0.0, 0.4]), m), Plan)
+
+
 def test_moving_segments_stay_in_observed_space():
     # Only the space ahead-left is observed; the goal lies to the right, in unobserved space.
     box = (np.array([-0.5, -0.3, -1.0]), np.array([4.0, 3.0, 3.0]))
@@ -129,6 +151,8 @@ def test_moving_segments_stay_in_observed_space():
     plan = make(route=False).plan(state_at(), goal, m)
     assert isinstance(plan, Plan)
     pts = plan.path_world_m
+    if make().library.speeds_m_s[plan.info["sequence"][-1]] > 0:
+        pts = pts[: -make().params.extension_samples]  # the extension ahead is checked for clearance only
     away = np.linalg.norm(pts[:, :2], axis=1) > 0.25  # the vehicle's own space around the start
     assert np.all(m.known(pts[away])), "a checked point of the sequence lies in unobserved space"
     free = make(stay_in_seen=False, route=False).plan(state_at(), goal, m)
