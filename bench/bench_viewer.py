@@ -12,9 +12,11 @@ variants, interleaved ``repeats`` times after one warm-up episode:
 3. ``save``: ``viewer: {type: rerun, mode: save}``.
 
 It prints the median wall time of each (the runner's own ``wall_time_s``) and the median CPU
-time of this process over the run (all threads, Rerun's own included: the steadier figure on
-a shared machine), the ratios save/none and none/disabled, the viewer's share of the run
-(goal <= 15 %) and flight.rrd's size, and checks that the three variants flew the same episode (same frames, replans, final position).
+time of this process over the run (all threads, Rerun's own included), their ratios save/none
+and none/disabled, the time the loop spent inside the viewer's hooks (timed around each hook:
+the steadiest figure on a loaded machine) plus the one-time ``import rerun``, as a share of the
+no-viewer run (goal <= 15 %), flight.rrd's size, and checks that the three variants flew the
+same episode (same frames, replans, final position): the viewer changes nothing it watches.
 """
 
 from __future__ import annotations
@@ -48,6 +50,39 @@ def fly(variant: str, out: Path, max_time_s: float) -> dict:
             "final": summary["final_world_m"], "rrd_bytes": rrd.stat().st_size if rrd.exists() else 0}
 
 
+HOOK_S = {"total": 0.0}
+
+
+def time_viewer_hooks() -> None:
+    """Accumulate the time the loop spends inside the viewer's hooks (what a run waits for;
+    Rerun's own encoder and writer threads are in the CPU figure)."""
+    import functools
+
+    from mononav_rerun.viewer import RerunViewer
+
+    for name in ("mononav_run_start", "mononav_frame_processed", "mononav_plan_computed", "mononav_step",
+                 "mononav_run_end", "close"):
+        original = getattr(RerunViewer, name)
+
+        @functools.wraps(original)  # keeps pluggy's hookimpl marker and the argument names
+        def timed(self, *args, _original=original, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return _original(self, *args, **kwargs)
+            finally:
+                HOOK_S["total"] += time.perf_counter() - t0
+
+        setattr(RerunViewer, name, timed)
+
+
+def import_rerun_s() -> float:
+    """The one-time cost of ``import rerun`` in a fresh interpreter (paid by the first viewer of a process)."""
+    import subprocess
+
+    code = "import time; t = time.perf_counter(); import rerun; print(time.perf_counter() - t)"
+    return float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=2)
@@ -56,11 +91,14 @@ def main() -> int:
     os.environ.setdefault("CI", "1")  # Rerun's switch for its analytics (see docs/viewer.md)
     variants = ("none", "disabled", "save")
     results: dict[str, list] = {v: [] for v in variants}
+    time_viewer_hooks()
     with tempfile.TemporaryDirectory() as tmp:
         fly("save", Path(tmp) / "warm-up", args.max_time_s)
         for r in range(args.repeats):
             for v in variants:
+                before = HOOK_S["total"]
                 results[v].append(fly(v, Path(tmp) / f"{v}-{r}", args.max_time_s))
+                results[v][-1]["hook_s"] = HOOK_S["total"] - before
     med = {v: statistics.median(x["wall_s"] for x in results[v]) for v in variants}
     cpu = {v: statistics.median(x["cpu_s"] for x in results[v]) for v in variants}
     for v in variants:
@@ -71,6 +109,11 @@ def main() -> int:
         print(f"{name:4s}: none / disabled = {m['none'] / m['disabled']:.3f} (viewer off: unchanged within noise); "
               f"save / none = {m['save'] / m['none']:.3f} -> viewer cost {100 * (m['save'] / m['none'] - 1):.1f} % "
               "(goal <= 15 %)")
+    hook = statistics.median(x["hook_s"] for x in results["save"])
+    imp = import_rerun_s()
+    print(f"time inside the viewer's hooks (save): median {hook:.2f} s per run = {100 * hook / med['none']:.1f} % "
+          f"of the no-viewer wall time; + import rerun once per process {imp:.2f} s -> "
+          f"{100 * (hook + imp) / med['none']:.1f} % for a process that flies one run (goal <= 15 %)")
     print(f"flight.rrd: {results['save'][0]['rrd_bytes'] / 1e6:.1f} MB for {results['save'][0]['frames']} frames, "
           f"{results['save'][0]['replans']} replans")
     same = {(x["frames"], x["replans"], tuple(x["final"])) for v in variants for x in results[v]}

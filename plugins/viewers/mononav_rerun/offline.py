@@ -159,7 +159,6 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
     frame_times = sorted((float(f.timestamp_s), f.index) for f in recording) if recording is not None else []
     start = None
     goal = np.asarray(summary["goal_world_m"]) if summary.get("goal_world_m") else None
-    last_replan = None
     for row in steps:
         t = _float(row, "time_s")
         if t is None:
@@ -178,8 +177,6 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
             from mononav_core.metrics import progress_to_goal
 
             lg.progress(progress_to_goal(start, here, goal))
-        if row.get("replan") != last_replan:
-            last_replan = row.get("replan")
         if row.get("event"):
             lg.event(f"step {row.get('step')}: {row['event']}")
         counts["steps"] += 1
@@ -199,6 +196,8 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
         counts["map_points"] = int(min(len(points), params.max_map_points))
     if summary:
         lg.outcome(summary)
+    else:
+        lg.paths()  # the whole track at the end (outcome() does this for a run)
     from .stream import finish_stream
 
     finish_stream(stream, mode)

@@ -42,14 +42,13 @@ def events_text(path) -> str:
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     """One 5 s default-config episode recorded by the viewer in save mode."""
-    import os
-
-    os.environ["CI"] = "1"  # module scope: the autouse fixture has not run yet
     registry = PluginRegistry()
     config = load_config(DEFAULT, registry, ["run.max_time_s=5", "output.progress=off",
                                              "viewer={type: rerun, mode: save}"])
     out = tmp_path_factory.mktemp("flight") / "run"
-    summary, _ = execute_run(config, registry, out)
+    with pytest.MonkeyPatch.context() as mp:  # module scope: the autouse fixture has not run yet
+        mp.setenv("CI", "1")
+        summary, _ = execute_run(config, registry, out)
     return summary, out
 
 
@@ -163,8 +162,19 @@ def test_the_served_web_viewer_shows_the_flight_headless(flight, tmp_path):
     import numpy as np
 
     _, out = flight
-    png = screenshot(out / "flight.rrd", tmp_path / "viewer.png", wait_s=25)
+    png = screenshot(out / "flight.rrd", tmp_path / "viewer.png", wait_s=20)
     pixels = iio.imread(png)[..., :3].reshape(-1, 3)
     assert pixels.shape[0] == 1600 * 1000
     _, counts = np.unique(pixels, axis=0, return_counts=True)
     assert counts.max() / len(pixels) < 0.95, "the page still shows Rerun's loading screen"
+
+
+def test_mononav_view_on_a_tum_recording_shows_its_frames_depth_and_track(tmp_path):
+    from tum_fixture import write_tum  # the core tests' generated TUM RGB-D folder
+
+    write_tum(tmp_path / "tum", n=6)
+    rrd = tmp_path / "tum.rrd"
+    assert main(["view", str(tmp_path / "tum"), "--mode", "save", "--output", str(rrd)]) == 0
+    rows = rows_of(rrd)
+    assert rows[E.FISHEYE] == 6 and rows[E.view_depth(0)] == 6 and rows[f"{E.PLOT_VALID}/view0"] == 6
+    assert rows[E.VEHICLE] == 6 and rows[E.PATH_ESTIMATED] >= 1
