@@ -55,6 +55,5 @@ class DepthAnythingEstimator(TransformersDepthEstimator):
     def _predict(self, image: np.ndarray):
         torch = self.torch
         h, w = image.shape[:2]
-        with torch.inference_mode():
-            depth = self.model(pixel_values=self._pixel_values(image)).predicted_depth
+        depth = self.net(self._pixel_values(image))
         return resize_depth(depth[0].to(torch.float32), (h, w))

@@ -16,17 +16,19 @@ import socket
 import time
 import warnings
 from pathlib import Path
-from typing import Annotated, ClassVar, Optional, Sequence
+from typing import Annotated, ClassVar, Literal, Optional, Sequence
 from urllib.parse import urlparse
 
 import numpy as np
-from pydantic import AfterValidator, Field, field_validator
+from pydantic import AfterValidator, Field, PositiveInt, field_validator, model_validator
 
 from mononav_core.camera import PinholeCamera
 from mononav_core.errors import InputError
 from mononav_core.interfaces import Context, DepthEstimator, Params
 from mononav_core.types import DepthImage, View
 
+from .export_cache import default_cache_dir
+from .inference_backends import check_backend_precision, make_runner
 from .common import CameraSpec, check_view_image, resolve_input_camera, validate_camera_spec
 
 # Files a local checkpoint folder must hold (transformers' save_pretrained layout).
@@ -184,6 +186,24 @@ class TransformersParams(Params):
     input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
         "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
     )
+    backend: Literal["torch", "onnxruntime", "openvino"] = Field(
+        "torch", description="Where the network runs: torch (eager), onnxruntime or openvino (an export, cached)."
+    )
+    precision: Literal["fp32", "bf16", "fp16", "int8"] = Field(
+        "fp32",
+        description="fp32; bf16 (torch, openvino; CPUs with bf16 instructions or CUDA); fp16 (torch on CUDA, "
+        "openvino on fp16 CPUs); int8 (onnxruntime only: quantised weights, changes the output).",
+    )
+    threads: int = Field(0, ge=0, description="Inference threads (0: the backend's default, all cores). torch: process-wide.")
+    input_size: Optional[tuple[PositiveInt, PositiveInt]] = Field(
+        None, description="(height, width) the network sees, each a multiple of the model's patch rule "
+        "(Depth Anything 14, ZoeDepth 32); default: the checkpoint's own resize of the input camera.",
+    )
+    compile: bool = Field(False, description="torch.compile the model (backend torch only; slow first call).")
+    channels_last: bool = Field(False, description="channels-last memory format (backend torch only).")
+    cache_dir: Optional[str] = Field(
+        None, description="Folder of exported networks (default $MONONAV_CACHE_DIR/depth-export or ~/.cache/mononav/depth-export)."
+    )
 
     @field_validator("device")
     @classmethod
@@ -191,6 +211,15 @@ class TransformersParams(Params):
         if not re.fullmatch(r"auto|cpu|cuda(:\d+)?|mps", value):
             raise ValueError(f"expected 'auto', 'cpu', 'cuda' or 'cuda:N', got {value!r}")
         return value
+
+    @model_validator(mode="after")
+    def _backend_options(self):
+        check_backend_precision(self.backend, self.precision)
+        if self.backend != "torch" and (self.compile or self.channels_last):
+            raise ValueError(f"compile and channels_last apply to backend 'torch' only, not {self.backend!r}")
+        if self.half_precision and self.precision not in ("fp32", "fp16"):
+            raise ValueError(f"half_precision (fp16) contradicts precision {self.precision!r}; set precision only")
+        return self
 
 
 class TransformersDepthEstimator(DepthEstimator):
@@ -227,10 +256,24 @@ class TransformersDepthEstimator(DepthEstimator):
         self._camera = resolve_input_camera(self.params.input_camera)
         self.torch = import_torch()
         self.device = select_device(self.params.device)
-        self.dtype = select_dtype(self.params.half_precision, self.device)
+        p = self.params
+        precision = "fp16" if p.half_precision and self.device.type == "cuda" else p.precision
+        self.precision = precision
+        # fp16 weights only where they run (CUDA); make_runner refuses fp16 torch on the CPU
+        self.dtype = self.torch.float16 if precision == "fp16" and self.device.type == "cuda" else select_dtype(p.half_precision, self.device)
         self.model, self.processor = self._load()
         self.model.to(self.device)
-        self.warmup_s = self._warm_up(self.params.warmup_runs)
+        if p.input_size is not None:
+            self._apply_input_size(p.input_size)
+        self.input_shape = self._network_input_shape()
+        cache_dir = Path(self.context.resolve_path(p.cache_dir)) if p.cache_dir else default_cache_dir()
+        source, _ = resolve_checkpoint(p.checkpoint, self.context)
+        self.net, self.export_path, self.exported_now = make_runner(
+            model=self.model, backend=p.backend, precision=precision, device=self.device,
+            input_shape=self.input_shape, threads=p.threads, compile_model=p.compile,
+            channels_last=p.channels_last, cache_dir=cache_dir, checkpoint=source, label=self.name,
+        )
+        self.warmup_s = self._warm_up(p.warmup_runs)
 
     # -- subclass API ---------------------------------------------------------------------------
     @abc.abstractmethod
@@ -249,6 +292,24 @@ class TransformersDepthEstimator(DepthEstimator):
     def _pixel_values(self, image: np.ndarray):
         batch = self.processor(images=image, return_tensors="pt")
         return batch["pixel_values"].to(self.device, self.dtype)
+
+    def _apply_input_size(self, size: tuple[int, int]) -> None:
+        """Make the image processor resize to exactly ``size`` (height, width), checking the patch rule."""
+        multiple = int(getattr(self.processor, "ensure_multiple_of", 1) or 1)
+        h, w = size
+        if h % multiple or w % multiple:
+            near = lambda v: max(multiple, round(v / multiple) * multiple)  # noqa: E731
+            raise InputError(
+                f"{self.name}: input_size {h}x{w} breaks the model's multiple-of-{multiple} rule; "
+                f"e.g. input_size: [{near(h)}, {near(w)}]"
+            )
+        self.processor.size = {"height": h, "width": w}
+        self.processor.keep_aspect_ratio = False
+
+    def _network_input_shape(self) -> tuple[int, int, int, int]:
+        """The (1, 3, H, W) the processor makes of a view in the input camera (fixed per run)."""
+        cam = self._camera
+        return tuple(self._pixel_values(np.zeros((cam.height, cam.width, 3), dtype=np.uint8)).shape)
 
     def _warm_up(self, runs: int) -> float:
         """First inferences are slow (allocations, kernel selection): run them before flying."""

@@ -49,11 +49,10 @@ class ZoeDepthEstimator(TransformersDepthEstimator):
         torch = self.torch
         h, w = image.shape[:2]
         pixel_values = self._pixel_values(image)
-        with torch.inference_mode():
-            depth = self.model(pixel_values=pixel_values).predicted_depth
-            if self.params.flip_augmentation:
-                flipped = self.model(pixel_values=torch.flip(pixel_values, dims=[-1])).predicted_depth
-                depth = (depth + torch.flip(flipped, dims=[-1])) / 2
+        depth = self.net(pixel_values)
+        if self.params.flip_augmentation:
+            flipped = self.net(torch.flip(pixel_values, dims=[-1]))
+            depth = (depth + torch.flip(flipped, dims=[-1])) / 2
         depth = depth[0].to(torch.float32)
         if getattr(self.processor, "do_pad", True):
             pad_h, pad_w = zoedepth_padding(h, w)
