@@ -36,10 +36,12 @@ def _run(args) -> int:
         out = source / "flight.rrd" if run else Path.cwd() / f"{source.resolve().name}.rrd"
         if run and out.exists() and not args.rebuild:
             # The live run's own recording has everything (candidates too): open that one.
+            print(f"{out}: the run's own recording (pass --rebuild to rebuild it from the run folder)")
+            if mode in ("spawn", "serve"):
+                return open_with_rerun(out, mode, args.address)
             if mode == "save":
-                print(f"{out}: the run's own recording (pass --rebuild to rebuild it from the run folder)")
                 return 0
-            out = source / "flight-view.rrd"
+            out = source / "flight-view.rrd"  # connect: stream a rebuilt copy
     out = Path(out)
     if out.exists() and not args.overwrite and not (run and args.rebuild and out == source / "flight.rrd"):
         raise InputError(f"{out}: exists; choose another --output or pass --overwrite")
@@ -56,6 +58,24 @@ def _run(args) -> int:
                 time.sleep(1.0)
         except KeyboardInterrupt:
             return 0
+    return 0
+
+
+def open_with_rerun(rrd: Path, mode: str, address=None) -> int:
+    """Open an existing .rrd with Rerun's own CLI: the native viewer (spawn, detached) or the
+    web viewer served from here (serve, until Ctrl-C)."""
+    import os
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "rerun", str(rrd)]
+    if mode == "serve":
+        cmd[3:3] = ["--web-viewer", *(["--web-viewer-port", str(address)] if address else [])]
+        try:
+            return subprocess.call(cmd)
+        except KeyboardInterrupt:
+            return 0
+    subprocess.Popen(cmd, start_new_session=True, stdin=subprocess.DEVNULL, env=dict(os.environ))
     return 0
 
 
