@@ -73,11 +73,14 @@ def _wait_http(url: str, timeout_s: float) -> None:
 
 
 def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | None = None,
-               playback_speed: float | None = None, views: int = 1, eye=None) -> Path:
+               playback_speed: float | None = None, views: int = 1, eye=None, ready=None,
+               max_wait_s: float = 120.0) -> Path:
     """Write ``png``: the web viewer with ``rrd`` loaded, after ``wait_s`` seconds; ``when``
     (e.g. ``frame@40``) puts the time cursor there (the viewer URL's ``#when=`` fragment).
     With ``playback_speed`` the flight blueprint is sent again (an .rbl beside a copy of the
-    recording) with that speed, so that software rendering gets further into the flight."""
+    recording) with that speed, so that software rendering gets further into the flight.
+    ``ready(png_bytes) -> bool``: after ``wait_s``, capture every few seconds until it holds
+    (at most ``max_wait_s`` in all); the last capture is written either way."""
     why = missing()
     if why:
         raise RuntimeError(why)
@@ -127,11 +130,15 @@ def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | No
             rbl_url = f"http://127.0.0.1:{files.server_address[1]}/{urllib.parse.quote(rbl.name)}"
             query += f"&url={urllib.parse.quote(rbl_url, safe='')}"
         call("Page.navigate", url=f"http://127.0.0.1:{web_port}/?{query}")
+        t0 = time.monotonic()
         time.sleep(wait_s)
-        data = call("Page.captureScreenshot", format="png")["data"]
+        data = base64.b64decode(call("Page.captureScreenshot", format="png")["data"])
+        while ready is not None and not ready(data) and time.monotonic() - t0 < max_wait_s:
+            time.sleep(5.0)
+            data = base64.b64decode(call("Page.captureScreenshot", format="png")["data"])
         ws.close()
         png.parent.mkdir(parents=True, exist_ok=True)
-        png.write_bytes(base64.b64decode(data))
+        png.write_bytes(data)
         return png
     finally:
         for p in reversed(procs):

@@ -161,12 +161,17 @@ def test_the_served_web_viewer_shows_the_flight_headless(flight, tmp_path):
     import imageio.v3 as iio
     import numpy as np
 
+    def modal_share(png_bytes) -> float:
+        pixels = iio.imread(png_bytes)[..., :3].reshape(-1, 3)
+        _, counts = np.unique(pixels, axis=0, return_counts=True)
+        return counts.max() / len(pixels)
+
     _, out = flight
-    png = screenshot(out / "flight.rrd", tmp_path / "viewer.png", wait_s=20)
-    pixels = iio.imread(png)[..., :3].reshape(-1, 3)
-    assert pixels.shape[0] == 1600 * 1000
-    _, counts = np.unique(pixels, axis=0, return_counts=True)
-    assert counts.max() / len(pixels) < 0.95, "the page still shows Rerun's loading screen"
+    # Software rendering on a loaded machine: look every few seconds, for up to two minutes.
+    png = screenshot(out / "flight.rrd", tmp_path / "viewer.png", wait_s=15,
+                     ready=lambda data: modal_share(data) < 0.95, max_wait_s=120)
+    assert iio.imread(png).shape[:2] == (1000, 1600)
+    assert modal_share(png.read_bytes()) < 0.95, "the page still shows Rerun's loading screen after 2 min"
 
 
 def test_mononav_view_on_a_tum_recording_shows_its_frames_depth_and_track(tmp_path):
