@@ -1,11 +1,20 @@
-"""Per-frame cost of retargeting and of each depth estimator on the CPU.
+"""Per-frame cost of retargeting and of each depth estimator on the CPU, and of each inference backend.
 
     OMP_NUM_THREADS=1 python bench/bench_depth.py [--repeats N]
+    nice -n 10 python bench/bench_depth.py --backends [--family depth-anything|zoedepth|both] [--frames N]
 
 Retargeting (goal: < 3 ms per 640x480 frame) is compared with the per-frame cv2.undistort +
 resize the original pipeline ran, measured here in the same process. Estimators run with the
 tiny random checkpoints of the tests (the real checkpoints are timed too when they are in the
 local Hugging Face cache; nothing is downloaded).
+
+``--backends`` times the FULL-SIZE architectures (Depth Anything V2 Metric Indoor Small, ZoeD_N)
+with random weights drawn so their depth varies over the image (speed and numerics do not
+depend on the weight values; none can be downloaded here), on 640x480 demo-flight frames
+retargeted to the Kinect camera as in a run, plus synthetic frames. Every backend/precision is
+timed in this one process against torch fp32 eager (per-frame median / p90 and the ratio) and
+compared with it (max / mean relative difference of the metric depth). The machine's load
+average is printed with each figure. Exports go to the normal cache and are reused.
 """
 
 from __future__ import annotations
@@ -109,10 +118,125 @@ def bench_learned(repeats: int) -> None:
             print(f"{cls.name} {hub_id}: {ms:.0f} ms/view on CPU")
 
 
+DEMO = Path(__file__).resolve().parents[1] / ".." / "shared" / "datasets" / "mononav-demo-hallway"
+BENCH_CHECKPOINTS = Path(tempfile.gettempdir()) / "mononav-bench-full-size"
+# (label, params): torch fp32 eager first, the baseline every other line is measured against.
+SETTINGS = [
+    ("torch fp32 eager", {"backend": "torch"}),
+    ("torch fp32 channels-last", {"backend": "torch", "channels_last": True}),
+    ("torch fp32 compile", {"backend": "torch", "compile": True}),
+    ("torch bf16 autocast", {"backend": "torch", "precision": "bf16"}),
+    ("onnxruntime fp32", {"backend": "onnxruntime"}),
+    ("onnxruntime int8 (changes output)", {"backend": "onnxruntime", "precision": "int8"}),
+    ("openvino fp32", {"backend": "openvino"}),
+    ("openvino bf16", {"backend": "openvino", "precision": "bf16"}),
+]
+
+
+def load_str() -> str:
+    import os
+
+    one, five, _ = os.getloadavg()
+    return f"load {one:.1f}/{five:.1f} on {os.cpu_count()} cpus"
+
+
+def bench_frames(n: int) -> list:
+    """(name, Kinect 640x480 view image) pairs: demo fish-eye frames retargeted as in a run, and synthetic."""
+    from mononav_core.types import Frame
+
+    out = []
+    images = sorted((DEMO / "crazyflie-rgb-images").glob("*.jpg"))
+    if images:
+        r = Retargeter(WOLFWHOOP_WT05, KINECT, (0.0,))
+        step = max(1, len(images) // max(1, n))
+        for path in images[::step][:n]:
+            fisheye = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+            fisheye = cv2.resize(fisheye, (WOLFWHOOP_WT05.width, WOLFWHOOP_WT05.height))
+            view = r.views(Frame(fisheye, WOLFWHOOP_WT05, 0.0, np.eye(4)))[0]
+            out.append((f"demo:{path.stem}", view.image))
+    else:
+        print(f"demo frames not found under {DEMO}: synthetic frames only")
+    out.append(("synthetic:hallway", make_view(KINECT).image))
+    return out
+
+
+def bench_backends(families: list[str], n_frames: int, repeats: int, skip: set[str]) -> None:
+    import torch
+
+    from mononav_depth.depth_anything import DepthAnythingEstimator
+    from mononav_depth.tiny_models import depth_spread, save_full_size
+    from mononav_depth.zoedepth import ZoeDepthEstimator
+
+    classes = {"depth-anything": DepthAnythingEstimator, "zoedepth": ZoeDepthEstimator}
+    frames = bench_frames(n_frames)
+    from mononav_core.types import View
+
+    views = [(name, View(img, KINECT, np.eye(4), 0.0)) for name, img in frames]
+    print(f"backends: torch {torch.__version__}, {len(views)} frames ({sum(n.startswith('demo') for n, _ in views)} demo), "
+          f"{repeats} timed passes each, threads=2, {load_str()}")
+    for family in families:
+        cls = classes[family]
+        folder = BENCH_CHECKPOINTS / family
+        if not (folder / "config.json").exists():
+            t0 = time.perf_counter()
+            _, std, cv = save_full_size(family, folder, frames[0][1], search_scale=0.5 if family == "zoedepth" else 1.0)
+            print(f"{family}: full-size random checkpoint written to {folder} (weight std {std:.3g}, "
+                  f"depth cv {cv:.2f} on {frames[0][0]}; {time.perf_counter() - t0:.0f} s)")
+        extra = {"flip_augmentation": False} if family == "zoedepth" else {}
+        base_ms = None
+        refs = []
+        for label, params in SETTINGS:
+            if any(word in label for word in skip):
+                continue
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    est = cls(cls.Params(checkpoint=str(folder), device="cpu", warmup_runs=1, threads=2, **extra, **params), Context())
+            except Exception as exc:  # a backend not installed, bf16 not on this CPU: say so, go on
+                print(f"  {family} {label}: skipped ({str(exc).splitlines()[0][:120]})")
+                continue
+            setup_s = time.perf_counter() - t0
+            outs, times = [], []
+            for name, view in views:
+                for i in range(repeats):
+                    t1 = time.perf_counter()
+                    d = est.estimate(view).depth_m
+                    times.append((time.perf_counter() - t1) * 1e3)
+                outs.append(d)
+            med, p90 = float(np.median(times)), float(np.percentile(times, 90))
+            if base_ms is None:
+                base_ms, refs = med, outs
+                spreads = ", ".join(f"{n}: cv {depth_spread(o)[0]:.2f}" for (n, _), o in zip(views, outs))
+                print(f"  {family} reference spread across pixels ({spreads})")
+            demo = [np.abs(o - r) / np.abs(r) for (n, _), o, r in zip(views, outs, refs) if n.startswith("demo")]
+            synth = [np.abs(o - r) / np.abs(r) for (n, _), o, r in zip(views, outs, refs) if not n.startswith("demo")]
+            rel = lambda rs: f"{max(float(np.nanmax(x)) for x in rs):.1e}/{np.mean([np.nanmean(x) for x in rs]):.1e}" if rs else "-"  # noqa: E731
+            shape = "x".join(map(str, est.input_shape[2:]))
+            print(f"  {family} {label:34s} {shape}: median {med:7.0f} ms  p90 {p90:7.0f} ms  "
+                  f"{base_ms / med:4.2f}x vs torch fp32 eager  {1e3 / med:4.1f} frames/s  "
+                  f"rel diff max/mean demo {rel(demo)} synthetic {rel(synth)}  "
+                  f"(setup {setup_s:.0f} s{', exported now' if est.exported_now else ''}; {load_str()})", flush=True)
+            est.close()
+            del est
+    if torch.cuda.is_available():
+        print("CUDA present: rerun with --device cuda for the GPU figures")
+    else:
+        print("CUDA: skipped (no CUDA device on this machine)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--backends", action="store_true", help="time the inference backends on the full-size architectures")
+    ap.add_argument("--family", choices=["depth-anything", "zoedepth", "both"], default="depth-anything")
+    ap.add_argument("--frames", type=int, default=3, help="demo frames (plus one synthetic) for --backends")
+    ap.add_argument("--skip", default="", help="comma-separated words: settings whose label has one are skipped (e.g. compile)")
     args = ap.parse_args()
+    if args.backends:
+        families = ["depth-anything", "zoedepth"] if args.family == "both" else [args.family]
+        bench_backends(families, args.frames, max(1, args.repeats), {w for w in args.skip.split(",") if w})
+        return
     bench_retarget(args.repeats)
     bench_oracle(max(3, args.repeats // 3))
     bench_learned(max(3, args.repeats // 6))
