@@ -47,15 +47,20 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args) -> int:
     from .config import load_config
     from .runner import execute_run, new_run_dir
+    from .progress import progress_enabled
     from .signals import RunInterrupted, SignalGuard, exit_status_for
 
     # SIGINT, SIGTERM and SIGHUP end the run the safe way (hover, land, save) from here on.
     with SignalGuard() as signals:
         try:
             registry = _registry(args)
-            config = load_config(args.config, registry, args.overrides)
+            overrides = list(args.overrides)
+            if args.viewer:
+                name, _, mode = args.viewer.partition(":")
+                overrides.append("viewer=" + json.dumps({"type": name, **({"mode": mode} if mode else {})}))
+            config = load_config(args.config, registry, overrides)
             out = Path(args.output) if args.output else new_run_dir(config)
-            progress = {"on": True, "off": False}.get(config.output.progress, sys.stderr.isatty())
+            progress = progress_enabled(config.output.progress)
             summary, run = execute_run(config, registry, out, progress=progress, signals=signals)
         except RunInterrupted as exc:  # before the vehicle started: nothing to land
             print(f"mononav: interrupted by {exc.signal_name} before the run started", file=sys.stderr)
@@ -160,6 +165,8 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
     p = sub.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
     add_config_arguments(p)
     p.add_argument("--output", type=Path, help="run folder (default: output.dir/<time>-<config name>)")
+    p.add_argument("--viewer", metavar="NAME[:MODE]",
+                   help="watch the run with a viewer plugin, e.g. rerun or rerun:save (same as --set 'viewer={type: NAME, mode: MODE}')")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("plugins", help="list installed plugins (imports none of them)")

@@ -391,9 +391,9 @@ def _resolve_component(section: str, body, registry: PluginRegistry, config_dir:
     name = body.pop("type", None)
     if name is None:
         raise ConfigError(f"{section}.type: missing; expected one of {registry.names(kind)}")
-    if str(name) not in registry.names(kind):
+    if str(name) not in registry.names(kind) and str(name) not in registry.names(kind, include_disabled=True):
         raise ConfigError(f"{section}.type: {unknown_name_message(kind, name, registry.names(kind))}")
-    try:
+    try:  # a disabled plugin is refused by load() with a line that says it is disabled
         cls = registry.load(kind, str(name))
     except PluginError as exc:
         raise ConfigError(f"{section}.type: {exc}") from None

@@ -20,7 +20,7 @@ from typing import Iterable, Mapping, Optional
 
 from .errors import PluginError
 from .suggest import did_you_mean
-from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery, Vehicle
+from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery, Vehicle, Viewer
 
 __all__ = ["KINDS", "SECTION_KIND", "HOOK_GROUP", "group_of", "PluginInfo", "DISABLE_ENV", "parse_disabled",
            "PluginRegistry", "unknown_name_message"]
@@ -31,6 +31,7 @@ KINDS: dict[str, type[Component]] = {
     "planners": Planner,
     "vehicles": Vehicle,
     "recoveries": Recovery,
+    "viewers": Viewer,
 }
 # Config section name -> kind.
 SECTION_KIND = {"depth": "depth", "map": "maps", "planner": "planners", "vehicle": "vehicles"}
@@ -179,8 +180,8 @@ class PluginRegistry:
         return sorted((i for i in self._infos.values() if (kind is None or i.kind == kind)
                        and (include_disabled or not self.is_disabled(i))), key=lambda i: (i.kind, i.name))
 
-    def names(self, kind: str) -> list[str]:
-        return [i.name for i in self.infos(kind)]
+    def names(self, kind: str, include_disabled: bool = False) -> list[str]:
+        return [i.name for i in self.infos(kind, include_disabled=include_disabled)]
 
     def info(self, kind: str, name: str) -> PluginInfo:
         found = self._infos.get((kind, name))

@@ -107,13 +107,16 @@ def test_params_are_validated():
 
 
 def metrics_over(views_gt, camera, est, frames=3):
+    """Table 1's metrics (means over images) of one estimator, or pooled over a list of them
+    (several seeds: Table 1 is a data-set figure, one seed's draw of errors is not)."""
     acc = DepthMetricsAccumulator()
     base = make_view(camera)
-    for f in range(frames):
-        for i, gt in enumerate(views_gt):
-            d = est.estimate(with_gt(base, gt, frame_index=100 * f + i)).depth_m
-            # eval-depth's protocol: ground truth beyond ZoeD_N's 10 m range is not scored.
-            acc.add(compute_depth_metrics(d, gt, camera, max_depth_m=DEFAULT_MAX_DEPTH_M))
+    for one in (est if isinstance(est, (list, tuple)) else [est]):
+        for f in range(frames):
+            for i, gt in enumerate(views_gt):
+                d = one.estimate(with_gt(base, gt, frame_index=100 * f + i)).depth_m
+                # eval-depth's protocol: ground truth beyond ZoeD_N's 10 m range is not scored.
+                acc.add(compute_depth_metrics(d, gt, camera, max_depth_m=DEFAULT_MAX_DEPTH_M))
     return acc.mean().as_dict()
 
 
@@ -146,7 +149,7 @@ def test_zoedepth_profile_lands_near_table1_on_simulator_hallways():
                 T = pose_2d(x, y, v.params.takeoff_height_m, yaw0 + dyaw) @ camera_mount(0.0)
                 views.append(v.render_depth(cam, T))
         v.close()
-    m = metrics_over(views, cam, oracle(seed=12, correlation_frames=0), frames=2)
+    m = metrics_over(views, cam, [oracle(seed=s, correlation_frames=0) for s in range(10, 14)], frames=1)
     check_against_table1(m)
 
 

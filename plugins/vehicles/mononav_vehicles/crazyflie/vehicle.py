@@ -28,7 +28,7 @@ import numpy as np
 from mononav_core.camera import CameraModel, camera_from_spec, load_intrinsics_json
 from mononav_core.errors import ConfigError
 from mononav_core.frames import camera_mount
-from mononav_core.interfaces import Context, Vehicle
+from mononav_core.interfaces import Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, Observation, Setpoint, StepEvents, VehicleState
 
 from .errors import CrazyflieError
@@ -100,6 +100,15 @@ class CrazyflieVehicle(Vehicle):
     @property
     def T_body_camera(self) -> np.ndarray:
         return self._T_body_camera
+
+    @property
+    def setpoint_limits(self) -> SetpointLimits:
+        """The configured command limits (max_speed_m_s bounds |vx| and |vy| each, so it bounds the
+        horizontal speed conservatively) and the geofence ceiling."""
+        limits = self.params.command_limits()
+        return SetpointLimits(max_speed_m_s=self.params.max_speed_m_s,
+                              max_yaw_rate_rad_s=math.radians(self.params.max_yawrate_deg_s),
+                              min_height_m=0.05, max_height_m=float(limits.max_height_m))
 
     def clock_s(self) -> float:
         return time.monotonic() - self._t0
