@@ -226,3 +226,24 @@ def test_fp16_on_cpu_torch_is_refused(folders, tmp_path):
         pytest.skip("CUDA present: fp16 is allowed")
     with pytest.raises(InputError, match="precision 'fp16' with backend 'torch' needs CUDA"):
         build("depth-anything", folders["depth-anything"], tmp_path, precision="fp16")
+
+
+@pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
+def test_mononav_run_with_onnxruntime_and_a_local_checkpoint(tmp_path, monkeypatch):
+    """The issue's "done when": `mononav run configs/default.yaml --set 'depth={type: depth-anything,
+    backend: onnxruntime, checkpoint: DIR}'` flies with a local (tiny) checkpoint folder."""
+    from mononav_core.cli import main
+
+    repo = Path(__file__).resolve().parents[3]
+    folder = save_tiny_depth_anything(tmp_path / "ckpt", max_depth_m=6)
+    monkeypatch.setenv("MONONAV_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "run"
+    status = main([
+        "run", str(repo / "configs" / "default.yaml"),
+        "--set", f"depth={{type: depth-anything, backend: onnxruntime, checkpoint: {folder}, input_camera: kinect-320x240, warmup_runs: 0}}",
+        "--set", "run.max_time_s=3", "--output", str(out),
+    ])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["error"] is None and summary["frames"] > 0, summary
+    assert status in (0, 1), status
+    assert list((tmp_path / "cache").glob("depth-export/depth-anything-*/model.onnx")), "the run used the onnxruntime export"
