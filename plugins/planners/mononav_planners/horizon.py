@@ -121,6 +121,7 @@ class HorizonPlanner(Planner):
         self._route_age = 0
         self._route_goal: Optional[np.ndarray] = None
         self._routes_computed = 0
+        self._unreachable = False  # the last fresh route said the goal cannot be reached
 
     @property
     def required_clearance_m(self) -> float:
@@ -212,7 +213,7 @@ class HorizonPlanner(Planner):
         t = float(state.time_s)
         if self._last_time_s is not None and t < self._last_time_s:  # a new run
             self._best_distance_m, self._stalled_replans = np.inf, 0
-            self._route, self._route_age = None, 0
+            self._route, self._route_age, self._unreachable = None, 0, False
         self._last_time_s = t
         d = float(np.linalg.norm(state.position_m[:2] - goal[:2]))
         if d < self._best_distance_m - self.params.stall_progress_m or not np.isfinite(self._best_distance_m):
@@ -260,6 +261,8 @@ class HorizonPlanner(Planner):
                         code=StopCode.NO_PROGRESS, info=info)
 
         computed = self._routes_computed
+        if self._unreachable:
+            self._route_age = p.route_every_replans  # decide on a fresh route while given up
         kind, route = self._guidance(state, goal, map, height, c)
         info["guidance"] = kind
         info["route_computed"] = self._routes_computed > computed
@@ -267,10 +270,15 @@ class HorizonPlanner(Planner):
             info["route_length_m"] = route.length_m
             info["route_target_world_m"] = [*route.target_xy_m.tolist(), height]
             here = float(np.linalg.norm(route.target_xy_m - state.position_m[:2]))
-            if route.kind == "nearest" and here <= p.arrived_m:
+            if route.kind == "nearest" and (here <= p.arrived_m or self._unreachable):
+                # Latched until the map shows a way (a frontier or the goal): after a recovery the
+                # vehicle must not fly back into the corner it has already given up on.
+                self._unreachable = True
                 return Stop(f"the goal is not reachable through observed free space: the vehicle is {here:.2f} m from "
                             "the reachable observed point nearest to it, and no observed frontier is reachable",
                             code=StopCode.NO_PROGRESS, info=info)
+        if not kind.startswith("route:nearest"):
+            self._unreachable = False
         t_route = time.perf_counter()
 
         own = None

@@ -128,3 +128,7 @@ def test_horizon_stops_at_the_end_of_a_dead_end():
     assert not isinstance(result, Plan), "never stopped in the dead end"
     assert result.code is StopCode.NO_PROGRESS and "not reachable" in result.reason, result.reason
     assert state.position_m[0] > 6.0 - C - 0.6, f"stopped early at {state.position_m}"
+    # Given up: after backing off 1 m (a recovery), it does not fly back into the dead end.
+    back = state_at(state.position_m[0] - 1.0, state.position_m[1], HEIGHT, state.yaw_rad)
+    again = planner.plan(back, goal, m)
+    assert not isinstance(again, Plan) and again.code is StopCode.NO_PROGRESS
