@@ -6,6 +6,36 @@ that fails mid-flight exits 1 after landing and saving; Ctrl-C exits 130.
 
 from __future__ import annotations
 
+import os as _os
+import signal as _signal
+import sys as _sys
+
+
+def _quit_while_starting(signum, frame):  # runs only in the short window before main()
+    """A signal while Python still imports the CLI: nothing has started, so leave at once with
+    one line and the signal's status instead of an import traceback."""
+    _sys.stderr.write(f"mononav: interrupted by {_signal.Signals(signum).name} while starting\n")
+    _sys.stderr.flush()
+    _os._exit(128 + signum)
+
+
+_STARTING_AS_CLI = __name__ == "__main__" or _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("mononav", "__main__.py")
+if _STARTING_AS_CLI:
+    for _s in (_signal.SIGINT, _signal.SIGTERM, getattr(_signal, "SIGHUP", None)):
+        if _s is not None:
+            _signal.signal(_s, _quit_while_starting)
+
+
+def _end_starting_window() -> None:
+    """From main() on, signals behave normally (KeyboardInterrupt, or the run's SignalGuard)."""
+    if not _STARTING_AS_CLI:
+        return
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+    for _s in (_signal.SIGTERM, getattr(_signal, "SIGHUP", None)):
+        if _s is not None and _signal.getsignal(_s) is _quit_while_starting:
+            _signal.signal(_s, _signal.SIG_DFL)
+
+
 import argparse
 import importlib
 import json
@@ -76,7 +106,9 @@ def _cmd_run(args) -> int:
     if summary["outcome"] == "error":
         print(f"mononav: error: {summary.get('error')}", file=sys.stderr)
         return EXIT_RUN_ERROR
-    if summary["outcome"] == "interrupted":
+    if summary["outcome"] == "interrupted" or signals.first_signal is not None:
+        # A signal that arrived while landing and saving was deferred: everything is saved, and
+        # the exit status still tells the caller the process was asked to stop.
         return exit_status_for(signals.first_signal)
     return 0
 
@@ -256,6 +288,7 @@ def _configure_logging(level: str) -> None:
 
 
 def main(argv=None) -> int:
+    _end_starting_window()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         try:
