@@ -148,6 +148,7 @@ class Run:
         self._stop_request: Optional[str] = None
         self._spell: Optional[_BlockedSpell] = None
         self._last_state: Optional[VehicleState] = None
+        self.current_frame_index: Optional[int] = None  # the newest frame observed (hooks may read it)
         self._blind = BlindFlightWatch(settings.blind_frames_max, settings.blind_valid_fraction,
                                        None if components.vehicle.commands_ignored else settings.frame_timeout_s)
         self._clock = FrozenClockWatch(settings.frozen_clock_steps)
@@ -211,7 +212,7 @@ class Run:
         if warm is not None:
             result = warm
         else:
-            with plugin_call("planner", name):
+            with plugin_call("planner", name, self.current_frame_index):
                 if self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
                     result = planner.plan(state, self.goal_world_m, self.components.map,
                                           deadline=Deadline.after(self.config.run.plan_deadline_s))
@@ -298,21 +299,30 @@ class Run:
         if spell is not None and np.linalg.norm(state.position_m - spell.origin_world_m) >= self.config.run.recovery_reset_distance_m:
             self._spell = None
 
-    def _observe(self) -> VehicleState:
-        """Observe, process the frame, run the watchdogs and the end checks; returns the state."""
+    def _sense(self, fuse: bool = True):
+        """Observe and (with ``fuse``) process the frame through the pipeline, firing the frame
+        hook; returns (state, vehicle time, the observation's frame or None)."""
         vehicle = self.components.vehicle
-        settings = self.config.run
         with plugin_call("vehicle", self._vehicle_name):
             observation = vehicle.observe()
             now = vehicle.clock_s()
         state = observation.state
         self._last_state = state
         self.path_estimated.append(np.array(state.position_m, dtype=float))
-        record = self.pipeline.process(observation)
+        record = self.pipeline.process(observation) if fuse else None
         if record is not None:
             self.timer.add(record.timings_ms)
             self._blind.frame(depth_quality(record.depths), now)
             self._call_hook("mononav_frame_processed", frame=observation.frame.index, run=self, record=record)
+        if observation.frame is not None:
+            self.current_frame_index = observation.frame.index
+        return state, now, observation.frame
+
+    def _observe(self) -> VehicleState:
+        """Sense, then run the watchdogs and the end checks of an episode; returns the state."""
+        vehicle = self.components.vehicle
+        settings = self.config.run
+        state, now, _ = self._sense()
         if self._stop_request is not None:
             raise _EpisodeEnd(Outcome.STOPPED, f"stop requested: {self._stop_request}", StopCode.REQUESTED)
         if self.goal_world_m is not None and np.linalg.norm(state.position_m - self.goal_world_m) <= settings.goal_tolerance_m:
@@ -341,7 +351,7 @@ class Run:
                               StopCode.INVALID_SETPOINT) from None
         self.setpoints_clamped += int(clamped)
         before = vehicle.clock_s()
-        with plugin_call("vehicle", self._vehicle_name):
+        with plugin_call("vehicle", self._vehicle_name, self.current_frame_index):
             events = vehicle.apply(setpoint)
             after = vehicle.clock_s()
             step_state = vehicle.true_state()

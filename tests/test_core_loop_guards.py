@@ -252,7 +252,7 @@ def test_a_plugin_sys_exit_still_lands_and_saves(tmp_path, registry):
 
     registry.register("planners", "exits", Exits)
     summary, run = fly(tmp_path, registry, planner={"type": "exits"})
-    assert summary["outcome"] == "error" and "planner plugin 'exits' called sys.exit(3)" in summary["reason"]
+    assert summary["outcome"] == "error" and "planner plugin 'exits' on frame 4 called sys.exit(3)" in summary["reason"]
     assert run.components.vehicle.landed
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["outcome"] == "error"
 

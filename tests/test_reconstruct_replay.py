@@ -192,3 +192,17 @@ def test_replay_errors(tmp_path, capsys):
     assert "bad.npz: cannot load as a tsdf map" in capsys.readouterr().err
     assert main(["replay", str(tmp_path / "tum"), "--fps", "0"]) == 2
     assert "--fps: expected a positive number" in capsys.readouterr().err
+
+
+def test_replay_of_a_failing_planner_names_plugin_and_frame(live_run, tmp_path, capsys):
+    # Replay runs on the live run's machinery: a planner failure is the same one line, frame included.
+    run_dir, _, _ = live_run
+    recorded = sorted(int(p.name.split("-")[1].split(".")[0]) for p in (run_dir / "recording" / "crazyflie-rgb-images").glob("*.jpg"))
+    failing = recorded[4]
+    code = main(["replay", str(run_dir), "--use-recorded-depth", "--no-draw", "--output", str(tmp_path / "r"),
+                 "--set", f"faults=[{{target: planner, kind: raise, at_frame: {failing}}}]"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert f"planner plugin 'primitives' failed on frame {failing}: InjectedFault" in err and "Traceback" not in err
+    rows = (tmp_path / "r" / "replay.csv").read_text().splitlines()
+    assert [int(r.split(",")[1]) for r in rows[1:]] == recorded[:4]  # every step before the failure was logged

@@ -29,11 +29,11 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import ConfigError, InputError, MonoNavError
+from ..errors import ConfigError, InputError, PluginFailure
+from ..hooks import hookimpl
 from ..progress import progress_enabled
 from ..types import Plan, Stop
 from .reconstruct import (
-    _IGNORED_SETPOINT,
     _json_default,
     add_dataset_arguments,
     check_writable,
@@ -131,6 +131,88 @@ def _extent(positions: np.ndarray, goal, margin_m: float = 2.5):
     return centre - half, centre + half
 
 
+class ReplayLog:
+    """The replay's hook plugin: at every plan a CSV row, the choice, and (with a drawer) a
+    picture of the step; a progress bar over the recording."""
+
+    def __init__(self, output: Path, recording, goal_world_m, planner_name: str, draw: bool, video: bool,
+                 fps: float, every: int, progress: bool, stream=None):
+        from tqdm import tqdm
+
+        self.output, self.goal, self.planner_name, self.every = output, goal_world_m, planner_name, every
+        self.rows: list[dict] = []
+        self.choices: dict[int, Optional[int]] = {}
+        self.path: list[np.ndarray] = []
+        self.drawer = self.writer = None
+        if draw:
+            self.drawer = ReplayDrawer(_extent(recording.positions_world_m(), goal_world_m))
+            (output / "frames").mkdir(exist_ok=True)
+            if video:
+                import imageio.v2 as imageio
+
+                self.writer = imageio.get_writer(str(output / "replay.mp4"), fps=fps, codec="libx264", quality=7,
+                                                 macro_block_size=16)
+        self._csv_file = open(output / "replay.csv", "w", newline="")
+        self._csv = csv.writer(self._csv_file)
+        self._csv.writerow(CSV_COLUMNS)
+        self._bar = tqdm(total=len(recording), unit="step", desc="replay", disable=not progress, file=stream or sys.stderr)
+
+    @hookimpl
+    def mononav_plan_computed(self, run, state, result):
+        frame = run.current_frame_index
+        step = len(self.rows)
+        self.path.append(np.array(state.position_m, dtype=float))
+        feasible = getattr(result, "feasible", None)
+        candidates = getattr(result, "candidates", None)
+        chosen = result.chosen_index if isinstance(result, Plan) else None
+        reason = result.reason if isinstance(result, Stop) else ""
+        row = [step, frame, round(state.time_s, 4), *np.round(state.position_m, 4), round(state.yaw_rad, 4),
+               "plan" if isinstance(result, Plan) else "stop", "" if chosen is None else int(chosen),
+               "" if feasible is None else int(np.sum(feasible)), "" if candidates is None else int(len(candidates)), reason]
+        self._csv.writerow(row)
+        self._csv_file.flush()
+        self.rows.append(dict(zip(CSV_COLUMNS, row)))
+        self.choices[int(frame)] = None if chosen is None else int(chosen)
+        if self.drawer is not None and step % self.every == 0:
+            what = f"chosen #{chosen}" if chosen is not None else ("path" if isinstance(result, Plan) else f"STOP: {reason}")
+            n_ok = "" if feasible is None else f", {int(np.sum(feasible))}/{len(feasible)} feasible"
+            image = self.drawer.draw(run.components.map.occupied_points(), np.array(self.path), state, self.goal, result,
+                                     f"frame {frame}  t={state.time_s:.1f}s  {self.planner_name}: {what}{n_ok}")
+            import imageio.v2 as imageio
+
+            imageio.imwrite(self.output / "frames" / f"replay-{frame:06d}.png", image)
+            if self.writer is not None:
+                self.writer.append_data(image)
+        self._bar.update(1)
+
+    def close(self) -> None:
+        self._csv_file.close()
+        self._bar.close()
+        if self.writer is not None:
+            self.writer.close()
+        if self.drawer is not None:
+            self.drawer.close()
+
+
+class _FrameCounter:
+    """Progress of the map rebuild (final mode)."""
+
+    def __init__(self, bar):
+        self.bar = bar
+
+    @hookimpl
+    def mononav_frame_processed(self, run, record):
+        self.bar.update(1)
+
+
+def _raise_if_failed(summary: dict) -> None:
+    """A playback that failed or was interrupted ends the command as a live run would."""
+    if summary["outcome"] == "error":
+        raise PluginFailure(summary.get("error") or summary.get("reason") or "replay failed")
+    if summary["outcome"] == "interrupted":
+        raise KeyboardInterrupt
+
+
 def replay(
     config,
     output: Path,
@@ -145,108 +227,56 @@ def replay(
     stream=None,
     overwrite: bool = False,
 ) -> dict:
-    """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames."""
+    """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames.
+
+    Built on the run machinery (:class:`~mononav_core.playback.PlaybackRun`): the same assembly,
+    pipeline, plugin calls and hook dispatch as a live run; the drawing and the CSV are the
+    :class:`ReplayLog` hook plugin. Installed hook plugins (recorders, viewers of live runs) are
+    not loaded: a replay is not a flight."""
     from tqdm import tqdm
 
-    from ..loop import build_components
-    from ..pipeline import FramePipeline, PluginFailure
+    from ..assembly import build_components
+    from ..hooks import make_plugin_manager
+    from ..playback import PlaybackRun
 
     if mode not in ("incremental", "final"):
         raise ValueError(f"mode must be incremental or final, got {mode!r}")
     output = Path(output)
     prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS)
     components = build_components(config, output, uses_depth=(mode != "final"))
-    drawer = writer = None
+    log = None
     try:
-        vehicle, planner = components.vehicle, components.planner
+        vehicle = components.vehicle
         recording = vehicle.playback_recording()
         if recording is None:
             raise ConfigError(f"{config.source}: vehicle {components.names['vehicle']!r} plays no recording "
                               f"(replay needs a vehicle that provides 'playback')")
-        map_ = components.map
-        map_source = "incremental"
-        pipeline = FramePipeline(vehicle.camera, components.depth, map_, config.retarget, names=components.names)
+        plan_map, map_source = None, "incremental"
         if mode == "final":
             if map_file is not None:
                 try:
-                    map_ = config.components["map"].cls.load(Path(map_file), components.map.context)
+                    plan_map = config.components["map"].cls.load(Path(map_file), components.map.context)
                 except (OSError, ValueError) as exc:
                     raise InputError(f"{map_file}: cannot load as a {components.names['map']} map ({exc})") from None
                 map_source = str(map_file)
             else:
                 bar = tqdm(total=len(recording), unit="frame", desc="rebuild map", disable=not progress, file=stream or sys.stderr)
-                vehicle.start()
-                while not vehicle.finished():
-                    if pipeline.process(vehicle.observe()) is not None:
-                        bar.update(1)
-                    vehicle.apply(_IGNORED_SETPOINT)
-                bar.close()
+                try:
+                    rebuild = PlaybackRun(config, components, make_plugin_manager(None, extra=[("mononav-progress", _FrameCounter(bar))]),
+                                          output, plan_every_frame=False)
+                    _raise_if_failed(rebuild.execute())
+                finally:
+                    bar.close()
                 map_source = "rebuilt from the recording"
         if goal_world_m is None:
             goal = config.run.goal_m
             goal_world_m = vehicle.default_goal_world_m if goal == "vehicle" else (None if goal is None else np.asarray(goal, float))
         goal_world_m = None if goal_world_m is None else np.asarray(goal_world_m, dtype=float)
-        if draw:
-            drawer = ReplayDrawer(_extent(recording.positions_world_m(), goal_world_m))
-            (output / "frames").mkdir(exist_ok=True)
-            if video:
-                import imageio.v2 as imageio
-
-                writer = imageio.get_writer(str(output / "replay.mp4"), fps=fps, codec="libx264", quality=7, macro_block_size=16)
-        rows, choices = [], {}
-        path = []
-        csv_file = open(output / "replay.csv", "w", newline="")
-        log = csv.writer(csv_file)
-        log.writerow(CSV_COLUMNS)
-        bar = tqdm(total=len(recording), unit="step", desc="replay", disable=not progress, file=stream or sys.stderr)
-        planner_name = components.names["planner"]
-        step = 0
-        try:
-            vehicle.start()
-            while not vehicle.finished():
-                observation = vehicle.observe()
-                frame = observation.frame
-                if frame is None:
-                    vehicle.apply(_IGNORED_SETPOINT)
-                    continue
-                if mode == "incremental":
-                    pipeline.process(observation)
-                state = observation.state
-                path.append(state.position_m.copy())
-                try:
-                    result = planner.plan(state, goal_world_m, map_)
-                except MonoNavError:
-                    raise
-                except Exception as exc:
-                    raise PluginFailure(f"planner plugin {planner_name!r} failed on frame {frame.index}: {type(exc).__name__}: {exc}") from exc
-                if not isinstance(result, (Plan, Stop)):
-                    raise PluginFailure(f"planner plugin {planner_name!r} returned {type(result).__name__}, expected Plan or Stop")
-                feasible = getattr(result, "feasible", None)
-                candidates = getattr(result, "candidates", None)
-                chosen = result.chosen_index if isinstance(result, Plan) else None
-                reason = result.reason if isinstance(result, Stop) else ""
-                row = [step, frame.index, round(state.time_s, 4), *np.round(state.position_m, 4), round(state.yaw_rad, 4),
-                       "plan" if isinstance(result, Plan) else "stop", "" if chosen is None else int(chosen),
-                       "" if feasible is None else int(np.sum(feasible)), "" if candidates is None else int(len(candidates)), reason]
-                log.writerow(row)
-                rows.append(dict(zip(CSV_COLUMNS, row)))
-                choices[int(frame.index)] = None if chosen is None else int(chosen)
-                if drawer is not None and step % every == 0:
-                    what = f"chosen #{chosen}" if chosen is not None else ("path" if isinstance(result, Plan) else f"STOP: {reason}")
-                    n_ok = "" if feasible is None else f", {int(np.sum(feasible))}/{len(feasible)} feasible"
-                    image = drawer.draw(map_.occupied_points(), np.array(path), state, goal_world_m, result,
-                                        f"frame {frame.index}  t={state.time_s:.1f}s  {planner_name}: {what}{n_ok}")
-                    import imageio.v2 as imageio
-
-                    imageio.imwrite(output / "frames" / f"replay-{frame.index:06d}.png", image)
-                    if writer is not None:
-                        writer.append_data(image)
-                step += 1
-                bar.update(1)
-                vehicle.apply(_IGNORED_SETPOINT)
-        finally:
-            csv_file.close()
-            bar.close()
+        log = ReplayLog(output, recording, goal_world_m, components.names["planner"], draw, video, fps, every, progress, stream)
+        run = PlaybackRun(config, components, make_plugin_manager(None, extra=[("mononav-replay", log)]), output,
+                          fuse=(mode == "incremental"), plan_map=plan_map, goal_world_m=goal_world_m)
+        _raise_if_failed(run.execute())
+        rows = log.rows
         plans = [r for r in rows if r["result"] == "plan"]
         chosen_counts: dict[str, int] = {}
         for r in plans:
@@ -260,24 +290,23 @@ def replay(
             "plans": len(plans),
             "stops": len(rows) - len(plans),
             "chosen_counts": dict(sorted(chosen_counts.items())),
-            "choices_by_frame": {str(k): v for k, v in choices.items()},
+            "choices_by_frame": {str(k): v for k, v in log.choices.items()},
             "goal_world_m": None if goal_world_m is None else [round(float(v), 4) for v in goal_world_m],
             "plugins": dict(components.names),
-            "map": map_.stats(),
+            "map": components.map.stats(),
+            "timings_ms": run.summary.get("timings_ms", {}),
             "outputs": {
                 "csv": str(output / "replay.csv"),
                 "frames": str(output / "frames") if draw else None,
-                "video": str(output / "replay.mp4") if writer is not None else None,
+                "video": str(output / "replay.mp4") if log.writer is not None else None,
             },
         }
         (output / "replay.json").write_text(json.dumps(summary, indent=2, default=_json_default))
         (output / "config.yaml").write_text(config.to_yaml())
         return summary
     finally:
-        if writer is not None:
-            writer.close()
-        if drawer is not None:
-            drawer.close()
+        if log is not None:
+            log.close()
         components.close()
 
 
