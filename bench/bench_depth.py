@@ -130,7 +130,11 @@ SETTINGS = [
     ("onnxruntime int8 (changes output)", {"backend": "onnxruntime", "precision": "int8"}),
     ("openvino fp32", {"backend": "openvino"}),
     ("openvino bf16", {"backend": "openvino", "precision": "bf16"}),
+    # fewer pixels: a different (coarser) computation, so its "rel diff" is a resolution effect
+    ("openvino bf16 small-input", {"backend": "openvino", "precision": "bf16", "family_input": True}),
 ]
+# input_size of the small-input line per family (multiples of the patch rule, ~0.7x each side)
+SMALL_INPUT = {"depth-anything": (364, 490), "zoedepth": (288, 384)}
 
 
 def load_str() -> str:
@@ -185,9 +189,14 @@ def bench_backends(families: list[str], n_frames: int, repeats: int, skip: set[s
         extra = {"flip_augmentation": False} if family == "zoedepth" else {}
         base_ms = None
         refs = []
-        for label, params in SETTINGS:
+        # the baseline again at the end: the shared machine's load drifts during a sweep, so both
+        # baseline figures bracket the others
+        for label, params in SETTINGS + [("torch fp32 eager (again)", {"backend": "torch"})]:
             if any(word in label for word in skip):
                 continue
+            params = dict(params)
+            if params.pop("family_input", False):
+                params["input_size"] = SMALL_INPUT[family]
             t0 = time.perf_counter()
             try:
                 with warnings.catch_warnings():
