@@ -91,7 +91,8 @@ def _cmd_run(args) -> int:
             config = load_config(args.config, registry, overrides)
             out = Path(args.output) if args.output else new_run_dir(config)
             progress = progress_enabled(config.output.progress)
-            summary, run = execute_run(config, registry, out, progress=progress, signals=signals)
+            summary, run = execute_run(config, registry, out, progress=progress, signals=signals,
+                                       overwrite=args.overwrite)
         except RunInterrupted as exc:  # before the vehicle started: nothing to land
             print(f"mononav: interrupted by {exc.signal_name} before the run started", file=sys.stderr)
             return exit_status_for(exc.signal_name)
@@ -197,6 +198,8 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
     p = sub.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
     add_config_arguments(p)
     p.add_argument("--output", type=Path, help="run folder (default: output.dir/<time>-<config name>)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="with --output: replace the previous run in that folder (default: refuse a non-empty folder)")
     p.add_argument("--viewer", metavar="NAME[:MODE]",
                    help="watch the run with a viewer plugin, e.g. rerun or rerun:save (same as --set 'viewer={type: NAME, mode: MODE}')")
     p.set_defaults(func=_cmd_run)

@@ -466,19 +466,16 @@ class Run:
         return self.summary
 
     def _rewrite_summary(self) -> None:
-        """A hook failed at run end after the recorder wrote summary.json: add the failure there."""
-        if self.output_dir is None:
+        """A hook failed at run end after the recorder wrote summary.json: add the failure there
+        (through the recorder's writer: atomic, and in place on a full disk)."""
+        if self.output_dir is None or not (Path(self.output_dir) / "summary.json").exists():
             return
-        path = Path(self.output_dir) / "summary.json"
-        if path.exists():
-            import json
+        from .recorder import RecorderError, write_summary
 
-            tmp = path.with_suffix(".json.tmp")
-            try:
-                tmp.write_text(json.dumps(self.summary, indent=2))
-                tmp.replace(path)
-            except OSError:
-                pass  # the summary already on disk stays valid
+        try:
+            write_summary(self.output_dir, self.summary)
+        except RecorderError:
+            pass  # the summary already on disk stays valid; the failure is in the returned summary
 
     def _safe_ending(self, outcome: Outcome) -> Landing:
         """Hover (not after a collision), then land; both recorded as steps with phase hover/land."""

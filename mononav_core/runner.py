@@ -15,33 +15,20 @@ from .assembly import build_components
 from .loop import Run
 from .plugins import PluginRegistry
 from .progress import ProgressDisplay
-from .recorder import RunRecorder
+from .recorder import RunRecorder, unique_run_folder
 
 __all__ = ["execute_run", "new_run_dir"]
 
 
 def new_run_dir(config: RunConfig) -> Path:
-    """A new, empty ``output.dir/<timestamp>-<config name>[-N]``, created here: the folder is
-    claimed with an atomic ``mkdir``, so concurrent runs of one config never share a folder."""
+    """A new, empty ``output.dir/<timestamp>-<config name>[-N]``, claimed with an atomic
+    ``mkdir`` (:func:`~mononav_core.recorder.unique_run_folder`), so concurrent runs of one
+    config never share a folder."""
     stem = Path(config.source).stem if config.source and not config.source.startswith("<") else "run"
     parent = Path(config.output.dir)
     if parent.exists() and not parent.is_dir():
         raise ConfigError(f"{config.source}: output.dir: {parent} is a file, expected a folder")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{config.source}: output.dir: cannot create {parent} ({exc.strerror or exc})") from None
-    base = parent / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{stem}"
-    path, n = base, 1
-    while True:
-        try:
-            path.mkdir()
-            return path
-        except FileExistsError:
-            n += 1
-            path = base.with_name(f"{base.name}-{n}")
-        except OSError as exc:
-            raise ConfigError(f"{config.source}: output.dir: cannot create a run folder in {parent} ({exc.strerror or exc})") from None
+    return unique_run_folder(parent / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{stem}")
 
 
 def execute_run(
@@ -53,12 +40,15 @@ def execute_run(
     ground_truth_views: bool = False,
     load_installed_hooks: bool = True,
     signals=None,
+    overwrite: bool = False,
 ) -> tuple[dict, Run]:
-    """Fly one episode. ``output_dir`` None runs without writing anything. ``signals``: the
-    CLI's :class:`~mononav_core.signals.SignalGuard`, so the safe ending is shielded."""
+    """Fly one episode. ``output_dir`` None runs without writing anything; an existing non-empty
+    ``output_dir`` is refused unless ``overwrite`` (the previous run's files are then removed).
+    ``signals``: the CLI's :class:`~mononav_core.signals.SignalGuard`, so the safe ending is
+    shielded."""
     pm = make_plugin_manager(registry, load_installed=load_installed_hooks)
     if output_dir is not None:
-        pm.register(RunRecorder(Path(output_dir)), name="mononav-recorder")
+        pm.register(RunRecorder(Path(output_dir), overwrite=overwrite), name="mononav-recorder")
     if progress:
         pm.register(ProgressDisplay(), name="mononav-progress")
     for i, plugin in enumerate(extra_plugins):
@@ -71,11 +61,15 @@ def execute_run(
     except BaseException:
         if viewer is not None:
             viewer.close()
+        _remove_if_empty(output_dir)  # nothing flew: leave no empty run folder behind
         raise
     try:
         run = Run(config, components, pm, Path(output_dir) if output_dir is not None else None, ground_truth_views,
                   signals=signals)
         summary = run.execute()
+    except BaseException:
+        _remove_if_empty(output_dir)  # refused before the start (e.g. a bad goal): no empty folder
+        raise
     finally:
         components.close()
         if viewer is not None:
@@ -85,6 +79,15 @@ def execute_run(
                 logging.getLogger(__name__).warning("closing viewer %r failed: %s: %s", config.viewer.name,
                                                     type(exc).__name__, exc)
     return summary, run
+
+
+def _remove_if_empty(folder: Optional[Path]) -> None:
+    if folder is None:
+        return
+    try:
+        Path(folder).rmdir()  # only succeeds on an empty folder
+    except OSError:
+        pass
 
 
 def _build_viewer(config: RunConfig, output_dir: Optional[Path]):

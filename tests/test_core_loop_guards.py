@@ -364,3 +364,27 @@ def test_the_core_refuses_a_recovery_whose_path_comes_too_close(tmp_path, regist
     assert summary["outcome"] == "stopped" and summary["stop_code"] == "recoveries_exhausted"
     assert summary["recoveries"] == {} and "comes closer than" in summary["recovery_log"][0]["rejected"]
     assert summary["collisions"] == 0
+
+
+def test_run_output_folder_is_refused_unless_overwrite(tmp_path):
+    from core_helpers import run_cli
+
+    config = write_toy_config(tmp_path)
+    out = tmp_path / "out"
+    assert run_cli("run", config, "--output", out).returncode == 0
+    again = run_cli("run", config, "--output", out)
+    assert again.returncode == 2 and "pass --overwrite" in again.stderr and "Traceback" not in again.stderr
+    replaced = run_cli("run", config, "--output", out, "--overwrite")
+    assert replaced.returncode == 0, replaced.stderr
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "goal_reached"
+
+
+def test_a_config_that_fails_to_build_leaves_no_empty_run_folder(tmp_path):
+    from core_helpers import run_cli
+
+    for bad in ({"run": {"warm_start_plans": 1, "goal_m": [5, 9, 0.5]}},  # refused by the vehicle at the start
+                {"planner": {"min_clearance_m": 50.0}}):  # refused while building the components
+        result = run_cli("run", write_toy_config(tmp_path, **bad))
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        runs = tmp_path / "runs"
+        assert not runs.exists() or not any(runs.iterdir()), list(runs.iterdir())
