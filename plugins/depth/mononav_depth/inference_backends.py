@@ -93,7 +93,7 @@ def export_onnx(model, input_shape: tuple[int, int, int, int], path: Path) -> No
     import torch
 
     wrapper = _DepthOnly(model).eval()
-    sample = torch.zeros(input_shape, dtype=torch.float32)
+    sample = torch.zeros(input_shape, dtype=torch.float32, device=next(model.parameters()).device)
     import warnings
 
     # The tracer warns about every shape-dependent branch; the shape is fixed by design here.
