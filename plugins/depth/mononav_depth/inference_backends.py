@@ -258,13 +258,13 @@ def make_runner(
     if threads:
         config["INFERENCE_NUM_THREADS"] = threads
 
-    def build_ir(folder: Path) -> None:
+    def build_onnx(folder: Path) -> None:
         export_onnx(model, input_shape, folder / "model.onnx")
-        module.save_model(module.convert_model(str(folder / "model.onnx")), str(folder / "model.xml"), compress_to_fp16=False)
-        (folder / "model.onnx").unlink()
 
-    def load_ir(path: Path):
-        return core.compile_model(core.read_model(str(path)), "CPU", config)
+    def load_onnx(path: Path):
+        # OpenVINO reads ONNX itself (converting ZoeD_N to IR first peaked far higher in memory);
+        # its own CACHE_DIR keeps the compiled blob, so later starts skip the compile.
+        return core.compile_model(str(path), "CPU", {**config, "CACHE_DIR": str(path.parent / "openvino-blobs")})
 
-    compiled, path, built = cached_build(cache_dir, name_fields, built_from, "model.xml", build_ir, load_ir, label)
+    compiled, path, built = cached_build(cache_dir, name_fields, built_from, "model.onnx", build_onnx, load_onnx, label)
     return OpenVINORunner(compiled, input_shape), path, built
