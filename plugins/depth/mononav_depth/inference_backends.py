@@ -262,9 +262,10 @@ def make_runner(
         export_onnx(model, input_shape, folder / "model.onnx")
 
     def load_onnx(path: Path):
-        # OpenVINO reads ONNX itself (converting ZoeD_N to IR first peaked far higher in memory);
-        # its own CACHE_DIR keeps the compiled blob, so later starts skip the compile.
-        return core.compile_model(str(path), "CPU", {**config, "CACHE_DIR": str(path.parent / "openvino-blobs")})
+        # OpenVINO reads ONNX itself (converting ZoeD_N to IR first peaked far higher in memory).
+        # Not its CACHE_DIR blob cache: with openvino 2026.5 a bf16 model reloaded from it gave
+        # depths of 1e27 (fp32 then bf16, same folder), so every start compiles afresh.
+        return core.compile_model(str(path), "CPU", config)
 
     compiled, path, built = cached_build(cache_dir, name_fields, built_from, "model.onnx", build_onnx, load_onnx, label)
     return OpenVINORunner(compiled, input_shape), path, built
