@@ -99,7 +99,8 @@ class RunSettings(Strict):
     frozen_clock_steps: int = Field(20, ge=1, description="Watchdog: stop when the vehicle clock has not advanced over this many setpoints.")
     max_recoveries: int = Field(20, ge=0, description="Recoveries flown per run at most; then the next planner stop lands.")
     recovery_reset_distance_m: float = Field(
-        1.0, gt=0, description="A blocked spell (recovery attempt counters) ends once planner plans have moved the vehicle this far."
+        1.0, gt=0, description="A blocked spell (recovery attempt counters) ends once planner plans have brought the vehicle "
+        "this much closer to the goal (without a goal: this far from where the spell began)."
     )
 
 

@@ -105,6 +105,7 @@ class _BlockedSpell:
     """Recoveries tried since the planner last got the vehicle moving."""
 
     origin_world_m: np.ndarray
+    goal_distance_m: Optional[float] = None  # distance to the goal where the spell began
     attempts: dict = field(default_factory=dict)
     tried: list = field(default_factory=list)
 
@@ -253,7 +254,8 @@ class Run:
         if not recoveries:
             raise _EpisodeEnd(Outcome.STOPPED, f"planner stop: {stop.reason}", stop.code)
         if self._spell is None:
-            self._spell = _BlockedSpell(np.array(state.position_m, dtype=float))
+            goal_distance = None if self.goal_world_m is None else float(np.linalg.norm(state.position_m - self.goal_world_m))
+            self._spell = _BlockedSpell(np.array(state.position_m, dtype=float), goal_distance)
         spell = self._spell
         total = sum(self.recovery_counts.values())
         if total < settings.max_recoveries:
@@ -295,8 +297,19 @@ class Run:
                           StopCode.RECOVERIES_EXHAUSTED)
 
     def _end_spell_if_moved(self, state: VehicleState) -> None:
+        """A blocked spell ends once planner plans have made progress: with a goal, the vehicle is
+        ``recovery_reset_distance_m`` closer to it than where the spell began (wandering toward
+        frontiers and back, as in a dead end, does not reset the recoveries' attempts); without
+        one, that far from where the spell began."""
         spell = self._spell
-        if spell is not None and np.linalg.norm(state.position_m - spell.origin_world_m) >= self.config.run.recovery_reset_distance_m:
+        if spell is None:
+            return
+        reset = self.config.run.recovery_reset_distance_m
+        if spell.goal_distance_m is not None and self.goal_world_m is not None:
+            progressed = spell.goal_distance_m - float(np.linalg.norm(state.position_m - self.goal_world_m)) >= reset
+        else:
+            progressed = float(np.linalg.norm(state.position_m - spell.origin_world_m)) >= reset
+        if progressed:
             self._spell = None
 
     def _sense(self, fuse: bool = True):

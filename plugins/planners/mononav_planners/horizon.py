@@ -58,6 +58,10 @@ class HorizonParams(Params):
     stay_in_seen: bool = Field(True, description="Moving segments stay in observed space (map.known) or within "
                                "body_radius_m of the start and flown path; false: unobserved space is as the map's "
                                "unknown policy says.")
+    seen_margin_m: Optional[float] = Field(
+        None, ge=0, description="With stay_in_seen: moving segments also need observed space this far to their left and "
+        "right (and diagonally ahead), since an unobserved wall within the margin is not in the map; "
+        "null: min_clearance_m - 0.05; 0: off.")
     route: bool = Field(True, description="Guide by a route through observed free space (false: the straight distance).")
     route_cell_m: float = Field(0.1, gt=0, description="Cell of the route grid.")
     route_margin_m: float = Field(2.0, ge=0, description="The route grid extends this far around vehicle and goal.")
@@ -139,6 +143,23 @@ class HorizonPlanner(Planner):
             R = level_rotation(yaw)
             out[n, ..., :2] = lib[..., :2] @ R.T + (x, y)
             out[n, ..., 2] = lib[..., 2] + yaw
+        return out
+
+    # Directions (relative to the heading) in which the margin beside a moving segment must be seen.
+    _MARGIN_ANGLES = (np.pi / 2, -np.pi / 2, np.pi / 4, -np.pi / 4)
+
+    @property
+    def _margin_m(self) -> float:
+        p = self.params
+        if not p.stay_in_seen:
+            return 0.0
+        return max(0.0, p.min_clearance_m - 0.05) if p.seen_margin_m is None else float(p.seen_margin_m)
+
+    def _beside(self, points: np.ndarray, yaw: np.ndarray, angle_rad: float) -> np.ndarray:
+        """(n, M, 3) points moved ``_margin_m`` along heading + ``angle_rad`` (same height)."""
+        out = points.copy()
+        out[..., 0] += self._margin_m * np.cos(yaw + angle_rad)
+        out[..., 1] += self._margin_m * np.sin(yaw + angle_rad)
         return out
 
     def _extension(self, end_pose: np.ndarray, height_m: float) -> np.ndarray:
@@ -315,10 +336,14 @@ class HorizonPlanner(Planner):
                 feasible &= ext_ok | ~self._moving[None, :]
             if own is not None:
                 # Moving segments stay in observed space (or the vehicle's own): unobserved space
-                # has no obstacles in the map, so its clearance says nothing.
+                # has no obstacles in the map, so its clearance says nothing. The space within the
+                # margin beside them must be observed too, or a wall never seen could be there.
                 moving = self._moving[None, :] & feasible
                 if np.any(moving):
                     cand = pts[moving][:, 1:]  # (n, N-1, 3): point 0 is the parent's end, checked already
+                    if self._margin_m > 0:
+                        yaw = poses[..., 2][moving][:, 1:]
+                        cand = np.concatenate([cand] + [self._beside(cand, yaw, a) for a in self._MARGIN_ANGLES], axis=1)
                     flat = cand.reshape(-1, 3)
                     seen = np.asarray(map.known(flat), dtype=bool)
                     if not np.all(seen):

@@ -1,5 +1,7 @@
-"""One whole episode: with exact depth, ``horizon`` (default clearance 0.5 m) turns into the arm
-of a T-intersection and reaches the goal there, which the paper's single-step fan never did."""
+"""One whole episode: with exact depth, ``horizon`` (default clearance 0.5 m) with the default
+recoveries turns into the arm of a T-intersection and reaches the goal there, which the paper's
+single-step fan never did. The inside of the turn is unobserved until the vehicle scans it, and
+``horizon`` does not fly within the margin of unobserved space, so the scan is part of the turn."""
 
 from __future__ import annotations
 
@@ -20,8 +22,9 @@ def test_exact_depth_t_intersection_reaches_the_goal(tmp_path):
         "depth": {"type": "oracle", "noise": "none"},
         "map": {"type": "tsdf"},
         "planner": {"type": "horizon"},
+        "recoveries": [{"type": "escape-margin"}, {"type": "yaw-scan"}, {"type": "back-off"}],
         "retarget": {"camera": "kinect-320x240"},
-        "run": {"goal_m": "vehicle", "warm_start_plans": 1, "max_time_s": 40},
+        "run": {"goal_m": "vehicle", "warm_start_plans": 1, "max_time_s": 60},
         "output": {"dir": str(tmp_path)},
     }
     config = resolve_config(data, registry, source="<t-intersection episode>", config_dir=tmp_path)
