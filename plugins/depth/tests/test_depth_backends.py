@@ -247,3 +247,19 @@ def test_mononav_run_with_onnxruntime_and_a_local_checkpoint(tmp_path, monkeypat
     assert summary["error"] is None and summary["frames"] > 0, summary
     assert status in (0, 1), status
     assert list((tmp_path / "cache").glob("depth-export/depth-anything-*/model.onnx")), "the run used the onnxruntime export"
+
+
+@pytest.mark.skipif(not _have("openvino"), reason="openvino is not installed")
+def test_openvino_bf16_reloaded_from_the_cache_stays_right(folders, view, tmp_path):
+    import openvino
+
+    if "BF16" not in openvino.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+        with pytest.raises(InputError, match="no bf16 instructions"):
+            build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino", precision="bf16")
+        return
+    ref = build("zoedepth", folders["zoedepth"], tmp_path).estimate(view).depth_m
+    build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino").estimate(view)  # fp32 first, same cache
+    for _ in range(2):  # a blob cache once returned 1e27 here on the second bf16 load
+        est = build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino", precision="bf16")
+        worst, mean = rel_diff(est.estimate(view).depth_m, ref)
+        assert worst < 0.05 and mean < 0.01, (worst, mean)
