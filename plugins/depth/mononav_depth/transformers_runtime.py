@@ -4,6 +4,9 @@ Device and dtype choice, checkpoint resolution and loading with one-line errors,
 and the depth resize done with ``torch.nn.functional.interpolate`` (transformers' own
 post-processing resizes with torchvision, which this project does not install).
 
+Where the network runs (torch, ONNX Runtime, OpenVINO; precision, threads, input size) is
+``inference_backends``; the estimators call ``self.net(pixel_values)`` whatever the backend.
+
 Imported only when a config selects one of these estimators: it imports torch.
 """
 
