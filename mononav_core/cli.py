@@ -286,8 +286,8 @@ def _configure_logging(level: str) -> None:
     root = logging.getLogger("mononav_core")
     root.setLevel(getattr(logging, level.upper()))
     if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        # Records still propagate: an application's (or pytest's) own root handlers see them too.
         root.addHandler(_StderrHandler())
-        root.propagate = False
 
 
 def main(argv=None) -> int:
