@@ -7,13 +7,13 @@ the benchmark runner build components the same way.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 from .config import RunConfig
 from .errors import ConfigError
-from .interfaces import Context, DepthEstimator, MapBackend, Planner, Recovery, Vehicle
+from .interfaces import Context, DepthEstimator, MapBackend, Planner, Vehicle
 
 __all__ = ["Components", "build_components", "check_compatibility"]
 

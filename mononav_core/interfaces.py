@@ -382,7 +382,11 @@ class Vehicle(Component[P]):
     def playback_params(cls, request: PlaybackRequest) -> dict:
         """Params (a config section body, without ``type``) that make this vehicle play
         ``request.path``. Only vehicles whose ``provides`` has :data:`PLAYBACK` implement it."""
-        raise NotImplementedError(f"{cls.__name__} does not play recordings (it does not provide {PLAYBACK!r})")
+        from .errors import PluginError
+
+        why = ("declares it but does not implement playback_params" if PLAYBACK in cls.provides
+               else f"does not provide {PLAYBACK!r}")
+        raise PluginError(f"vehicle plugin {cls.__name__} cannot play recordings: it {why}")
 
     def playback_recording(self) -> "Optional[Recording]":
         """The recording being played (:class:`mononav_core.datasets.recording.Recording`), or

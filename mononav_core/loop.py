@@ -31,7 +31,7 @@ from .guards import BlindFlightWatch, FrozenClockWatch, SetpointRejected, depth_
 from .interfaces import RecoveryRequest
 from .metrics import progress_to_goal
 from .outcomes import Outcome
-from .pipeline import FramePipeline, FrameRecord
+from .pipeline import FramePipeline
 from .signals import NO_GUARD, RunInterrupted
 from .summary import Landing, RunSummary, rounded, vector
 from .types import Deadline, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState

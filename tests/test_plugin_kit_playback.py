@@ -4,6 +4,7 @@ and treat their output folders carefully (issue 14 D15/D16)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -89,3 +90,14 @@ def test_existing_outputs_are_refused_unless_overwrite_and_never_merged(tmp_path
     capsys.readouterr()
     assert main(rargs) == 2 and "already holds outputs" in capsys.readouterr().err
     assert main([*rargs, "--overwrite"]) == 0
+
+
+def test_a_vehicle_that_declares_playback_but_cannot_is_one_line():
+    from mononav_core.errors import PluginError
+    from mononav_core.interfaces import PLAYBACK, PlaybackRequest, Vehicle
+
+    class Forgetful(Vehicle):
+        provides = frozenset({PLAYBACK})
+
+    with pytest.raises(PluginError, match="Forgetful cannot play recordings: it declares it but does not implement"):
+        Forgetful.playback_params(PlaybackRequest(Path("rec")))

@@ -36,7 +36,6 @@ from ..types import Plan, Stop
 from .reconstruct import (
     _json_default,
     add_dataset_arguments,
-    check_writable,
     prepare_output,
     playback_request,
     recording_config,
