@@ -102,6 +102,15 @@ class RunSettings(Strict):
         1.0, gt=0, description="A blocked spell (recovery attempt counters) ends once planner plans have brought the vehicle "
         "this much closer to the goal (without a goal: this far from where the spell began)."
     )
+    pipelined_depth: Literal["auto", "on", "off"] = Field(
+        "auto", description="Estimate depth on a worker thread, overlapping fusion, planning and flying (newest frame "
+        "wins, fused with its own pose): 'auto' = on for real-time vehicles, off for simulated and playback ones."
+    )
+
+    @field_validator("pipelined_depth", mode="before")
+    @classmethod
+    def _pipelined_words(cls, value):
+        return _on_off(value)
 
 
 class RetargetSettings(Strict):

@@ -32,6 +32,7 @@ from .interfaces import RecoveryRequest
 from .metrics import progress_to_goal
 from .outcomes import Outcome
 from .pipeline import FramePipeline
+from .pipelined_perception import DepthWorker
 from .signals import NO_GUARD, RunInterrupted
 from .summary import Landing, RunSummary, rounded, vector
 from .types import Deadline, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState
@@ -154,6 +155,13 @@ class Run:
                                        None if components.vehicle.commands_ignored else settings.frame_timeout_s)
         self._clock = FrozenClockWatch(settings.frozen_clock_steps)
         self._planner_takes_deadline = "deadline" in inspect.signature(components.planner.plan).parameters
+        # Depth on a worker thread (run.pipelined_depth): a real-time vehicle keeps being commanded
+        # while a slow estimate runs; simulated and playback runs stay sequential (deterministic).
+        mode, vehicle = settings.pipelined_depth, components.vehicle
+        realtime = not vehicle.is_simulated and not vehicle.commands_ignored
+        self.depth_worker: Optional[DepthWorker] = (
+            DepthWorker(self.pipeline, settings.frame_timeout_s) if mode == "on" or (mode == "auto" and realtime) else None)
+        self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to end the episode at the next check (outcome 'stopped'); for hooks
@@ -322,11 +330,21 @@ class Run:
         state = observation.state
         self._last_state = state
         self.path_estimated.append(np.array(state.position_m, dtype=float))
-        record = self.pipeline.process(observation) if fuse else None
+        frame_s = now
+        if fuse and self.depth_worker is not None:
+            # Submit this frame, fuse whichever estimate is ready, at its own frame's pose.
+            fusion = self.depth_worker.step(observation, now, vehicle.clock_s)
+            record = fusion.record if fusion is not None else None
+            if fusion is not None:
+                frame_s = fusion.job.observed_s  # the watchdog measures the fused depth's age
+                self.timer.add({"depth_latency_ms": fusion.latency_s * 1e3})
+        else:
+            record = self.pipeline.process(observation) if fuse else None
         if record is not None:
             self.timer.add(record.timings_ms)
-            self._blind.frame(depth_quality(record.depths), now)
-            self._call_hook("mononav_frame_processed", frame=observation.frame.index, run=self, record=record)
+            self._blind.frame(depth_quality(record.depths), frame_s)
+            self.fused_frame_index = record.observation.frame.index
+            self._call_hook("mononav_frame_processed", frame=record.observation.frame.index, run=self, record=record)
         if observation.frame is not None:
             self.current_frame_index = observation.frame.index
         return state, now, observation.frame
@@ -466,11 +484,17 @@ class Run:
             outcome = Outcome.INTERRUPTED
             reason = reason or f"terminated by {getattr(exc, 'signal_name', 'SIGINT')}"
         with self.signals.shielded():
+            if self.depth_worker is not None:
+                self.depth_worker.close(0)  # no more frames; landing does not wait for a running estimate
             if started:
                 landing = self._safe_ending(outcome)
+            if self.depth_worker is not None:
+                self.depth_worker.close()
             t_end = self._end_time_s if started else None
             self.result = self._summary(outcome, reason, error, code, failure, collision_point, self._t_start, t_end,
                                         time.perf_counter() - wall_start, landing)
+            if self.depth_worker is not None:
+                self.result.extra["pipelined_depth"] = self.depth_worker.report()
             self.summary = self.result.to_dict()
             self._call_hook("mononav_run_end", collect=True, run=self, summary=self.summary)
             if self.hook_errors:

@@ -21,12 +21,23 @@ from .interfaces import GROUND_TRUTH, DepthEstimator, MapBackend
 from .retarget import Retargeter
 from .types import DepthImage, Observation, View
 
-__all__ = ["FramePipeline", "FrameRecord", "PluginFailure", "resolve_view_camera"]
+__all__ = ["DepthEstimate", "FramePipeline", "FrameRecord", "PluginFailure", "resolve_view_camera"]
 
 
 @dataclass(frozen=True)
 class FrameRecord:
     """One processed frame: the observation, its views and their depth (index-aligned)."""
+
+    observation: Observation
+    views: tuple[View, ...]
+    depths: tuple[DepthImage, ...]
+    timings_ms: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DepthEstimate:
+    """A frame's views and their depth, estimated but not yet fused (index-aligned); the
+    observation it came from travels with it, so fusion uses that frame's own pose."""
 
     observation: Observation
     views: tuple[View, ...]
@@ -95,6 +106,13 @@ class FramePipeline:
         return replace(view, ground_truth_depth_m=np.asarray(depth, dtype=np.float32))
 
     def process(self, observation: Observation) -> Optional[FrameRecord]:
+        """Estimate and fuse one observation's frame (None when it has no frame)."""
+        estimate = self.estimate(observation)
+        return None if estimate is None else self.fuse(estimate)
+
+    def estimate(self, observation: Observation) -> Optional[DepthEstimate]:
+        """Retarget the frame and estimate each view's depth; touches the estimator and its
+        history, never the map (so it can run on a worker thread while the map is read)."""
         frame = observation.frame
         if frame is None:
             return None
@@ -108,7 +126,7 @@ class FramePipeline:
             views = [self._with_ground_truth(v, observation) for v in views]
             timings["ground_truth_ms"] = (time.perf_counter() - t_gt) * 1e3
         depths = []
-        t_depth = t_integrate = 0.0
+        t_depth = 0.0
         depth_name = self.names.get("depth", type(self.depth).__name__)
         for view, history in zip(views, self._history):
             t1 = time.perf_counter()
@@ -124,16 +142,23 @@ class FramePipeline:
             # Pixels of a rotated view that fall outside the physical camera were filled black:
             # whatever the estimator said there is not a measurement.
             depth = self.retargeter.mask_uncovered(depth, view.view_index)
-            t2 = time.perf_counter()
-            if self.map is not None and np.any(depth.valid):
-                with plugin_call("map", self.names.get("map", type(self.map).__name__), frame.index):
-                    self.map.integrate(depth, view.T_world_camera, view.image)
-            t3 = time.perf_counter()
-            t_depth += t2 - t1
-            t_integrate += t3 - t2
+            t_depth += time.perf_counter() - t1
             history.append(view)
             depths.append(depth)
         timings["depth_ms"] = t_depth * 1e3
-        timings["integrate_ms"] = t_integrate * 1e3
+        return DepthEstimate(observation, tuple(views), tuple(depths), timings)
+
+    def fuse(self, estimate: DepthEstimate) -> FrameRecord:
+        """Integrate each view's depth at that view's own pose (derived from the estimated
+        frame's ``T_world_camera``, never from a newer state)."""
+        frame = estimate.observation.frame
+        t0 = time.perf_counter()
+        if self.map is not None:
+            map_name = self.names.get("map", type(self.map).__name__)
+            for view, depth in zip(estimate.views, estimate.depths):
+                if np.any(depth.valid):
+                    with plugin_call("map", map_name, frame.index):
+                        self.map.integrate(depth, view.T_world_camera, view.image)
+        timings = dict(estimate.timings_ms, integrate_ms=(time.perf_counter() - t0) * 1e3)
         self.frames += 1
-        return FrameRecord(observation, tuple(views), tuple(depths), timings)
+        return FrameRecord(estimate.observation, estimate.views, estimate.depths, timings)

@@ -12,14 +12,25 @@ and latency never grows with a backlog. A worker exception is re-raised in the c
 at the next ``poll``/``wait``/``submit``, so the loop's fault path (hover, land, save) runs
 there. torch and the ONNX/OpenVINO runtimes release the GIL while computing, so a thread is
 enough; the GIL-bound Python parts of the other stages overlap with the native inference.
+
+:class:`DepthWorker` is the navigation loop's use of it (``run.pipelined_depth``): the worker
+retargets and estimates depth (:meth:`FramePipeline.estimate`), the loop's thread fuses
+(:meth:`FramePipeline.fuse`), so the map and the planner are only ever touched by the loop.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
-from typing import Callable, Generic, Optional, TypeVar
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Callable, Generic, Optional, TypeVar
+
+import numpy as np
+
+from .types import Observation
+
+if TYPE_CHECKING:
+    from .pipeline import FramePipeline, FrameRecord
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -133,8 +144,14 @@ class PipelinedPerception(Generic[J, R]):
         with self._cond:
             return PipelineStats(self._submitted, self._processed, self._dropped_in, self._dropped_out)
 
+    @property
+    def alive(self) -> bool:
+        """The worker thread is still running (a job may be finishing after ``close``)."""
+        return self._thread.is_alive()
+
     def close(self, timeout_s: float = 10.0) -> bool:
-        """Stop taking jobs, drop a waiting one, let a running one finish; True if the worker ended."""
+        """Stop taking jobs, drop a waiting one, let a running one finish; True if the worker ended.
+        ``timeout_s=0`` only asks it to stop; calling again waits for it."""
         with self._cond:
             self._closed = True
             if self._inbox.full:
@@ -178,3 +195,104 @@ class PipelinedPerception(Generic[J, R]):
     def _raise_if_failed(self) -> None:
         if self._error is not None:
             raise self._error
+
+
+# -- the navigation loop's depth worker -----------------------------------------------------------
+WARM_START_WAIT_S = 10.0  # the longest the loop waits for its first depth when no frame timeout is set
+
+
+@dataclass(frozen=True)
+class DepthJob:
+    """One frame to estimate. ``observation.frame`` carries the pose (``T_world_camera``), index
+    and capture time, copied and read-only so nothing can change them while the worker runs;
+    ``observed_s``: the vehicle clock when the loop observed it (the depth's age is measured
+    from it by the blind-flight watch)."""
+
+    observation: Observation
+    observed_s: float
+
+    @classmethod
+    def of(cls, observation: Observation, observed_s: float) -> "DepthJob":
+        frame = observation.frame
+        pose = np.array(frame.T_world_camera, dtype=np.float64)
+        image = np.array(frame.image)
+        pose.flags.writeable = image.flags.writeable = False
+        return cls(replace(observation, frame=replace(frame, T_world_camera=pose, image=image)), float(observed_s))
+
+
+@dataclass(frozen=True)
+class Fusion:
+    """A fused frame: its record, its job, and the newest frame the loop had observed then."""
+
+    record: "FrameRecord"
+    job: DepthJob
+    newest_frame_index: Optional[int]
+    latency_s: float  # vehicle clock from observing the frame to fusing it
+
+
+class DepthWorker:
+    """Depth on a worker thread for the loop: ``step`` submits the newest frame and fuses the
+    newest finished estimate, if any, with that estimate's own frame pose.
+
+    The loop blocks only before its first fusion (at most ``warm_wait_s``): until the map has
+    seen one frame, planning would check paths against nothing. Afterwards it never waits; a
+    worker that stops delivering leaves the blind-flight watch without fresh depth, which stops
+    the run. A worker failure is raised by ``step`` in the loop's thread.
+    """
+
+    def __init__(self, pipeline: "FramePipeline", warm_wait_s: Optional[float]):
+        self._pipeline = pipeline
+        self._warm_wait_s = WARM_START_WAIT_S if warm_wait_s is None else float(warm_wait_s)
+        self._perception: Optional[PipelinedPerception[DepthJob, object]] = None
+        self.fusions = 0
+        self.warm_wait_s = 0.0  # wall time spent waiting for the first depth
+        self.ended: Optional[bool] = None  # after close: whether the thread ended
+
+    def step(self, observation: Observation, now_s: float, clock: Callable[[], float]) -> Optional[Fusion]:
+        frame = observation.frame
+        if frame is not None:
+            if self._perception is None:  # started at the first frame: a run refused earlier starts no thread
+                self._perception = PipelinedPerception(self._estimate, name="depth")
+            self._perception.submit(DepthJob.of(observation, now_s))
+        perception = self._perception
+        if perception is None:
+            return None
+        result = perception.poll()
+        if result is None and self.fusions == 0 and not perception.idle:
+            t0 = time.monotonic()
+            result = perception.wait(self._warm_wait_s)
+            self.warm_wait_s += time.monotonic() - t0
+        if result is None:
+            return None
+        estimate = result.output
+        if estimate.observation is not result.job.observation:  # the invariant this class exists for
+            raise RuntimeError("pipelined depth: an estimate came back with another frame's observation")
+        record = self._pipeline.fuse(estimate)
+        self.fusions += 1
+        newest = frame.index if frame is not None else None
+        return Fusion(record, result.job, newest, clock() - result.job.observed_s)
+
+    def _estimate(self, job: DepthJob):
+        return self._pipeline.estimate(job.observation)
+
+    @property
+    def alive(self) -> bool:
+        return self._perception is not None and self._perception.alive
+
+    def close(self, timeout_s: float = 10.0) -> bool:
+        """Stop the worker (``timeout_s=0``: only ask); True once its thread has ended."""
+        if self._perception is None:
+            self.ended = True
+            return True
+        self.ended = self._perception.close(timeout_s)
+        return self.ended
+
+    def report(self) -> dict:
+        """For the run summary: frames submitted, estimated, fused, dropped, and the warm-start wait."""
+        if self._perception is None:
+            return {"submitted": 0, "estimated": 0, "fused": 0, "dropped_frames": 0, "warm_start_wait_s": 0.0,
+                    "worker_ended": True}
+        s = self._perception.stats
+        return {"submitted": s.submitted, "estimated": s.processed, "fused": self.fusions,
+                "dropped_frames": s.dropped_inputs, "dropped_estimates": s.dropped_results,
+                "warm_start_wait_s": round(self.warm_wait_s, 3), "worker_ended": bool(self.ended)}
