@@ -50,6 +50,7 @@ class PipelineStats:
     processed: int
     dropped_inputs: int  # replaced before the worker took them
     dropped_results: int  # replaced before the caller read them
+    failed: int = 0  # 1 once a job raised (the worker then stops)
 
 
 class _Slot(Generic[J]):
@@ -142,7 +143,8 @@ class PipelinedPerception(Generic[J, R]):
     @property
     def stats(self) -> PipelineStats:
         with self._cond:
-            return PipelineStats(self._submitted, self._processed, self._dropped_in, self._dropped_out)
+            return PipelineStats(self._submitted, self._processed, self._dropped_in, self._dropped_out,
+                                 int(self._error is not None))
 
     @property
     def alive(self) -> bool:
@@ -294,5 +296,5 @@ class DepthWorker:
                     "worker_ended": True}
         s = self._perception.stats
         return {"submitted": s.submitted, "estimated": s.processed, "fused": self.fusions,
-                "dropped_frames": s.dropped_inputs, "dropped_estimates": s.dropped_results,
+                "dropped_frames": s.dropped_inputs, "dropped_estimates": s.dropped_results, "failed": s.failed,
                 "warm_start_wait_s": round(self.warm_wait_s, 3), "worker_ended": bool(self.ended)}
