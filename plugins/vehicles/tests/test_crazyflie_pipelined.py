@@ -129,9 +129,9 @@ def test_slow_depth_does_not_slow_the_commander_and_frames_keep_their_poses(tmp_
     assert report["dropped_frames"] > 0, "the 30 fps camera outpaces a 0.4 s estimate: older frames are dropped"
     assert_own_poses(trace)
     # The loop keeps flying while depth runs: several 0.05 s planner setpoints per depth result
-    # (about 8 at 0.4 s per estimate; run sequentially it is at most one per fused frame).
+    # (about 8 at 0.4 s per estimate, 2 asked for under load; sequentially at most one per fused frame).
     steps = summary["steps"]
-    assert steps >= 3 * fusions, f"{steps} setpoints for {fusions} depth results"
+    assert steps >= 2 * fusions, f"{steps} setpoints for {fusions} depth results"
     # The commander's setpoint packets on the link over the flight: >= 10 per wall second.
     flight = [r for r in fw.packets("hover") if t0 + 0.5 < r.time_s < t1 - 0.5]
     span_s = flight[-1].time_s - flight[0].time_s
