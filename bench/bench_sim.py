@@ -5,9 +5,13 @@ default parameters (t-intersection world, Wolfwhoop 640x480 fish-eye at 4 Hz, 0.
 drifting odometry), and per delivered frame one ground-truth depth render of a 640x480 Kinect
 view (what the oracle depth estimator asks for). Prints the real-time factor and where the
 time goes, plus a baseline measured in this process: a bare Open3D cast_rays of the same
-640x480 rays, so render figures can be read independently of the machine's load.
+640x480 rays, so render figures can be read independently of the machine's load. The bound
+("if only the bare ray casts were paid") counts every pixel of the Kinect view as one cast;
+the ground truth is rendered from block corners (vehicle.ground_truth_block_px, default 4),
+which casts fewer rays than that, so the real-time factor may exceed the bound.
 
     python bench/bench_sim.py [--sim-seconds 20] [--setpoint-s 0.1] [--no-oracle]
+    python bench/bench_sim.py --ground-truth-block-px 1    # cast every ground-truth pixel (before)
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ def main() -> int:
     ap.add_argument("--no-oracle", action="store_true", help="skip the per-frame Kinect ground-truth render")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--full-res", action="store_true", help="ray-cast every camera pixel (camera.render_scale: 1)")
+    ap.add_argument("--ground-truth-block-px", type=int, default=None,
+                    help="vehicle.ground_truth_block_px (1: cast every ground-truth pixel; default: the sim's default)")
     args = ap.parse_args()
 
     from mononav_core.camera import KINECT
@@ -35,7 +41,10 @@ def main() -> int:
     from mononav_vehicles.sim import SimVehicle
 
     t_build = time.perf_counter()
-    params = SimVehicle.Params.model_validate({"camera": {"render_scale": 1.0}} if args.full_res else {})
+    overrides = {"camera": {"render_scale": 1.0}} if args.full_res else {}
+    if args.ground_truth_block_px is not None:
+        overrides["ground_truth_block_px"] = args.ground_truth_block_px
+    params = SimVehicle.Params.model_validate(overrides)
     vehicle = SimVehicle(params, Context(seed=args.seed))
     build_s = time.perf_counter() - t_build
     cam = vehicle.camera
@@ -51,6 +60,7 @@ def main() -> int:
     for key in list(vehicle.renderer.timing_s):
         vehicle.renderer.timing_s[key] = 0.0
     frames0 = vehicle.frames_rendered
+    rays0 = vehicle.renderer.rays_cast
 
     sim0 = vehicle.clock_s()
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -77,6 +87,7 @@ def main() -> int:
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
     sim = vehicle.clock_s() - sim0
+    rays_per_frame = (vehicle.renderer.rays_cast - rays0) / max(frames, 1)
 
     # Baseline in this process: a bare cast_rays of one 640x480 (Kinect view) ray set, same pose.
     o3d = vehicle.scene._o3d
@@ -101,7 +112,8 @@ def main() -> int:
     print(f"simulator benchmark: {'full-resolution' if args.full_res else 'default'} sim config ({vehicle.world.name}, "
           f"{cam.width}x{cam.height} {cam.model} camera ray-cast at {rc.width}x{rc.height}, "
           f"{vehicle.params.camera.frame_rate_hz:g} Hz, physics {vehicle.params.physics_step_s * 1000:g} ms), "
-          f"oracle Kinect 640x480 view per frame: {'no' if args.no_oracle else 'yes'}")
+          f"oracle Kinect 640x480 view per frame: {'no' if args.no_oracle else 'yes'}, "
+          f"ground truth from {vehicle.params.ground_truth_block_px} px blocks")
     try:
         load = os.getloadavg()
         print(f"machine: {os.cpu_count()} cpus, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (shared machines slow everything down)")
@@ -132,8 +144,10 @@ def main() -> int:
         print(f"baseline (same process): bare Open3D cast_rays of {rays_c.shape[1]} rays = {bare_ms:.1f} ms; "
               f"an RGB frame costs {per_frame / bare_ms:.2f}x that")
         casts = (rc.width * rc.height) / (640 * 480) + (0 if args.no_oracle else 1)
-        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): "
-              f"{sim / (frames * casts * bare_ms / 1000):.2f}x")
+        bound = sim / (frames * casts * bare_ms / 1000)
+        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): {bound:.2f}x")
+        print(f"rays actually cast per frame: {rays_per_frame:.0f} ({rays_per_frame / (640 * 480):.2f} x 640x480)")
+        print(f"REAL-TIME FACTOR / BARE-CAST BOUND: {sim / wall / bound:.2f} (goal >= 0.8)")
     vehicle.close()
     return 0
 

@@ -258,6 +258,14 @@ class SimParams(SimSection):
     body_radius_m: float = Field(0.07, gt=0, le=1.0, description="Collision sphere (Crazyflie 2.1 with propellers).")
     physics_step_s: float = Field(0.01, ge=1e-4, le=0.1, description="Integration step (>= 0.1 ms: finer costs time, not accuracy).")
     takeoff_height_m: float = Field(0.4, gt=0, description="Flight height after start() (the paper's goal height: 0.4 m).")
+    ground_truth_block_px: Literal[1, 2, 4, 8, 16, 32] = Field(
+        4,
+        description=(
+            "Ground-truth depth of pinhole views (the oracle's) cast at the corners of blocks of this many pixels "
+            "and interpolated where a block and its neighbours see one triangle (exact on planes, see "
+            "sim/block_depth.py); every other pixel is cast. 1: cast every pixel."
+        ),
+    )
     faults: list[SimFault] = Field(
         [], max_length=100, description="Injected faults (camera stall, dropped frames, link loss, ...): see sim/faults.py."
     )

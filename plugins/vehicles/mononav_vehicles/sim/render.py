@@ -16,6 +16,7 @@ import numpy as np
 
 from mononav_core.camera import CameraModel
 
+from .block_depth import BlockDepth, supports
 from .scene import WorldScene
 from .worlds import CEILING, FLOOR, OBSTACLE, WALL
 
@@ -160,8 +161,10 @@ class SurfaceTextures:
 class Renderer:
     """Renders depth and RGB of a :class:`WorldScene` for any camera at any pose."""
 
-    def __init__(self, scene: WorldScene, texture_style: str = "textured", seed: int = 0):
+    def __init__(self, scene: WorldScene, texture_style: str = "textured", seed: int = 0, depth_block_px: int = 1):
         self.scene = scene
+        # depth_block_px > 1: pinhole depth from a cast of block corners, exact on planar blocks
+        self._blocks = BlockDepth(depth_block_px) if depth_block_px > 1 else None
         world = scene.world
         self.material = world.material
         self.surface = world.surface_id
@@ -204,6 +207,13 @@ class Renderer:
 
     def depth(self, camera: CameraModel, T_world_camera: np.ndarray) -> np.ndarray:
         """HxW float32 z-depth (m) seen by ``camera`` at ``T_world_camera``; NaN where nothing is hit."""
+        if self._blocks is not None and supports(camera):
+            t0 = time.perf_counter()
+            before = self._blocks.rays_cast
+            z = self._blocks.depth(camera, T_world_camera, self.rays_of(camera), self.scene.cast_depth_ids)
+            self.rays_cast += self._blocks.rays_cast - before
+            self.timing_s["raycast"] += time.perf_counter() - t0
+            return z
         rays_c, _, out = self._cast(camera, T_world_camera, full=False)
         z = out["t_hit"] * rays_c[2]  # unit rays: z-depth = distance * cos(angle to the axis)
         z[~np.isfinite(z)] = np.nan

@@ -51,6 +51,11 @@ class WorldScene:
         out = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
         return out["t_hit"].numpy()
 
+    def cast_depth_ids(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hit distance (inf on a miss) and primitive id (0xFFFFFFFF on a miss)."""
+        out = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
+        return out["t_hit"].numpy(), out["primitive_ids"].numpy()
+
     def closest(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) points -> (N,) float64 exact distances to the mesh and (N, 3) closest points."""
         p = np.asarray(points_m, dtype=np.float32).reshape(-1, 3)
