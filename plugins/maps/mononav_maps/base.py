@@ -17,9 +17,10 @@ from pydantic import Field, model_validator
 
 from mononav_core.interfaces import Context, MapBackend, Params
 
-from .blockstore import cells_of_points
+from .blockstore import cells_of_points, pack, unpack
 from .clearance import ClearanceField
-from .inputs import check_points
+from .inputs import CheckedFrame, check_points
+from .recent_obstacles import RecentObstacles
 
 
 class VoxelMapParams(Params):
@@ -36,6 +37,12 @@ class VoxelMapParams(Params):
     obstacle_max_z_m: float = Field(2.20, description="cells above this height are never obstacles (ceiling)")
     depth_max_m: float = Field(7.0, gt=0.0, description="depth beyond this is dropped")
     window_frames: Optional[int] = Field(None, ge=1, description="only the last N frames count (None: all)")
+    recent_obstacles_path_m: float = Field(
+        0.0, ge=0.0, le=20.0,
+        description="also keep clear of every obstacle point seen while the vehicle flew its last N metres, "
+                    "never carved by later frames (0: off; docs/maps.md, 'Recent obstacles')")
+    recent_obstacles_max_frames: int = Field(32, ge=1, le=256, description="at most this many frames in the recent layer")
+    recent_obstacles_range_m: float = Field(3.0, gt=0.0, description="depth beyond this is left out of the recent layer")
 
     @model_validator(mode="after")
     def _check(self):
@@ -58,9 +65,11 @@ class VoxelMap(MapBackend):
         p = self.params
         v = p.voxel_size_m
         self._band_cells = (int(math.ceil(p.obstacle_min_z_m / v - 1e-9)), int(math.floor(p.obstacle_max_z_m / v + 1e-9)))
-        self._field = ClearanceField(v, p.max_clearance_m, self._band_cells,
-                                     lambda lo, shape: self._obstacle_region(lo, shape))
+        self._field = ClearanceField(v, p.max_clearance_m, self._band_cells, self._field_obstacles)
         self._frames_integrated = 0
+        self._recent = (RecentObstacles(p.recent_obstacles_path_m, p.recent_obstacles_max_frames, v, self._band_cells,
+                                        min(p.recent_obstacles_range_m, p.depth_max_m))
+                        if p.recent_obstacles_path_m > 0 else None)
 
     # -- MapBackend properties ----------------------------------------------------------------
     @property
@@ -106,6 +115,18 @@ class VoxelMap(MapBackend):
     def _in_band(self, cells: np.ndarray) -> np.ndarray:
         return (cells[:, 2] >= self._band_cells[0]) & (cells[:, 2] <= self._band_cells[1])
 
+    def _remember_recent(self, frame: CheckedFrame) -> None:
+        """Subclasses call this once a frame is integrated (see recent_obstacles.py)."""
+        if self._recent is not None:
+            self._field.mark_dirty(self._recent.add(frame))
+
+    def _field_obstacles(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
+        """What the clearance field keeps clear of: the fused obstacles, and the recent layer's."""
+        region = self._obstacle_region(lo, shape)
+        if self._recent is not None:
+            region |= self._recent.region(lo, shape)
+        return region
+
     # -- queries ----------------------------------------------------------------------------------
     def clearance(self, points_world_m: np.ndarray) -> np.ndarray:
         p = check_points(points_world_m, "clearance")
@@ -122,7 +143,10 @@ class VoxelMap(MapBackend):
 
     def occupied_points(self) -> np.ndarray:
         self._sync()
-        return self._occupied_cells().astype(np.float64) * self.voxel_size_m
+        cells = self._occupied_cells()
+        if self._recent is not None and len(self._recent.keys()):
+            cells = unpack(np.union1d(pack(cells), self._recent.keys()))
+        return cells.astype(np.float64) * self.voxel_size_m
 
     def _sync_all(self) -> None:
         """Bring everything up to date, the whole clearance field included (for figures that
@@ -134,6 +158,7 @@ class VoxelMap(MapBackend):
         return {
             "frames_integrated": int(self._frames_integrated),
             "window_frames": self.params.window_frames,
+            "recent_obstacle_cells": int(len(self._recent.cells())) if self._recent is not None else 0,
             "clearance_blocks": len(self._field.store),
             "clearance_bytes": int(self._field.nbytes),
             "voxel_size_m": self.voxel_size_m,

@@ -111,6 +111,7 @@ class OccupancyMap(VoxelMap):
         delta[:len(hit_cells)] = self._l_hit
         self._apply(cells, delta, +1, index, born_before=None, blocks=blocks)
         self._frames_integrated = index
+        self._remember_recent(frame)
         if self.params.window_frames is not None:
             self._window.append((index, pack(hit_cells), pack(free_cells)))
             while len(self._window) > self.params.window_frames:
@@ -263,6 +264,8 @@ class OccupancyMap(VoxelMap):
         for i, (_, hits, free) in enumerate(self._window):
             arrays[f"window_hits_{i}"] = hits
             arrays[f"window_free_{i}"] = free
+        if self._recent is not None:
+            arrays.update(self._recent.to_arrays("recent_"))
         save_npz(path, arrays)
         return path
 
@@ -283,6 +286,8 @@ class OccupancyMap(VoxelMap):
         m._field.load_arrays(data, "distance_")
         for i, index in enumerate(data["window_index"].tolist()):
             m._window.append((int(index), data[f"window_hits_{i}"], data[f"window_free_{i}"]))
+        if m._recent is not None:
+            m._recent.load_arrays(data, "recent_")
         return m
 
     def export_ply(self, folder: Path, stem: str = "map") -> list[Path]:

@@ -140,6 +140,7 @@ class TSDFMap(VoxelMap):
         else:
             self._integrate_frame(frame, self._frames_integrated + 1, beyond)
         self._frames_integrated += 1
+        self._remember_recent(frame)
 
     def _tensors(self, frame: CheckedFrame):
         o3c, dev = self._o3c, self._device
@@ -308,6 +309,8 @@ class TSDFMap(VoxelMap):
             if f.color is not None:
                 arrays[f"window_color_{i}"] = f.color
         arrays["window_count"] = np.array(len(self._retained))
+        if self._recent is not None:
+            arrays.update(self._recent.to_arrays("recent_"))
         save_npz(path, arrays)
         return path
 
@@ -333,6 +336,8 @@ class TSDFMap(VoxelMap):
                 m._touched[idx.cpu().numpy()] = data["block_touched"]
             m._mirror.load_arrays(data, "mirror_")
             m._field.load_arrays(data, "distance_")
+            if m._recent is not None:
+                m._recent.load_arrays(data, "recent_")
             if m._seen is not None and "seen_coords" in data:
                 m._seen.store.load_arrays(data, "seen_")
             for i in range(int(data["window_count"])):
