@@ -5,7 +5,9 @@ default parameters (t-intersection world, Wolfwhoop 640x480 fish-eye at 4 Hz, 0.
 drifting odometry), and per delivered frame one ground-truth depth render of a 640x480 Kinect
 view (what the oracle depth estimator asks for). Prints the real-time factor and where the
 time goes, plus a baseline measured in this process: a bare Open3D cast_rays of the same
-640x480 rays, so render figures can be read independently of the machine's load. The bound
+640x480 rays at each frame's pose, timed during the flight but left out of its wall time (and,
+as before, 10 such casts after it), so render figures can be read independently of the
+machine's load. The bound
 ("if only the bare ray casts were paid") counts every pixel of the Kinect view as one cast;
 the ground truth is rendered from block corners (vehicle.ground_truth_block_px, default 4),
 which casts fewer rays than that, so the real-time factor may exceed the bound.
@@ -62,9 +64,23 @@ def main() -> int:
     frames0 = vehicle.frames_rendered
     rays0 = vehicle.renderer.rays_cast
 
+    o3d = vehicle.scene._o3d
+    rays_c = vehicle.renderer.rays_of(KINECT)
+
+    def bare_rays(T_world_camera):
+        T = np.asarray(T_world_camera, dtype=np.float32)
+        buf = np.empty((rays_c.shape[1], 6), np.float32)
+        buf[:, :3] = T[:3, 3]
+        buf[:, 3:] = (T[:3, :3] @ rays_c).T
+        return o3d.core.Tensor(buf)
+
     sim0 = vehicle.clock_s()
     wall0, cpu0 = time.perf_counter(), time.process_time()
     oracle_s, loop_s, steps, frames = 0.0, 0.0, 0, 0
+    # The baseline interleaved with the flight: one bare cast of every Kinect pixel at each
+    # frame's pose, so the bound sees the same poses and the same machine load as the flight
+    # (left out of the flight's wall and CPU time).
+    bare_s, skip_wall_s, skip_cpu_s = 0.0, 0.0, 0.0
     while vehicle.clock_s() - sim0 < args.sim_seconds - 1e-9:
         t = vehicle.clock_s() - sim0
         t0 = time.perf_counter()
@@ -75,28 +91,32 @@ def main() -> int:
                 t1 = time.perf_counter()
                 obs.ground_truth.render_depth(KINECT, obs.ground_truth.T_world_camera)
                 oracle_s += time.perf_counter() - t1
+            tb0, cb0 = time.perf_counter(), time.process_time()
+            tensor = bare_rays(obs.ground_truth.T_world_camera)
+            tb1 = time.perf_counter()
+            vehicle.scene._scene.cast_rays(tensor)
+            tb2 = time.perf_counter()
+            bare_s += tb2 - tb1
+            skip_wall_s += tb2 - tb0
+            skip_cpu_s += time.process_time() - cb0
         # A gentle weave down the main corridor (yaw +-0.19 rad, +-0.12 m sideways), slowing
         # before the crossing corridor's far wall.
         speed = 0.5 if t < 14.0 else 0.15
         events = vehicle.apply(Setpoint(speed, 0.0, 0.15 * math.cos(0.8 * t), 0.4, args.setpoint_s))
         steps += 1
         loop_s += time.perf_counter() - t0
+        if obs.frame is not None:
+            loop_s -= tb2 - tb0
         if events.collision:
             print(f"note: collision at t={vehicle.clock_s():.2f} s ({events.message}); the timing covers the flight so far")
             break
-    wall = time.perf_counter() - wall0
-    cpu = time.process_time() - cpu0
+    wall = time.perf_counter() - wall0 - skip_wall_s
+    cpu = time.process_time() - cpu0 - skip_cpu_s
     sim = vehicle.clock_s() - sim0
     rays_per_frame = (vehicle.renderer.rays_cast - rays0) / max(frames, 1)
 
-    # Baseline in this process: a bare cast_rays of one 640x480 (Kinect view) ray set, same pose.
-    o3d = vehicle.scene._o3d
-    T = obs.ground_truth.T_world_camera.astype(np.float32)
-    rays_c = vehicle.renderer.rays_of(KINECT)
-    buf = np.empty((rays_c.shape[1], 6), np.float32)
-    buf[:, :3] = T[:3, 3]
-    buf[:, 3:] = (T[:3, :3] @ rays_c).T
-    tensor = o3d.core.Tensor(buf)
+    # The earlier baseline, after the flight: 10 bare casts of the Kinect rays at the last pose.
+    tensor = bare_rays(obs.ground_truth.T_world_camera)
     vehicle.scene._scene.cast_rays(tensor)
     n_base = 10
     tb = time.perf_counter()
@@ -141,13 +161,18 @@ def main() -> int:
         per_frame = timing.get("render", 0.0) / rendered * 1000
         print(f"per frame: RGB render {per_frame:.1f} ms, oracle depth "
               f"{timing.get('render_depth', 0.0) / max(frames, 1) * 1000:.1f} ms")
-        print(f"baseline (same process): bare Open3D cast_rays of {rays_c.shape[1]} rays = {bare_ms:.1f} ms; "
-              f"an RGB frame costs {per_frame / bare_ms:.2f}x that")
+        interleaved_ms = bare_s / max(frames, 1) * 1000
+        print(f"baseline (same process): bare Open3D cast_rays of {rays_c.shape[1]} rays = {interleaved_ms:.1f} ms "
+              f"(one per frame, at its pose, during the flight); {bare_ms:.1f} ms after it (10 at the last pose); "
+              f"an RGB frame costs {per_frame / interleaved_ms:.2f}x the first")
         casts = (rc.width * rc.height) / (640 * 480) + (0 if args.no_oracle else 1)
-        bound = sim / (frames * casts * bare_ms / 1000)
-        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): {bound:.2f}x")
+        bound = sim / (frames * casts * interleaved_ms / 1000)
+        bound_after = sim / (frames * casts * bare_ms / 1000)
+        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): {bound:.2f}x "
+              f"({bound_after:.2f}x with the baseline after the flight)")
         print(f"rays actually cast per frame: {rays_per_frame:.0f} ({rays_per_frame / (640 * 480):.2f} x 640x480)")
-        print(f"REAL-TIME FACTOR / BARE-CAST BOUND: {sim / wall / bound:.2f} (goal >= 0.8)")
+        print(f"REAL-TIME FACTOR / BARE-CAST BOUND: {sim / wall / bound:.2f} (goal >= 0.8; "
+              f"{sim / wall / bound_after:.2f} with the baseline after the flight)")
     vehicle.close()
     return 0
 

@@ -19,12 +19,14 @@ class AnalogArtifacts:
         self._noise_bank: np.ndarray | None = None
 
     def _noise(self, rng: np.random.Generator, shape) -> np.ndarray:
-        """Unit Gaussian noise of ``shape``: a random window into a bank drawn once, since
-        drawing ~1M normals per frame would cost more than rendering the frame."""
+        """Gaussian noise of ``shape`` scaled by ``noise_std``: a random window into a bank drawn
+        (and scaled: the same float32 products as scaling each window) once, since drawing ~1M
+        normals per frame would cost more than rendering the frame."""
         size = int(np.prod(shape))
         if self._noise_bank is None or len(self._noise_bank) < 2 * size:
             bank_rng = np.random.default_rng([self.seed, 0xB0A7])
             self._noise_bank = bank_rng.standard_normal(2 * size + 1, dtype=np.float32)
+            self._noise_bank *= np.float32(self.p.noise_std)
         start = int(rng.integers(0, len(self._noise_bank) - size))
         return self._noise_bank[start : start + size].reshape(shape)
 
@@ -63,5 +65,8 @@ class AnalogArtifacts:
             y1 = min(h, y0 + int(rng.integers(4, max(5, h // 8))))
             img[y0:y1] = np.roll(img[y0:y1], int(rng.integers(-w // 6, w // 6)), axis=1)
         if p.noise_std > 0:
-            img += np.float32(p.noise_std) * self._noise(rng, img.shape)
-        return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+            img += self._noise(rng, img.shape)
+        # In place, in the order (x + noise) + 0.5, clip, truncate: the same bytes, fewer passes.
+        img += np.float32(0.5)
+        np.clip(img, 0, 255, out=img)
+        return img.astype(np.uint8)

@@ -227,7 +227,7 @@ class Renderer:
         depth = t * rays_c[2]
         hit = np.isfinite(t)
         everywhere = bool(hit.all())
-        rgb = np.zeros((len(t), 3), np.float32)
+        rgb = None if everywhere else np.zeros((len(t), 3), np.float32)  # closed worlds: no fill, no copy
         if not everywhere:
             depth[~hit] = np.nan
         if hit.any():
@@ -242,7 +242,11 @@ class Renderer:
             light = _AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
             light *= 255.0 / (1.0 + (th * (1.0 / 14.0)) ** 2)  # dimmer far away, a depth cue of real corridors
             light *= self.textures.sample(self.tables, prim, p)
-            rgb[sel] = self.tables["color"][prim] * light[:, None]
+            shaded = self.tables["color"][prim] * light[:, None]
+            if everywhere:
+                rgb = shaded
+            else:
+                rgb[sel] = shaded
         # convertScaleAbs rounds and saturates to uint8 in one pass (values are never negative)
         image = cv2.convertScaleAbs(rgb.reshape(camera.height, camera.width, 3))
         self.timing_s["shade"] += time.perf_counter() - t0
