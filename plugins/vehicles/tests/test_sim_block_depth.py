@@ -129,3 +129,28 @@ def test_frames_are_unchanged_by_the_block_size():
 def test_block_size_is_validated():
     with pytest.raises(ValidationError, match="ground_truth_block_px"):
         SimVehicle.Params.model_validate({"ground_truth_block_px": 3})
+
+
+def test_default_episode_summary_is_the_same_with_every_pixel_cast():
+    """The default config (oracle with the ZoeDepth error model, TSDF, horizon planner) flies the
+    same episode with the block ground truth and with a cast of every pixel. The two ground
+    truths differ by float32 rounding only; the oracle's error model (blob centres drawn among
+    the nearest pixels) could in principle turn such a difference into another draw, so this is
+    checked on an episode rather than assumed (on three 30 s episodes the summaries were equal)."""
+    from pathlib import Path
+
+    from mononav_core.config import load_config
+    from mononav_core.plugins import PluginRegistry
+    from mononav_core.runner import execute_run
+
+    config = Path(__file__).resolve().parents[3] / "configs" / "default.yaml"
+    keys = ("outcome", "reason", "progress_to_goal", "min_clearance_m", "final_world_m", "distance_m", "steps", "frames")
+    summaries = []
+    for block_px in (1, 4):
+        registry = PluginRegistry()
+        sets = ["vehicle.world.family=t-intersection", "vehicle.world.random_obstacles=2", "vehicle.world.obstacles=[]",
+                "seed=0", "run.max_time_s=8", f"vehicle.ground_truth_block_px={block_px}"]
+        summary, _ = execute_run(load_config(str(config), registry, sets), registry, None, load_installed_hooks=False)
+        summaries.append({k: summary.get(k) for k in keys})
+    assert summaries[0]["frames"] > 20
+    assert summaries[0] == summaries[1]
