@@ -42,6 +42,8 @@ class VoxelMapParams(Params):
         description="also keep clear of every obstacle point seen while the vehicle flew its last N metres, "
                     "never carved by later frames (0: off; docs/maps.md, 'Recent obstacles')")
     recent_obstacles_max_frames: int = Field(32, ge=1, le=256, description="at most this many frames in the recent layer")
+    recent_obstacles_min_frames: int = Field(
+        2, ge=1, le=16, description="a cell joins the recent layer once this many of its frames saw it (one frame's depth error does not repeat in place)")
     recent_obstacles_range_m: float = Field(3.0, gt=0.0, description="depth beyond this is left out of the recent layer")
 
     @model_validator(mode="after")
@@ -68,7 +70,7 @@ class VoxelMap(MapBackend):
         self._field = ClearanceField(v, p.max_clearance_m, self._band_cells, self._field_obstacles)
         self._frames_integrated = 0
         self._recent = (RecentObstacles(p.recent_obstacles_path_m, p.recent_obstacles_max_frames, v, self._band_cells,
-                                        min(p.recent_obstacles_range_m, p.depth_max_m))
+                                        min(p.recent_obstacles_range_m, p.depth_max_m), p.recent_obstacles_min_frames)
                         if p.recent_obstacles_path_m > 0 else None)
 
     # -- MapBackend properties ----------------------------------------------------------------

@@ -7,8 +7,9 @@ vehicle closes in, each frame sees it 2-3x too far (0.5 m read as 1.2 m, as ZoeD
 close walls), and those frames carve the fused wall away and rebuild it farther; add 0.5 m of
 odometry drift since the early frames and the map's wall ends up a metre beyond the real one
 relative to the vehicle. Planners ask ``clearance`` of the map; a map with this layer answers the
-distance to the nearer of its fused obstacles and every obstacle point seen while the vehicle flew
-its last ``path_m`` metres (a union: later frames never carve it). A point kept this way is off by
+distance to the nearer of its fused obstacles and every obstacle cell that at least
+``min_frames`` frames taken while the vehicle flew its last ``path_m`` metres saw (later frames
+never carve it). A point kept this way is off by
 at most the odometry drift over ``path_m`` of flight, whatever the map's history, so a head-on
 wall that was once seen at a reliable range stays where it was seen.
 
@@ -30,12 +31,14 @@ from .inputs import CheckedFrame
 
 
 class RecentObstacles:
-    """Per remembered frame: its camera position and its obstacle cells (packed int64 keys)."""
+    """Per remembered frame: its camera position and its obstacle cells (packed int64 keys); the
+    layer is the cells that at least ``min_frames`` of the remembered frames saw."""
 
     def __init__(self, path_m: float, max_frames: int, voxel_size_m: float, band_cells: tuple[int, int],
-                 range_m: float, stride_px: int = 3):
+                 range_m: float, min_frames: int = 2, stride_px: int = 3):
         self.path_m = float(path_m)
         self.max_frames = int(max_frames)
+        self.min_frames = int(min_frames)
         self.voxel_size_m = float(voxel_size_m)
         self.band_cells = band_cells
         self.range_m = float(range_m)
@@ -83,7 +86,13 @@ class RecentObstacles:
             self._positions.popleft()
             self._steps_m.popleft()
             flown_since_oldest -= self._steps_m[0]
-        union = np.unique(np.concatenate(list(self._ring)))
+        # A cell joins once min_frames frames saw it. Each frame's keys are distinct, so a count
+        # is a number of frames. A phantom from one frame's depth error (the profile's scale
+        # error persists over frames but sits at a fixed range ahead, so it moves with the
+        # vehicle; a noisy floor pixel lands in the band once) does not come back to the same
+        # cell; a real surface seen from a moving vehicle does.
+        keys, counts = np.unique(np.concatenate(list(self._ring)), return_counts=True)
+        union = keys[counts >= self.min_frames]
         changed = np.setxor1d(self._union, union, assume_unique=True)
         self._union, self._cells = union, (unpack(union) if len(union) else np.zeros((0, 3), np.int64))
         return unpack(changed) if len(changed) else np.zeros((0, 3), np.int64)

@@ -68,16 +68,18 @@ def test_drifted_head_on_wall_is_kept_clear_where_the_last_frames_saw_it(kind):
 def test_a_wall_seen_at_range_stays_although_near_frames_read_it_too_far(kind):
     # The wall is read right from 2 m and farther, then 2-3x too far as the vehicle closes in:
     # the near frames carve the fused wall away; the layer keeps it where the path window saw it.
-    fused_only, layered = _make(kind), _make(kind, recent_obstacles_path_m=1.5)
+    # Near frames read the wall farther each step (it moves with the vehicle, so they never
+    # agree on a cell): the window must reach back to two frames seen from beyond the knee.
+    fused_only, layered = _make(kind), _make(kind, recent_obstacles_path_m=2.0)
     true_x, est_x = _fly_toward_wall(fused_only, 7.5, near_too_far=True)
     _fly_toward_wall(layered, 7.5, near_too_far=True)
     here = np.array([[est_x, 0.0, EYE_Z]])
     true_clearance = WALL_X_M - true_x  # 0.5 m
     assert fused_only.clearance(here)[0] > true_clearance + 0.1
-    # Within a cell, the near law at the window's far end and 1.5 m of drift (7 %) of the truth.
+    # Within a cell and 2 m of drift (7 %) of the truth.
     d = layered.clearance(here)[0]
-    assert d <= true_clearance + 1.5 * (1 - SCALE) + 0.05
-    assert d >= true_clearance - 1.5 * (1 - SCALE) - 0.05
+    assert d <= true_clearance + 2.0 * (1 - SCALE) + 0.05
+    assert d >= true_clearance - 2.0 * (1 - SCALE) - 0.05
 
 
 @pytest.mark.parametrize("kind", ["tsdf", "occupancy"])
@@ -96,6 +98,19 @@ def test_clearance_is_the_exact_distance_to_fused_or_recent_cells_and_never_more
     assert np.all(d <= np.minimum(to_recent, m.max_clearance_m) + 1e-9)
     # and not needlessly low: within a cell of the exact distance (the field's conservative read)
     assert np.all(d >= brute - m.voxel_size_m)
+
+
+def test_a_cell_seen_by_one_frame_only_stays_out_of_the_layer():
+    # A phantom at a fixed range ahead (one frame's depth error) moves with the vehicle.
+    m = _make("occupancy", recent_obstacles_path_m=5.0)
+    camera = CAMERA.scaled(192, 144)
+    for i in range(6):
+        x = 2.0 + 0.25 * i
+        m.integrate(DepthImage(wall_depth(camera, camera_pose(0, 0, EYE_Z, 0), 1.5), camera), camera_pose(x, 0, EYE_Z, 0))
+    assert m.stats()["recent_obstacle_cells"] == 0
+    # The same reading from the same place twice is a surface.
+    m.integrate(DepthImage(wall_depth(camera, camera_pose(0, 0, EYE_Z, 0), 1.5), camera), camera_pose(x, 0, EYE_Z, 0))
+    assert m.stats()["recent_obstacle_cells"] > 0
 
 
 def test_the_layer_forgets_frames_older_than_its_window():
