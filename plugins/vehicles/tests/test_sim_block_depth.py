@@ -154,3 +154,36 @@ def test_default_episode_summary_is_the_same_with_every_pixel_cast():
         summaries.append({k: summary.get(k) for k in keys})
     assert summaries[0]["frames"] > 20
     assert summaries[0] == summaries[1]
+
+
+def test_thin_features_get_a_cast_of_every_pixel_by_default(tmp_path):
+    """A 2 cm pole at 5 m is 2 px wide in the Kinect view: it could fall between block corners, so
+    worlds with a feature under 0.1 m, and mesh worlds (unknown features), cast every pixel."""
+    from mononav_core.open3d_loader import import_open3d
+
+    def block_px(world, **extra):
+        return SimVehicle.Params.model_validate({"world": world, **extra}, context={"config_dir": tmp_path}).resolved_ground_truth_block_px()
+
+    assert block_px({}) == 4
+    assert block_px({"family": "open-hall-columns", "random_obstacles": 5}) == 4
+    assert block_px({"obstacles": [{"kind": "door-frame", "center_xy_m": [3.0, 0.0]}]}) == 4
+    pole = {"obstacles": [{"kind": "column", "center_xy_m": [5.0, 0.3], "radius_m": 0.01}]}
+    assert block_px(pole) == 1
+    assert block_px({"obstacles": [{"kind": "box", "center_xy_m": [3.0, 0.0], "size_m": [0.5, 0.05, 1.0]}]}) == 1
+    assert block_px(pole, ground_truth_block_px=4) == 4  # an explicit setting wins
+    o3d = import_open3d()
+    assert o3d.io.write_triangle_mesh(str(tmp_path / "room.ply"), o3d.geometry.TriangleMesh.create_box(6.0, 4.0, 2.5))
+    assert block_px({"mesh_path": "room.ply"}) == 1
+
+    # What the default guards against: the pole, seen from 5 m, with 4 px blocks forced on.
+    v = vehicle("straight-hallway", block_px=None, random_obstacles=0, **pole)
+    forced = vehicle("straight-hallway", block_px=4, random_obstacles=0, **pole)
+    assert v.renderer._blocks is None and forced.renderer._blocks is not None
+    misses = 0
+    for dy in np.linspace(-0.05, 0.05, 6):  # slide the pole across the corner columns
+        T = pose_2d(0.0, 0.3 + dy, 0.8, 0.0) @ v.T_body_camera
+        exact = v.render_depth(KINECT, T)
+        near = np.nansum(exact < 5.5)
+        assert near > 0  # the exact cast sees the pole
+        misses += int(np.nansum(forced.render_depth(KINECT, T) < 5.5) < near)
+    assert misses > 0

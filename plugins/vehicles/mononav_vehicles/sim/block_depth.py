@@ -8,7 +8,8 @@ corners: the same depth a ray cast gives, up to float32 rounding (a triangle is 
 block's rays meet it inside it). Every other block (an edge, two triangles, a miss, anything in
 the 3x3 blocks around it that is not that triangle) is cast pixel by pixel. Why the neighbours:
 an occluder that pokes into a block between its four corners is, unless it is thinner than a
-block, seen by a corner of a neighbouring block.
+block, seen by a corner of a neighbouring block. A feature thinner than a block can fall between
+all corners and be missed: SimParams uses blocks by default only in worlds without such features.
 
 With ``block_px`` 4, a 640x480 view casts 1/16 of its rays plus its edges (a corridor view:
 ~20-30 % of the rays in all), which is what makes the oracle's ground truth cheaper than a

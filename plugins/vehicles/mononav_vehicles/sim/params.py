@@ -36,6 +36,8 @@ XY = Annotated[list[float], Field(min_length=2, max_length=2)]
 MAX_WORLD_EXTENT_M = 1000.0  # a building floor; also keeps float32 vertices exact to ~0.1 mm
 MAX_CAMERA_PIXELS = 4096  # per side of the simulated camera
 MAX_OBSTACLES = 1000
+# The walls' thickness: the thinnest feature of a generated world (random obstacles are >= 0.3 m).
+THIN_FEATURE_M = 0.1
 
 
 class SimSection(Params):
@@ -258,14 +260,38 @@ class SimParams(SimSection):
     body_radius_m: float = Field(0.07, gt=0, le=1.0, description="Collision sphere (Crazyflie 2.1 with propellers).")
     physics_step_s: float = Field(0.01, ge=1e-4, le=0.1, description="Integration step (>= 0.1 ms: finer costs time, not accuracy).")
     takeoff_height_m: float = Field(0.4, gt=0, description="Flight height after start() (the paper's goal height: 0.4 m).")
-    ground_truth_block_px: Literal[1, 2, 4, 8, 16, 32] = Field(
-        4,
+    ground_truth_block_px: Optional[Literal[1, 2, 4, 8, 16, 32]] = Field(
+        None,
         description=(
             "Ground-truth depth of pinhole views (the oracle's) cast at the corners of blocks of this many pixels "
             "and interpolated where a block and its neighbours see one triangle (exact on planes, see "
-            "sim/block_depth.py); every other pixel is cast. 1: cast every pixel."
+            "sim/block_depth.py); every other pixel is cast. 1: cast every pixel. Default: 4 in generated worlds "
+            f"whose obstacles are all at least {THIN_FEATURE_M} m across, else 1 (mesh worlds, thin obstacles: a "
+            "feature thinner than a block can fall between its corners)."
         ),
     )
+
+    def resolved_ground_truth_block_px(self) -> int:
+        if self.ground_truth_block_px is not None:
+            return self.ground_truth_block_px
+        w = self.world
+        if w.mesh_path is not None:
+            return 1
+        sizes = []
+        for o in w.obstacles:
+            if o.kind == "box":
+                sizes.append(min(o.size_m))
+            elif o.kind == "column":
+                sizes.append(2 * o.radius_m)
+            else:  # door-frame: its thickness, posts and lintel
+                span = o.span_m if o.span_m is not None else w.width_m
+                sizes += [o.depth_m, (span - o.opening_width_m) / 2]
+                if w.height_m > o.opening_height_m:
+                    sizes.append(w.height_m - o.opening_height_m)
+        if w.family == "open-hall-columns":
+            sizes.append(2 * w.column_radius_m)
+        return 4 if min(sizes, default=THIN_FEATURE_M) >= THIN_FEATURE_M else 1
+
     faults: list[SimFault] = Field(
         [], max_length=100, description="Injected faults (camera stall, dropped frames, link loss, ...): see sim/faults.py."
     )

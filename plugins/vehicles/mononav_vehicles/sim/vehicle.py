@@ -78,7 +78,7 @@ class SimVehicle(Vehicle):
         else:
             self._render_camera = self._camera
         self._T_body_camera = camera_mount(math.radians(p.camera.pitch_down_deg))
-        self.renderer = Renderer(self.scene, p.world.texture, self.seed, p.ground_truth_block_px)
+        self.renderer = Renderer(self.scene, p.world.texture, self.seed, p.resolved_ground_truth_block_px())
         self.artifacts = AnalogArtifacts(p.camera.artifacts, self.seed)
         self.dynamics = HoverDynamics(p.dynamics)
         self.radius_m = p.body_radius_m
