@@ -138,11 +138,13 @@ class SurfaceTextures:
         }
 
     def sample(self, tables: dict, prim: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(N,) gray texture value at hit points ``p`` (N, 3) on triangles ``prim``."""
-        count = len(p)
+        """(N,) gray texture value at hit points ``p`` (3, N: rows x, y, z, each contiguous) on
+        triangles ``prim``."""
+        px, py, pz = p
+        count = len(prim)
         inv = np.float32(1.0 / TEXEL_M)
-        u = np.where(tables["u_is_x"][prim], p[:, 0], p[:, 1]) * inv + tables["base_u"][prim]
-        v = np.where(tables["v_is_z"][prim], p[:, 2], p[:, 1]) * inv + tables["base_v"][prim]
+        u = np.where(tables["u_is_x"][prim], px, py) * inv + tables["base_u"][prim]
+        v = np.where(tables["v_is_z"][prim], pz, py) * inv + tables["base_v"][prim]
         u = np.mod(u, np.float32(TILE_TEXELS), out=u) + tables["tile_u"][prim]
         v = np.mod(v, np.float32(TILE_TEXELS), out=v) + np.float32(1.0)
         w = 1024
@@ -153,7 +155,7 @@ class SurfaceTextures:
             u, v = np.pad(u, (0, pad)), np.pad(v, (0, pad))
         g = cv2.remap(self.atlas, u.reshape(rows, w), v.reshape(rows, w), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         g = g.ravel()[:count]
-        skirting = tables["skirting"][prim] & (p[:, 2] < 0.1)
+        skirting = tables["skirting"][prim] & (pz < 0.1)
         g[skirting] = 0.35
         return g
 
@@ -199,8 +201,10 @@ class Renderer:
         T = np.asarray(T_world_camera, dtype=np.float32)
         buf = np.empty((rays_c.shape[1], 6), np.float32)
         buf[:, :3] = T[:3, 3]
-        buf[:, 3:] = (T[:3, :3] @ rays_c).T
+        dirs = T[:3, :3] @ rays_c  # (3, N) world directions, also kept contiguous for shading
+        buf[:, 3:] = dirs.T
         out = self.scene.cast(buf) if full else {"t_hit": self.scene.cast_depth(buf)}
+        out["directions"] = dirs
         self.rays_cast += rays_c.shape[1]
         self.timing_s["raycast"] += time.perf_counter() - t0
         return rays_c, buf, out
@@ -234,15 +238,17 @@ class Renderer:
             sel = slice(None) if everywhere else hit  # skip the gathers in closed worlds
             d = buf[sel, 3:]
             th = t[sel]
-            p = d * th[:, None]
-            p += buf[0, :3]
+            # Hit points as (3, N) rows: the same products as (N, 3), without strided passes.
+            p = out["directions"][:, sel] * th
+            p += buf[0, :3, None]
             prim = out["primitive_ids"][sel].astype(np.intp)
             cos_view = np.einsum("ij,ij->i", out["primitive_normals"][sel], d)
             sun = np.where(cos_view < 0, self.sun_front[prim], self.sun_back[prim])
             light = _AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
             light *= 255.0 / (1.0 + (th * (1.0 / 14.0)) ** 2)  # dimmer far away, a depth cue of real corridors
             light *= self.textures.sample(self.tables, prim, p)
-            shaded = self.tables["color"][prim] * light[:, None]
+            shaded = np.take(self.tables["color"], prim, axis=0)  # a row gather, faster than [prim]
+            shaded *= light[:, None]
             if everywhere:
                 rgb = shaded
             else:
