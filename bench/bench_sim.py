@@ -9,7 +9,7 @@ time goes, plus a baseline measured in this process: a bare Open3D cast_rays of 
 as before, 10 such casts after it), so render figures can be read independently of the
 machine's load. The bound
 ("if only the bare ray casts were paid") counts every pixel of the Kinect view as one cast;
-the ground truth is rendered from block corners (vehicle.ground_truth_block_px, default 4),
+the ground truth is rendered from block corners (vehicle.ground_truth_block_px, 4 here),
 which casts fewer rays than that, so the real-time factor may exceed the bound.
 
     python bench/bench_sim.py [--sim-seconds 20] [--setpoint-s 0.1] [--no-oracle]
@@ -133,7 +133,7 @@ def main() -> int:
           f"{cam.width}x{cam.height} {cam.model} camera ray-cast at {rc.width}x{rc.height}, "
           f"{vehicle.params.camera.frame_rate_hz:g} Hz, physics {vehicle.params.physics_step_s * 1000:g} ms), "
           f"oracle Kinect 640x480 view per frame: {'no' if args.no_oracle else 'yes'}, "
-          f"ground truth from {vehicle.params.ground_truth_block_px} px blocks")
+          f"ground truth from {vehicle.params.resolved_ground_truth_block_px()} px blocks")
     try:
         load = os.getloadavg()
         print(f"machine: {os.cpu_count()} cpus, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (shared machines slow everything down)")
