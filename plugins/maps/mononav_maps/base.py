@@ -41,7 +41,8 @@ class VoxelMapParams(Params):
         0.0, ge=0.0, le=20.0,
         description="also keep clear of every obstacle point seen while the vehicle flew its last N metres, "
                     "never carved by later frames (0: off; docs/maps.md, 'Recent obstacles')")
-    recent_obstacles_max_frames: int = Field(32, ge=1, le=256, description="at most this many frames in the recent layer")
+    recent_obstacles_max_frames: int = Field(
+        128, ge=1, le=512, description="at most this many frames in the recent layer (memory; 32 s at 4 Hz: a yaw scan in place keeps what it saw before)")
     recent_obstacles_min_frames: int = Field(
         2, ge=1, le=16, description="a cell joins the recent layer once this many of its frames saw it (one frame's depth error does not repeat in place)")
     recent_obstacles_range_m: float = Field(3.0, gt=0.0, description="depth beyond this is left out of the recent layer")

@@ -46,7 +46,9 @@ class RecentObstacles:
         self._ring: deque[np.ndarray] = deque()
         self._positions: deque[np.ndarray] = deque()
         self._steps_m: deque[float] = deque()  # camera displacement from the previous frame
-        self._union = np.zeros(0, np.int64)  # sorted packed keys of every remembered cell
+        self._keys = np.zeros(0, np.int64)  # sorted packed keys of every cell some frame saw
+        self._counts = np.zeros(0, np.int32)  # how many remembered frames saw each
+        self._union = np.zeros(0, np.int64)  # sorted packed keys of the layer's cells
         self._cells = np.zeros((0, 3), np.int64)
         self._rays: dict = {}  # (camera, stride) -> subsampled unit rays; a camera is a value object
 
@@ -72,27 +74,44 @@ class RecentObstacles:
         keys, _ = unique_keys(cells[in_band])
         return self.add_keys(keys, t)
 
+    def _count(self, keys: np.ndarray, delta: int) -> None:
+        """Add ``delta`` to the frame counts of ``keys`` (distinct); cells at 0 are dropped."""
+        idx = np.searchsorted(self._keys, keys)
+        present = idx < len(self._keys)
+        present[present] = self._keys[idx[present]] == keys[present]
+        np.add.at(self._counts, idx[present], delta)
+        if delta > 0 and not present.all():
+            new = np.sort(keys[~present])
+            self._keys = np.concatenate([self._keys, new])
+            self._counts = np.concatenate([self._counts, np.full(len(new), delta, np.int32)])
+            order = np.argsort(self._keys, kind="stable")
+            self._keys, self._counts = self._keys[order], self._counts[order]
+        if delta < 0:
+            keep = self._counts > 0
+            self._keys, self._counts = self._keys[keep], self._counts[keep]
+
     def add_keys(self, keys: np.ndarray, camera_position_m: np.ndarray) -> np.ndarray:
         position = np.asarray(camera_position_m, dtype=np.float64).reshape(3)
+        keys = np.unique(np.asarray(keys, dtype=np.int64))
         step = float(np.linalg.norm(position - self._positions[-1])) if self._positions else 0.0
-        self._ring.append(np.asarray(keys, dtype=np.int64))
+        self._ring.append(keys)
         self._positions.append(position)
         self._steps_m.append(step)
+        self._count(keys, +1)
         # Forget the oldest frames once the path flown since them exceeds path_m (the newest
         # frame always stays), or beyond max_frames.
         flown_since_oldest = sum(list(self._steps_m)[1:])
         while len(self._ring) > 1 and (len(self._ring) > self.max_frames or flown_since_oldest > self.path_m):
-            self._ring.popleft()
+            self._count(self._ring.popleft(), -1)
             self._positions.popleft()
             self._steps_m.popleft()
             flown_since_oldest -= self._steps_m[0]
-        # A cell joins once min_frames frames saw it. Each frame's keys are distinct, so a count
-        # is a number of frames. A phantom from one frame's depth error (the profile's scale
-        # error persists over frames but sits at a fixed range ahead, so it moves with the
-        # vehicle; a noisy floor pixel lands in the band once) does not come back to the same
-        # cell; a real surface seen from a moving vehicle does.
-        keys, counts = np.unique(np.concatenate(list(self._ring)), return_counts=True)
-        union = keys[counts >= self.min_frames]
+        # A cell joins once min_frames frames saw it (counts are numbers of frames: each frame's
+        # keys are distinct). A phantom from one frame's depth error (the profile's scale error
+        # persists over frames but sits at a fixed range ahead, so it moves with the vehicle; a
+        # noisy floor pixel lands in the band once) does not come back to the same cell; a real
+        # surface seen from a moving vehicle does.
+        union = self._keys[self._counts >= self.min_frames]
         changed = np.setxor1d(self._union, union, assume_unique=True)
         self._union, self._cells = union, (unpack(union) if len(union) else np.zeros((0, 3), np.int64))
         return unpack(changed) if len(changed) else np.zeros((0, 3), np.int64)

@@ -136,3 +136,17 @@ def test_off_by_default_and_bad_values_are_refused():
     assert TSDFMap.Params().recent_obstacles_path_m == 0
     with pytest.raises(ValueError, match="recent_obstacles_path_m"):
         TSDFMap.Params(recent_obstacles_path_m=-1)
+
+
+def test_incremental_counts_match_a_recount_of_the_window():
+    from mononav_maps.recent_obstacles import RecentObstacles
+
+    rng = np.random.default_rng(5)
+    layer = RecentObstacles(path_m=1.0, max_frames=6, voxel_size_m=0.05, band_cells=(0, 100), range_m=3.0, min_frames=2)
+    x = 0.0
+    for _ in range(40):
+        x += float(rng.choice([0.0, 0.1, 0.3]))  # hovering, flying, a fast leg
+        layer.add_keys(rng.integers(0, 300, size=rng.integers(0, 120)), np.array([x, 0.0, 1.0]))
+        keys, counts = np.unique(np.concatenate(layer.keys_per_frame), return_counts=True)
+        np.testing.assert_array_equal(layer.keys(), keys[counts >= 2])
+        assert len(layer.keys_per_frame) <= 6

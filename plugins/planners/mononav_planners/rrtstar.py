@@ -59,6 +59,10 @@ class RRTStarParams(Params):
         10000, ge=1, description="The deterministic budget: stop after this many state checks (reproducible for a seed; "
         "not PRM/PRMstar); null: the time cap only."
     )
+    substitute_standoff_m: float = Field(
+        0.5, ge=0, description="A stand-in for an unseen or blocked goal keeps c plus this from occupied cells (as far as "
+        "the map's max_clearance_m resolves), where some grid point does: pressing up to c against a mapped wall "
+        "puts the vehicle where drift and near-range depth error hide the wall (docs/planners.md).")
     speed_m_s: float = Field(0.5, gt=0, description="Speed along the path.")
     replan_period_s: float = Field(1.0, gt=0, description="How long the setpoints of one plan fly.")
     setpoint_rate_hz: float = Field(10.0, gt=0, le=100)
@@ -136,12 +140,16 @@ class RRTStarPlanner(Planner):
         full = np.concatenate([followed.boundary_points_world_m, rest]) if len(rest) else followed.boundary_points_world_m
         return followed, full
 
-    def _nearest_valid(self, goal_q, lower, upper, step, validity: ClearanceValidity) -> tuple[Optional[np.ndarray], bool]:
+    def _nearest_valid(self, goal_q, lower, upper, step, validity: ClearanceValidity, map: MapBackend,
+                       height: float) -> tuple[Optional[np.ndarray], bool]:
         """The valid grid point of the search box closest to ``goal_q`` (batched map queries), and
         whether any grid point had the clearance (so that only the seen rule left none valid).
 
         Under the seen rule the substitute must lie in *observed* space: a target in the vehicle's
-        own space around the start would let it creep into unseen space one replan at a time."""
+        own space around the start would let it creep into unseen space one replan at a time.
+        Points with the stand-off (``substitute_standoff_m`` beyond c) are preferred: in a dead end
+        the nearest valid point to a goal behind the wall is c in front of the mapped wall, and the
+        mapped wall can sit farther than the real one by more than c."""
         axes = [np.arange(lo, hi + 1e-9, step) for lo, hi in zip(lower, upper)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(lower))
         clear = validity.clearance_ok(grid)
@@ -150,6 +158,11 @@ class RRTStarPlanner(Planner):
         if not np.any(ok):
             return None, bool(np.any(clear))
         valid = grid[ok]
+        if self.params.substitute_standoff_m > 0:
+            want = min(validity.c + self.params.substitute_standoff_m, map.max_clearance_m)
+            roomy = map.clearance(self._to_world(valid, height)) >= want
+            if np.any(roomy):
+                valid = valid[roomy]
         return valid[np.argmin(np.linalg.norm(valid - goal_q, axis=1))], True
 
     # -- Planner ------------------------------------------------------------------------------
@@ -214,7 +227,7 @@ class RRTStarPlanner(Planner):
         info["goal_unseen"] = goal_unseen
         if goal_substituted:
             step = max(c / 2, map.voxel_size_m, 0.05) if dims == 2 else max(c, 2 * map.voxel_size_m, 0.1)
-            nearest, any_clear = self._nearest_valid(goal_q, lower, upper, step, validity)
+            nearest, any_clear = self._nearest_valid(goal_q, lower, upper, step, validity, map, height)
             if nearest is None:
                 if seen_rule and any_clear:
                     return Stop(f"everything toward the goal is unseen: no observed point with clearance {c_search:.3f} m "

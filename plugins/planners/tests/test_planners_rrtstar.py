@@ -74,17 +74,39 @@ def test_successive_replans_use_fresh_but_reproducible_seeds():
     assert seeds_p == seeds_q and len(set(seeds_p)) == 3
 
 
+SOLID_BLOCK = np.array([[x, y, z] for x in np.arange(2.6, 3.41, 0.05) for y in np.arange(-0.4, 0.41, 0.05) for z in (0.2, 0.4, 0.6)])
+
+
 def test_goal_inside_an_obstacle_plans_to_the_closest_reachable_point():
-    # A solid block around the goal: the planner heads for the nearest valid point instead.
-    block = np.array([[x, y, z] for x in np.arange(2.6, 3.41, 0.05) for y in np.arange(-0.4, 0.41, 0.05) for z in (0.2, 0.4, 0.6)])
-    m = PointSetMap(block)
-    plan = make(1).plan(state_at(), np.array([3.0, 0.0, 0.4]), m)
+    # A solid block around the goal: the planner heads for the nearest valid point instead
+    # (without the stand-off, for the plain rule).
+    m = PointSetMap(SOLID_BLOCK)
+    plan = make(1, substitute_standoff_m=0.0).plan(state_at(), np.array([3.0, 0.0, 0.4]), m)
     assert isinstance(plan, Plan)
     assert plan.info["goal_substituted"]
     end = np.array(plan.info["goal_world_m"])
     assert m.clearance(end[None])[0] >= 0.2
     assert 0.2 <= np.linalg.norm(end[:2] - [3.0, 0.0]) <= 0.4 + 0.2 + 0.1  # just outside the block
     assert np.linalg.norm(plan.candidates[0][-1, :2] - end[:2]) <= 0.1 + 1e-9
+
+
+def test_a_stand_in_goal_keeps_the_stand_off_from_the_block():
+    # The default stand-off: a stand-in keeps c + 0.5 m (0.7 m here) from the block, so a vehicle
+    # pressing toward a goal behind a wall stops well short of where the map puts the wall.
+    m = PointSetMap(SOLID_BLOCK)
+    plan = make(1).plan(state_at(), np.array([3.0, 0.0, 0.4]), m)
+    assert isinstance(plan, Plan) and plan.info["goal_substituted"]
+    end = np.array(plan.info["goal_world_m"])
+    assert m.clearance(end[None])[0] >= 0.7 - 1e-9
+    assert np.linalg.norm(end[:2] - [3.0, 0.0]) <= 0.4 + 0.7 + 0.15  # the nearest such point
+    # In a corridor too narrow for the stand-off anywhere, the plain nearest valid point is used.
+    solid_y = [y for y in np.arange(0.45, 2.6, 0.1)]
+    sides = np.array([[x, sign * y, z] for x in np.arange(-2.5, 5.51, 0.1) for y in solid_y for sign in (-1, 1)
+                      for z in (0.2, 0.4, 0.6)])
+    narrow = PointSetMap(np.concatenate([SOLID_BLOCK, sides]))
+    tight = make(1).plan(state_at(), np.array([3.0, 0.0, 0.4]), narrow)
+    assert isinstance(tight, Plan) and tight.info["goal_substituted"]
+    assert 0.2 <= np.linalg.norm(np.array(tight.info["goal_world_m"])[:2] - [3.0, 0.0]) <= 0.4 + 0.2 + 0.1
 
 
 def test_goal_in_unknown_space_under_the_occupied_policy():
