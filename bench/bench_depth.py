@@ -240,8 +240,17 @@ def main() -> None:
     ap.add_argument("--backends", action="store_true", help="time the inference backends on the full-size architectures")
     ap.add_argument("--family", choices=["depth-anything", "zoedepth", "both"], default="depth-anything")
     ap.add_argument("--frames", type=int, default=3, help="demo frames (plus one synthetic) for --backends")
+    ap.add_argument("--small-input", default=None, metavar="HxW",
+                    help="input size of the small-input line (multiples of the model's patch rule), e.g. 294x392")
     ap.add_argument("--skip", default="", help="comma-separated words: settings whose label has one are skipped (e.g. compile)")
     args = ap.parse_args()
+    if args.small_input:
+        try:
+            h, w = (int(v) for v in args.small_input.lower().split("x"))
+        except ValueError:
+            ap.error(f"--small-input: expected HxW such as 294x392, got {args.small_input!r}")
+        for family in SMALL_INPUT:
+            SMALL_INPUT[family] = (h, w)
     if args.backends:
         families = ["depth-anything", "zoedepth"] if args.family == "both" else [args.family]
         bench_backends(families, args.frames, max(1, args.repeats), {w for w in args.skip.split(",") if w})

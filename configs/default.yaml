@@ -27,8 +27,6 @@ depth:
 
 map:
   type: tsdf                     # or occupancy (knows explored from unexplored space)
-  recent_obstacles_path_m: 2.0   # also keep clear of what the last 2 m of flight saw: odometry drift and
-                                 # near-range depth error move a long-fused wall (docs/maps.md)
 
 planner:
   type: horizon                  # or primitives (the paper's, see configs/paper.yaml), rrtstar (OMPL)

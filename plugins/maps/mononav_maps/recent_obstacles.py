@@ -9,9 +9,11 @@ odometry drift since the early frames and the map's wall ends up a metre beyond 
 relative to the vehicle. Planners ask ``clearance`` of the map; a map with this layer answers the
 distance to the nearer of its fused obstacles and every obstacle cell that at least
 ``min_frames`` frames taken while the vehicle flew its last ``path_m`` metres saw (later frames
-never carve it). A point kept this way is off by
-at most the odometry drift over ``path_m`` of flight, whatever the map's history, so a head-on
-wall that was once seen at a reliable range stays where it was seen.
+never carve it). A point kept this way is off by at most the odometry drift over ``path_m`` of
+flight plus its frame's own depth error, whatever the map's history, so a head-on wall that was
+once seen at a reliable range stays where it was seen. Off by default: a union also keeps every
+frame's worst depth error, and on the standard suite that cost more progress than it saved
+(docs/maps.md, "Recent obstacles").
 
 The layer's cells join the fused map's obstacle cells in the map's clearance field (the map's
 ``_obstacle_region`` ORs them in, and every cell that enters or leaves the union marks its field
@@ -107,10 +109,9 @@ class RecentObstacles:
             self._steps_m.popleft()
             flown_since_oldest -= self._steps_m[0]
         # A cell joins once min_frames frames saw it (counts are numbers of frames: each frame's
-        # keys are distinct). A phantom from one frame's depth error (the profile's scale error
-        # persists over frames but sits at a fixed range ahead, so it moves with the vehicle; a
-        # noisy floor pixel lands in the band once) does not come back to the same cell; a real
-        # surface seen from a moving vehicle does.
+        # keys are distinct). That removes one-off errors (a noisy pixel, a wall each closer
+        # frame reads farther), not a persistent scale error read short: such a point moves at
+        # only (1 - s) of the vehicle's speed and lands in the same cell again (docs/maps.md).
         union = self._keys[self._counts >= self.min_frames]
         changed = np.setxor1d(self._union, union, assume_unique=True)
         self._union, self._cells = union, (unpack(union) if len(union) else np.zeros((0, 3), np.int64))

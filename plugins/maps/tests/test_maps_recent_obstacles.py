@@ -101,7 +101,7 @@ def test_clearance_is_the_exact_distance_to_fused_or_recent_cells_and_never_more
 
 
 def test_a_cell_seen_by_one_frame_only_stays_out_of_the_layer():
-    # A phantom at a fixed range ahead (one frame's depth error) moves with the vehicle.
+    # A reading at a fixed range ahead (a wall each closer frame reads farther) moves with the vehicle.
     m = _make("occupancy", recent_obstacles_path_m=5.0)
     camera = CAMERA.scaled(192, 144)
     for i in range(6):
