@@ -252,11 +252,20 @@ def run_suite(
     return mine, interrupted
 
 
+RAY_EPISODES_PER_WORKER = 8
+
+
 def _run_on_ray(tasks: list[dict], workers: Optional[int], address: Optional[str], record) -> None:
     ray = _ray_init(workers, address)
     try:
         # SPREAD: episodes go to every node of a cluster; no retries: a crash is an error row.
-        remote = ray.remote(num_cpus=1, max_retries=0, scheduling_strategy="SPREAD")(_ray_episode)
+        # max_calls: a worker process is replaced after that many episodes. Measured 2026-12-20:
+        # inside Ray workers, rrtstar episodes grew the worker by ~0.35 GB each (7 GB after ~20 on
+        # a 24 GB machine, then Ray's OOM killer ended one as an error row); the same episodes in
+        # one plain process did not grow. The cause is not found; recycling bounds the memory
+        # for one worker start per RAY_EPISODES_PER_WORKER episodes.
+        remote = ray.remote(num_cpus=1, max_retries=0, scheduling_strategy="SPREAD",
+                            max_calls=RAY_EPISODES_PER_WORKER)(_ray_episode)
         capacity = max(1, int(ray.cluster_resources().get("CPU", 1)))
         queue = list(tasks)
         pending: dict = {}
