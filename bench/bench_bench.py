@@ -14,14 +14,17 @@ and Ray's per-episode overhead: (Ray 1-worker time - start-up - in-process time)
 share of an episode's in-process wall time (goal <= 5 %). It also checks that the three ways gave
 the same summaries (timing fields aside).
 
-Measured 2026-12-15 on the 2-core development machine with six engineers' jobs running (load
-average about 20, so every figure is dominated by the load, not by Ray): in process 43.8 s
-(10.95 s/episode, 5.48 episodes/min); Ray 1 worker 45.9 s (5.23/min) including 17.7 s of Ray
-start-up and shut-down; Ray 2 workers 52.6 s (4.57/min, 0.87x of 1 worker: two workers cannot
-help on a saturated machine); overhead estimate -3.9 s/episode (negative: the load varied more
-between the phases than Ray costs); identical summaries in all three. Re-measure on a quiet
-machine for the ratios; the 2-vs-1 ratio is expected near 2 there and Ray's per-task cost
-(serialising a ~3 kB task and its summary) is milliseconds against seconds of flight.
+Measured 2026-12-20 on the 2-core development machine with nothing else running (load 0.6 at
+the start, 2.9 at the end), `--episodes 8 --max-time-s 15`: in process 39.5 s (4.93 s/episode,
+12.17 episodes/min); Ray 1 worker 40.1 s (11.98/min) including 4.3 s of Ray start-up and
+shut-down; Ray 2 workers 26.6 s (18.05/min): **1.51x of 1 worker (1.60x with start-up removed)**;
+Ray's overhead **-0.46 s/episode = -9.4 %** of an episode (goal <= 5 %: met; negative because a
+Ray worker runs with OMP_NUM_THREADS=1, which spares the thread oversubscription of an
+in-process episode); identical summaries in all three. Two workers cannot reach 2x here: one
+episode alone already keeps ~2.2 cores busy (`plan_time_split.py`: 4.3 simulated s per wall s,
+1.95 per CPU s), so the second worker mostly fills the gaps. With the default 4 s episodes the
+ratio reads 1.11x (1.20x steady): start-up dominates. (2026-12-15, at load ~20, the figures were
+swamped by other jobs: 0.87x.)
 """
 
 from __future__ import annotations
