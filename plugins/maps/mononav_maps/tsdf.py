@@ -162,7 +162,15 @@ class TSDFMap(VoxelMap):
     def _integrate_tsdf(self, frame: CheckedFrame, index: int) -> None:
         o3c, p, hm = self._o3c, self.params, self._vbg.hashmap()
         depth, K, extrinsic = self._tensors(frame)
-        blocks = self._vbg.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
+        try:
+            blocks = self._vbg.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, p.depth_max_m, self._trunc)
+        except RuntimeError as exc:
+            # Open3D looks for touched blocks on a pixel grid with a stride, so a frame whose few
+            # valid pixels all fall between its samples (a sparse multiview estimate) touches
+            # none, and Open3D refuses the frame: for Open3D it holds nothing to integrate.
+            if "No block is touched" in str(exc):
+                return
+            raise
         buf, found = hm.find(blocks)
         n_new = int(blocks.shape[0]) - int(found.to(o3c.int64).sum().item())
         excess = hm.size() + n_new - p.block_count

@@ -182,3 +182,16 @@ def test_seen_space_survives_save_and_load(tmp_path):
 def test_seen_voxel_is_validated():
     with pytest.raises(ValueError, match="seen_voxel_m"):
         TSDFMap.Params(seen_voxel_m=0.0)
+
+
+def test_a_frame_whose_few_valid_pixels_touch_no_block_is_integrated_as_empty():
+    # Open3D samples pixels with a stride when it looks for touched blocks: four valid pixels
+    # between its samples (a sparse multiview estimate) touch none, and Open3D raises. Found in a
+    # multiview benchmark episode that ended as an error row; now the frame counts and adds nothing.
+    m = small()
+    d = np.zeros((CAMERA.height, CAMERA.width), np.float32)
+    d[30:32, 40:42] = 2.0
+    m.integrate(DepthImage(d, CAMERA), camera_pose(0, 0, EYE_Z, 0))
+    assert m.stats()["frames_integrated"] == 1 and m.stats()["occupied_cells"] == 0
+    _wall(m, 2.0, 4)  # the map goes on as usual
+    assert m.stats()["occupied_cells"] > 0
