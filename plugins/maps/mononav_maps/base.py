@@ -46,6 +46,10 @@ class VoxelMapParams(Params):
     recent_obstacles_min_frames: int = Field(
         2, ge=1, le=16, description="a cell joins the recent layer once this many of its frames saw it (one frame's depth error does not repeat in place)")
     recent_obstacles_range_m: float = Field(3.0, gt=0.0, description="depth beyond this is left out of the recent layer")
+    recent_obstacles_cone_deg: Optional[float] = Field(
+        None, gt=0.0, le=180.0, description="only pixels within this cone around the optical axis join the recent layer (null: all)")
+    recent_obstacles_min_z_m: Optional[float] = Field(
+        None, description="the recent layer's obstacles start at this height (null: obstacle_min_z_m)")
 
     @model_validator(mode="after")
     def _check(self):
@@ -70,8 +74,11 @@ class VoxelMap(MapBackend):
         self._band_cells = (int(math.ceil(p.obstacle_min_z_m / v - 1e-9)), int(math.floor(p.obstacle_max_z_m / v + 1e-9)))
         self._field = ClearanceField(v, p.max_clearance_m, self._band_cells, self._field_obstacles)
         self._frames_integrated = 0
-        self._recent = (RecentObstacles(p.recent_obstacles_path_m, p.recent_obstacles_max_frames, v, self._band_cells,
-                                        min(p.recent_obstacles_range_m, p.depth_max_m), p.recent_obstacles_min_frames)
+        recent_band = self._band_cells if p.recent_obstacles_min_z_m is None else (
+            max(self._band_cells[0], int(math.ceil(p.recent_obstacles_min_z_m / v - 1e-9))), self._band_cells[1])
+        self._recent = (RecentObstacles(p.recent_obstacles_path_m, p.recent_obstacles_max_frames, v, recent_band,
+                                        min(p.recent_obstacles_range_m, p.depth_max_m), p.recent_obstacles_min_frames,
+                                        cone_deg=p.recent_obstacles_cone_deg)
                         if p.recent_obstacles_path_m > 0 else None)
 
     # -- MapBackend properties ----------------------------------------------------------------

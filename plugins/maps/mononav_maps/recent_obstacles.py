@@ -27,6 +27,7 @@ other path), so frames taken while yawing in place stay; ``max_frames`` bounds t
 from __future__ import annotations
 
 from collections import deque
+from typing import Optional
 import numpy as np
 from .blockstore import cells_of_points, unique_keys, unpack
 from .inputs import CheckedFrame
@@ -37,8 +38,11 @@ class RecentObstacles:
     layer is the cells that at least ``min_frames`` of the remembered frames saw."""
 
     def __init__(self, path_m: float, max_frames: int, voxel_size_m: float, band_cells: tuple[int, int],
-                 range_m: float, min_frames: int = 2, stride_px: int = 3):
+                 range_m: float, min_frames: int = 2, stride_px: int = 3, cone_deg: Optional[float] = None):
         self.path_m = float(path_m)
+        # Only rays within cone_deg / 2 of the optical axis (None: the whole image): the head-on
+        # obstacle is what drift and the near-field error hide; oblique pixels add side-wall phantoms.
+        self.min_axis_cos = -1.0 if cone_deg is None else float(np.cos(np.radians(cone_deg) / 2))
         self.max_frames = int(max_frames)
         self.min_frames = int(min_frames)
         self.voxel_size_m = float(voxel_size_m)
@@ -66,7 +70,7 @@ class RecentObstacles:
                 self._rays.clear()
             self._rays[key] = np.ascontiguousarray(frame.camera.ray_directions()[off::s, off::s])
         rays = self._rays[key]  # unit rays, camera frame
-        valid = (depth > 0) & (depth <= self.range_m)
+        valid = (depth > 0) & (depth <= self.range_m) & (rays[..., 2] >= self.min_axis_cos)
         z = depth[valid].astype(np.float64)
         dirs = rays[valid]
         points_camera = dirs * (z / dirs[:, 2])[:, None]  # z-depth along each ray

@@ -150,3 +150,21 @@ def test_incremental_counts_match_a_recount_of_the_window():
         keys, counts = np.unique(np.concatenate(layer.keys_per_frame), return_counts=True)
         np.testing.assert_array_equal(layer.keys(), keys[counts >= 2])
         assert len(layer.keys_per_frame) <= 6
+
+
+def test_the_cone_and_the_height_keep_only_the_head_on_obstacle():
+    camera = CAMERA.scaled(192, 144)  # 90 x 74 degrees
+    depth = DepthImage(wall_depth(camera, camera_pose(0, 0, EYE_Z, 0), 1.5), camera)
+    whole = _make("occupancy", recent_obstacles_path_m=2.0)
+    cone = _make("occupancy", recent_obstacles_path_m=2.0, recent_obstacles_cone_deg=20.0)
+    high = _make("occupancy", recent_obstacles_path_m=2.0, recent_obstacles_min_z_m=1.2)
+    for m in (whole, cone, high):
+        for _ in range(2):
+            m.integrate(depth, camera_pose(0, 0, EYE_Z, 0))
+    c_whole, c_cone, c_high = (m._recent.cells() * m.voxel_size_m for m in (whole, cone, high))
+    # the wall 1.5 m ahead: a 20-degree cone sees it within 1.5 tan(10 deg) = 0.26 m of the axis
+    assert len(c_cone) and np.abs(c_cone[:, 1]).max() <= 0.27 + 0.05 and np.abs(c_cone[:, 2] - EYE_Z).max() <= 0.27 + 0.05
+    assert np.abs(c_whole[:, 1]).max() > 1.0
+    assert c_high[:, 2].min() >= 1.2 - 1e-9 and c_whole[:, 2].min() < 1.2
+    with pytest.raises(ValueError, match="recent_obstacles_cone_deg"):
+        TSDFMap.Params(recent_obstacles_cone_deg=0)
