@@ -27,6 +27,11 @@ depth:
 
 map:
   type: tsdf                     # or occupancy (knows explored from unexplored space)
+  # Also keep clear of the head-on obstacles seen over the last 2 m of flight: odometry drift and
+  # the near-range depth error move a long-fused wall (docs/maps.md, "Recent obstacles").
+  recent_obstacles_path_m: 2.0
+  recent_obstacles_cone_deg: 20
+  recent_obstacles_min_z_m: 0.25
 
 planner:
   type: horizon                  # or primitives (the paper's, see configs/paper.yaml), rrtstar (OMPL)

@@ -11,9 +11,10 @@ distance to the nearer of its fused obstacles and every obstacle cell that at le
 ``min_frames`` frames taken while the vehicle flew its last ``path_m`` metres saw (later frames
 never carve it). A point kept this way is off by at most the odometry drift over ``path_m`` of
 flight plus its frame's own depth error, whatever the map's history, so a head-on wall that was
-once seen at a reliable range stays where it was seen. Off by default: a union also keeps every
-frame's worst depth error, and on the standard suite that cost more progress than it saved
-(docs/maps.md, "Recent obstacles").
+once seen at a reliable range stays where it was seen. A union also keeps every frame's worst
+depth error: over the whole image that cost a third of the standard suite's goals, so
+``configs/default.yaml`` keeps only a 20-degree cone around the optical axis, from 0.25 m up
+(docs/maps.md, "Recent obstacles"); the plugin's own default is off.
 
 The layer's cells join the fused map's obstacle cells in the map's clearance field (the map's
 ``_obstacle_region`` ORs them in, and every cell that enters or leaves the union marks its field
