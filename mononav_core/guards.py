@@ -83,6 +83,8 @@ class BlindFlightWatch:
     max_blind_frames: Optional[int]
     min_valid_fraction: float
     frame_timeout_s: Optional[float]
+    # What the timeout measures, for the reason: a camera frame, or (pipelined depth) a fused one.
+    frame_source: str = "camera frame"
     blind_run: int = 0
     blind_frames: int = 0
     frames: int = 0
@@ -109,7 +111,7 @@ class BlindFlightWatch:
             return (f"blind flight: {self.blind_run} frames in a row with less than "
                     f"{self.min_valid_fraction:.0%} valid depth in every view")
         if self.frame_timeout_s is not None and self.last_frame_s is not None and now_s - self.last_frame_s > self.frame_timeout_s:
-            return f"blind flight: no camera frame for {now_s - self.last_frame_s:.2f} s (limit {self.frame_timeout_s} s)"
+            return f"blind flight: no {self.frame_source} for {now_s - self.last_frame_s:.2f} s (limit {self.frame_timeout_s} s)"
         return None
 
     def report(self) -> dict:

@@ -161,6 +161,8 @@ class Run:
         realtime = not vehicle.is_simulated and not vehicle.commands_ignored
         self.depth_worker: Optional[DepthWorker] = (
             DepthWorker(self.pipeline, settings.frame_timeout_s) if mode == "on" or (mode == "auto" and realtime) else None)
+        if self.depth_worker is not None:
+            self._blind.frame_source = "fresh fused depth"  # the watch then measures the fused depth's age
         self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
 
     def request_stop(self, reason: str) -> None:

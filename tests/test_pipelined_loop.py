@@ -181,6 +181,7 @@ def test_a_frozen_worker_stops_the_run_as_blind_flight(tmp_path, registry, trace
     trace.freeze_after = 1
     summary, run = fly(tmp_path, registry, **realtime(run={"frame_timeout_s": 1.0}))
     assert summary["outcome"] == "stopped" and summary["stop_code"] == "blind_flight", summary["reason"]
+    assert "no fresh fused depth for" in summary["reason"], summary["reason"]
     assert summary["frames"] <= 2 and summary["landing"]["landed"]
     assert_worker_gone(summary, run)  # the stuck estimate ended after the landing
 
