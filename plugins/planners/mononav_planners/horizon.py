@@ -67,6 +67,9 @@ class HorizonParams(Params):
     route_margin_m: float = Field(2.0, ge=0, description="The route grid extends this far around vehicle and goal.")
     route_max_cells: int = Field(20000, ge=16, description="Above this the route grid is coarsened.")
     unseen_penalty_m: float = Field(1.0, ge=0, description="Extra cost-to-go of an end point in unobserved space.")
+    route_goal_radius_m: float = Field(
+        0.5, ge=0, description="When the goal itself is not reachable (it may lie within c of an obstacle), a reachable "
+        "observed point this close to it is the route's goal (keep it below run.goal_tolerance_m minus arrived_m).")
     route_every_replans: int = Field(3, ge=1, description="Recompute the route every this many replans (1: every replan); "
                                      "the local search runs every replan on the current map.")
     lookahead_m: float = Field(1.5, gt=0, description="Heading target: the route point this far ahead.")
@@ -203,7 +206,7 @@ class HorizonPlanner(Planner):
             self._route_age += 1
             return f"route:{self._route.kind}", self._route
         route = plan_route(map, start, goal[:2], height, c, p.route_cell_m, p.route_margin_m, p.route_max_cells,
-                           p.unseen_penalty_m, own_xy, p.body_radius_m)
+                           p.unseen_penalty_m, own_xy, p.body_radius_m, goal_radius_m=p.route_goal_radius_m)
         self._route, self._route_age, self._route_goal = route, 1, goal.copy()
         self._routes_computed += 1
         if route is None:

@@ -6,7 +6,9 @@ occupied cells near the flight height, measured in the plane on the grid (a dist
 of the rasterised ``map.occupied_points()``: one pass for the whole box, where asking the map's
 clearance field for every cell would bring its whole extent up to date each replan). From
 the vehicle's cell the search finds every free cell it can reach; the target is the goal when it
-is reached, otherwise the reached *frontier* cell (a free cell with an unobserved neighbour)
+is reached (or, when a goal lies within c of an obstacle, the reached cell nearest to it if that
+lies within ``goal_radius_m``: a run ends within ``run.goal_tolerance_m`` of its goal),
+otherwise the reached *frontier* cell (a free cell with an unobserved neighbour)
 nearest to the goal (unless even that one lies more than ``frontier_slack_m`` farther from the
 goal than the reached cell nearest to it: a dead end's frontiers lie behind the vehicle),
 otherwise the reached cell nearest to it. A second search from the target
@@ -156,12 +158,15 @@ def plan_route(
     own_space_xy_m: Optional[np.ndarray] = None,
     own_radius_m: float = 0.25,
     frontier_slack_m: float = 1.0,
+    goal_radius_m: float = 0.0,
 ) -> Optional[Route]:
     """The route from ``start_xy_m`` toward ``goal_xy_m``; None when no free cell lies within two
     cells of the start (the start itself is inside the margin or unobserved).
 
     ``own_space_xy_m`` (N, 2): the start and the flown path; cells within ``own_radius_m`` of
-    it count as observed."""
+    it count as observed. ``goal_radius_m``: when the goal's own cell is not reached (it may lie
+    within c of an obstacle), the reached cell nearest the goal counts as the goal if it lies this
+    close to it."""
     start = np.asarray(start_xy_m, dtype=np.float64)[:2]
     goal = np.asarray(goal_xy_m, dtype=np.float64)[:2]
     lower = np.minimum(start, goal) - margin_m
@@ -194,8 +199,11 @@ def plan_route(
 
     d_goal = np.linalg.norm(centres - goal, axis=1).reshape(nx, ny)
     g_cell = np.unravel_index(int(np.argmin(d_goal)), (nx, ny))
+    nearest_reached = np.unravel_index(int(np.argmin(np.where(reached, d_goal, np.inf))), (nx, ny))
     if reached[g_cell] and d_goal[g_cell] <= cell_m:
         target, kind = g_cell, "goal"
+    elif reached[nearest_reached] and d_goal[nearest_reached] <= max(goal_radius_m, cell_m):
+        target, kind = nearest_reached, "goal"
     else:
         unseen_neighbour = ndimage.binary_dilation(~known, structure=np.ones((3, 3), dtype=bool), border_value=0)
         frontier = reached & unseen_neighbour
@@ -219,5 +227,5 @@ def plan_route(
     while chain[-1] != t and predecessors[chain[-1]] >= 0 and len(chain) <= nx * ny:
         chain.append(int(predecessors[chain[-1]]))
     route_xy = centres[np.array(chain)]
-    target_xy = goal.copy() if kind == "goal" else centres[t].copy()
+    target_xy = goal.copy() if kind == "goal" and target == g_cell else centres[t].copy()
     return Route(lower, float(cell_m), free, known, reached, value, target_xy, kind, route_xy)

@@ -20,6 +20,13 @@ def route_clearance(m, route) -> np.ndarray:
     return m.clearance(pts)
 
 
+def after_flying(state, plan: Plan):
+    """The state at the end of the plan's flown part, with ideal tracking."""
+    end = plan.path_world_m[plan.flown_points - 1]
+    yaw = state.yaw_rad + sum(sp.yaw_rate_rad_s * sp.duration_s for sp in plan.setpoints)
+    return state_at(end[0], end[1], HEIGHT, yaw)
+
+
 def test_route_goes_round_a_wall_in_observed_space():
     # A wall across the straight line, open above y = 1.
     m = PointSetMap(wall_points((3.0, -3.0), (3.0, 1.0)))
@@ -97,9 +104,7 @@ def test_horizon_follows_the_route_round_a_t_intersection_turn():
         assert isinstance(plan, Plan), plan
         assert m.clearance(plan.path_world_m).min() >= C
         guidance.add(plan.info["guidance"])
-        end = plan.path_world_m[plan.flown_points - 1]
-        yaw = state.yaw_rad + sum(sp.yaw_rate_rad_s * sp.duration_s for sp in plan.setpoints)
-        state = state_at(end[0], end[1], HEIGHT, yaw)
+        state = after_flying(state, plan)
         if np.linalg.norm(state.position_m[:2] - goal[:2]) < 1.0:
             break
     assert np.linalg.norm(state.position_m[:2] - goal[:2]) < 1.0, f"ended at {state.position_m} after {step + 1} plans"
@@ -122,9 +127,7 @@ def test_horizon_stops_at_the_end_of_a_dead_end():
         if not isinstance(result, Plan):
             break
         assert m.clearance(result.path_world_m).min() >= C
-        end = result.path_world_m[result.flown_points - 1]
-        yaw = state.yaw_rad + sum(sp.yaw_rate_rad_s * sp.duration_s for sp in result.setpoints)
-        state = state_at(end[0], end[1], HEIGHT, yaw)
+        state = after_flying(state, result)
     assert not isinstance(result, Plan), "never stopped in the dead end"
     assert result.code is StopCode.NO_PROGRESS and "not reachable" in result.reason, result.reason
     assert state.position_m[0] > 6.0 - C - 0.6, f"stopped early at {state.position_m}"
@@ -132,3 +135,47 @@ def test_horizon_stops_at_the_end_of_a_dead_end():
     back = state_at(state.position_m[0] - 1.0, state.position_m[1], HEIGHT, state.yaw_rad)
     again = planner.plan(back, goal, m)
     assert not isinstance(again, Plan) and again.code is StopCode.NO_PROGRESS
+
+
+def column_points(centre_xy, radius_m: float, height_m: float = 2.0) -> np.ndarray:
+    """Points on the surface of a vertical column from the floor to ``height_m``."""
+    angles = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+    zs = np.arange(0.0, height_m, 0.1)
+    a, z = np.meshgrid(angles, zs)
+    return np.column_stack([centre_xy[0] + radius_m * np.cos(a.ravel()), centre_xy[1] + radius_m * np.sin(a.ravel()),
+                            z.ravel()])
+
+
+def test_goal_within_c_of_a_column_routes_to_the_reachable_point_beside_it():
+    """A goal 0.1 m from a column's surface cannot itself be flown to (c = 0.5 m); the reached
+    cell nearest it, about 0.4 m short, becomes the route's goal when goal_radius_m allows."""
+    m = PointSetMap(column_points((6.2, 0.0), 0.1))
+    start, goal = np.array([0.0, 0.0]), np.array([6.0, 0.0])
+    route = plan_route(m, start, goal, HEIGHT, C, cell_m=0.1, goal_radius_m=0.5)
+    assert route.kind == "goal"
+    target = route.target_xy_m
+    assert 0.3 <= np.linalg.norm(target - goal) <= 0.5, target
+    assert m.clearance(np.array([[*target, HEIGHT]]))[0] >= C - 0.5 * np.sqrt(2) * 0.1 - 1e-9
+    np.testing.assert_allclose(route.route_xy_m[-1], target, atol=1e-9)
+    # Without the radius (or with one too small) the same point is only the nearest reachable one.
+    assert plan_route(m, start, goal, HEIGHT, C, cell_m=0.1).kind == "nearest"
+    assert plan_route(m, start, goal, HEIGHT, C, cell_m=0.1, goal_radius_m=0.3).kind == "nearest"
+
+
+def test_horizon_flies_up_to_a_goal_beside_a_column_without_giving_up():
+    """The run ends within run.goal_tolerance_m (1 m) of a goal; a goal beside an obstacle must
+    not make the planner stop as 'not reachable' when it arrives near the point beside it."""
+    m = PointSetMap(np.concatenate([column_points((6.2, 0.0), 0.1),
+                                    wall_points((-1.0, -1.5), (8.0, -1.5)), wall_points((-1.0, 1.5), (8.0, 1.5))]))
+    goal = np.array([6.0, 0.0, HEIGHT])
+    planner = HorizonPlanner(HorizonParams(), Context(seed=0))
+    state = state_at(0.0, 0.0, HEIGHT, 0.0)
+    for step in range(60):
+        plan = planner.plan(state, goal, m)
+        assert isinstance(plan, Plan), f"stopped at {state.position_m}: {plan.reason}"
+        assert m.clearance(plan.path_world_m).min() >= C
+        state = after_flying(state, plan)
+        if np.linalg.norm(state.position_m[:2] - goal[:2]) < 0.6:
+            break
+    assert np.linalg.norm(state.position_m[:2] - goal[:2]) < 0.6, f"ended at {state.position_m} after {step + 1} plans"
+    assert plan.info["guidance"].startswith("route:goal"), plan.info["guidance"]
