@@ -32,6 +32,10 @@ map:
   recent_obstacles_path_m: 2.0
   recent_obstacles_cone_deg: 20
   recent_obstacles_min_z_m: 0.25
+  # Clear fused obstacles a new reading shows no surface can be in (beyond the depth error's
+  # envelope and 0.5 m of drift): a far wall pulled in by the far-field error otherwise leaves
+  # phantom cells across the corridor that the truncation band never reaches again (docs/maps.md).
+  carve_contradicted: true
 
 planner:
   type: horizon                  # or primitives (the paper's, see configs/paper.yaml), rrtstar (OMPL)

@@ -40,6 +40,7 @@ from mononav_core.plyio import write_ply_points
 
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, pack, unpack
+from .carving import ReadingEnvelope, contradicted_cells, free_vote
 from .inputs import CheckedFrame, check_frame
 from .npzfile import load_npz, save_npz
 from .occupancy import MapFullError
@@ -66,6 +67,14 @@ class TSDFParams(VoxelMapParams):
     clear_beyond_depth_max: bool = Field(
         True, description="a finite depth beyond depth_max_m still marks its ray seen up to depth_max_m (OctoMap's maxrange rule)"
     )
+    carve_contradicted: bool = Field(
+        False, description="a fused obstacle cell that a new reading shows no surface can be in gets a free vote "
+        "(carving.py): clears phantoms the truncation band never reaches again"
+    )
+    carve_knee_m: float = Field(2.01, gt=0.0, description="carving: depth below which the estimator reads too far")
+    carve_exponent: float = Field(0.353, gt=0.0, le=1.0, description="carving: near-field law exponent (1: none)")
+    carve_scale_margin: float = Field(1.7, ge=1.0, description="carving: a reading may exceed the law's by this factor")
+    carve_margin_m: float = Field(0.5, ge=0.0, description="carving: and by this much (odometry drift since a cell was fused)")
 
     @field_validator("unknown")
     @classmethod
@@ -110,6 +119,7 @@ class TSDFMap(VoxelMap):
         self._rebuild_pending = False
         self._trunc = float(p.trunc_voxels)
         self._K_cache: dict = {}
+        self._carved_votes = 0  # free votes cast by carving (stats)
 
     def _new_grid(self):
         o3c, p = self._o3c, self.params
@@ -155,9 +165,42 @@ class TSDFMap(VoxelMap):
     def _integrate_frame(self, frame: CheckedFrame, index: int, beyond: np.ndarray) -> None:
         if frame.valid.any():  # nothing measured: Open3D would refuse an image that touches no block
             self._integrate_tsdf(frame, index)
-        if self._seen is not None:  # after the TSDF, which may raise MapFullError with the map unchanged
-            self._seen.add_frame(free_depth(frame.depth_m, frame.valid, beyond, self.params.depth_max_m),
-                                 frame.camera, frame.T_world_camera)
+        free = free_depth(frame.depth_m, frame.valid, beyond, self.params.depth_max_m)
+        if self.params.carve_contradicted:  # after the TSDF, which may raise MapFullError with the map unchanged
+            self._carve(frame, free)
+        if self._seen is not None:
+            self._seen.add_frame(free, frame.camera, frame.T_world_camera)
+
+    def _carve(self, frame: CheckedFrame, free: np.ndarray) -> None:
+        """One free vote for each occupied cell this frame's readings contradict (carving.py)."""
+        p, R = self.params, self.params.block_resolution
+        envelope = ReadingEnvelope(p.carve_knee_m, p.carve_exponent, p.carve_scale_margin, p.carve_margin_m)
+        reach_m = envelope.contradiction_range_m(float(free.max(initial=0.0))) + self.voxel_size_m
+        if reach_m <= self.voxel_size_m:
+            return
+        self._refresh_dirty()  # the mirror's obstacles as of this frame (not _sync: a rebuild calls this)
+        v = self.voxel_size_m
+        eye = frame.T_world_camera[:3, 3]
+        lo = np.array([*np.floor((eye[:2] - reach_m) / v), self._band_cells[0]], dtype=np.int64)
+        hi = np.array([*np.ceil((eye[:2] + reach_m) / v), self._band_cells[1]], dtype=np.int64)
+        cells = np.argwhere(self._obstacle_region(lo, hi - lo + 1)) + lo  # only what a reading can reach
+        cells = cells[contradicted_cells(cells, v, free, frame.camera.K, frame.T_world_camera, envelope)]
+        if not len(cells):
+            return
+        blocks = np.floor_divide(cells, R)
+        keys, which = np.unique(blocks, axis=0, return_inverse=True)
+        buf, found = self._vbg.hashmap().find(self._o3c.Tensor(keys.astype(np.int32)).to(self._device))
+        buf, found = buf.to(self._o3c.int64).cpu().numpy(), found.cpu().numpy().astype(bool)
+        keep = found[which]
+        local = cells - blocks * R
+        b, x, y, z = which[keep], local[keep, 0], local[keep, 1], local[keep, 2]
+        tsdf, weight = self._read_voxels("tsdf", buf), self._read_voxels("weight", buf)
+        # Open3D lays a block out [z, y, x].
+        tsdf[b, z, y, x, 0], weight[b, z, y, x, 0] = free_vote(tsdf[b, z, y, x, 0], weight[b, z, y, x, 0])
+        self._write_voxels("tsdf", buf[found], tsdf[found])
+        self._write_voxels("weight", buf[found], weight[found])
+        self._carved_votes += int(keep.sum())
+        self._dirty.append(pack(keys[found].astype(np.int64)))
 
     def _integrate_tsdf(self, frame: CheckedFrame, index: int) -> None:
         o3c, p, hm = self._o3c, self.params, self._vbg.hashmap()
@@ -225,6 +268,9 @@ class TSDFMap(VoxelMap):
     def _sync(self) -> None:
         if self._rebuild_pending:
             self._rebuild()
+        self._refresh_dirty()
+
+    def _refresh_dirty(self) -> None:
         if self._dirty:
             coords = unpack(np.unique(np.concatenate(self._dirty)))
             self._dirty = []
@@ -396,6 +442,7 @@ class TSDFMap(VoxelMap):
             "bytes": int(self.preallocated_bytes + self._mirror.nbytes + self._field.nbytes
                          + (self._seen.nbytes if self._seen is not None else 0)),
             "device": self.params.device,
+            "carved_votes": int(self._carved_votes),
         }
         out.update(self._common_stats())
         return out
