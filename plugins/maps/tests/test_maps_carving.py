@@ -139,3 +139,14 @@ def test_min_pyramid_levels_are_block_minima():
         padded[:48, :70] = image
         ref = padded.reshape(padded.shape[0] // s, s, padded.shape[1] // s, s).min(axis=(1, 3))
         np.testing.assert_array_equal(levels[k], ref)
+
+
+def test_carving_survives_the_sliding_window_rebuild():
+    """With window_frames the grid is rebuilt from the retained frames when one leaves: 14 of the
+    15 frames remain (5 of the phantom's), and the rebuild carves the phantom again."""
+    kept, carved = (TSDFMap(TSDFMap.Params(block_count=1500, carve_contradicted=c, window_frames=14)) for c in (False, True))
+    for m in (kept, carved):
+        _phantom_then_truth(m)
+    assert _occupied_between(kept, 3.5, 4.5) > 100
+    assert _occupied_between(carved, 3.5, 4.5) == 0
+    assert _occupied_between(carved, 8.3, 8.9) > 100
