@@ -5,7 +5,8 @@
 
 TSDF: 640x480 exact depth of a synthetic hallway (KINECT intrinsics), the camera advancing
 0.1 m per frame; ``integrate`` alone (the clearance field is refreshed lazily by queries), the
-first query after all frames, the whole field, and integrate followed by a query every frame.
+first query after all frames, the whole field, and integrate followed by a query every frame
+(without and with ``carve_contradicted``).
 Replan: the first clearance query after K new frames (the planner's cost per replan), lazy
 field against the eager recompute it replaced (see ``bench_replan``).
 Clearance: 11 primitives x 16 points (arcs of 1.5 m at 0.4 m height) against maps of 1e4, 1e5
@@ -56,6 +57,15 @@ def bench_tsdf(frames: int = 40) -> None:
         m2.integrate(d, T, color)
         m2.clearance(q + T[:3, 3] * [1, 1, 0])
     both_s = (time.perf_counter() - t0) / (frames - 1)
+    # The same with carving (the default config's): the contradiction check runs every frame.
+    m3 = TSDFMap(TSDFMap.Params(carve_contradicted=True))
+    m3.integrate(depths[0], poses[0], color)
+    m3.clearance(np.zeros((1, 3)))
+    t0 = time.perf_counter()
+    for d, T in zip(depths[1:], poses[1:]):
+        m3.integrate(d, T, color)
+        m3.clearance(q + T[:3, 3] * [1, 1, 0])
+    carve_s = (time.perf_counter() - t0) / (frames - 1)
     s = m.stats()
     print(f"TSDF 640x480, {frames - 1} frames, CPU:0, preallocated {s['preallocated_bytes'] / 2**20:.0f} MiB, "
           f"{s['active_blocks']} blocks, {s['occupied_cells']} occupied voxels")
@@ -63,6 +73,8 @@ def bench_tsdf(frames: int = 40) -> None:
     print(f"  first query after all:        {1e3 * first_s:7.1f} ms (lazy: the blocks it reads)")
     print(f"  whole field after all:        {1e3 * whole_s:7.1f} ms (refresh_all: what stats() pays)")
     print(f"  integrate + query each frame: {1e3 * both_s:7.1f} ms/frame = {1 / both_s:6.1f} Hz")
+    print(f"  the same, carve_contradicted: {1e3 * carve_s:7.1f} ms/frame = {1 / carve_s:6.1f} Hz "
+          f"(x{carve_s / both_s:.2f}; {m3.stats()['carved_votes']} votes: exact depth contradicts little)")
 
 
 def primitives(origin_xy, rng, z_m: float = 0.4, yaw_rad: float = 0.0, extension_m: float = 0.0,
