@@ -45,6 +45,10 @@ def test_shipped_suites_validate_with_the_documented_sizes():
     assert config.run.goal_m == [10.0, 5.0, 0.4]
     assert config.components["vehicle"].params.world.family == "t-intersection"
     assert len(load_suite(REPO / "benchmarks" / "smoke.yaml").episodes) == 2
+    heldout = load_suite(REPO / "benchmarks" / "heldout.yaml")
+    assert len(heldout.episodes) == 130  # 65 episodes x 2 variants
+    assert {e.seed for e in heldout.episodes} == set(range(100, 110))  # none shared with standard's 0-9
+    assert {e.family for e in heldout.episodes} == families
 
 
 def test_episodes_are_cases_x_variants_x_seeds_with_ordered_overrides(tmp_path):
