@@ -159,12 +159,13 @@ def test_frames_carry_the_body_pose_at_capture_time(tmp_path, firmware):
         history = vehicle._link.history
         expected = history.T_world_body_at(frame.timestamp_s) @ vehicle.T_body_camera
         np.testing.assert_allclose(frame.T_world_camera, expected, atol=1e-9)
-        # And the state pose is exactly the one frame-conversion module's answer for the logged values.
-        latest = history.latest()
+        # And the state pose is exactly the one frame-conversion module's answer for the logged
+        # values of the sample it came from (found by its time: the log thread keeps appending).
+        (sample,) = [s for s in list(history._samples) if s.time_s == obs.state.time_s]
         np.testing.assert_allclose(
             obs.state.T_world_body,
-            crazyflie_state_to_T_world_body(latest.x_m, latest.y_m, latest.z_m, latest.roll_deg,
-                                            latest.pitch_deg, latest.yaw_deg),
+            crazyflie_state_to_T_world_body(sample.x_m, sample.y_m, sample.z_m, sample.roll_deg,
+                                            sample.pitch_deg, sample.yaw_deg),
         )
         # The camera looks along the body's forward axis: optical z = body x.
         np.testing.assert_allclose(frame.T_world_camera[:3, 2], expected[:3, 2])
