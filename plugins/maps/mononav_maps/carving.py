@@ -100,7 +100,7 @@ def contradicted_cells(cells: np.ndarray, voxel_m: float, free_depth_m: np.ndarr
     smallest = np.full(len(idx), np.inf)
     for k in np.unique(level):
         sel = level == k
-        img, half, size = pyramid[k], footprint_px[idx[sel]] / 2.0, 2 ** int(k)
+        img, half, size = pyramid[k], half_px[idx[sel]], 2 ** int(k)
         # The footprint [u - f/2, u + f/2] (f <= 2^k) lies within two level-k blocks per axis.
         u0 = np.clip(np.floor((u[idx[sel]] - half) / size).astype(np.int64), 0, img.shape[1] - 1)
         v0 = np.clip(np.floor((v[idx[sel]] - half) / size).astype(np.int64), 0, img.shape[0] - 1)

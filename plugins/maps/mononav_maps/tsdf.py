@@ -120,6 +120,7 @@ class TSDFMap(VoxelMap):
         self._trunc = float(p.trunc_voxels)
         self._K_cache: dict = {}
         self._carved_votes = 0  # free votes cast by carving (stats)
+        self._envelope = ReadingEnvelope(p.carve_knee_m, p.carve_exponent, p.carve_scale_margin, p.carve_margin_m)
 
     def _new_grid(self):
         o3c, p = self._o3c, self.params
@@ -165,6 +166,8 @@ class TSDFMap(VoxelMap):
     def _integrate_frame(self, frame: CheckedFrame, index: int, beyond: np.ndarray) -> None:
         if frame.valid.any():  # nothing measured: Open3D would refuse an image that touches no block
             self._integrate_tsdf(frame, index)
+        if not self.params.carve_contradicted and self._seen is None:
+            return
         free = free_depth(frame.depth_m, frame.valid, beyond, self.params.depth_max_m)
         if self.params.carve_contradicted:  # after the TSDF, which may raise MapFullError with the map unchanged
             self._carve(frame, free)
@@ -173,32 +176,33 @@ class TSDFMap(VoxelMap):
 
     def _carve(self, frame: CheckedFrame, free: np.ndarray) -> None:
         """One free vote for each occupied cell this frame's readings contradict (carving.py)."""
-        p, R = self.params, self.params.block_resolution
-        envelope = ReadingEnvelope(p.carve_knee_m, p.carve_exponent, p.carve_scale_margin, p.carve_margin_m)
-        reach_m = envelope.contradiction_range_m(float(free.max(initial=0.0))) + self.voxel_size_m
-        if reach_m <= self.voxel_size_m:
+        R, v = self.params.block_resolution, self.voxel_size_m
+        reach_m = self._envelope.contradiction_range_m(float(free.max(initial=0.0)))
+        if reach_m <= 0.0:
             return
         self._refresh_dirty()  # the mirror's obstacles as of this frame (not _sync: a rebuild calls this)
-        v = self.voxel_size_m
-        eye = frame.T_world_camera[:3, 3]
+        eye, reach_m = frame.T_world_camera[:3, 3], reach_m + v
         lo = np.array([*np.floor((eye[:2] - reach_m) / v), self._band_cells[0]], dtype=np.int64)
         hi = np.array([*np.ceil((eye[:2] + reach_m) / v), self._band_cells[1]], dtype=np.int64)
         cells = np.argwhere(self._obstacle_region(lo, hi - lo + 1)) + lo  # only what a reading can reach
-        cells = cells[contradicted_cells(cells, v, free, frame.camera.K, frame.T_world_camera, envelope)]
+        cells = cells[contradicted_cells(cells, v, free, frame.camera.K, frame.T_world_camera, self._envelope)]
         if not len(cells):
             return
         blocks = np.floor_divide(cells, R)
         keys, which = np.unique(blocks, axis=0, return_inverse=True)
         buf, found = self._vbg.hashmap().find(self._o3c.Tensor(keys.astype(np.int32)).to(self._device))
         buf, found = buf.to(self._o3c.int64).cpu().numpy(), found.cpu().numpy().astype(bool)
-        keep = found[which]
-        local = cells - blocks * R
-        b, x, y, z = which[keep], local[keep, 0], local[keep, 1], local[keep, 2]
+        which = which.reshape(-1)
+        keep = found[which]  # the mirror's cells come from Open3D's blocks: all found, but check
+        slot = np.cumsum(found) - 1  # a found key's index among the found keys
+        local = cells[keep] - blocks[keep] * R
+        b, x, y, z = slot[which[keep]], local[:, 0], local[:, 1], local[:, 2]
+        buf = buf[found]
         tsdf, weight = self._read_voxels("tsdf", buf), self._read_voxels("weight", buf)
         # Open3D lays a block out [z, y, x].
         tsdf[b, z, y, x, 0], weight[b, z, y, x, 0] = free_vote(tsdf[b, z, y, x, 0], weight[b, z, y, x, 0])
-        self._write_voxels("tsdf", buf[found], tsdf[found])
-        self._write_voxels("weight", buf[found], weight[found])
+        self._write_voxels("tsdf", buf, tsdf)
+        self._write_voxels("weight", buf, weight)
         self._carved_votes += int(keep.sum())
         self._dirty.append(pack(keys[found].astype(np.int64)))
 

@@ -199,15 +199,14 @@ def plan_route(
 
     d_goal = np.linalg.norm(centres - goal, axis=1).reshape(nx, ny)
     g_cell = np.unravel_index(int(np.argmin(d_goal)), (nx, ny))
-    nearest_reached = np.unravel_index(int(np.argmin(np.where(reached, d_goal, np.inf))), (nx, ny))
-    if reached[g_cell] and d_goal[g_cell] <= cell_m:
-        target, kind = g_cell, "goal"
-    elif reached[nearest_reached] and d_goal[nearest_reached] <= max(goal_radius_m, cell_m):
+    reached_d_goal = np.where(reached, d_goal, np.inf)
+    nearest_reached = np.unravel_index(int(np.argmin(reached_d_goal)), (nx, ny))  # g_cell when that is reached
+    nearest = float(reached_d_goal[nearest_reached])
+    if nearest <= max(goal_radius_m, cell_m):
         target, kind = nearest_reached, "goal"
     else:
         unseen_neighbour = ndimage.binary_dilation(~known, structure=np.ones((3, 3), dtype=bool), border_value=0)
         frontier = reached & unseen_neighbour
-        nearest = float(np.min(np.where(reached, d_goal, np.inf)))
         # A frontier is worth exploring only toward the goal: one much farther from the goal than
         # the reachable point nearest to it leads away (a dead end's frontiers are behind the vehicle).
         useful = frontier & (d_goal <= nearest + frontier_slack_m)
