@@ -61,6 +61,15 @@ def backend_version(backend: str) -> str:
     return str(import_backend(backend).__version__)
 
 
+def _transformers_version() -> str:
+    """Part of an export's identity; 'none' for networks that are not transformers models."""
+    try:
+        import transformers
+    except ImportError:
+        return "none"
+    return str(transformers.__version__)
+
+
 def cpu_has_bf16() -> bool:
     import torch
 
@@ -210,11 +219,9 @@ def make_runner(
         "checkpoint": checkpoint, "family": label, "input_shape": "x".join(map(str, input_shape)),
         "backend": backend, "file_precision": "int8" if precision == "int8" else "fp32",
     }
-    import transformers
-
     built_from = {
         "weights": (fingerprint or (lambda: weights_fingerprint(model)))(),
-        "torch": torch.__version__, "transformers": transformers.__version__,
+        "torch": torch.__version__, "transformers": _transformers_version(),
         "backend_version": module.__version__, "opset": ONNX_OPSET,
     }
     if backend == "onnxruntime":
