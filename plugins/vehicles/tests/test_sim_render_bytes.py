@@ -55,7 +55,7 @@ def reference_render(r, camera, T_world_camera):
         prim = out["primitive_ids"][sel].astype(np.intp)
         cos_view = np.einsum("ij,ij->i", out["primitive_normals"][sel], d)
         sun = np.where(cos_view < 0, r.sun_front[prim], r.sun_back[prim])
-        light = R._AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
+        light = 0.42 + 0.4 * sun + 0.25 * np.abs(cos_view)
         light *= 255.0 / (1.0 + (th * (1.0 / 14.0)) ** 2)
         light *= reference_sample(r.textures, r.tables, prim, p)
         rgb[sel] = r.tables["color"][prim] * light[:, None]

@@ -95,6 +95,22 @@ class DoorFrameObstacle(SimSection):
 Obstacle = Annotated[Union[BoxObstacle, ColumnObstacle, DoorFrameObstacle], Field(discriminator="kind")]
 
 
+class AppearanceParams(SimSection):
+    """``vehicle.world.appearance``: randomised worlds (off by default: the fixed look and shapes).
+
+    On, each world seed draws its own textures, colours and lighting (sim/appearance.py) and,
+    with ``shapes``, its own hallway width and height and obstacles (sim/worlds.py); the ranges
+    are in docs/simulator.md. For training data (seeds 0-999) and held-out evaluation (1000 up).
+    """
+
+    randomize: bool = Field(False, description="Draw the world's look (and shapes) from its seed.")
+    shapes: bool = Field(
+        True, description="With randomize: also draw width_m, height_m and the random boxes, columns and door frames "
+        "(replacing world.width_m, height_m, random_obstacles; explicit obstacles stay)."
+    )
+    seed: Optional[int] = Field(None, ge=0, description="Seed of the draw (default: the world seed).")
+
+
 class WorldParams(SimSection):
     """``vehicle.world``: a procedural family or a mesh file."""
 
@@ -125,6 +141,7 @@ class WorldParams(SimSection):
     )
     texture: Literal["textured", "white-walls"] = Field("textured", description="Surface look; white-walls is low texture.")
     seed: Optional[int] = Field(None, ge=0, description="World seed (default: the run seed).")
+    appearance: AppearanceParams = AppearanceParams()
 
     @field_validator("hall_size_m")
     @classmethod

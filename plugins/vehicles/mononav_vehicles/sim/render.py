@@ -16,15 +16,12 @@ import numpy as np
 
 from mononav_core.camera import CameraModel
 
+from .appearance import Appearance
 from .block_depth import BlockDepth, supports
 from .scene import WorldScene
 from .worlds import CEILING, FLOOR, OBSTACLE, WALL
 
-_LIGHT = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0])
-_AMBIENT = 0.42
-
-
-TEXEL_M = 0.02
+TEXEL_M = Appearance.texel_m  # of the fixed look; a randomised world draws its own
 TILE_TEXELS = 512  # textures repeat every 10.24 m; each surface starts at its own random offset
 
 
@@ -70,32 +67,39 @@ class SurfaceTextures:
     """Albedo (RGB in [0, 1]) of hit points from material, surface and world position.
 
     The patterns (floor tiles, wall noise, ceiling panels, obstacle checkers) are baked once
-    into wrapping tiles at 2 cm per texel and sampled bilinearly per pixel.
+    into wrapping tiles at ``appearance.texel_m`` (2 cm) per texel and sampled bilinearly per
+    pixel. Every constant comes from ``appearance`` (sim/appearance.py); the default is the
+    simulator's fixed look.
     """
 
-    def __init__(self, style: str, seed: int, n_surfaces: int):
+    def __init__(self, style: str, seed: int, n_surfaces: int, appearance: Appearance = Appearance()):
         self.style = style
+        self.appearance = a = appearance
+        self.texel_m = a.texel_m
         white = style == "white-walls"
         salt = int(seed) % 1_000_003
         n = TILE_TEXELS
         rng = np.random.default_rng([seed, 0x7E47])
         contrast = 0.35 if white else 1.0
-        floor = 0.45 + contrast * (0.25 * _tile_ids(n, 32, salt + 1) + 0.18 * periodic_value_noise(128, salt + 2) - 0.2)
-        floor -= 0.25 * contrast * _grid(n, 32, 1)
+        # The expressions keep the fixed look's order of float operations (default worlds: same bytes).
+        floor = a.floor_base + contrast * (
+            a.floor_tile_amplitude * _tile_ids(n, a.floor_tile_period, salt + 1)
+            + a.floor_noise_amplitude * periodic_value_noise(a.floor_noise_cells, salt + 2)
+            + a.floor_offset
+        )
+        floor -= a.floor_grout * contrast * _grid(n, a.floor_tile_period, a.floor_grout_texels)
         if white:
             wall = 0.9 + 0.015 * periodic_value_noise(8, salt + 3)
         else:
-            wall = (
-                0.55
-                + 0.25 * periodic_value_noise(8, salt + 3)
-                + 0.16 * periodic_value_noise(32, salt + 4)
-                + 0.08 * periodic_value_noise(128, salt + 5)
-            )
-        ceiling = 0.85 - (0.03 if white else 0.25) * _grid(n, 32, 2)
+            wall = a.wall_base
+            for octave, (cells, amplitude) in enumerate(a.wall_noise):
+                wall = wall + amplitude * periodic_value_noise(cells, salt + 3 + octave)
+        ceiling = a.ceiling_base - (0.03 if white else a.ceiling_joint) * _grid(n, a.ceiling_panel_period, a.ceiling_joint_texels)
         if not white:
-            ceiling = ceiling + 0.08 * periodic_value_noise(32, salt + 6)
-        checker = ((np.arange(n)[:, None] // 8 + np.arange(n)[None, :] // 8) % 2).astype(np.float32)
-        obstacle = 0.6 + 0.2 * checker + 0.2 * periodic_value_noise(64, salt + 7)
+            ceiling = ceiling + a.ceiling_noise_amplitude * periodic_value_noise(a.ceiling_noise_cells, salt + 6)
+        k = a.obstacle_checker_texels
+        checker = ((np.arange(n)[:, None] // k + np.arange(n)[None, :] // k) % 2).astype(np.float32)
+        obstacle = a.obstacle_base + a.obstacle_checker_amplitude * checker + a.obstacle_noise_amplitude * periodic_value_noise(a.obstacle_noise_cells, salt + 7)
         # One atlas of the four tiles, each with a 1-texel wrapped border so that bilinear
         # sampling never blends two materials: a single cv2.remap textures the whole image.
         padded = [np.pad(np.asarray(t, np.float32), 1, mode="wrap") for t in (floor, wall, ceiling, obstacle)]
@@ -103,14 +107,14 @@ class SurfaceTextures:
         m = max(n_surfaces, 1)
         self.n_surfaces = m
         self.offset_texels = rng.uniform(0, n, (m, 2)).astype(np.float32)
-        wall_tint = np.clip(rng.normal([0.80, 0.76, 0.68], 0.07, (m, 3)), 0.3, 1.0)
+        wall_tint = np.clip(rng.normal(list(a.wall_tint_mean), a.wall_tint_std, (m, 3)), 0.3, 1.0)
         if white:
             wall_tint[:] = 0.97
         colors = np.empty((4, m, 3), np.float32)
-        colors[FLOOR] = (0.92, 0.85, 0.75)
+        colors[FLOOR] = a.floor_color
         colors[WALL] = wall_tint
-        colors[CEILING] = (0.95, 0.95, 0.93)
-        colors[OBSTACLE] = rng.uniform(0.15, 0.9, (m, 3))
+        colors[CEILING] = a.ceiling_color
+        colors[OBSTACLE] = rng.uniform(*a.obstacle_color_range, (m, 3))
         self.colors = colors.reshape(-1, 3)
 
     def primitive_tables(self, material: np.ndarray, surface: np.ndarray, normals: np.ndarray) -> dict:
@@ -119,7 +123,7 @@ class SurfaceTextures:
         ``u_is_x``/``v_is_z``: which world axes span the triangle's texture plane (the two
         across its dominant normal direction); ``base_u``/``base_v``: its atlas offsets
         (material tile + the surface's random start); ``color``: RGB tint; ``skirting``: walls
-        get a dark band below 0.1 m.
+        get a dark band at their foot (0.1 m, unless the appearance has none).
         """
         surface = surface % self.n_surfaces
         n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
@@ -134,7 +138,7 @@ class SurfaceTextures:
             "tile_u": (mat * (TILE_TEXELS + 2) + 1).astype(np.float32),
             "base_v": (off[:, 1]).astype(np.float32),
             "color": self.colors[mat * self.n_surfaces + surface].astype(np.float32),
-            "skirting": mat == WALL,
+            "skirting": (mat == WALL) & self.appearance.skirting,
         }
 
     def sample(self, tables: dict, prim: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -142,7 +146,7 @@ class SurfaceTextures:
         triangles ``prim``."""
         px, py, pz = p
         count = len(prim)
-        inv = np.float32(1.0 / TEXEL_M)
+        inv = np.float32(1.0 / self.texel_m)
         u = np.where(tables["u_is_x"][prim], px, py) * inv + tables["base_u"][prim]
         v = np.where(tables["v_is_z"][prim], pz, py) * inv + tables["base_v"][prim]
         u = np.mod(u, np.float32(TILE_TEXELS), out=u) + tables["tile_u"][prim]
@@ -155,22 +159,24 @@ class SurfaceTextures:
             u, v = np.pad(u, (0, pad)), np.pad(v, (0, pad))
         g = cv2.remap(self.atlas, u.reshape(rows, w), v.reshape(rows, w), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         g = g.ravel()[:count]
-        skirting = tables["skirting"][prim] & (pz < 0.1)
-        g[skirting] = 0.35
+        skirting = tables["skirting"][prim] & (pz < self.appearance.skirting_height_m)
+        g[skirting] = self.appearance.skirting_value
         return g
 
 
 class Renderer:
     """Renders depth and RGB of a :class:`WorldScene` for any camera at any pose."""
 
-    def __init__(self, scene: WorldScene, texture_style: str = "textured", seed: int = 0, depth_block_px: int = 1):
+    def __init__(self, scene: WorldScene, texture_style: str = "textured", seed: int = 0, depth_block_px: int = 1,
+                 appearance: Appearance = Appearance()):
         self.scene = scene
         # depth_block_px > 1: pinhole depth from a cast of block corners, exact on planar blocks
         self._blocks = BlockDepth(depth_block_px) if depth_block_px > 1 else None
         world = scene.world
         self.material = world.material
         self.surface = world.surface_id
-        self.textures = SurfaceTextures(texture_style, seed, int(world.surface_id.max()) + 1)
+        self.appearance = appearance
+        self.textures = SurfaceTextures(texture_style, seed, int(world.surface_id.max()) + 1, appearance)
         v = world.vertices_m.astype(np.float64)
         f = world.triangles
         normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
@@ -178,8 +184,12 @@ class Renderer:
         unit = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         # Light from the ceiling, for each side of each triangle (which side the camera sees
         # is decided per pixel).
-        self.sun_front = np.clip(unit @ _LIGHT, 0, 1).astype(np.float32)
-        self.sun_back = np.clip(-unit @ _LIGHT, 0, 1).astype(np.float32)
+        light = np.asarray(appearance.light_direction, dtype=np.float64)
+        light = light / np.linalg.norm(light)
+        self.sun_front = np.clip(unit @ light, 0, 1).astype(np.float32)
+        self.sun_back = np.clip(-unit @ light, 0, 1).astype(np.float32)
+        self._gain = 255.0 * appearance.exposure
+        self._inv_falloff_m = 1.0 / appearance.falloff_m
         self._rays: dict[CameraModel, np.ndarray] = {}
         self.timing_s: dict[str, float] = defaultdict(float)
         self.rays_cast = 0
@@ -244,8 +254,9 @@ class Renderer:
             prim = out["primitive_ids"][sel].astype(np.intp)
             cos_view = np.einsum("ij,ij->i", out["primitive_normals"][sel], d)
             sun = np.where(cos_view < 0, self.sun_front[prim], self.sun_back[prim])
-            light = _AMBIENT + 0.4 * sun + 0.25 * np.abs(cos_view)
-            light *= 255.0 / (1.0 + (th * (1.0 / 14.0)) ** 2)  # dimmer far away, a depth cue of real corridors
+            a = self.appearance
+            light = a.ambient + a.directional * sun + a.view_facing * np.abs(cos_view)
+            light *= self._gain / (1.0 + (th * self._inv_falloff_m) ** 2)  # dimmer far away, a depth cue of real corridors
             light *= self.textures.sample(self.tables, prim, p)
             shaded = np.take(self.tables["color"], prim, axis=0)  # a row gather, faster than [prim]
             shaded *= light[:, None]

@@ -58,6 +58,7 @@ class SimVehicle(Vehicle):
 
     def __init__(self, params: Optional[SimParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
+        from .appearance import Appearance, draw_appearance
         from .artifacts import AnalogArtifacts
         from .render import Renderer
         from .scene import WorldScene
@@ -78,7 +79,11 @@ class SimVehicle(Vehicle):
         else:
             self._render_camera = self._camera
         self._T_body_camera = camera_mount(math.radians(p.camera.pitch_down_deg))
-        self.renderer = Renderer(self.scene, p.world.texture, self.seed, p.resolved_ground_truth_block_px())
+        look = p.world.appearance
+        # A randomised world draws its look from its seed (default: the world seed); else the fixed look.
+        self.appearance = (draw_appearance(look.seed if look.seed is not None else self.seed, p.world.family) if look.randomize
+                           else Appearance())
+        self.renderer = Renderer(self.scene, p.world.texture, self.seed, p.resolved_ground_truth_block_px(), self.appearance)
         self.artifacts = AnalogArtifacts(p.camera.artifacts, self.seed)
         self.dynamics = HoverDynamics(p.dynamics)
         self.radius_m = p.body_radius_m
@@ -245,6 +250,12 @@ class SimVehicle(Vehicle):
     def close(self) -> None:
         self._closed = True
         self._pending.clear()
+
+    def render_frame(self, T_world_camera: np.ndarray, frame_index: int) -> np.ndarray:
+        """The camera image (with this vehicle's artifacts) at a TRUE camera pose, as ``observe()``
+        renders it; for data generation, which places the camera without flying."""
+        image, _ = self.renderer.render_resized(self._camera, self._render_camera, T_world_camera)
+        return self.artifacts.apply(image, frame_index)
 
     # -- ground truth -------------------------------------------------------------------------
     def render_depth(self, camera: CameraModel, T_world_camera: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ obstacle) and a surface id, which the renderer uses to texture it.
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass
 from typing import Optional
 
@@ -248,8 +249,12 @@ def _dead_end(b, p: WorldParams, L):
     return (L + room / 2, 0.0), ((-BACK_SPACE_M, -W / 2), (L, W / 2))
 
 
-def _random_obstacles(b, p: WorldParams, L, rng, area):
-    """Boxes and columns along the main corridor, always leaving ``obstacle_passage_m`` free on one side."""
+def _random_obstacles(b, p: WorldParams, L, rng, area, varied: bool = False, keep_clear_x=()):
+    """Boxes and columns along the main corridor, always leaving ``obstacle_passage_m`` free on one side.
+
+    ``varied`` (randomised worlds): boxes get independent length, width and height (else cubes of
+    0.3-0.6 m footprint); ``keep_clear_x``: positions (door frames) no obstacle may stand beside.
+    """
     W = p.width_m
     lo, hi = area
     x_end = min(hi[0], L) - 1.0 if L > 0 else hi[0] - 1.0
@@ -259,18 +264,26 @@ def _random_obstacles(b, p: WorldParams, L, rng, area):
     passage = p.obstacle_passage_m
     last_x = -np.inf
     for x in np.sort(rng.uniform(2.0, x_end, p.random_obstacles)):
-        size = rng.uniform(0.3, 0.6)
-        reach = size / math.sqrt(2.0)  # half-diagonal: a box turned by any yaw stays within it
+        if varied:
+            footprint = rng.uniform(0.3, 0.9, 2)
+            size = float(footprint.max())
+            reach = float(np.hypot(*footprint)) / 2
+        else:
+            size = rng.uniform(0.3, 0.6)
+            reach = size / math.sqrt(2.0)  # half-diagonal: a box turned by any yaw stays within it
         # Offset |y| toward one wall so the far side keeps the passage: half + |y| - reach >= passage.
         lo_y, hi_y = max(0.0, passage - half + reach), half - reach
         side = rng.choice([-1.0, 1.0])
         # Two obstacles side by side could close the corridor: keep them apart along x.
-        if lo_y > hi_y or x - last_x < 2 * reach + 0.6:
+        if lo_y > hi_y or x - last_x < 2 * reach + 0.6 or any(abs(x - d) < reach + 0.6 for d in keep_clear_x):
             continue
         last_x = x
         y = side * rng.uniform(lo_y, hi_y)
         if rng.random() < 0.5:
-            b.column((x, y), size / 2, p.height_m)
+            b.column((x, y), (float(footprint.min()) if varied else size) / 2, p.height_m)
+        elif varied:
+            h = rng.uniform(0.4, 1.8)
+            b.box((x, y, h / 2), (footprint[0], footprint[1], h), rng.uniform(0, np.pi), OBSTACLE)
         else:
             h = rng.uniform(0.5, 1.4)
             b.box((x, y, h / 2), (size, size, h), rng.uniform(0, np.pi), OBSTACLE)
@@ -302,10 +315,62 @@ def _explicit_obstacles(b, p: WorldParams, mirror: bool):
                 b.box((c[0], c[1], ob.opening_height_m + lintel / 2), (ob.depth_m, ob.opening_width_m, lintel), yaw, WALL)
 
 
+# Ranges of randomised shapes (docs/simulator.md, "Randomised worlds").
+RANDOM_WIDTH_M = (1.6, 4.0)
+RANDOM_HEIGHT_M = (2.2, 3.5)
+RANDOM_OBSTACLES = (0, 6)  # boxes and columns along the main corridor
+RANDOM_DOOR_FRAMES = (0, 2)
+RANDOM_HALL_COLUMNS = (4, 16)
+
+
+def randomized_shape(p: WorldParams, seed: int) -> WorldParams:
+    """``p`` with its shape drawn from ``seed`` (``appearance.randomize`` with ``shapes``).
+
+    Draws the hallway width and height, the arm length, the curve, the open hall's size and
+    columns, the number of random obstacles (boxes of independent sides and columns) and door
+    frames across the main corridor. Door openings are at least ``obstacle_passage_m`` wide, so
+    a randomised world stays as navigable as its family; explicit obstacles are kept.
+    """
+    rng = np.random.default_rng([int(seed), zlib.crc32(p.family.encode("utf-8")), 0x5A9E])  # families of a seed differ
+    u = rng.uniform
+    width = u(*RANDOM_WIDTH_M)
+    height = u(*RANDOM_HEIGHT_M)
+    update = {
+        "width_m": width,
+        "height_m": height,
+        "branch_length_m": u(5.0, 8.0),
+        "curve_radius_m": u(max(4.0, width / 2 + 0.5), 9.0),
+        "curve_angle_deg": u(60.0, 120.0),
+        "hall_size_m": [u(12.0, 18.0), u(10.0, 16.0)],
+        "columns": int(rng.integers(RANDOM_HALL_COLUMNS[0], RANDOM_HALL_COLUMNS[1] + 1)),
+        "column_radius_m": u(0.12, 0.35),
+        "random_obstacles": int(rng.integers(RANDOM_OBSTACLES[0], RANDOM_OBSTACLES[1] + 1)),
+    }
+    doors = []
+    L = p.length_m if p.length_m is not None else DEFAULT_LENGTH_M[p.family]
+    widest = width - 0.3  # posts of at least 0.15 m
+    narrowest = max(0.9, p.obstacle_passage_m)
+    n_doors = int(rng.integers(RANDOM_DOOR_FRAMES[0], RANDOM_DOOR_FRAMES[1] + 1))
+    if p.family != "open-hall-columns" and L - 1.0 > 1.5 and widest >= narrowest:
+        for x in np.sort(u(1.5, L - 1.0, n_doors)):
+            if doors and x - doors[-1].center_xy_m[0] < 1.5:
+                continue
+            doors.append(DoorFrameObstacle(
+                kind="door-frame", center_xy_m=[float(x), 0.0], opening_width_m=u(narrowest, widest),
+                opening_height_m=u(1.9, min(2.3, height - 0.15)), depth_m=u(0.1, 0.3),
+            ))
+    update["obstacles"] = list(p.obstacles) + doors
+    return p.model_copy(update=update)
+
+
 def build_world(p: WorldParams, seed: int) -> World:
     """The world a config describes: a mesh file or a seeded procedural family."""
     if p.mesh_path is not None:
         return load_mesh_world(p.mesh_path, p.mesh_up_axis, p)
+    shaped = p.appearance.randomize and p.appearance.shapes
+    n_explicit = len(p.obstacles)
+    if shaped:
+        p = randomized_shape(p, p.appearance.seed if p.appearance.seed is not None else seed)
     rng = np.random.default_rng([seed, 0x57A1D])
     b = _Builder()
     L = p.length_m if p.length_m is not None else DEFAULT_LENGTH_M[p.family]
@@ -328,7 +393,8 @@ def build_world(p: WorldParams, seed: int) -> World:
     else:  # pragma: no cover - the Literal type rules this out
         raise ValueError(f"unknown world family {family!r}")
     if p.random_obstacles:
-        _random_obstacles(b, p, L, rng, area)
+        doors_x = [ob.center_xy_m[0] for ob in p.obstacles[n_explicit:]]
+        _random_obstacles(b, p, L, rng, area, varied=shaped, keep_clear_x=doors_x)
     _explicit_obstacles(b, p, mirror)
     start = tuple(p.start_xy_m) if p.start_xy_m is not None else (0.0, 0.0)
     # an explicit start is given in the final (mirrored) frame: un-mirror it before build()
