@@ -7,7 +7,9 @@
   as a live source, not a file.
 - :class:`SimRenderSource`: the simulator's renderer (sim/render.py) drawing a sim world at the
   pose the autopilot reports, at the sim camera's frame rate and latency; with the stand-in,
-  whose estimate is its truth, that is what a camera on it would see.
+  whose estimate is its truth, that is what a camera on it would see, and it also knows the
+  ground truth (the pose each frame was rendered at, exact depth of any view), so the weight-free
+  oracle depth of the default config can run over MAVLink too.
 
 Both deliver :class:`~mononav_vehicles.crazyflie.camera_source.CapturedFrame`.
 """
@@ -83,7 +85,9 @@ class SimRenderSource:
         self._period_s = 1.0 / params.camera.frame_rate_hz
         self._latency_s = params.camera.latency_s
         self._latest: Optional[CapturedFrame] = None
+        self._latest_T_world_body: Optional[np.ndarray] = None
         self._lock = threading.Lock()
+        self._render_lock = threading.Lock()  # the camera thread and render_depth share one renderer
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self.source = f"sim:{self.world.name}"
@@ -113,11 +117,13 @@ class SimRenderSource:
                 T_world_body = self._pose_at(captured_s)
                 if T_world_body is not None:
                     T_sim_camera = self.T_simworld_world @ T_world_body @ self._T_body_camera
-                    image, _ = self._renderer.render_resized(self.camera, self._render_camera, T_sim_camera)
+                    with self._render_lock:
+                        image, _ = self._renderer.render_resized(self.camera, self._render_camera, T_sim_camera)
                     # Delivered latency_s after capture (or when rendered, if that took longer).
                     self._stop.wait(max(0.0, captured_s + self._latency_s - self._clock()))
                     with self._lock:
                         self._latest = CapturedFrame(image, captured_s, index)
+                        self._latest_T_world_body = T_world_body
                     index += 1
                 next_capture += self._period_s
                 delay = next_capture - time.monotonic()
@@ -131,6 +137,16 @@ class SimRenderSource:
     def latest(self) -> Optional[CapturedFrame]:
         with self._lock:
             return self._latest
+
+    def latest_with_pose(self) -> tuple[Optional[CapturedFrame], Optional[np.ndarray]]:
+        """The newest frame and the body pose (our world) it was rendered at: its ground truth."""
+        with self._lock:
+            return self._latest, self._latest_T_world_body
+
+    def render_depth(self, camera, T_world_camera: np.ndarray) -> np.ndarray:
+        """Exact z-depth (HxW float32, NaN on no hit) of any camera at a pose in our world."""
+        with self._render_lock:
+            return self._renderer.depth(camera, self.T_simworld_world @ np.asarray(T_world_camera, dtype=np.float64))
 
     def wait_first(self, timeout_s: float) -> CapturedFrame:
         deadline = time.monotonic() + timeout_s

@@ -31,8 +31,8 @@ import numpy as np
 from mononav_core.camera import CameraModel, camera_from_spec, load_intrinsics_json
 from mononav_core.errors import ConfigError
 from mononav_core.frames import camera_mount
-from mononav_core.interfaces import Context, SetpointLimits, Vehicle
-from mononav_core.types import Frame, Observation, Setpoint, StepEvents, VehicleState
+from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehicle
+from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
 from ..crazyflie.safety import BatteryMonitor, Geofence, staleness
 from . import health
@@ -50,6 +50,8 @@ class MavlinkVehicle(Vehicle):
     """Any MAVLink multicopter running ArduPilot or PX4 (see docs/mavlink.md)."""
 
     Params = MavlinkParams
+    # Ground truth only while a sim camera renders the images (the built vehicle says which).
+    provides = frozenset({GROUND_TRUTH})
 
     @classmethod
     def combination_test_params(cls):
@@ -78,6 +80,7 @@ class MavlinkVehicle(Vehicle):
             self._camera = self._sim_camera.camera
         else:
             self._camera = self._load_camera(p)
+        self.provides = frozenset({GROUND_TRUTH}) if self._sim_camera is not None else frozenset()
         self._lock = threading.RLock()
         self._standin = None
         self._link = None
@@ -380,17 +383,28 @@ class MavlinkVehicle(Vehicle):
 
     def observe(self) -> Observation:
         state = self._state()
-        captured = self._frames.latest() if self._frames is not None else None
+        rendered_T_world_body = None
+        if self._frames is None:
+            captured = None
+        elif self._frames is self._sim_camera:
+            captured, rendered_T_world_body = self._sim_camera.latest_with_pose()
+        else:
+            captured = self._frames.latest()
         if captured is None or captured.index == self._last_capture_index:
             return Observation(state)
         self._last_capture_index = captured.index
+        # Posed like any camera: the estimate interpolated at the frame's time.
         T_world_body = self._link.history.T_world_body_at(captured.time_s)
         if T_world_body is None:
             T_world_body = state.T_world_body
         frame = Frame(captured.image, self._camera, captured.time_s, T_world_body @ self._T_body_camera,
                       index=self._frames_delivered)
         self._frames_delivered += 1
-        return Observation(state, frame)
+        ground_truth = None
+        if rendered_T_world_body is not None:
+            ground_truth = GroundTruth(rendered_T_world_body, rendered_T_world_body @ self._T_body_camera, None,
+                                       self._sim_camera.render_depth)
+        return Observation(state, frame, ground_truth=ground_truth)
 
     # -- safety ---------------------------------------------------------------------------------------------
     def _link_problem(self) -> Optional[str]:
