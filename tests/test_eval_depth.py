@@ -70,3 +70,12 @@ def test_max_depth_must_be_positive(tmp_path):
     args = argparse.Namespace(config=tmp_path / "x.yaml", overrides=[], frames=1, json=True, max_depth_m=0.0)
     with pytest.raises(InputError, match="--max-depth-m"):
         eval_depth._cmd(args)
+
+
+def test_near_and_far_split_the_evaluated_pixels_at_two_metres(tmp_path, capsys):
+    report = run_eval(tmp_path, capsys, "zoedepth")
+    near, far, whole = report["metrics_near"], report["metrics_far"], report["metrics"]
+    assert report["near_m"] == 2.0
+    assert near["pixels"] + far["pixels"] == whole["pixels"] and near["pixels"] > 0 and far["pixels"] > 0
+    # the ZoeDepth-like error model over-reads the near field (docs/perception.md)
+    assert near["rel"] > far["rel"]

@@ -25,6 +25,8 @@ from ..interfaces import GROUND_TRUTH
 # ZoeDepth's NYU evaluation ignores ground truth beyond 10 m (max_depth_eval in its config), the
 # range of the Kinect it was trained on; the paper's Table 1 uses ZoeDepth's metrics.
 DEFAULT_MAX_DEPTH_M = 10.0
+# Near vs far: the near field is where the planner's margin is decided (c = 0.5 m at 0.5 m/s).
+NEAR_M = 2.0
 
 
 class DepthEvaluation:
@@ -35,6 +37,8 @@ class DepthEvaluation:
         self.min_depth_m = min_depth_m
         self.max_depth_m = max_depth_m
         self.overall = DepthMetricsAccumulator()
+        self.near = DepthMetricsAccumulator()
+        self.far = DepthMetricsAccumulator()
         self.per_view: dict[int, DepthMetricsAccumulator] = {}
         self.frames = 0
         self.views_without_ground_truth = 0
@@ -51,6 +55,12 @@ class DepthEvaluation:
             gt[~retargeter.valid_mask(view.view_index)] = np.nan
             m = compute_depth_metrics(depth.depth_m, gt, view.camera, self.min_depth_m, self.max_depth_m)
             self.overall.add(m)
+            with np.errstate(invalid="ignore"):
+                near = gt < NEAR_M
+            self.near.add(compute_depth_metrics(depth.depth_m, np.where(near, gt, np.nan), None,
+                                                self.min_depth_m, self.max_depth_m))
+            self.far.add(compute_depth_metrics(depth.depth_m, np.where(near, np.nan, gt), None,
+                                               self.min_depth_m, self.max_depth_m))
             self.per_view.setdefault(view.view_index, DepthMetricsAccumulator()).add(m)
         self.frames += 1
         if self.max_frames is not None and self.frames >= self.max_frames:
@@ -63,6 +73,9 @@ class DepthEvaluation:
             "views_without_ground_truth": self.views_without_ground_truth,
             "views_without_overlap": self.overall.images_without_overlap,
             "metrics": self.overall.mean().as_dict(),
+            "near_m": NEAR_M,
+            "metrics_near": self.near.mean().as_dict(),
+            "metrics_far": self.far.mean().as_dict(),
             "per_view": {int(i): acc.mean().as_dict() for i, acc in sorted(self.per_view.items())},
         }
 
@@ -124,9 +137,11 @@ def _cmd(args) -> int:
     m = report["metrics"]
     print(f"depth {report['depth']} on {report['vehicle']}: {report['frames']} frames, {report['views_evaluated']} views "
           f"(yaw {report['views_yaw_deg']}), ground truth <= {report['max_depth_m']:g} m, run ended by: {report['run_outcome']}")
-    print(f"{'metric':<8} {'value':>8} {'paper ZoeDepth (MAV)':>22}")
+    near, far = report["metrics_near"], report["metrics_far"]
+    print(f"{'metric':<8} {'value':>8} {'paper ZoeDepth (MAV)':>22} {f'< {NEAR_M:g} m':>9} {f'>= {NEAR_M:g} m':>9}")
     for key in ("delta1", "delta2", "delta3", "rel", "rmse_m", "log10", "pcd_m"):
-        print(f"{key:<8} {_fmt(m[key]):>8} {_fmt(PAPER_ZOEDEPTH_MAV[key]):>22}")
+        split = f" {_fmt(near[key]):>9} {_fmt(far[key]):>9}" if key != "pcd_m" else ""
+        print(f"{key:<8} {_fmt(m[key]):>8} {_fmt(PAPER_ZOEDEPTH_MAV[key]):>22}{split}")
     print(f"{'coverage':<8} {_fmt(m['coverage']):>8}   (share of valid ground-truth pixels with an estimate)")
     return 0
 

@@ -210,3 +210,40 @@ class TestCompactDepthContract(DepthEstimatorContract):
         root, result = trained
         return lambda: CompactDepthEstimator(
             CompactDepthEstimator.Params(checkpoint=str(result.model_dir), backend="torch", warmup_runs=0), Context())
+
+
+def _fused(trained, **params):
+    root, result = trained
+    return CompactDepthEstimator(CompactDepthEstimator.Params(
+        checkpoint=str(result.model_dir), backend="torch", warmup_runs=0, stereo={"resolution": [48, 32]}, **params), Context())
+
+
+def test_stereo_matches_correct_the_network_scale_within_its_bound(trained):
+    est = _fused(trained, min_stereo_pixels=10)
+    network = np.full(CAMERA.shape, 2.0, np.float32)
+    stereo = np.full(CAMERA.shape, np.nan, np.float32)
+    stereo[:5, :] = 2.4  # 240 matched pixels read 20 % farther
+    np.testing.assert_allclose(est._fuse(network, stereo), 2.4, rtol=1e-6)
+    stereo[:5, :] = 4.0  # a 2x disagreement is bounded by max_scale_correction (1.3)
+    np.testing.assert_allclose(est._fuse(network, stereo), 2.6, rtol=1e-6)
+    stereo[:5, :] = np.nan
+    stereo[0, :3] = 9.0  # too few matches: the network's depth as it is
+    np.testing.assert_array_equal(est._fuse(network, stereo), network)
+
+
+def test_replace_fusion_keeps_the_stereo_depth_where_it_matched(trained):
+    est = _fused(trained, min_stereo_pixels=10, fusion="replace")
+    network = np.full(CAMERA.shape, 2.0, np.float32)
+    stereo = np.full(CAMERA.shape, np.nan, np.float32)
+    stereo[:5, :] = np.linspace(2.2, 2.6, CAMERA.width, dtype=np.float32)
+    out = est._fuse(network, stereo)
+    np.testing.assert_array_equal(out[:5], stereo[:5])
+    np.testing.assert_allclose(out[5:], 2.0 * np.median(stereo[:5] / 2.0), rtol=1e-6)
+
+
+def test_with_stereo_the_first_view_without_history_still_has_depth(trained):
+    est = _fused(trained)
+    assert est.history_frames == 8
+    image, _ = pair(np.random.default_rng(4))
+    depth = est.estimate(View(image, CAMERA, np.eye(4), 0.0), ()).depth_m
+    assert np.isfinite(depth).all() and est.last_scale == 1.0

@@ -6,6 +6,12 @@ model folder that ``mononav train-depth`` wrote (``OUT/model``). The input camer
 the model was trained for (read from its model.json), so ``retarget.camera: auto`` renders the
 views the network expects.
 
+With ``stereo`` (the ``multiview`` estimator's parameters) the network is fused with plane-sweep
+stereo on the same view: the network gives depth everywhere (so the flight is never blind, even
+turning in place where stereo has no parallax), and where stereo finds confirmed matches its
+metric depth corrects the network's per-frame scale (``fusion: scale``, the median ratio, bounded
+by ``max_scale_correction``) and, with ``fusion: replace``, also replaces the network's values.
+
 Backends: the same inference path as the transformers estimators (``inference_backends``):
 torch eager, or an ONNX export run by ONNX Runtime or OpenVINO, cached by what it was exported
 from. ``backend: auto`` takes OpenVINO when installed (the fastest on CPU here,
@@ -26,6 +32,7 @@ from mononav_core.interfaces import Context, DepthEstimator, Params
 from mononav_core.types import DepthImage, View
 
 from ..common import check_view_image
+from ..multiview import MultiViewParams
 from .artifact import read_model_folder, shipped_model_dir
 
 __all__ = ["CompactParams", "CompactDepthEstimator", "resolve_backend"]
@@ -47,6 +54,15 @@ class CompactParams(Params):
     cache_dir: Optional[str] = Field(
         None, description="Folder of exported networks (default $MONONAV_CACHE_DIR/depth-export or ~/.cache/mononav/depth-export)."
     )
+    stereo: Optional[MultiViewParams] = Field(
+        None, description="Fuse with multiview plane-sweep stereo on the same views (its parameters; {} for its defaults)."
+    )
+    fusion: Literal["scale", "replace"] = Field(
+        "scale", description="With stereo: scale = correct the network's scale by the stereo matches; replace = also "
+        "take the stereo depth where it has confirmed matches."
+    )
+    max_scale_correction: float = Field(1.3, ge=1.0, le=3.0, description="With stereo: bound of the per-frame scale factor.")
+    min_stereo_pixels: int = Field(200, ge=1, description="With stereo: fewer confirmed matches than this leave the network's depth as it is.")
 
 
 def resolve_backend(backend: str) -> str:
@@ -103,6 +119,13 @@ class CompactDepthEstimator(DepthEstimator):
         )
         for _ in range(p.warmup_runs):
             self._predict(np.zeros((cam.height, cam.width, 3), np.uint8))
+        self.stereo = None
+        if p.stereo is not None:
+            from ..multiview import MultiViewStereoDepth
+
+            self.stereo = MultiViewStereoDepth(p.stereo, self.context)
+            self.history_frames = self.stereo.history_frames
+        self.last_scale = 1.0
 
     @property
     def input_camera(self) -> PinholeCamera:
@@ -124,7 +147,22 @@ class CompactDepthEstimator(DepthEstimator):
             )
         depth = self._predict(image)
         depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
+        if self.stereo is not None:
+            depth = self._fuse(depth, self.stereo.estimate(view, history).depth_m)
         return DepthImage(depth, view.camera)
+
+    def _fuse(self, network_m: np.ndarray, stereo_m: np.ndarray) -> np.ndarray:
+        p = self.params
+        matched = np.isfinite(stereo_m) & np.isfinite(network_m)
+        self.last_scale = 1.0
+        if int(matched.sum()) < p.min_stereo_pixels:
+            return network_m
+        ratio = float(np.median(stereo_m[matched] / network_m[matched]))
+        self.last_scale = float(np.clip(ratio, 1.0 / p.max_scale_correction, p.max_scale_correction))
+        out = network_m * np.float32(self.last_scale)
+        if p.fusion == "replace":
+            out[matched] = stereo_m[matched]
+        return out.astype(np.float32)
 
 
 def _PredictedDepth(network):
