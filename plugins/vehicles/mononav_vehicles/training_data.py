@@ -208,7 +208,7 @@ def world_params(sim_params, job: WorldJob):
 
 
 def record_world(sim_params, job: WorldJob, out_dir: Path, frames: int, view_camera: PinholeCamera,
-                 interpolation: str = "linear", views_pitch_deg: float = 0.0) -> dict:
+                 interpolation: str = "linear", views_pitch_deg: float = 0.0, jpeg_quality: int = 95) -> dict:
     """Write one world's recording to ``out_dir/<name>`` (via ``<name>.partial``); its summary."""
     from mononav_core.datasets.mononav import MonoNavWriter
     from mononav_core.interfaces import Context
@@ -229,7 +229,7 @@ def record_world(sim_params, job: WorldJob, out_dir: Path, frames: int, view_cam
     uncovered = ~retargeter.valid_mask(0)
     rng = np.random.default_rng([job.seed, zlib.crc32(job.family.encode("utf-8")), 0x7DA7A])
     poses = sample_poses(sim.scene, frames, rng, name=job.name)
-    writer = MonoNavWriter(partial)
+    writer = MonoNavWriter(partial, jpeg_quality)
     writer.write_intrinsics(sim.camera)
     for index, T_world_body in enumerate(poses):
         T_world_camera = T_world_body @ sim.T_body_camera
@@ -280,7 +280,7 @@ def _check_out_dir(out: Path) -> None:
         raise InputError(f"--out {out}: a non-empty folder without {MANIFEST}; give a new folder or one this command wrote")
 
 
-def _settings(sim_params, frames: int, view_camera: PinholeCamera, artifacts: str, retarget) -> dict:
+def _settings(sim_params, frames: int, view_camera: PinholeCamera, artifacts: str, retarget, jpeg_quality: int) -> dict:
     """What every world of one DIR must share (checked on resume)."""
     return {
         "frames_per_world": frames,
@@ -290,6 +290,7 @@ def _settings(sim_params, frames: int, view_camera: PinholeCamera, artifacts: st
         "shapes": sim_params.world.appearance.shapes,
         "interpolation": retarget.interpolation,
         "views_pitch_deg": retarget.views_pitch_deg,
+        "jpeg_quality": jpeg_quality,
         "vehicle": sim_params.model_dump(mode="json", exclude={"world": {"family", "seed"}}),
     }
 
@@ -309,7 +310,7 @@ def _command_line(args) -> str:
     """The command that (re)writes this DIR, from the parsed arguments."""
     words = ["mononav", "record-training-data", str(args.config), "--out", str(args.out), "--seeds", args.seeds,
              "--families", args.families, "--frames-per-world", str(args.frames_per_world), "--artifacts", args.artifacts,
-             "--workers", str(args.workers)]
+             "--workers", str(args.workers), "--jpeg-quality", str(args.jpeg_quality)]
     if args.view_camera is not None:
         words += ["--view-camera", args.view_camera]
     for override in args.overrides:
@@ -327,6 +328,9 @@ def run_record_training_data(args) -> int:
     families = parse_families(args.families)
     frames = parse_positive_int(args.frames_per_world, "--frames-per-world")
     workers = parse_positive_int(args.workers, "--workers")
+    jpeg_quality = parse_positive_int(args.jpeg_quality, "--jpeg-quality")
+    if jpeg_quality > 100:
+        raise InputError(f"--jpeg-quality: expected 1-100, got {jpeg_quality}")
     view_camera = parse_view_camera(args.view_camera)
     if args.artifacts not in ARTIFACT_MODES:
         raise InputError(f"--artifacts: expected one of {', '.join(ARTIFACT_MODES)}, got {args.artifacts!r}")
@@ -340,7 +344,7 @@ def run_record_training_data(args) -> int:
     if sim_params.world.mesh_path is not None:
         raise InputError(f"{config.source}: vehicle.world.mesh_path is set; record-training-data draws the procedural families")
 
-    settings = _settings(sim_params, frames, view_camera, args.artifacts, config.retarget)
+    settings = _settings(sim_params, frames, view_camera, args.artifacts, config.retarget, jpeg_quality)
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / MANIFEST
     manifest = {"worlds": {}}
@@ -381,8 +385,8 @@ def run_record_training_data(args) -> int:
     save_manifest()
     t0 = time.perf_counter()
     done_frames = 0
-    task_args = [(sim_params, j, out, frames, view_camera, config.retarget.interpolation, config.retarget.views_pitch_deg)
-                 for j in todo]
+    task_args = [(sim_params, j, out, frames, view_camera, config.retarget.interpolation, config.retarget.views_pitch_deg,
+                  jpeg_quality) for j in todo]
 
     def finished(k: int, info: dict):
         nonlocal done_frames
@@ -435,4 +439,6 @@ def add_command(subparsers) -> None:
     p.add_argument("--artifacts", default="mixed", metavar="on|off|mixed",
                    help="the config's camera artifacts on every world, none, or on half the worlds (default mixed)")
     p.add_argument("--workers", default="1", metavar="N", help="worlds recorded in parallel processes (default 1)")
+    p.add_argument("--jpeg-quality", default="95", metavar="Q",
+                   help="JPEG quality of the raw and view images, 1-100 (default 95, the recorder's; ~90 KB per raw frame)")
     p.set_defaults(func=run_record_training_data)

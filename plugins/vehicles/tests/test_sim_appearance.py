@@ -138,6 +138,15 @@ def test_every_randomised_world_builds_with_a_free_start(family):
         image = image_at(v, x=0.0, y=0.0, z=0.5, yaw=v.world.start_yaw_rad)
         assert image.std() > 3  # a textured view, not a flat fill
         assert v.params.resolved_ground_truth_block_px() == 4  # no drawn feature thinner than 0.1 m
+        if family != "dead-end":  # the dead end's goal is sealed off on purpose
+            v.validate_goal(v.default_goal_world_m)
+
+
+def test_no_drawn_obstacle_covers_the_goal():
+    # seed 1025 once drew a box onto the straight hallway's goal; obstacles now keep 0.5 m from it
+    for seed in range(1000, 1040):
+        v = vehicle({"family": "straight-hallway", "appearance": {"randomize": True}}, seed)
+        v.validate_goal(v.default_goal_world_m)
 
 
 def test_randomised_door_frames_and_obstacles_are_built():

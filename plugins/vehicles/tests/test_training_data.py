@@ -160,6 +160,7 @@ def test_held_out_seeds_are_refused(tmp_path, capsys, seeds):
     (["--frames-per-world", "0"], "--frames-per-world"),
     (["--frames-per-world", "many"], "--frames-per-world"),
     (["--workers", "-1"], "--workers"),
+    (["--jpeg-quality", "101"], "--jpeg-quality"),
     (["--artifacts", "sometimes"], "--artifacts"),
     (["--view-camera", "nokia"], "--view-camera"),
     (["--view-camera", "{width: 3"], "--view-camera"),
@@ -192,3 +193,12 @@ def test_a_config_without_the_simulator_is_refused(tmp_path, capsys):
     code = main(["record-training-data", str(cfg), "--out", str(tmp_path / "o")])
     assert code == 2
     assert "renders the simulator" in one_line_error(capsys)
+
+
+def test_eval_depth_runs_on_a_randomised_held_out_world(capsys):
+    # the documented evaluation of a trained model on worlds training never saw (seeds >= 1000)
+    code = main(["eval-depth", str(CONFIG), "--set", "seed=1000", "--set", "vehicle.world.family=left-turn",
+                 "--frames", "2", "--json"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["views_evaluated"] == 2 and report["metrics"]["coverage"] > 0.9

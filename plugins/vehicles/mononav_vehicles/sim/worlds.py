@@ -249,11 +249,12 @@ def _dead_end(b, p: WorldParams, L):
     return (L + room / 2, 0.0), ((-BACK_SPACE_M, -W / 2), (L, W / 2))
 
 
-def _random_obstacles(b, p: WorldParams, L, rng, area, varied: bool = False, keep_clear_x=()):
+def _random_obstacles(b, p: WorldParams, L, rng, area, varied: bool = False, keep_clear_x=(), keep_clear_xy=()):
     """Boxes and columns along the main corridor, always leaving ``obstacle_passage_m`` free on one side.
 
     ``varied`` (randomised worlds): boxes get independent length, width and height (else cubes of
-    0.3-0.6 m footprint); ``keep_clear_x``: positions (door frames) no obstacle may stand beside.
+    0.3-0.6 m footprint); ``keep_clear_x``: positions (door frames) no obstacle may stand beside;
+    ``keep_clear_xy``: points (the goal) kept 0.5 m clear of every obstacle.
     """
     W = p.width_m
     lo, hi = area
@@ -279,6 +280,8 @@ def _random_obstacles(b, p: WorldParams, L, rng, area, varied: bool = False, kee
             continue
         last_x = x
         y = side * rng.uniform(lo_y, hi_y)
+        if any(math.hypot(x - kx, y - ky) < reach + 0.5 for kx, ky in keep_clear_xy):
+            continue
         if rng.random() < 0.5:
             b.column((x, y), (float(footprint.min()) if varied else size) / 2, p.height_m)
         elif varied:
@@ -394,7 +397,7 @@ def build_world(p: WorldParams, seed: int) -> World:
         raise ValueError(f"unknown world family {family!r}")
     if p.random_obstacles:
         doors_x = [ob.center_xy_m[0] for ob in p.obstacles[n_explicit:]]
-        _random_obstacles(b, p, L, rng, area, varied=shaped, keep_clear_x=doors_x)
+        _random_obstacles(b, p, L, rng, area, varied=shaped, keep_clear_x=doors_x, keep_clear_xy=[goal] if shaped else [])
     _explicit_obstacles(b, p, mirror)
     start = tuple(p.start_xy_m) if p.start_xy_m is not None else (0.0, 0.0)
     # an explicit start is given in the final (mirrored) frame: un-mirror it before build()
