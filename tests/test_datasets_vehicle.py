@@ -73,7 +73,7 @@ def test_config_path_is_relative_to_the_config(tmp_path):
     cls = PluginRegistry().load("vehicles", "dataset")
     params = validate_model(cls.Params, {"path": "rec", "format": "mononav"}, "vehicle", tmp_path)
     assert params.path == (tmp_path / "rec").resolve()
-    with pytest.raises(ConfigError, match=r"vehicle\.format: Input should be 'auto', 'mononav' or 'tum'"):
+    with pytest.raises(ConfigError, match=r"vehicle\.format: Input should be 'auto', 'mononav', 'tum' or 'rosbag'"):
         validate_model(cls.Params, {"path": "rec", "format": "kitti"}, "vehicle", tmp_path)
 
 

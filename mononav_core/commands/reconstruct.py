@@ -292,7 +292,12 @@ def add_dataset_arguments(p) -> None:
     p.add_argument("--config", type=Path, help="YAML config (depth, map, planner, retarget); its vehicle is replaced by the dataset")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. map.voxel_size_m=0.05 or vehicle.stride=2 (repeatable)")
-    p.add_argument("--format", choices=["auto", "mononav", "tum"], default="auto", help="dataset layout (default: detect)")
+    p.add_argument("--format", choices=["auto", "mononav", "tum", "rosbag"], default="auto", help="dataset layout (default: detect)")
+    ros = p.add_argument_group("ROS bags (default: detected; same as --set vehicle.ros.KEY=VALUE)")
+    for key, what in (("image", "camera topic (sensor_msgs/Image or CompressedImage)"), ("camera-info", "its sensor_msgs/CameraInfo"),
+                      ("pose", "nav_msgs/Odometry or geometry_msgs/PoseStamped topic"), ("depth", "depth topic registered to the camera ('none': no depth)")):
+        ros.add_argument(f"--{key}-topic", metavar="TOPIC", help=what)
+    ros.add_argument("--tf-frames", metavar="PARENT,CHILD", help="take the pose from TF between two frames, e.g. odom,base_link")
     p.add_argument("--lenient", action="store_true", help="skip frames with missing or malformed files (with a warning)")
     p.add_argument("--stride", type=int, help="use every N-th frame")
     p.add_argument("--max-frames", type=int, help="use at most this many frames (from the start)")
@@ -301,8 +306,39 @@ def add_dataset_arguments(p) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run in the output folder")
 
 
+def ros_overrides(args) -> list[str]:
+    """The ROS bag options of the command line as ``vehicle.ros.*`` overrides."""
+    out = []
+    for key in ("image", "camera_info", "pose", "depth"):
+        topic = getattr(args, f"{key}_topic", None)
+        if topic is not None:
+            value = "null" if key == "depth" and topic.lower() == "none" else json.dumps(topic)
+            out.append(f"vehicle.ros.{key}_topic={value}")
+    frames = getattr(args, "tf_frames", None)
+    if frames is not None:
+        parts = [f.strip() for f in frames.split(",")]
+        if len(parts) != 2 or not all(parts):
+            raise InputError(f"--tf-frames: expected PARENT,CHILD (e.g. odom,base_link), got {frames!r}")
+        out.append(f"vehicle.ros.tf_frames={json.dumps(parts)}")
+    return out
+
+
+def default_output_beside(dataset: Path, suffix: str) -> Path:
+    """Where a command writes for a ROS bag without --output: ``./<bag name>-<suffix>`` in the
+    current folder (a bag is read-only input, so never inside it)."""
+    out = Path.cwd() / f"{Path(dataset).resolve().name.split('.')[0]}-{suffix}"
+    bag = Path(dataset).resolve()
+    if bag.is_dir() and (out.resolve() == bag or bag in out.resolve().parents):
+        raise InputError(f"{dataset}: a bag is read-only input; choose the output folder with --output")
+    return out
+
+
 def check_dataset_folder(dataset: Path, what: str = "dataset") -> None:
     """One line when the recording folder is missing or cannot be read."""
+    from ..datasets.rosbag import is_rosbag
+
+    if is_rosbag(dataset):
+        return  # a bag file (or rosbag2 folder): the reader says what is wrong with it
     if not dataset.exists():
         raise InputError(f"{dataset}: {what} folder not found")
     if not dataset.is_dir():
@@ -326,9 +362,11 @@ def run_reconstruct(args) -> int:
         raise InputError(f"--max-frames: expected a positive integer, got {args.max_frames}")
     registry = registry_with_recorded_depth(_registry(args))
     request = playback_request(args, args.use_recorded_depth)
-    config = recording_config(dataset, args.config, args.overrides, registry, request, args.use_recorded_depth,
-                              player=args.player)
-    output = Path(args.output) if args.output else dataset
+    config = recording_config(dataset, args.config, list(args.overrides) + ros_overrides(args), registry, request,
+                              args.use_recorded_depth, player=args.player)
+    from ..datasets.rosbag import is_rosbag
+
+    output = Path(args.output) if args.output else (default_output_beside(dataset, "reconstruct") if is_rosbag(dataset) else dataset)
     progress = progress_enabled(config.output.progress)
     write_derived = not args.no_derived and not (args.use_recorded_depth and output.resolve() == dataset.resolve())
     summary = reconstruct(config, output, progress=progress, write_derived=write_derived, overwrite=args.overwrite)
@@ -347,7 +385,7 @@ def add_command(subparsers) -> None:
         help="estimate depth and fuse a recorded dataset into a map (MonoNav or TUM RGB-D layout)",
         description="Retarget, estimate depth and fuse every frame of a recording; write the map, PLY, a top-down PNG and the kinect-* folders.",
     )
-    p.add_argument("dataset", help="recording folder (MonoNav layout, a run's recording/ folder, or TUM RGB-D)")
+    p.add_argument("dataset", help="recording folder (MonoNav layout, a run's recording/ folder, or TUM RGB-D) or ROS bag (rosbag2 folder, .bag, .mcap, .db3)")
     add_dataset_arguments(p)
     p.add_argument("--output", type=Path, help="output folder (default: the dataset folder, beside the raw folders)")
     p.add_argument("--use-recorded-depth", action="store_true", help="fuse the recording's own depth instead of estimating it")

@@ -36,10 +36,12 @@ from ..types import Plan, Stop
 from .reconstruct import (
     _json_default,
     add_dataset_arguments,
+    default_output_beside,
     prepare_output,
     playback_request,
     recording_config,
     registry_with_recorded_depth,
+    ros_overrides,
 )
 
 CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "result", "chosen_index",
@@ -310,9 +312,11 @@ def replay(
 
 
 def run_replay(args) -> int:
+    from ..datasets.rosbag import is_rosbag
+
     source = Path(args.source)
-    if not source.is_dir():
-        raise InputError(f"{source}: run or dataset folder not found")
+    if not source.is_dir() and not is_rosbag(source):
+        raise InputError(f"{source}: run or dataset folder not found (nor a ROS bag file)")
     for name in ("stride", "max_frames", "every"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -330,7 +334,7 @@ def run_replay(args) -> int:
         from ..config import load_yaml
 
         base = load_yaml(run["config"])
-    config = recording_config(dataset, args.config, args.overrides, registry, request, args.use_recorded_depth,
+    config = recording_config(dataset, args.config, list(args.overrides) + ros_overrides(args), registry, request, args.use_recorded_depth,
                               base=base, source=str(run["config"]) if base is not None else "<defaults>",
                               config_dir=source if base is not None else None, player=args.player)
     goal = None
@@ -343,7 +347,7 @@ def run_replay(args) -> int:
         if not saved:
             raise InputError(f"{source / 'summary.json'}: the run saved no map (artifacts.map missing)")
         map_file = Path(saved)
-    output = Path(args.output) if args.output else source / "replay"
+    output = Path(args.output) if args.output else (default_output_beside(source, "replay") if is_rosbag(source) else source / "replay")
     progress = progress_enabled(config.output.progress)
     summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
                      video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
@@ -360,7 +364,7 @@ def add_command(subparsers) -> None:
         help="run the planner at every pose of a recorded run or dataset; draw PNG frames and an MP4",
         description="Step through recorded poses, plan at each, and draw candidates and choices over the map (headless).",
     )
-    p.add_argument("source", metavar="RUN_OR_DATASET", help="a run folder (with recording/) or a dataset folder")
+    p.add_argument("source", metavar="RUN_OR_DATASET", help="a run folder (with recording/), a dataset folder or a ROS bag")
     add_dataset_arguments(p)
     p.add_argument("--output", type=Path, help="output folder (default: RUN_OR_DATASET/replay)")
     p.add_argument("--use-recorded-depth", action="store_true", help="fuse the recording's own depth instead of estimating it")

@@ -1,7 +1,7 @@
-"""Recorded data: the MonoNav dataset layout (read and write) and TUM RGB-D (read).
+"""Recorded data: the MonoNav dataset layout (read and write), TUM RGB-D and ROS bags (read).
 
 Import the submodules directly (``from mononav_core.datasets.mononav import read_mononav``);
-``read_recording`` picks the layout of a folder.
+``read_recording`` picks the layout of a folder (or bag file).
 """
 
 from __future__ import annotations
@@ -14,11 +14,14 @@ __all__ = ["detect_format", "read_recording"]
 
 
 def detect_format(folder) -> str:
-    """'mononav' or 'tum' from the folder's contents; InputError when neither."""
+    """'mononav', 'tum' or 'rosbag' from the folder's contents (or the bag file); InputError when none."""
     from .mononav import is_mononav_folder
+    from .rosbag import is_rosbag
     from .tum import is_tum_folder
 
     folder = Path(folder)
+    if is_rosbag(folder):
+        return "rosbag"
     if not folder.is_dir():
         raise InputError(f"{folder}: dataset folder not found")
     if is_mononav_folder(folder):
@@ -26,13 +29,13 @@ def detect_format(folder) -> str:
     if is_tum_folder(folder):
         return "tum"
     raise InputError(
-        f"{folder}: not a recognised dataset (expected a MonoNav folder with crazyflie-rgb-images/ "
-        "or a TUM RGB-D folder with rgb.txt)"
+        f"{folder}: not a recognised dataset (expected a MonoNav folder with crazyflie-rgb-images/, "
+        "a TUM RGB-D folder with rgb.txt, or a ROS bag: a rosbag2 folder with metadata.yaml, .bag, .mcap or .db3)"
     )
 
 
 def read_recording(folder, format: str = "auto", lenient: bool = False, **kwargs):
-    """Read a recording of either layout (``format``: mononav | tum | auto)."""
+    """Read a recording of any layout (``format``: mononav | tum | rosbag | auto)."""
     if format == "auto":
         format = detect_format(folder)
     if format == "mononav":
@@ -43,4 +46,8 @@ def read_recording(folder, format: str = "auto", lenient: bool = False, **kwargs
         from .tum import read_tum
 
         return read_tum(folder, lenient=lenient, **kwargs)
-    raise ValueError(f"unknown dataset format {format!r}; expected mononav, tum or auto")
+    if format == "rosbag":
+        from .rosbag import read_rosbag
+
+        return read_rosbag(folder, lenient=lenient, **kwargs)
+    raise ValueError(f"unknown dataset format {format!r}; expected mononav, tum, rosbag or auto")

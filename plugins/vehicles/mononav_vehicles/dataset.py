@@ -1,4 +1,4 @@
-"""The ``dataset`` vehicle: plays a recording (MonoNav layout or TUM RGB-D) back.
+"""The ``dataset`` vehicle: plays a recording (MonoNav layout, TUM RGB-D or a ROS bag) back.
 
 Frames and poses come from files; setpoints are ignored (``commands_ignored``): every
 ``apply`` just moves on to the next recorded frame and its timestamp, and ``finished()``
@@ -8,8 +8,9 @@ recording's time (starting at 0 s).
 Ground truth: when the recording has depth *in the camera of the images played*, every
 observation carries ``GroundTruth(depth_m=...)`` (``render_depth`` is None); the loop then puts
 that depth into each view with ``Retargeter.remap_depth``. TUM depth is registered to the
-colour camera, so TUM recordings have it; MonoNav recordings have it with ``images: kinect``
-(the derived kinect-rgb-images / kinect-depth-images pair, both in the Kinect camera).
+colour camera, so TUM recordings have it, and so do ROS bags with a registered depth topic;
+MonoNav recordings have it with ``images: kinect`` (the derived kinect-rgb-images /
+kinect-depth-images pair, both in the Kinect camera).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pydantic import Field, model_validator
 from mononav_core.camera import CameraModel, load_intrinsics_json
 from mononav_core.config import ConfigPath
 from mononav_core.datasets import read_recording
+from mononav_core.datasets.rosbag import RosbagOptions
 from mononav_core.errors import InputError
 from mononav_core.frames import camera_mount
 from mononav_core.geometry import invert
@@ -31,8 +33,8 @@ from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEv
 
 
 class DatasetParams(Params):
-    path: ConfigPath = Field(description="Recording folder (MonoNav layout or TUM RGB-D), relative to the config file.")
-    format: Literal["auto", "mononav", "tum"] = Field("auto", description="Layout; 'auto' looks at the folder.")
+    path: ConfigPath = Field(description="Recording folder (MonoNav layout or TUM RGB-D) or ROS bag, relative to the config file.")
+    format: Literal["auto", "mononav", "tum", "rosbag"] = Field("auto", description="Layout; 'auto' looks at the folder.")
     lenient: bool = Field(False, description="Skip frames with missing or malformed files (with a warning) instead of failing.")
     images: Literal["raw", "kinect"] = Field(
         "raw",
@@ -51,6 +53,7 @@ class DatasetParams(Params):
     tum_world: Literal["first_camera", "tum"] = Field(
         "first_camera", description="TUM: re-anchor the world at the first camera (z = its up), or keep the mocap world."
     )
+    ros: RosbagOptions = Field(default_factory=RosbagOptions, description="ROS bags: topics, pose source, world, time tolerance (docs/datasets.md).")
 
     @model_validator(mode="after")
     def _range(self):
@@ -112,6 +115,9 @@ class DatasetVehicle(Vehicle):
             fmt = detect_format(p.path)
         if fmt == "mononav":
             kwargs["frame_period_s"] = p.frame_period_s
+        elif fmt == "rosbag":
+            # The mount is the fallback when the bag's /tf_static does not give body -> camera.
+            kwargs.update(options=p.ros, T_body_camera=camera_mount(np.radians(p.camera_pitch_down_deg)))
         else:
             kwargs.update(max_difference_s=p.tum_max_difference_s, world=p.tum_world)
         recording = read_recording(p.path, format=fmt, lenient=p.lenient, **kwargs)
@@ -130,10 +136,12 @@ class DatasetVehicle(Vehicle):
         else:
             self._camera = recording.camera
         # Depth is ground truth for the played images only when it is in their camera.
-        self._depth_matches = recording.has_depth and (p.images == "kinect" or recording.format == "tum")
+        self._depth_matches = recording.has_depth and (p.images == "kinect" or recording.format in ("tum", "rosbag"))
         if not self._depth_matches:
             self.provides = frozenset({PLAYBACK})
         self._T_body_camera = camera_mount(np.radians(p.camera_pitch_down_deg))
+        if recording.format == "rosbag":  # the mount the reader used (the bag's /tf_static when it has one)
+            self._T_body_camera = np.asarray(recording.info["T_body_camera"], dtype=np.float64)
         self._T_camera_body = invert(self._T_body_camera)
         self._cursor = 0
         self._delivered = -1
@@ -232,8 +240,10 @@ class DatasetVehicle(Vehicle):
         return float(self.recording.frames[self._current()].timestamp_s)
 
     def true_state(self) -> Optional[VehicleState]:
-        # TUM poses come from motion capture: ground truth. MonoNav poses are the vehicle's estimate.
-        return self._state(self._current()) if self.recording.format == "tum" else None
+        # TUM poses come from motion capture: ground truth. MonoNav poses are the vehicle's estimate,
+        # and so are a bag's unless its options say they come from motion capture.
+        truth = self.recording.format == "tum" or self.recording.info.get("pose_is_ground_truth", False)
+        return self._state(self._current()) if truth else None
 
     def finished(self) -> bool:
         return self._cursor >= len(self.recording)
