@@ -9,8 +9,8 @@ rendered in that view camera at that pose, 0 = no depth), so ``mononav train-dep
 it like any recording with depth.
 
 World seeds 0-999 only: every seed from 1000 up is held out for evaluation. A world folder
-appears only once complete (written as ``<name>.partial`` and renamed), so a second run over
-the same DIR skips what is done.
+appears only once complete (written under ``DIR/.partial/`` and renamed), so a second run
+over the same DIR skips what is done, and a reader of DIR's recordings never sees a half world.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from mononav_core.geometry import make_transform, rotation_x, rotation_y, rotati
 HELD_OUT_SEED_START = 1000  # seeds >= this are for evaluation only (docs/training.md)
 MANIFEST = "manifest.json"
 WORLD_INFO = "world.json"
-PARTIAL_SUFFIX = ".partial"
+PARTIAL_DIR = ".partial"  # worlds being written: DIR/.partial/<name>/, renamed to DIR/<name>/ when complete
 DEFAULT_SEEDS = "0-199"
 DEFAULT_FRAMES_PER_WORLD = 100
 ARTIFACT_MODES = ("on", "off", "mixed")
@@ -207,22 +207,35 @@ def world_params(sim_params, job: WorldJob):
     return sim_params.model_copy(update={"world": world, "camera": camera})
 
 
+def world_simulator(sim_params, job: WorldJob):
+    """The simulator of one world. Its camera artifacts are seeded by (seed, family), not by the
+    seed alone as in a flight, so the families of one seed do not share their blobs and glitches."""
+    from mononav_core.interfaces import Context
+
+    from .sim import SimVehicle
+    from .sim.artifacts import AnalogArtifacts
+
+    params = world_params(sim_params, job)
+    sim = SimVehicle(params, Context(seed=job.seed))
+    artifacts_seed = int(np.random.SeedSequence([job.seed, zlib.crc32(job.family.encode("utf-8"))]).generate_state(1)[0])
+    sim.artifacts = AnalogArtifacts(params.camera.artifacts, artifacts_seed)
+    return sim
+
+
 def record_world(sim_params, job: WorldJob, out_dir: Path, frames: int, view_camera: PinholeCamera,
                  interpolation: str = "linear", views_pitch_deg: float = 0.0, jpeg_quality: int = 95) -> dict:
-    """Write one world's recording to ``out_dir/<name>`` (via ``<name>.partial``); its summary."""
+    """Write one world's recording to ``out_dir/<name>`` (via ``out_dir/.partial/<name>``); its summary."""
     from mononav_core.datasets.mononav import MonoNavWriter
-    from mononav_core.interfaces import Context
     from mononav_core.retarget import Retargeter
     from mononav_core.types import Frame
 
-    from .sim import SimVehicle
     from .sim.worlds import randomized_shape
 
     t0 = time.perf_counter()
-    params = world_params(sim_params, job)
-    sim = SimVehicle(params, Context(seed=job.seed))
+    sim = world_simulator(sim_params, job)
+    params = sim.params
     final = out_dir / job.name
-    partial = out_dir / (job.name + PARTIAL_SUFFIX)
+    partial = out_dir / PARTIAL_DIR / job.name
     if partial.exists():
         shutil.rmtree(partial)  # an interrupted earlier attempt
     retargeter = Retargeter(sim.camera, view_camera, (0.0,), views_pitch_deg, interpolation)
@@ -411,6 +424,10 @@ def run_record_training_data(args) -> int:
             for k, future in enumerate(as_completed(futures), start=1):
                 finished(k, future.result())
     elapsed = time.perf_counter() - t0
+    try:
+        (out / PARTIAL_DIR).rmdir()  # only when empty: every world finished
+    except OSError:
+        pass
     print(f"wrote {len(todo)} worlds, {done_frames} frames in {elapsed:.1f} s"
           + (f" ({done_frames / elapsed:.1f} frames/s)" if done_frames else "") + f" to {out}")
     return 0

@@ -15,12 +15,10 @@ from mononav_core.camera import KINECT, PinholeCamera
 from mononav_core.cli import _registry, main
 from mononav_core.config import load_config
 from mononav_core.datasets.mononav import depth_to_millimetres, read_mononav
-from mononav_core.interfaces import Context
 from mononav_core.retarget import Retargeter
 from mononav_vehicles.sim import SimVehicle
-from mononav_vehicles.sim.params import SimParams
 from mononav_vehicles.training_data import (CLEARANCE_M, HEIGHT_RANGE_M, MANIFEST, TILT_DEG, WorldJob, artifacts_for,
-                                            world_params)
+                                            world_simulator)
 
 ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "configs" / "training-data.yaml"
@@ -36,7 +34,7 @@ def record(out: Path, *extra: str, seeds="3", families="t-intersection", frames=
 def sim_of(family: str, seed: int, artifacts: bool) -> SimVehicle:
     """The simulator the command used for that world (the training config's vehicle)."""
     params = load_config(CONFIG, _registry()).components["vehicle"].params
-    return SimVehicle(world_params(params, WorldJob(family, seed, artifacts)), Context(seed=seed))
+    return world_simulator(params, WorldJob(family, seed, artifacts))
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +86,7 @@ def test_manifest_and_folders(small_recording):
     # mixed: one of the two seeds with artifacts, one without
     assert {w["artifacts"] for w in manifest["worlds"].values()} == {True, False}
     assert (small_recording / "t-intersection-seed0003" / "kinect-intrinsics.json").is_file()
-    assert not list(small_recording.glob("*.partial"))
+    assert not (small_recording / ".partial").exists()
 
 
 def test_mixed_artifacts_cover_half_of_every_family():
@@ -98,6 +96,14 @@ def test_mixed_artifacts_cover_half_of_every_family():
         on = [artifacts_for("mixed", family, s) for s in range(10)]
         assert sum(on) == 5
     assert artifacts_for("on", "dead-end", 3) and not artifacts_for("off", "dead-end", 4)
+
+
+def test_families_of_one_seed_get_their_own_artifacts():
+    gray = np.full((480, 640, 3), 128, np.uint8)
+    a, b = (sim_of(f, 5, True).artifacts for f in ("dead-end", "left-turn"))
+    assert a.active and not np.array_equal(a.apply(gray, 2), b.apply(gray, 2))
+    assert np.array_equal(a.apply(gray, 2), sim_of("dead-end", 5, True).artifacts.apply(gray, 2))
+    assert not sim_of("dead-end", 5, False).artifacts.active
 
 
 def test_kinect_default_writes_no_kinect_intrinsics(tmp_path):
@@ -114,7 +120,8 @@ def test_resume_skips_complete_worlds_and_redoes_partial_ones(tmp_path, capsys):
     assert record(out, "--view-camera", SMALL_JSON, seeds="0-1", frames="2") == 0
     done = out / "t-intersection-seed0000" / "kinect-depth-images" / "kinect_frame-000000.depth.npy"
     stamp = done.stat().st_mtime_ns
-    (out / "t-intersection-seed0001").rename(out / "t-intersection-seed0001.partial")  # as if interrupted
+    (out / ".partial").mkdir()
+    (out / "t-intersection-seed0001").rename(out / ".partial" / "t-intersection-seed0001")  # as if interrupted
     capsys.readouterr()
     assert record(out, "--view-camera", SMALL_JSON, seeds="0-2", frames="2") == 0
     printed = capsys.readouterr().out
