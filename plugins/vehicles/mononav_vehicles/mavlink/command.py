@@ -20,8 +20,9 @@ calibration to fly that arc, a velocity command in a body frame *is* that model:
 turns the body velocity into NED at the heading it has when the message arrives and holds it
 until the next one, while its yaw controller tracks the yaw rate. Flown at ``setpoint_rate_hz``
 R, the heading used lags the continuous arc by at most yaw_rate / R, which bends the flown path
-off the checked one by at most ``heading_lag_bound_m`` (0.9 cm for the paper's sharpest
-primitive, V 0.5 m/s, A 0.7 rad/s, T 1 s, at 20 Hz: tested in test_mavlink_tracking.py). No
+off the checked one by at most ``heading_lag_bound_m``: 1.75 cm for the paper's sharpest
+primitive (V 0.5 m/s, A 0.7 rad/s, T 1 s) at 20 Hz; the stand-in's model flies it 0.55 cm off
+(test_mavlink_tracking.py), far inside the planners' clearance c = 0.5 m. No
 gains are applied: what the planner checked is what is commanded. The autopilot's own velocity
 and yaw loops (ArduPilot PSC_VELXY_*, ATC_RATE_Y_*; PX4 MPC_XY_VEL_*, MC_YAWRATE_*) add their
 response lag on top; docs/mavlink.md says how to check it on your airframe.

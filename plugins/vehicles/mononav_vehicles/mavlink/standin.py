@@ -95,7 +95,8 @@ class AutopilotStandin:
     def __init__(self, flavour: str = ARDUPILOT, address: str = "udpin:127.0.0.1:0",
                  start_ned_m=(0.0, 0.0, 0.0), start_heading_deg: float = 0.0,
                  velocity_time_constant_s: float = 0.0, battery_v: float = 16.4, battery_remaining_pct: int = 90,
-                 tick_hz: float = 100.0, system_id: int = 1, position_estimate: bool = True):
+                 tick_hz: float = 100.0, system_id: int = 1, position_estimate: bool = True,
+                 heartbeat_hz: float = 1.0):
         if flavour not in AUTOPILOTS:
             raise ValueError(f"flavour {flavour!r}: expected one of {', '.join(AUTOPILOTS)}")
         host = address.split(":")[1] if address.count(":") >= 2 else ""
@@ -106,6 +107,7 @@ class AutopilotStandin:
         self.system_id = int(system_id)
         self.velocity_time_constant_s = float(velocity_time_constant_s)
         self._period_s = 1.0 / float(tick_hz)
+        self._heartbeat_period_s = 1.0 / float(heartbeat_hz)  # both autopilots: 1 Hz
         self._lock = threading.RLock()
         self._body = _Body(float(start_ned_m[0]), float(start_ned_m[1]), float(start_ned_m[2]),
                            math.radians(start_heading_deg))
@@ -424,7 +426,7 @@ class AutopilotStandin:
             return
         mav = self._conn.mav
         if now >= self._next_heartbeat_s:
-            self._next_heartbeat_s = now + 1.0
+            self._next_heartbeat_s = now + self._heartbeat_period_s
             base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
             autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA if self.flavour == ARDUPILOT else MAV_AUTOPILOT_PX4
             mav.heartbeat_send(MAV_TYPE_QUADROTOR, autopilot, base, custom_mode_of(self.flavour, self.mode),

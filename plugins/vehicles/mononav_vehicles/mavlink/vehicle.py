@@ -43,7 +43,7 @@ from .modes import ARDUPILOT, GUIDED_MODE, LAND_MODE, PX4
 from .params import MavlinkParams
 
 _POLL_S = 0.005
-_PX4_STREAM_BEFORE_OFFBOARD_S = 0.6  # PX4 accepts OFFBOARD only with a setpoint stream running
+_PX4_SETPOINTS_BEFORE_OFFBOARD = 6  # PX4 accepts OFFBOARD only with a setpoint stream (> 2 Hz) running
 
 
 class MavlinkVehicle(Vehicle):
@@ -317,7 +317,8 @@ class MavlinkVehicle(Vehicle):
         if link.autopilot == PX4:
             # PX4: the setpoint stream must run before OFFBOARD is accepted; the climb is the height hold's.
             self._start_stream()
-            time.sleep(_PX4_STREAM_BEFORE_OFFBOARD_S)
+            stream = self._stream
+            link.wait_for(lambda: stream.sent >= _PX4_SETPOINTS_BEFORE_OFFBOARD, 2.0)
             link.set_mode(guided, t, r)
             self._arm(guided)
             self._set_hover(p.height_m)
@@ -514,13 +515,14 @@ class MavlinkVehicle(Vehicle):
         self._expected_mode = None  # our own mode change follows
         land_mode = LAND_MODE[link.autopilot]
         lost = self._link_problem()
-        tries = 1 if lost else p.command_retries
+        # Over a lost link: a few quick tries (an ack may still come back), then the autopilot's own failsafe.
+        tries, timeout = (3, min(0.3, p.command_timeout_s)) if lost else (p.command_retries, p.command_timeout_s)
         try:
             if link.autopilot == ARDUPILOT:
-                link.set_mode(land_mode, p.command_timeout_s, tries)
+                link.set_mode(land_mode, timeout, tries)
             else:
                 link.require(21, (0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan")), "landing",
-                             p.command_timeout_s, tries)
+                             timeout, tries)
         except MavlinkError as exc:
             if lost is None:
                 raise
