@@ -282,6 +282,19 @@ def test_corrupt_bags_fail_in_one_line(flight, tmp_path, capsys):
     assert "cannot read the bag" in _cli_error(capsys, folder, tmp_path)
 
 
+def test_a_malformed_message_fails_strictly_and_is_skipped_leniently(flight, tmp_path, capsys):
+    def garbage_odometry(w, n, f, t_ns):
+        if n == 2:
+            w.write(rf.ODOM_TOPIC, "nav_msgs/msg/Odometry", t_ns + 1000, raw=b"\x00\x01\x00\x00garbage")
+
+    bag = _bag(flight, tmp_path, frame_hook=garbage_odometry)
+    err = _cli_error(capsys, bag, tmp_path)
+    assert "/odom message at" in err and "malformed message" in err
+    with pytest.warns(UserWarning, match="malformed message"):
+        rec = read_rosbag(bag, lenient=True)
+    _same_frames(flight, rec)
+
+
 def test_missing_topics_name_what_the_bag_holds(flight, tmp_path, capsys):
     bag = _bag(flight, tmp_path, pose="none")
     err = _cli_error(capsys, bag, tmp_path)
