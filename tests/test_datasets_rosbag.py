@@ -310,6 +310,12 @@ def test_a_bag_without_camera_info_needs_intrinsics(flight, tmp_path, capsys):
     assert "no sensor_msgs/CameraInfo topic for /camera/color/image_raw" in err and "intrinsics" in err
     rec = read_rosbag(bag, camera=flight.camera)  # what vehicle.intrinsics gives
     _same_frames(flight, rec)
+    from mononav_core.camera import save_intrinsics_json
+
+    save_intrinsics_json(flight.camera, tmp_path / "intrinsics.json")
+    assert main(["reconstruct", str(bag), "--set", f"vehicle.intrinsics={tmp_path / 'intrinsics.json'}",
+                 "--use-recorded-depth", "--output", str(tmp_path / "ok")]) == 0
+    assert json.loads((tmp_path / "ok" / "reconstruct.json").read_text())["frames"] == len(flight)
 
 
 @pytest.mark.parametrize("encoding", ["yuv422", "bayer_rggb8"])
@@ -322,6 +328,24 @@ def test_unsupported_image_encodings_fail_in_one_line(flight, tmp_path, capsys, 
     bag = _bag(flight, tmp_path, image="none", frame_hook=odd_camera)
     err = _cli_error(capsys, bag, tmp_path)
     assert f"unsupported image encoding '{encoding}' (expected one of rgb8, bgr8, rgba8, bgra8, mono8)" in err
+
+
+def test_unsupported_compressed_formats_fail_in_one_line(flight, tmp_path, capsys):
+    def h264(w, n, f, t_ns):
+        w.write(rf.COMPRESSED_TOPIC, "sensor_msgs/msg/CompressedImage", t_ns, w.m.compressed(t_ns, b"\x00\x00\x01" * 50, fmt="h264"))
+
+    bag = _bag(flight, tmp_path, image="none", frame_hook=h264)
+    assert "unsupported CompressedImage format 'h264' (expected jpeg or png)" in _cli_error(capsys, bag, tmp_path)
+
+
+def test_unstamped_drivers_are_told_to_use_receive_times(flight, tmp_path, capsys):
+    def unstamped(w, n, f, t_ns):
+        w.write(rf.IMAGE_TOPIC, "sensor_msgs/msg/Image", t_ns, w.m.image(0, f.load_image()))
+
+    bag = _bag(flight, tmp_path, image="none", frame_hook=unstamped)
+    err = _cli_error(capsys, bag, tmp_path)
+    assert "(out of order or repeated)" in err and "use vehicle.ros.stamps: receive" in err
+    _same_frames(flight, read_rosbag(bag, options=RosbagOptions(stamps="receive")))
 
 
 def test_unsupported_depth_encoding_fails_when_depth_is_used(flight, tmp_path, capsys):

@@ -230,8 +230,11 @@ def _fly_and_export(args, config_path: Path) -> int:
     from ..runner import execute_run, new_run_dir
     from ..signals import RunInterrupted, SignalGuard, exit_status_for
 
+    from ..datasets.foxglove_mcap import require_libraries
+
     if args.map_period_s < 0:
         raise InputError(f"--map-period-s: expected seconds >= 0, got {args.map_period_s}")
+    require_libraries()  # before flying, not after
     capture = PlanRecorder(args.map_period_s)
     with SignalGuard() as signals:
         try:

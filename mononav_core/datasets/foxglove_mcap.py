@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["FOXGLOVE_MSGS", "WORLD_FRAME", "McapWriter", "ns", "read_ply_points"]
+__all__ = ["FOXGLOVE_MSGS", "WORLD_FRAME", "McapWriter", "ns", "read_ply_points", "require_libraries"]
 
 WORLD_FRAME = "world"
 
@@ -113,6 +113,18 @@ def _typestore():
     return store
 
 
+def require_libraries() -> None:
+    """InputError naming the extra when mcap or rosbags is missing (checked before work starts)."""
+    try:
+        import mcap.writer  # noqa: F401
+        import rosbags.typesys  # noqa: F401
+    except ImportError:
+        from ..errors import InputError
+
+        raise InputError("writing MCAP needs the mcap and rosbags packages; install them with: "
+                         "pip install 'mononav[rosbag]'") from None
+
+
 class McapWriter:
     """Foxglove-schema messages into one MCAP file: ``write(topic, schema, time_s, **fields)``.
 
@@ -120,13 +132,9 @@ class McapWriter:
     file (summary, indexes). Import errors name the extra to install."""
 
     def __init__(self, stream):
-        try:
-            from mcap.writer import Writer
-        except ImportError:
-            from ..errors import InputError
+        require_libraries()
+        from mcap.writer import Writer
 
-            raise InputError("writing MCAP needs the mcap and rosbags packages; install them with: "
-                             "pip install 'mononav[rosbag]'") from None
         self.store = _typestore()
         self.types = self.store.types
         self._writer = Writer(stream)

@@ -157,7 +157,7 @@ def decode_image(msg, msgtype: str, where: str) -> np.ndarray:
     """A camera message as HxWx3 uint8 RGB, or InputError naming the message and its encoding."""
     if msgtype == COMPRESSED_IMAGE:
         fmt = (msg.format or "").lower()
-        if "compresseddepth" in fmt or not any(k in fmt for k in ("jpeg", "jpg", "png")) and fmt:
+        if "compresseddepth" in fmt or (fmt and not any(k in fmt for k in ("jpeg", "jpg", "png"))):
             raise InputError(f"{where}: unsupported CompressedImage format {msg.format!r} (expected jpeg or png)")
         image = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
         if image is None:
@@ -431,6 +431,7 @@ class _TfTree:
         self.parent_of: dict[str, str] = {}
         self.static: dict[str, np.ndarray] = {}  # child -> T_parent_child
         self.dynamic: dict[str, list[tuple[int, np.ndarray]]] = {}
+        self._series: dict[str, tuple[np.ndarray, list[np.ndarray]]] = {}
 
     def add(self, parent: str, child: str, stamp_ns: int, T: np.ndarray, static: bool) -> None:
         parent, child = parent.lstrip("/"), child.lstrip("/")
@@ -441,8 +442,13 @@ class _TfTree:
             self.dynamic.setdefault(child, []).append((stamp_ns, T))
 
     def finish(self) -> None:
+        """Sort each edge's samples by stamp (the first of repeated stamps kept) for lookups."""
+        self._series: dict[str, tuple[np.ndarray, list[np.ndarray]]] = {}
         for child, samples in self.dynamic.items():
             samples.sort(key=lambda s: s[0])
+            stamps = np.array([s[0] for s in samples], dtype=np.int64)
+            keep = np.concatenate([[True], np.diff(stamps) > 0])
+            self._series[child] = (stamps[keep], [s[1] for s, k in zip(samples, keep) if k])
 
     def _chain(self, frame: str) -> list[str]:
         chain = [frame]
@@ -478,11 +484,10 @@ class _TfTree:
     def _edge(self, child: str, t_ns: Optional[int], tolerance_s: float) -> Optional[np.ndarray]:
         if child in self.static:
             return self.static[child]
-        samples = self.dynamic.get(child)
-        if not samples or t_ns is None:
+        series = self._series.get(child)
+        if series is None or t_ns is None:
             return None
-        stamps = np.fromiter((s[0] for s in samples), dtype=np.int64, count=len(samples))
-        return _interpolate(stamps, [s[1] for s in samples], t_ns, tolerance_s)
+        return _interpolate(series[0], series[1], t_ns, tolerance_s)
 
 
 def _interpolate(stamps_ns: np.ndarray, poses: list[np.ndarray], t_ns: int, tolerance_s: float) -> Optional[np.ndarray]:
@@ -586,9 +591,10 @@ def _in_time_order(refs: list, topic: str, path: Path, lenient: bool, skipped: l
     kept = []
     for ref in refs:
         if kept and not ref[0] > kept[-1][0]:
+            unstamped = "; the driver leaves header stamps at 0: use vehicle.ros.stamps: receive" if ref[0] == 0 else ""
             skip_or_raise(f"{path}: {topic}: message stamped {ref[0] * 1e-9:.6f} s comes after one stamped "
-                          f"{kept[-1][0] * 1e-9:.6f} s (out of order or repeated); pass --lenient to drop such frames",
-                          lenient, skipped)
+                          f"{kept[-1][0] * 1e-9:.6f} s (out of order or repeated); pass --lenient to drop such frames"
+                          + unstamped, lenient, skipped)
             continue
         kept.append(ref)
     return kept
