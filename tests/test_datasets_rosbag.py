@@ -8,7 +8,6 @@ import hashlib
 import json
 import os
 import pickle
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -130,6 +129,22 @@ def test_reading_never_writes_into_the_bag(flight, tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"outputs: {tmp_path / 'flight-reconstruct'}" in out
     assert (tmp_path / "flight-reconstruct" / "reconstruct.json").is_file()
+    cwd = os.getcwd()
+    os.chdir(bag)  # from inside the bag the default output would land in it: refused
+    try:
+        err = _one_line_error(capsys, ["replay", ".", "--no-draw"])
+    finally:
+        os.chdir(cwd)
+    assert "a bag is read-only input; choose the output folder with --output" in err
+    assert snapshot() == before
+
+
+def test_without_the_rosbag_extra_reading_a_bag_says_what_to_install(flight, tmp_path, monkeypatch):
+    bag = _bag(flight, tmp_path)
+    for name in ("rosbags", "rosbags.highlevel", "rosbags.typesys"):
+        monkeypatch.setitem(__import__("sys").modules, name, None)  # import fails as when not installed
+    with pytest.raises(InputError, match=r"reading ROS bags needs the rosbags package; install it with: pip install 'mononav\[rosbag\]'"):
+        read_rosbag(bag)
 
 
 # -- frame conventions ---------------------------------------------------------------------------------

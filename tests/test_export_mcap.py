@@ -198,3 +198,13 @@ def test_foxglove_definitions_match_the_published_schemas():
         published = [f.name.lower() for f in getattr(module, short).DESCRIPTOR.fields]
         ours = [line.split()[1] for line in text.strip().splitlines() if "=" not in line]
         assert sorted(ours) == sorted(published), name
+
+
+def test_without_the_rosbag_extra_export_says_what_to_install(tmp_path, monkeypatch, capsys):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.yaml").write_text("seed: 0\n")
+    (tmp_path / "run" / "steps.csv").write_text("step,time_s,x_m,y_m,z_m,yaw_rad\n1,0.1,0,0,0.4,0\n")
+    monkeypatch.setitem(__import__("sys").modules, "mcap.writer", None)
+    assert main(["export", str(tmp_path / "run")]) == 2
+    assert "writing MCAP needs the mcap and rosbags packages; install them with: pip install 'mononav[rosbag]'" in capsys.readouterr().err
+    assert not (tmp_path / "run.mcap").exists()
