@@ -13,4 +13,4 @@ from mononav_core.hooks import hookimpl
 def mononav_add_commands(subparsers, registry):
     from .training_data import add_command
 
-    add_command(subparsers)
+    add_command(subparsers, registry)

@@ -27,7 +27,6 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from mononav_core import __version__
 from mononav_core.atomic import write_text_atomic
 from mononav_core.camera import KINECT, PinholeCamera, camera_from_spec
 from mononav_core.errors import InputError
@@ -331,8 +330,16 @@ def _command_line(args) -> str:
     return " ".join(shlex.quote(w) for w in words)
 
 
+def _mononav_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("mononav")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def run_record_training_data(args) -> int:
-    from mononav_core.cli import _registry
     from mononav_core.config import load_config
 
     from .sim import SimVehicle
@@ -349,7 +356,7 @@ def run_record_training_data(args) -> int:
         raise InputError(f"--artifacts: expected one of {', '.join(ARTIFACT_MODES)}, got {args.artifacts!r}")
     out = Path(args.out)
     _check_out_dir(out)
-    config = load_config(args.config, _registry(args), args.overrides)
+    config = load_config(args.config, args.registry, args.overrides)
     vehicle = config.components["vehicle"]
     if not issubclass(vehicle.cls, SimVehicle):
         raise InputError(f"{config.source}: vehicle.type: {vehicle.name!r}; record-training-data renders the simulator (sim)")
@@ -381,7 +388,7 @@ def run_record_training_data(args) -> int:
         held_out_seeds=f"{HELD_OUT_SEED_START} and up (never written here)",
         command=_command_line(args),
         config=str(config.source),
-        mononav_version=__version__,
+        mononav_version=_mononav_version(),
         commit=_git_commit(),
     )
     manifest.setdefault("worlds", {})
@@ -433,7 +440,7 @@ def run_record_training_data(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers, registry) -> None:
     from mononav_core.cli import add_config_arguments
 
     p = subparsers.add_parser(
@@ -458,4 +465,5 @@ def add_command(subparsers) -> None:
     p.add_argument("--workers", default="1", metavar="N", help="worlds recorded in parallel processes (default 1)")
     p.add_argument("--jpeg-quality", default="95", metavar="Q",
                    help="JPEG quality of the raw and view images, 1-100 (default 95, the recorder's; ~90 KB per raw frame)")
-    p.set_defaults(func=run_record_training_data)
+    # The registry the CLI built (it honours --disable-plugin), handed to plugin commands by the hook.
+    p.set_defaults(func=run_record_training_data, registry=registry)
