@@ -86,6 +86,9 @@ class CompactDepthEstimator(DepthEstimator):
 
     @classmethod
     def combination_test_params(cls):
+        if not (shipped_model_dir() / "model.json").is_file():
+            # A source checkout before `mononav train-depth` has produced the shipped model.
+            return f"no shipped model at {shipped_model_dir()} (train one: docs/training.md)"
         return {"warmup_runs": 0, "backend": "torch"}
 
     def __init__(self, params: Optional[CompactParams] = None, context: Optional[Context] = None):

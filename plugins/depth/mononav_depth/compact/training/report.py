@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mononav_core.atomic import atomic_path
 
-__all__ = ["plot_curves", "model_card"]
+__all__ = ["plot_curves", "model_card", "world_seeds"]
 
 _SEED = re.compile(r"seed[-_]?(\d+)", re.IGNORECASE)
 
@@ -51,8 +51,13 @@ def plot_curves(train_csv: Path, val_csv: Path, png: Path) -> None:
     plt.close(fig)
 
 
+def world_seeds(folders) -> list[int]:
+    """The world seeds named in recording folders (``...seedNNNN...``), sorted, once each."""
+    return sorted({int(m.group(1)) for f in folders for m in [_SEED.search(Path(f).name)] if m})
+
+
 def _seeds(folders) -> str:
-    seeds = sorted({int(m.group(1)) for f in folders for m in [_SEED.search(Path(f).name)] if m})
+    seeds = world_seeds(folders)
     if not seeds:
         return "-"
     return f"{len(seeds)} seeds in {seeds[0]}-{seeds[-1]}"

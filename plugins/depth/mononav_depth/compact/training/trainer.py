@@ -191,7 +191,7 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
     import torch
 
     from ..network import CompactDepthNet, NetworkConfig, count_parameters
-    from .report import model_card, plot_curves
+    from .report import model_card, plot_curves, world_seeds
 
     out = Path(config.output.dir)
     ckpt_path = out / CHECKPOINT_FILE
@@ -275,7 +275,9 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
             meta = {"name": config.output.name, "training": {
                 "command": command_line, "train_recordings": len(train_dirs), "val_recordings": len(val_dirs),
                 "train_frames": len(train), "val_frames": len(val), "seed": t.seed, "epoch": epoch + 1, "step": global_step,
-                "parameters": count_parameters(net)}, "validation": best}
+                "parameters": count_parameters(net)}, "validation": best,
+                # Which worlds the model saw: evaluation claims rest on seeds outside both lists.
+                "world_seeds": {"train": world_seeds(train_dirs), "validation": world_seeds(val_dirs)}}
             write_model_folder(out / "model", net, camera, meta,
                                card=model_card(config, meta, train_dirs, val_dirs))
         plot_curves(out / TRAIN_LOG, out / VAL_LOG, out / "curves.png")
