@@ -59,7 +59,12 @@ class MavlinkVehicle(Vehicle):
         simulator's straight hallway rendered at the reported pose."""
         return {
             "standin": {"flavour": "ardupilot"},
-            "sim_camera": {"world": {"family": "straight-hallway"}, "camera": {"frame_rate_hz": 4.0}},
+            # 8 Hz at quarter-size ray casting (half the rays per second of the default 4 Hz at 0.5):
+            # a fresh frame at nearly every observe of the short combination setpoints, so multi-view
+            # depth has its first pair sooner, while the camera thread takes less CPU from the loop
+            # on a loaded machine (the episode runs on the wall clock; tests/test_combinations.py).
+            "sim_camera": {"world": {"family": "straight-hallway"},
+                           "camera": {"frame_rate_hz": 8.0, "render_scale": 0.25}},
             "height_m": 0.4,
             "takeoff_hold_s": 0.2,
             "max_speed_m_s": 1.5,
