@@ -70,7 +70,7 @@ run:
   goal_m: vehicle                       # the sim world's goal; CHANGE on hardware: [x, y, z] in metres
   goal_tolerance_m: 1.0
   warm_start_plans: 3
-  max_time_s: 60
+  max_time_s: 180                       # wall-clock s from takeoff: the stand-in flies in real time (109 s at load 10 on 2 cores)
 
 output:
   dir: ../runs

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import contextlib
 import time
+from pathlib import Path
+
+import numpy as np
 
 SMALL_CAMERA = {"model": "pinhole", "width": 64, "height": 48, "fx": 40.0, "fy": 40.0, "cx": 31.5, "cy": 23.5}
 
@@ -47,12 +50,49 @@ def fast_params(connection=None, **overrides) -> dict:
     return params
 
 
-def build_vehicle(connection=None, output_dir=None, **overrides):
+def build_vehicle(connection=None, output_dir=None, config_dir=None, **overrides):
     from mononav_core.interfaces import Context
     from mononav_vehicles.mavlink import MavlinkVehicle
 
     params = MavlinkVehicle.Params.model_validate(fast_params(connection, **overrides))
-    return MavlinkVehicle(params, Context(output_dir=output_dir))
+    context = Context(output_dir=output_dir) if config_dir is None else Context(config_dir=Path(config_dir),
+                                                                               output_dir=output_dir)
+    return MavlinkVehicle(params, context)
+
+
+VIDEO_WIDTH, VIDEO_HEIGHT = 64, 48
+
+
+def write_video(path: Path, frames: int = 200, fps: float = 30.0) -> Path:
+    """A small MJPG video written with cv2.VideoWriter: frame i has brightness i (mod 256) and a
+    pure red left half (BGR (0, 0, 255)), which checks the conversion to RGB."""
+    import cv2
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (VIDEO_WIDTH, VIDEO_HEIGHT))
+    assert writer.isOpened(), "cv2.VideoWriter cannot write MJPG here"
+    for i in range(frames):
+        image = np.full((VIDEO_HEIGHT, VIDEO_WIDTH, 3), i % 256, np.uint8)
+        image[:, : VIDEO_WIDTH // 2] = (0, 0, 255)
+        writer.write(image)
+    writer.release()
+    return path
+
+
+def write_intrinsics(path: Path, width: int = VIDEO_WIDTH, height: int = VIDEO_HEIGHT):
+    """A MonoNav intrinsics.json (pinhole, fx = fy = 50) of a width x height camera; the camera."""
+    from mononav_core.camera import PinholeCamera, save_intrinsics_json
+
+    camera = PinholeCamera(width, height, 50.0, 50.0, (width - 1) / 2, (height - 1) / 2)
+    save_intrinsics_json(camera, path)
+    return camera
+
+
+def video_params(**overrides) -> dict:
+    """fast_params with an OpenCV capture instead of the sim camera (camera_source and
+    intrinsics_path relative to the config folder, as a user writes them)."""
+    params = fast_params(**{"camera_source": "camera.avi", "intrinsics_path": "intrinsics.json", **overrides})
+    del params["sim_camera"]
+    return params
 
 
 def wait_until(predicate, timeout_s: float = 5.0) -> bool:

@@ -53,6 +53,35 @@ def test_configs_mavlink_yaml_flies_the_default_pipeline_to_the_goal(tmp_path):
     assert float(frames[-1]["x_m"]) > goal_x - 1.5 and abs(float(frames[-1]["z_m"]) - 0.4) < 0.1
 
 
+@pytest.mark.slow
+def test_dry_run_of_configs_mavlink_yaml_sends_nothing_that_moves_motors(tmp_path):
+    """`fly: false` through the whole loop (the stand-in run apart, so its wire can be read): the
+    pipeline runs on the vehicle standing on the ground, the planner's setpoints are checked and
+    recorded, and the autopilot receives only our HEARTBEAT and stream requests."""
+    from mononav_vehicles.mavlink.standin import CMD_SET_MESSAGE_INTERVAL
+
+    registry = PluginRegistry()
+    with running_standin("px4") as standin:
+        sets = SHORT + ["vehicle.fly=false", "vehicle.standin=null", f"vehicle.connection={standin.connection_for_vehicle}",
+                        "run.blind_frames_max=null", "run.max_time_s=3"]
+        config = load_config(CONFIG, registry, sets)
+        run = tmp_path / "run"
+        summary, _ = execute_run(config, registry, output_dir=run, load_installed_hooks=False)
+        kinds = {r.type for r in standin.received}
+        commands = {c.fields["command"] for c in standin.commands()}
+        assert not standin.armed and standin.on_ground and standin.mode == "POSCTL"
+    assert summary["outcome"] == "timeout", summary["reason"]
+    assert summary["frames"] >= 3 and summary["replans"] >= 1
+    check_safe_ending(run, summary)
+    assert kinds <= {"HEARTBEAT", "COMMAND_LONG"}, kinds
+    assert commands == {CMD_SET_MESSAGE_INTERVAL}, commands
+    record = json.loads((run / "mavlink_events.json").read_text())
+    assert record["setpoints_sent"] == 0
+    assert not {"armed", "takeoff", "landed"} & {e["event"] for e in record["events"]}, record["events"]
+    flown = [r for r in csv_rows(run / "steps.csv") if r["event"] not in ("hover", "land")]
+    assert flown and all(abs(float(r["z_m"])) < 0.05 for r in flown), "on the ground all along"
+
+
 class _Depth(DepthEstimator):
     """Everything 4 m away; at frame ``act_at`` it calls ``act`` (a fault in the world or a crash)."""
 
@@ -107,19 +136,53 @@ def test_plugin_failure_mid_run_lands_and_saves(tmp_path):
 
 
 @pytest.mark.slow
-def test_sigterm_lands_and_saves(tmp_path):
+def test_pilot_mode_switch_mid_run_is_recorded_and_never_fought(tmp_path):
+    """The whole loop respects the override: after the switch MonoNav sends no setpoint and no
+    command (its ending's hover and land included), the run ends 'stopped' saying so, and the
+    pilot keeps the aircraft, armed and flying in LOITER."""
+    switched = []
+
+    def switch():
+        switched.append(standin.time_s())
+        standin.pilot_mode("LOITER")
+
+    with running_standin("ardupilot") as standin:
+        summary, run = _episode(tmp_path, standin, switch)
+        assert standin.mode == "LOITER" and standin.armed and not standin.on_ground, standin.events
+        after = [r for r in standin.received if r.time_s - standin._t0 >= switched[0] and r.type != "HEARTBEAT"]
+    assert summary["outcome"] == "stopped" and summary["reason"].startswith("manual override:"), summary["reason"]
+    assert "LOITER" in summary["reason"]
+    check_safe_ending(run, summary)
+    events = _events(run)
+    overrides = [e for e in events if e["event"] == "manual_override"]
+    assert len(overrides) == 1
+    assert events[-1]["event"] == "land" and "not commanded" in events[-1]["message"], events[-1]
+    # From the switch on: no command at all; setpoints only until the vehicle saw the switch
+    # (its next HEARTBEAT), stamped on the vehicle clock as the override event is.
+    assert not [r for r in after if r.type == "COMMAND_LONG"], [r.fields for r in after if r.type == "COMMAND_LONG"]
+    seen_ms = overrides[0]["time_s"] * 1000 + 1
+    late = [r.fields["time_boot_ms"] for r in after if r.type == "SET_POSITION_TARGET_LOCAL_NED"
+            and r.fields["time_boot_ms"] > seen_ms]
+    assert not late, (late, seen_ms)
+    assert {r.type for r in after} <= {"SET_POSITION_TARGET_LOCAL_NED"}, {r.type for r in after}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code, words", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "Ctrl-C")])
+def test_signal_lands_and_saves(tmp_path, sig, code, words):
+    """SIGTERM, and Ctrl-C (SIGINT, as the terminal sends it)."""
     out = tmp_path / "out"
     sets = [a for s in SHORT + ["run.max_time_s=60"] for a in ("--set", s)]
     proc = start_cli("run", CONFIG, "--output", out, *sets)
     try:
         wait_for(lambda: (out / "steps.csv").exists() and len(csv_rows(out / "steps.csv")) >= 3, 60.0, proc)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 143, err
+    assert proc.returncode == code, err
     assert "Traceback" not in err, err
     saved = check_safe_ending(out)
-    assert saved["outcome"] == "interrupted" and "SIGTERM" in saved["reason"]
+    assert saved["outcome"] == "interrupted" and words in saved["reason"], saved["reason"]
     assert _events(out)[-1]["event"] == "landed", "the autopilot touched down and disarmed before the process ended"

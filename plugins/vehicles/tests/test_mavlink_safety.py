@@ -122,6 +122,28 @@ def test_pilot_mode_switch_is_a_manual_override_never_fought(flavour, pilot_mode
         assert any(e["event"] == "land" and "not commanded" in e["message"] for e in vehicle.events)
 
 
+@pytest.mark.parametrize("flavour, muted, reason", [
+    ("ardupilot", None, "link lost: position telemetry timeout"),
+    ("px4", None, "link lost: position telemetry timeout"),
+    ("ardupilot", ["EKF_STATUS_REPORT"], "link lost: estimator status (EKF_STATUS_REPORT) timeout"),
+    ("px4", ["ESTIMATOR_STATUS"], "link lost: estimator status (ESTIMATOR_STATUS) timeout"),
+])
+def test_telemetry_loss_with_the_heartbeat_alive_lands(flavour, muted, reason):
+    """The autopilot keeps sending HEARTBEAT (no heartbeat failsafe) but the pose, or the
+    estimator's health, stops coming: land all the same."""
+    with running_standin(flavour) as standin:
+        vehicle = _flying(standin)
+        try:
+            standin.mute_streams(messages=muted)
+            events = _apply_until_land(vehicle)
+            assert events.message.startswith(reason), events.message
+            assert vehicle.clock_s() - vehicle.link.heartbeat_s < vehicle.params.heartbeat_timeout_s, "heartbeat alive"
+            _land_and_check_touchdown(vehicle, standin)
+        finally:
+            vehicle.close()
+        assert any(e["event"] == "link_lost" and e["message"].startswith(reason) for e in vehicle.events)
+
+
 def test_low_battery_lands():
     with running_standin("ardupilot") as standin:
         vehicle = _flying(standin, battery_min_percent=20)

@@ -64,7 +64,7 @@ class MavlinkParams(Params):
     connect_timeout_s: float = Field(10.0, gt=0, description="Give up when no autopilot HEARTBEAT arrives within this.")
     command_timeout_s: float = Field(1.5, gt=0, description="Wait this long for each COMMAND_ACK (then retry).")
     command_retries: int = Field(3, ge=1, le=10, description="Tries per command.")
-    heartbeat_timeout_s: float = Field(2.5, gt=0, description="No autopilot HEARTBEAT for this long -> link lost, land.")
+    heartbeat_timeout_s: float = Field(2.5, gt=0, description="No autopilot HEARTBEAT (or no EKF_STATUS_REPORT / ESTIMATOR_STATUS) for this long -> link lost, land.")
     state_timeout_s: float = Field(0.5, gt=0, description="No position/attitude telemetry for this long -> land.")
     state_rate_hz: float = Field(50.0, ge=5, le=200, description="Requested rate of the pose messages.")
     health_rate_hz: float = Field(5.0, ge=0.5, le=50, description="Requested rate of estimator and battery messages.")

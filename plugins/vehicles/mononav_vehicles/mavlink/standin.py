@@ -18,8 +18,9 @@ FS_GCS_TIMEOUT 5 s); PX4 leaves OFFBOARD for AUTO.LOITER 1 s after the setpoint 
 (COM_OF_LOSS_T).
 
 Tests and drills drive faults from outside: :meth:`silence` (the autopilot's transmitter goes
-quiet, its receiver still works), :meth:`pilot_mode` (the pilot flips the mode switch),
-:meth:`set_battery`, :meth:`set_position_estimate`. Every message it received is kept, decoded,
+quiet, its receiver still works), :meth:`mute_streams` (telemetry stops, HEARTBEAT goes on),
+:meth:`pilot_mode` (the pilot flips the mode switch), :meth:`set_battery`,
+:meth:`set_position_estimate`. Every message it received is kept, decoded,
 in :attr:`received`.
 
 Run it alone (then ``vehicle.connection: udpout:127.0.0.1:14560``)::
@@ -51,6 +52,10 @@ from .wire import connect
 MSG_SYS_STATUS, MSG_ATTITUDE, MSG_LOCAL_POSITION_NED = 1, 30, 32
 MSG_BATTERY_STATUS, MSG_EKF_STATUS_REPORT, MSG_ESTIMATOR_STATUS = 147, 193, 230
 MSG_EXTENDED_SYS_STATE, MSG_ODOMETRY = 245, 331
+STREAMED = {"SYS_STATUS": MSG_SYS_STATUS, "ATTITUDE": MSG_ATTITUDE, "LOCAL_POSITION_NED": MSG_LOCAL_POSITION_NED,
+            "BATTERY_STATUS": MSG_BATTERY_STATUS, "EKF_STATUS_REPORT": MSG_EKF_STATUS_REPORT,
+            "ESTIMATOR_STATUS": MSG_ESTIMATOR_STATUS, "EXTENDED_SYS_STATE": MSG_EXTENDED_SYS_STATE,
+            "ODOMETRY": MSG_ODOMETRY}
 CMD_NAV_LAND, CMD_NAV_TAKEOFF, CMD_DO_SET_MODE = 21, 22, 176
 CMD_COMPONENT_ARM_DISARM, CMD_SET_MESSAGE_INTERVAL = 400, 511
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
@@ -123,6 +128,7 @@ class AutopilotStandin:
         self.battery_remaining_pct = int(battery_remaining_pct)
         self.position_estimate = bool(position_estimate)
         self._silent = False
+        self._muted: set[int] = set()  # message ids not sent (mute_streams)
         self._intervals_s: dict[int, float] = {}
         self._next_send_s: dict[int, float] = {}
         self._next_heartbeat_s = 0.0
@@ -174,6 +180,16 @@ class AutopilotStandin:
         with self._lock:
             self._silent = bool(silent)
             self._event(f"transmitter {'silent' if silent else 'back'}")
+
+    def mute_streams(self, muted: bool = True, messages=None) -> None:
+        """Stop (or resume) requested telemetry streams, all of them or the ``messages`` named
+        (e.g. ``["EKF_STATUS_REPORT"]``), while HEARTBEAT and COMMAND_ACK still go out: what
+        another ground station resetting the stream rates, or a link that only passes the
+        heartbeat, looks like."""
+        ids = set(STREAMED.values()) if messages is None else {STREAMED[name] for name in messages}
+        with self._lock:
+            self._muted = self._muted | ids if muted else self._muted - ids
+            self._event(f"telemetry {'muted' if muted else 'back'}: {', '.join(messages or ['all streams'])}")
 
     def pilot_mode(self, name: str) -> None:
         """The pilot flips the transmitter's mode switch."""
@@ -432,6 +448,8 @@ class AutopilotStandin:
             mav.heartbeat_send(MAV_TYPE_QUADROTOR, autopilot, base, custom_mode_of(self.flavour, self.mode),
                                MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY)
         for message_id, interval in list(self._intervals_s.items()):
+            if message_id in self._muted:
+                continue
             if now >= self._next_send_s.get(message_id, 0.0):
                 self._next_send_s[message_id] = now + interval
                 self._send(message_id)

@@ -140,9 +140,13 @@ class MavlinkVehicle(Vehicle):
 
     @property
     def setpoint_limits(self) -> SetpointLimits:
+        """The command limits (the loop refuses setpoints beyond them). In a dry run
+        (``fly: false``) nothing is sent and the vehicle stands on the bench or is carried, so the
+        planner's setpoints hold that height, the floor included: the height is not bounded below
+        there (speed, yaw rate and the ceiling still are)."""
         p = self.params
         return SetpointLimits(max_speed_m_s=p.max_speed_m_s, max_yaw_rate_rad_s=math.radians(p.max_yaw_rate_deg_s),
-                              min_height_m=0.05, max_height_m=p.max_height_m())
+                              min_height_m=0.05 if p.fly else -math.inf, max_height_m=p.max_height_m())
 
     def clock_s(self) -> float:
         return time.monotonic() - self._t0
@@ -414,7 +418,8 @@ class MavlinkVehicle(Vehicle):
 
     # -- safety ---------------------------------------------------------------------------------------------
     def _link_problem(self) -> Optional[str]:
-        """Heartbeat or telemetry lost (latched)."""
+        """Heartbeat or telemetry lost (latched): no HEARTBEAT for ``heartbeat_timeout_s``, no pose
+        for ``state_timeout_s``, or no EKF_STATUS_REPORT / ESTIMATOR_STATUS for ``heartbeat_timeout_s``."""
         if self._link_lost is not None:
             return self._link_lost
         link, p, now = self._link, self.params, self.clock_s()
@@ -424,6 +429,9 @@ class MavlinkVehicle(Vehicle):
         if reason is None and link.latest_ned is not None:
             reason = staleness("position telemetry", link.latest_ned.time_s, link.latest_ned.time_s, now,
                                p.state_timeout_s)
+        if reason is None and link.estimate_s is not None:  # flying on an estimate whose health we no longer see
+            reason = staleness(f"estimator status ({link.estimate_source})", link.estimate_s, link.estimate_s, now,
+                               p.heartbeat_timeout_s)
         if reason is not None:
             self._link_lost = f"link lost: {reason}"
             self._event("link_lost", self._link_lost)
