@@ -101,6 +101,9 @@ def _cmd_run(args) -> int:
             return EXIT_RUN_ERROR
     keys = ("outcome", "progress_to_goal", "collisions", "min_clearance_m", "distance_m", "frames", "replans", "sim_time_s", "wall_time_s")
     print(" ".join(f"{k}={summary.get(k)}" for k in keys))
+    from .collision_monitor import describe_report
+
+    print(describe_report(summary.get("collision_monitor")))
     if summary.get("reason"):
         print(f"reason: {summary['reason']}")
     print(f"outputs: {out}")

@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal, Optional, Union
 import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from .collision_monitor import CollisionMonitorSettings
 from .errors import ConfigError, PluginError
 from .plugins import SECTION_KIND, PluginRegistry, unknown_name_message
 
@@ -102,6 +103,10 @@ class RunSettings(Strict):
         1.0, gt=0, description="A blocked spell (recovery attempt counters) ends once planner plans have brought the vehicle "
         "this much closer to the goal (without a goal: this far from where the spell began)."
     )
+    collision_monitor: CollisionMonitorSettings = Field(
+        default_factory=CollisionMonitorSettings,
+        description="Check every setpoint against the newest depth and the map before it is flown "
+        "(mononav_core/collision_monitor.py; `off` for replay and analysis).")
     pipelined_depth: Literal["auto", "on", "off"] = Field(
         "auto", description="Estimate depth on a worker thread, overlapping fusion, planning and flying (newest frame "
         "wins, fused with its own pose): 'auto' = on for real-time vehicles, off for simulated and playback ones."

@@ -8,6 +8,8 @@ hooks.py); the run recorder is one of them. Assembly (building the components) l
 Safety lives here, so that no plugin can forget it (see docs/reliability.md):
 - every setpoint is validated before it reaches the vehicle (:mod:`mononav_core.guards`);
 - watchdogs stop a blind flight (no valid depth, no frames) and a frozen vehicle clock;
+- the collision monitor checks every setpoint, whoever commanded it, against the newest depth
+  frames and the map before it is flown, and slows it or stops (:mod:`mononav_core.collision_monitor`);
 - any failure, signal or plugin ``sys.exit`` ends hovering, then landed, with everything saved;
   the safe ending itself is shielded from further signals.
 """
@@ -25,6 +27,7 @@ from typing import Optional
 import numpy as np
 
 from .assembly import Components, build_components, check_compatibility
+from .collision_monitor import STOP, CollisionMonitor, MonitorDecision
 from .config import RunConfig
 from .errors import ConfigError, MonoNavError, PluginFailure, plugin_call
 from .guards import BlindFlightWatch, FrozenClockWatch, SetpointRejected, depth_quality, validate_setpoint
@@ -57,6 +60,7 @@ class StepRecord:
     replan: int
     events: StepEvents
     phase: str = "flight"
+    monitor: Optional[MonitorDecision] = None  # the collision monitor's intervention (None: none)
 
 
 @dataclass
@@ -91,6 +95,14 @@ def _densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
         t = np.arange(1, n + 1)[:, None] / n
         out.append(a + t * (b - a))
     return np.concatenate(out)
+
+
+class _MonitorStop(Exception):
+    """The collision monitor stopped a setpoint: the loop hovers, then asks the recoveries."""
+
+    def __init__(self, decision: MonitorDecision):
+        super().__init__(decision.reason)
+        self.decision = decision
 
 
 class _EpisodeEnd(Exception):
@@ -164,6 +176,22 @@ class Run:
         if self.depth_worker is not None:
             self._blind.frame_source = "fresh fused depth"  # the watch then measures the fused depth's age
         self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
+        self.monitor = self._make_monitor()
+        self._monitor_stop: Optional[Stop] = None  # a monitor stop waiting for the recoveries
+
+    def _make_monitor(self) -> CollisionMonitor:
+        settings, vehicle = self.config.run.collision_monitor, self.components.vehicle
+        monitor = CollisionMonitor(settings, np.asarray(vehicle.T_body_camera, dtype=float),
+                                   max_duration_s=float(vehicle.setpoint_limits.max_duration_s))
+        if not settings.enabled:
+            monitor.active, monitor.off_reason = False, "run.collision_monitor.enabled: false"
+        elif vehicle.commands_ignored:
+            monitor.active, monitor.off_reason = False, "the vehicle ignores commands (playback)"
+        return monitor
+
+    def _map_clearance(self, points_world_m: np.ndarray) -> np.ndarray:
+        with plugin_call("map", self.components.names.get("map", "map"), self.current_frame_index):
+            return self.components.map.clearance(points_world_m)
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to end the episode at the next check (outcome 'stopped'); for hooks
@@ -261,8 +289,9 @@ class Run:
         """A recovery's plan after a planner stop, or the end of the episode (recoveries exhausted)."""
         settings = self.config.run
         recoveries = self.components.recoveries
+        who = "monitor stop" if stop.code is StopCode.COLLISION_MONITOR else "planner stop"
         if not recoveries:
-            raise _EpisodeEnd(Outcome.STOPPED, f"planner stop: {stop.reason}", stop.code)
+            raise _EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}", stop.code)
         if self._spell is None:
             goal_distance = None if self.goal_world_m is None else float(np.linalg.norm(state.position_m - self.goal_world_m))
             self._spell = _BlockedSpell(np.array(state.position_m, dtype=float), goal_distance)
@@ -303,7 +332,7 @@ class Run:
                 return plan
         tried = ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)) or "none applied"
         capped = f" (limit of {settings.max_recoveries} recoveries per run reached)" if total >= settings.max_recoveries else ""
-        raise _EpisodeEnd(Outcome.STOPPED, f"planner stop: {stop.reason}; recoveries tried: {tried}{capped}",
+        raise _EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}; recoveries tried: {tried}{capped}",
                           StopCode.RECOVERIES_EXHAUSTED)
 
     def _end_spell_if_moved(self, state: VehicleState) -> None:
@@ -345,6 +374,7 @@ class Run:
         if record is not None:
             self.timer.add(record.timings_ms)
             self._blind.frame(depth_quality(record.depths), frame_s)
+            self.monitor.add_frame(record, now)
             self.fused_frame_index = record.observation.frame.index
             self._call_hook("mononav_frame_processed", frame=record.observation.frame.index, run=self, record=record)
         if observation.frame is not None:
@@ -369,8 +399,10 @@ class Run:
             raise _EpisodeEnd(Outcome.TIMEOUT, f"time limit of {settings.max_time_s} s reached", StopCode.TIMEOUT)
         return state
 
-    def _fly(self, setpoint: Setpoint, state: VehicleState, phase: str) -> None:
-        """Validate and fly one setpoint; record it; end the episode on a collision or landing request."""
+    def _fly(self, setpoint: Setpoint, state: VehicleState, phase: str, noted: Optional[MonitorDecision] = None) -> None:
+        """Validate, monitor and fly one setpoint; record it; end the episode on a collision or
+        landing request. Raises :class:`_MonitorStop` when the collision monitor stops it
+        (nothing flown); ``noted``: a monitor decision to record on this step (the stop's hover)."""
         vehicle = self.components.vehicle
         who = "recovery" if phase == "recovery" else "planner"
         try:
@@ -383,13 +415,31 @@ class Run:
             raise _EpisodeEnd(Outcome.ERROR, f"{who} plugin {name!r} gave an unflyable setpoint: {exc}",
                               StopCode.INVALID_SETPOINT) from None
         self.setpoints_clamped += int(clamped)
+        decision = noted
+        if phase != "hold" and self.monitor.active:
+            t0 = time.perf_counter()
+            checked = self.monitor.check(setpoint, state, vehicle.clock_s(), self._map_clearance)
+            if checked.zone is not None and checked.zone != STOP:
+                # A slowed setpoint is slower and no longer than the limits allow (the monitor
+                # keeps duration / scale <= max_duration_s): validated again all the same.
+                try:
+                    validate_setpoint(checked.setpoint, vehicle.setpoint_limits, clamp=False,
+                                      check_limits=not vehicle.commands_ignored)
+                except SetpointRejected as exc:
+                    checked = self.monitor.refused(checked, str(exc), vehicle.clock_s())
+            self.timer.add({"monitor_ms": (time.perf_counter() - t0) * 1e3})
+            if checked.zone == STOP:
+                raise _MonitorStop(checked)
+            if checked.zone is not None:
+                decision, setpoint = checked, checked.setpoint
         before = vehicle.clock_s()
         with plugin_call("vehicle", self._vehicle_name, self.current_frame_index):
             events = vehicle.apply(setpoint)
             after = vehicle.clock_s()
             step_state = vehicle.true_state()
+        self.monitor.flown(setpoint, before)
         self.steps += 1
-        rec = StepRecord(self.steps, after, state, step_state, setpoint, self.replans, events, phase)
+        rec = StepRecord(self.steps, after, state, step_state, setpoint, self.replans, events, phase, decision)
         self._call_hook("mononav_step", run=self, record=rec)
         if step_state is not None:
             self.path_true.append(np.array(step_state.position_m, dtype=float))
@@ -422,7 +472,13 @@ class Run:
                 continue
             period_over = (settings.replan_period_s is not None and pending_phase == "flight"
                            and now - plan_started_s >= settings.replan_period_s)
-            if not pending or period_over:
+            if self._monitor_stop is not None:
+                # The monitor stopped and the vehicle hovered: the recoveries take over, as after a planner Stop.
+                stop, self._monitor_stop = self._monitor_stop, None
+                result, pending_phase = self._recover(stop, state), "recovery"
+                pending = deque(result.setpoints)
+                plan_started_s = now
+            elif not pending or period_over:
                 if pending_phase == "flight":
                     self._end_spell_if_moved(state)
                 if settings.max_replans is not None and self.replans >= settings.max_replans:
@@ -435,9 +491,21 @@ class Run:
                     pending_phase = "flight"
                 pending = deque(result.setpoints)
                 plan_started_s = now
-            self._fly(pending.popleft(), state, pending_phase)
+            try:
+                self._fly(pending.popleft(), state, pending_phase)
+            except _MonitorStop as stop:
+                pending.clear()
+                self._hover_after_monitor_stop(stop.decision, state)
+                continue
             if not pending:
                 pending_phase = "flight"
+
+    def _hover_after_monitor_stop(self, decision: MonitorDecision, state: VehicleState) -> None:
+        """Hover (recorded with the stop's decision), then leave the stop for the recoveries."""
+        hover_s = min(self.config.run.collision_monitor.hover_s, float(self.components.vehicle.setpoint_limits.max_duration_s))
+        hold = Setpoint(0.0, 0.0, 0.0, float(decision.setpoint.height_m), hover_s)
+        self._fly(hold, state, "monitor", noted=decision)
+        self._monitor_stop = Stop(decision.reason, StopCode.COLLISION_MONITOR)
 
     # -- the episode ---------------------------------------------------------------------------
     def execute(self) -> dict:
@@ -619,5 +687,6 @@ class Run:
             field_of_view=self.pipeline.retargeter.field_of_view_report(),
             landing=landing,
             map=map_stats,
+            collision_monitor=self.monitor.report(),
             extra=extra,
         )

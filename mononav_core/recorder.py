@@ -40,6 +40,9 @@ __all__ = ["STEP_COLUMNS", "FRAME_COLUMNS", "SUMMARY", "SUMMARY_RESERVED_BYTES",
 STEP_COLUMNS = [
     "step", "time_s", "replan", "x_m", "y_m", "z_m", "yaw_rad", "true_x_m", "true_y_m", "true_z_m", "true_yaw_rad",
     "vx_m_s", "vy_m_s", "yaw_rate_rad_s", "height_m", "duration_s", "collision", "event",
+    # The collision monitor's intervention on this setpoint (empty: none): zone slowdown / stop,
+    # the scale applied, what limited it (depth, map, unseen), the path length clear before it.
+    "monitor_zone", "monitor_scale", "monitor_source", "monitor_free_m",
 ]
 FRAME_COLUMNS = ["frame", "timestamp_s", "x_m", "y_m", "z_m", "valid_depth_fraction", "retarget_ms", "depth_ms", "integrate_ms"]
 SUMMARY = "summary.json"
@@ -153,6 +156,13 @@ class CsvLog:
                 pass
 
 
+def _monitor_cells(decision) -> list:
+    if decision is None or decision.zone is None:
+        return ["", "", "", ""]
+    free = "" if decision.free_m is None else f"{decision.free_m:.4f}"
+    return [decision.zone, f"{decision.scale:.4f}", decision.source, free]
+
+
 class RunRecorder:
     """Claims its folder when made (before any component is built, so a bad folder is one line
     and nothing has flown); writes it through the run's hooks."""
@@ -213,7 +223,7 @@ class RunRecorder:
         self._steps.write([
             record.step, f"{record.time_s:.4f}", record.replan, *(f"{v:.4f}" for v in (*s.position_m, s.yaw_rad)), *true,
             f"{sp.vx_m_s:.4f}", f"{sp.vy_m_s:.4f}", f"{sp.yaw_rate_rad_s:.4f}", f"{sp.height_m:.4f}", f"{sp.duration_s:.4f}",
-            int(record.events.collision), record.events.message,
+            int(record.events.collision), record.events.message, *_monitor_cells(record.monitor),
         ])
 
     def _stop_frames(self, message: str) -> None:

@@ -66,6 +66,7 @@ class RunSummary:
     field_of_view: dict = field(default_factory=dict)
     landing: Landing = field(default_factory=Landing)
     map: dict = field(default_factory=dict)
+    collision_monitor: dict = field(default_factory=dict)  # on/off, interventions by zone and source (collision_monitor.py)
     extra: dict = field(default_factory=dict)  # optional keys (ground_truth_error, hook_errors, ...)
 
     def to_dict(self) -> dict[str, Any]:

@@ -193,6 +193,7 @@ class StopCode(str, Enum):
     BLIND_FLIGHT = "blind_flight"  # watchdog: no valid depth for too long
     FROZEN_CLOCK = "frozen_clock"  # watchdog: the vehicle clock does not advance
     INVALID_SETPOINT = "invalid_setpoint"  # a planner's setpoint was not finite / not flyable
+    COLLISION_MONITOR = "collision_monitor"  # the collision monitor stopped a setpoint (then the recoveries)
 
 
 @dataclass(frozen=True)

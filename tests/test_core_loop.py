@@ -77,8 +77,10 @@ def test_same_seed_same_run(tmp_path, registry):
 
 
 def test_collision_ends_the_episode(tmp_path, registry):
-    # No clearance margin and a goal beyond the end wall: the toy planner flies into the wall.
-    summary, run = fly(tmp_path, registry, planner={"min_clearance_m": 0.0}, run={"goal_m": [20, 0, 0.5], "max_time_s": 60})
+    # No clearance margin and a goal beyond the end wall: the toy planner flies into the wall (the
+    # collision monitor, which would stop it, is off: test_collision_monitor_runs.py has it on).
+    summary, run = fly(tmp_path, registry, planner={"min_clearance_m": 0.0},
+                       run={"goal_m": [20, 0, 0.5], "max_time_s": 60, "collision_monitor": "off"})
     assert summary["outcome"] == "collision" and summary["collisions"] == 1
     assert summary["collision_point_world_m"][0] == pytest.approx(12 - 0.07, abs=0.06)
     assert run.components.vehicle.landed

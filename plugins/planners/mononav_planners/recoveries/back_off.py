@@ -24,7 +24,7 @@ from mononav_core.types import Plan, StopCode
 
 from .motion import first_violation, recovery_plan, setpoint_path, translation_setpoints
 
-BACK_OFF_CODES = ("no_valid_path", "goal_unseen", "no_progress", "start_occupied", "unknown")
+BACK_OFF_CODES = ("no_valid_path", "goal_unseen", "no_progress", "start_occupied", "unknown", "collision_monitor")
 
 
 class BackOffParams(Params):

@@ -27,7 +27,7 @@ from mononav_core.types import Plan, Setpoint, StopCode
 from .motion import recovery_plan
 
 # Stops a look at the sides can help with (not the loop's own endings).
-SCAN_CODES = ("no_valid_path", "goal_unseen", "no_progress", "unknown")  # a goal inside the margin stays there
+SCAN_CODES = ("no_valid_path", "goal_unseen", "no_progress", "unknown", "collision_monitor")  # a goal inside the margin stays there
 
 
 class YawScanParams(Params):
