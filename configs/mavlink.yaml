@@ -5,11 +5,14 @@
 # As shipped it flies the built-in autopilot stand-in (real MAVLink 2 packets over 127.0.0.1,
 # ArduPilot flavour) with the simulator's straight hallway rendered at the pose the autopilot
 # reports (the default pipeline of configs/default.yaml, flown over MAVLink), so it runs on any
-# machine and never arms a real aircraft. For a real vehicle or SITL
-# delete `standin:` and `sim_camera:`, set `connection`, `camera_source`, `intrinsics_path`, the
-# geofence and the goal, and read docs/mavlink.md first (setup, parameters, pre-flight checklist).
+# machine and never arms a real aircraft. For a real vehicle delete `standin:` and `sim_camera:`,
+# set `connection`, `camera_source`, `intrinsics_path`, the geofence and the goal, and read
+# docs/mavlink.md first (setup, parameters, pre-flight checklist); for ArduPilot SITL delete only
+# `standin:` and set `connection` (the hallway is then rendered at SITL's pose).
 #   --set vehicle.standin.flavour=px4     the PX4 flavour of the stand-in
-#   --set vehicle.fly=false               dry run: never arms, changes mode or sends a setpoint
+#   --set vehicle.fly=false               dry run: never arms, changes mode or sends a setpoint (on the
+#                                         stand-in the vehicle stays on the floor, where the rendered view
+#                                         has no depth: the blind-flight watchdog ends it after 8 frames)
 seed: 0
 
 vehicle:
