@@ -237,13 +237,38 @@ class FrameObstacles:
     frame_index: int = 0
     pose_xyyaw: Optional[tuple] = None  # the estimated body pose at capture (world x, y, yaw), for odometry_check
 
+    def __post_init__(self):
+        # Bounds of each segment (widened by its inflation), for the cheap pre-selection of a check.
+        i = self.inflation[:, None]
+        self.box_lo = np.minimum(self.near, self.far) - i
+        self.box_hi = np.maximum(self.near, self.far) + i
+        self.T_view_level = np.linalg.inv(self.T_level_view)
 
-def _block_reduce(depth_m: np.ndarray, block: int, how) -> np.ndarray:
-    h, w = depth_m.shape
+    def candidates(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Indices of the segments whose bounds meet the box ``lo`` .. ``hi`` (3,)."""
+        b0, b1 = self.box_lo, self.box_hi
+        keep = ((b1[:, 0] >= lo[0]) & (b0[:, 0] <= hi[0]) & (b1[:, 1] >= lo[1]) & (b0[:, 1] <= hi[1])
+                & (b1[:, 2] >= lo[2]) & (b0[:, 2] <= hi[2]))
+        return np.flatnonzero(keep)
+
+
+def _block_reduce(values: np.ndarray, block: int, how, pad: float) -> np.ndarray:
+    """``how`` (np.minimum, np.maximum, np.add) over block x block tiles; the last row and
+    column of tiles are padded with ``pad`` (a value that does not change the answer)."""
+    h, w = values.shape
+    if block == 1:
+        return values
     H, W = -(-h // block) * block, -(-w // block) * block
-    padded = np.full((H, W), np.nan, dtype=np.float64)
-    padded[:h, :w] = depth_m
-    return how(padded.reshape(H // block, block, W // block, block), axis=(1, 3))
+    padded = np.full((H, W), pad, dtype=values.dtype)
+    padded[:h, :w] = values
+    # One strided view per offset in the tile, combined elementwise (much faster than a
+    # reduction over two axes of a reshaped array).
+    out = padded[0::block, 0::block].copy()
+    for i in range(block):
+        for j in range(block):
+            if i or j:
+                how(out, padded[i::block, j::block], out=out)
+    return out
 
 
 def nearest_surface_m(reading_m, k: float, knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0):
@@ -262,11 +287,14 @@ def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block
                 knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0, law_margin: float = 1.0):
     """(block_px, rays, z_lo, z_hi, inflation, seen) of one depth image (see FrameObstacles)."""
     d = np.asarray(depth_m, dtype=np.float64)
-    d = np.where(np.isfinite(d) & (d > 0), d, np.nan)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(d) & (d > 0)
     block = max(1, int(block_angle_rad * min(camera.fx, camera.fy)))
-    with np.errstate(all="ignore"), _quiet_nan():
-        dmin = _block_reduce(d, block, np.nanmin)
-        dmax = _block_reduce(d, block, np.nanmax)
+    dmin = _block_reduce(np.where(ok, d, np.inf), block, np.minimum, np.inf)
+    dmax = _block_reduce(np.where(ok, d, -np.inf), block, np.maximum, -np.inf)
+    # A block is seen when every pixel of it has a reading (a pixel without one could hide anything).
+    missing = _block_reduce((~ok).astype(np.int32), block, np.add, 0)
+    dmin[~np.isfinite(dmin)] = np.nan  # no reading in the block
     h, w = d.shape
     bh, bw = dmin.shape
     # Block centre on the pixel grid (a partial last block: the centre of its real pixels).
@@ -274,10 +302,7 @@ def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block
     v0 = np.arange(bh) * block
     uc = u0 + (np.minimum(block, w - u0) - 1) / 2.0
     vc = v0 + (np.minimum(block, h - v0) - 1) / 2.0
-    # A block is seen when every pixel of it has a reading (a pixel without one could hide anything).
-    valid = _block_reduce(np.where(np.isfinite(d), 1.0, 0.0), block, np.nansum)  # the padding (NaN) counts for neither
-    real = _block_reduce(np.ones_like(d), block, np.nansum)
-    seen = np.isfinite(dmin) & (valid >= real)
+    seen = np.isfinite(dmin) & (missing == 0)
     # Obstacles: every reading whose admissible surface can begin within max_range_m (a reading
     # beyond it may stand for a surface nearer than it: it counts while d / k is in range).
     lo_all = np.minimum(dmin / k, nearest_surface_m(dmin, law_margin, knee_m, exponent, max_factor))
@@ -290,20 +315,6 @@ def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block
     z_lo = lo_all[vv, uu]
     z_hi = dmax[vv, uu] * k
     return block, rays, z_lo, z_hi, z_hi * beta, seen
-
-
-class _quiet_nan:
-    """numpy warns on all-NaN blocks (nanmin of nothing); that is the answer we want (NaN)."""
-
-    def __enter__(self):
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
 
 
 # -- the monitor ---------------------------------------------------------------------------------
@@ -544,17 +555,17 @@ class CollisionMonitor:
                 pts = np.column_stack([rel[0] + c * body_pts[:, 0] - si * body_pts[:, 1],
                                        rel[1] + si * body_pts[:, 0] + c * body_pts[:, 1],
                                        body_pts[:, 2] + (height_m - views[0].height_m)])
-                lo_xy, hi_xy = pts[:, :2].min(axis=0) - reach_m, pts[:, :2].max(axis=0) + reach_m
+                # Only segments whose bounds meet the path's box, widened by the largest zone and
+                # the height band, can matter.
+                widen = np.array([reach_m, reach_m, s.body_half_height_m])
+                lo, hi = pts.min(axis=0) - widen, pts.max(axis=0) + widen
                 for fo in views:
-                    # Only segments whose box meets the path's box widened by the largest zone can matter.
-                    box_lo = np.minimum(fo.near[:, :2], fo.far[:, :2]) - fo.inflation[:, None]
-                    box_hi = np.maximum(fo.near[:, :2], fo.far[:, :2]) + fo.inflation[:, None]
-                    keep = np.all((box_hi >= lo_xy) & (box_lo <= hi_xy), axis=1)
-                    if np.any(keep):
+                    keep = fo.candidates(lo, hi)
+                    if len(keep):
                         dist = np.minimum(dist, segment_distances(pts, fo.near[keep], fo.far[keep], fo.inflation[keep],
                                                                   s.body_half_height_m))
-                    T_view_level = np.linalg.inv(fo.T_level_view)
-                    seen |= _in_view(pts @ T_view_level[:3, :3].T + T_view_level[:3, 3], fo, s.max_range_m)
+                    T = fo.T_view_level
+                    seen |= _in_view(pts @ T[:3, :3].T + T[:3, 3], fo, s.max_range_m)
             seen_all = seen if seen_all is None else (seen_all & seen)
         return dist, seen_all
 

@@ -341,8 +341,9 @@ def test_a_second_signal_while_saving_does_not_lose_the_summary(tmp_path):
 
 def test_warm_start_plans_must_clear_what_is_already_mapped(tmp_path, registry):
     # A wall 1.2 m ahead: three blind 0.5 m warm-start plans would fly into it (the paper flies them unchecked).
+    # The collision monitor, which would stop them first, is off: this is the warm start's own check.
     summary, run = fly(tmp_path, registry, vehicle={"end_x_m": 1.2}, planner={"min_clearance_m": 0.3},
-                       run={"warm_start_plans": 3, "goal_m": [5, 0, 0.5]})
+                       run={"warm_start_plans": 3, "goal_m": [5, 0, 0.5], "collision_monitor": "off"})
     assert summary["outcome"] == "stopped" and summary["collisions"] == 0
     assert summary["warm_start_cut_at_replan"] == 1  # the second straight plan was refused, the planner stopped
     assert summary["min_clearance_m"] >= 0.3 - 0.06
