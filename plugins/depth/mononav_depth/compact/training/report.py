@@ -68,6 +68,10 @@ def _families(folders) -> str:
     return ", ".join(names) if names else "-"
 
 
+def _stopped(config) -> str:
+    return f" (stopped at step {config.train.max_steps}: train.max_steps)" if config.train.max_steps else ""
+
+
 def model_card(config, meta: dict, train_dirs, val_dirs) -> str:
     cam = config.input_camera
     v = meta["validation"]
@@ -91,7 +95,7 @@ Input camera: {cam.width}x{cam.height}, fx={cam.fx:g}, fy={cam.fy:g}, cx={cam.cx
 - Ground truth supervised within [{config.data.min_depth_m}, {config.data.max_depth_m}] m.
 
 ## Training
-Seed {config.train.seed}; {config.train.epochs} epochs of batch {config.train.batch_size}, AdamW, one-cycle learning
+Seed {config.train.seed}; {config.train.epochs} epochs of batch {config.train.batch_size}{_stopped(config)}, AdamW, one-cycle learning
 rate peaking at {config.train.lr}; losses: silog x{config.train.loss.silog}, L1(log) x{config.train.loss.l1_log},
 gradient matching x{config.train.loss.gradient}; best validation at epoch {tr['epoch']} (step {tr['step']}).
 
