@@ -178,6 +178,9 @@ class Run:
         self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
         self.monitor = self._make_monitor()
         self._monitor_stop: Optional[Stop] = None  # a monitor stop waiting for the recoveries
+        # A monitor stop first gets the planner a fresh plan on the newest map; a second stop before
+        # anything more was flown goes to the recoveries.
+        self._monitor_replanned = False
 
     def _make_monitor(self) -> CollisionMonitor:
         settings, vehicle = self.config.run.collision_monitor, self.components.vehicle
@@ -438,6 +441,8 @@ class Run:
             after = vehicle.clock_s()
             step_state = vehicle.true_state()
         self.monitor.flown(setpoint, before)
+        if phase not in ("hold", "monitor"):
+            self._monitor_replanned = False  # something was flown since the last monitor stop
         self.steps += 1
         rec = StepRecord(self.steps, after, state, step_state, setpoint, self.replans, events, phase, decision)
         self._call_hook("mononav_step", run=self, record=rec)
@@ -495,17 +500,22 @@ class Run:
                 self._fly(pending.popleft(), state, pending_phase)
             except _MonitorStop as stop:
                 pending.clear()
+                warm_left = 0  # no more blind straight plans once the monitor has stopped one
                 self._hover_after_monitor_stop(stop.decision, state)
                 continue
             if not pending:
                 pending_phase = "flight"
 
     def _hover_after_monitor_stop(self, decision: MonitorDecision, state: VehicleState) -> None:
-        """Hover (recorded with the stop's decision), then leave the stop for the recoveries."""
+        """Hover (recorded with the stop's decision); then the planner plans afresh on the newest
+        map (the rest of the stopped plan is dropped), or, when the monitor stopped again before
+        anything more was flown, the recoveries get the stop (code ``collision_monitor``)."""
         hover_s = min(self.config.run.collision_monitor.hover_s, float(self.components.vehicle.setpoint_limits.max_duration_s))
         hold = Setpoint(0.0, 0.0, 0.0, float(decision.setpoint.height_m), hover_s)
         self._fly(hold, state, "monitor", noted=decision)
-        self._monitor_stop = Stop(decision.reason, StopCode.COLLISION_MONITOR)
+        if self._monitor_replanned:
+            self._monitor_stop = Stop(decision.reason, StopCode.COLLISION_MONITOR)
+        self._monitor_replanned = True
 
     # -- the episode ---------------------------------------------------------------------------
     def execute(self) -> dict:

@@ -19,6 +19,11 @@ BLOCKED_FAN_WORLD = {
 }
 
 
+# The depth is exact (noise none): the collision monitor takes it as exact too (its default
+# envelope is the ZoeDepth profile's, which reads a wall 1 m away as possibly 0.5 m near).
+EXACT_DEPTH_MONITOR = {"depth_near_factor": 1.0, "depth_near_knee_m": 0.0}
+
+
 def fly(tmp_path, world, recoveries, run=None):
     data = {
         "seed": 0,
@@ -27,7 +32,8 @@ def fly(tmp_path, world, recoveries, run=None):
         "map": {"type": "tsdf"},
         "planner": {"type": "primitives", "preset": "paper-hardware"},
         "recoveries": recoveries,
-        "run": {"goal_m": "vehicle", "goal_tolerance_m": 1.0, "warm_start_plans": 3, "max_time_s": 45, **(run or {})},
+        "run": {"goal_m": "vehicle", "goal_tolerance_m": 1.0, "warm_start_plans": 3, "max_time_s": 45,
+                "collision_monitor": EXACT_DEPTH_MONITOR, **(run or {})},
     }
     path = tmp_path / "episode.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -48,15 +54,18 @@ def test_blocked_fan_is_passed_after_a_scan(tmp_path):
 
 def test_start_inside_the_margin_escapes(tmp_path):
     # 0.4 m from the left wall (c = 0.5 m), heading 50 deg toward it: the planner's first answers
-    # are start_occupied; escape-margin moves out, then the vehicle goes on to the goal.
+    # are start_occupied; escape-margin moves out, then the vehicle goes on to the goal. The
+    # collision monitor is off: it stops the planner's very first plans, made before the wall is
+    # fused, toward the wall (then yaw-scan spends its scan on that stop and the episode ends
+    # stopped, facing the wall after the escape); this test is about escape-margin.
     world = {"family": "straight-hallway", "length_m": 8.0, "start_xy_m": [0.0, 0.85], "start_yaw_deg": 50}
-    summary = fly(tmp_path, world, [{"type": "escape-margin"}, {"type": "yaw-scan"}],
-                  run={"goal_m": [5.0, 0.0, 1.0], "warm_start_plans": 0, "max_time_s": 30})
+    run = {"goal_m": [5.0, 0.0, 1.0], "warm_start_plans": 0, "max_time_s": 30, "collision_monitor": "off"}
+    summary = fly(tmp_path, world, [{"type": "escape-margin"}, {"type": "yaw-scan"}], run=run)
     assert summary["collisions"] == 0
     escapes = [r for r in summary["recovery_log"] if r["recovery"] == "escape-margin"]
     assert escapes and all(r["stop_code"] == "start_occupied" for r in escapes)
     assert summary["outcome"] == "goal_reached", summary["reason"]
-    without = fly(tmp_path, world, [], run={"goal_m": [5.0, 0.0, 1.0], "warm_start_plans": 0, "max_time_s": 30})
+    without = fly(tmp_path, world, [], run=run)
     assert without["outcome"] == "stopped" and without["progress_to_goal"] < 0.2
 
 
