@@ -27,6 +27,10 @@ CONFIG = Path(__file__).resolve().parents[3] / "configs" / "mavlink.yaml"
 # A shorter hallway without the box, so the episode lasts seconds; everything else as shipped.
 SHORT = ["vehicle.sim_camera.world.length_m=4.0", "vehicle.sim_camera.world.obstacles=[]", "run.max_time_s=30",
          "vehicle.takeoff_hold_s=0.2"]
+# The wall-clock watchdogs a shared, loaded CI machine trips without any fault (the pipelined fused
+# depth older than 2 s at load ~13 on 2 cores; a starved telemetry or camera thread), widened where
+# a test is about something else; each is tested on its own (test_mavlink_safety.py, the loop's tests).
+SLACK = ["run.frame_timeout_s=null", "vehicle.state_timeout_s=2.0", "vehicle.camera_timeout_s=3.0"]
 
 
 def _events(run: Path) -> list[dict]:
@@ -37,7 +41,7 @@ def _events(run: Path) -> list[dict]:
 def test_configs_mavlink_yaml_flies_the_default_pipeline_to_the_goal(tmp_path):
     """PX4 flavour here; the combination test flies the ArduPilot one."""
     registry = PluginRegistry()
-    config = load_config(CONFIG, registry, SHORT + ["vehicle.standin.flavour=px4"])
+    config = load_config(CONFIG, registry, SHORT + SLACK + ["vehicle.standin.flavour=px4", "run.max_time_s=60"])
     assert config.components["planner"].name == "horizon", "the default planner"
     run = tmp_path / "run"
     summary, _ = execute_run(config, registry, output_dir=run, load_installed_hooks=False)
@@ -66,7 +70,7 @@ def test_dry_run_of_configs_mavlink_yaml_sends_nothing_that_moves_motors(tmp_pat
     registry = PluginRegistry()
     with running_standin("px4") as standin:
         sets = SHORT + ["vehicle.fly=false", "vehicle.standin=null", f"vehicle.connection={standin.connection_for_vehicle}",
-                        "run.blind_frames_max=null", "run.max_time_s=3"]
+                        "run.blind_frames_max=null", "run.max_time_s=3", *SLACK]
         config = load_config(CONFIG, registry, sets)
         run = tmp_path / "run"
         summary, _ = execute_run(config, registry, output_dir=run, load_installed_hooks=False)
@@ -102,11 +106,13 @@ def _episode(tmp_path, standin, act):
     depth = type("ActingDepth", (_Depth,), {"act": staticmethod(act)})
     registry.register("depth", "acting", depth)
     data = {
-        "vehicle": {"type": "mavlink", **fast_params(standin.connection_for_vehicle, height_m=0.4)},
+        "vehicle": {"type": "mavlink", **fast_params(standin.connection_for_vehicle, height_m=0.4, state_timeout_s=2.0,
+                                                     camera_timeout_s=3.0)},  # SLACK
         "depth": {"type": "acting"},
         "map": {"type": "occupancy"},
         "planner": {"type": "primitives", "height_m": 0.4},
-        "run": {"goal_m": [8.0, 0.0, 0.4], "warm_start_plans": 1, "max_time_s": 20.0, "hover_before_land_s": 0.1},
+        "run": {"goal_m": [8.0, 0.0, 0.4], "warm_start_plans": 1, "max_time_s": 20.0, "hover_before_land_s": 0.1,
+                "frame_timeout_s": None},
     }
     config = resolve_config(data, registry, source="<mavlink-episode>", config_dir=tmp_path)
     run = tmp_path / "run"
@@ -174,12 +180,10 @@ def test_pilot_mode_switch_mid_run_is_recorded_and_never_fought(tmp_path):
 @pytest.mark.parametrize("sig, code, words", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "Ctrl-C")])
 def test_signal_lands_and_saves(tmp_path, sig, code, words):
     """SIGTERM, and Ctrl-C (SIGINT, as the terminal sends it). The whole hallway, and the
-    watchdogs that a loaded machine can trip on the wall clock (fused depth older than 2 s, a
-    starved telemetry thread) widened, so that the signal is what ends the run."""
+    wall-clock watchdogs widened (SLACK), so that the signal is what ends the run."""
     out = tmp_path / "out"
     quiet = ["vehicle.sim_camera.world.obstacles=[]", "vehicle.takeoff_hold_s=0.2", "run.max_time_s=120",
-             "run.frame_timeout_s=null", "run.blind_frames_max=null", "vehicle.state_timeout_s=2.0",
-             "vehicle.camera_timeout_s=3.0"]
+             "run.blind_frames_max=null", *SLACK]
     sets = [a for s in quiet for a in ("--set", s)]
     proc = start_cli("run", CONFIG, "--output", out, *sets)
     try:

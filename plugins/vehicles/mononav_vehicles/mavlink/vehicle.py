@@ -214,12 +214,13 @@ class MavlinkVehicle(Vehicle):
             what = f"the autopilot left {expected} for {mode}" if mode != expected else "the autopilot disarmed"
             reason = (f"manual override: {what} (the pilot's switch or an autopilot failsafe); MonoNav stopped "
                       "commanding and leaves the aircraft to the pilot")
-            with self._lock:
+            with self._lock:  # the setpoint thread's provider reads _base under this lock
+                self._base = lambda now: None  # from here nothing more is sent
+                # Recorded before _override is published, so it precedes whatever the loop does about it.
+                self._event("manual_override", f"{what}; setpoints stopped at t={self.clock_s():.3f} s")
                 self._override = reason
-                self._base = lambda now: None
             if self._stream is not None:
-                self._stream.stop()  # returns once nothing more will be sent
-            self._event("manual_override", f"{what}; setpoints stopped at t={self.clock_s():.3f} s")
+                self._stream.stop()  # returns once the thread has ended
 
     # -- lifecycle ------------------------------------------------------------------------------------------
     def start(self) -> VehicleState:
