@@ -38,9 +38,8 @@ duration / s). Constant speed and yaw rate trace an arc fixed by its curvature (
 speed) and its length (speed x duration); both are unchanged, so the scaled setpoint flies
 exactly the arc that was checked (and that the planner checked), only slower, and the rest of
 the plan still starts where the planner expects. A **stop** (no safe scale, or s below
-``min_scale``) makes the loop hover and ask the planner afresh; stopped again before anything
-more was flown, it hands over to the recoveries, as after a planner Stop
-(``StopCode.COLLISION_MONITOR``).
+``min_scale``) makes the loop hover; the first stop of a blocked spell asks the planner afresh,
+a later one hands over to the recoveries, as after a planner Stop (``StopCode.COLLISION_MONITOR``).
 
 One concept: :class:`CollisionMonitor` (settings, the per-frame obstacle sets, the check). The
 geometry helpers (:func:`arc_poses`, :func:`segment_distances`, :func:`nearest_surface_m`) are

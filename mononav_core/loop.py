@@ -121,6 +121,7 @@ class _BlockedSpell:
     goal_distance_m: Optional[float] = None  # distance to the goal where the spell began
     attempts: dict = field(default_factory=dict)
     tried: list = field(default_factory=list)
+    monitor_replanned: bool = False  # a collision-monitor stop of this spell already got a fresh plan
 
 
 class Run:
@@ -178,9 +179,6 @@ class Run:
         self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
         self.monitor = self._make_monitor()
         self._monitor_stop: Optional[Stop] = None  # a monitor stop waiting for the recoveries
-        # A monitor stop first gets the planner a fresh plan on the newest map; a second stop before
-        # anything more was flown goes to the recoveries.
-        self._monitor_replanned = False
 
     def _make_monitor(self) -> CollisionMonitor:
         settings, vehicle = self.config.run.collision_monitor, self.components.vehicle
@@ -441,8 +439,6 @@ class Run:
             after = vehicle.clock_s()
             step_state = vehicle.true_state()
         self.monitor.flown(setpoint, before)
-        if phase not in ("hold", "monitor"):
-            self._monitor_replanned = False  # something was flown since the last monitor stop
         self.steps += 1
         rec = StepRecord(self.steps, after, state, step_state, setpoint, self.replans, events, phase, decision)
         self._call_hook("mononav_step", run=self, record=rec)
@@ -507,15 +503,20 @@ class Run:
                 pending_phase = "flight"
 
     def _hover_after_monitor_stop(self, decision: MonitorDecision, state: VehicleState) -> None:
-        """Hover (recorded with the stop's decision); then the planner plans afresh on the newest
-        map (the rest of the stopped plan is dropped), or, when the monitor stopped again before
-        anything more was flown, the recoveries get the stop (code ``collision_monitor``)."""
+        """Hover (recorded with the stop's decision), dropping the rest of the plan. The first
+        monitor stop of a blocked spell gets the planner a fresh plan on the newest map (the
+        stopped plan may predate the frames that show the obstacle); any later one in the spell
+        goes to the recoveries (code ``collision_monitor``). A spell ends as after a planner stop:
+        once planner plans have brought the vehicle ``recovery_reset_distance_m`` closer to the goal."""
         hover_s = min(self.config.run.collision_monitor.hover_s, float(self.components.vehicle.setpoint_limits.max_duration_s))
         hold = Setpoint(0.0, 0.0, 0.0, float(decision.setpoint.height_m), hover_s)
         self._fly(hold, state, "monitor", noted=decision)
-        if self._monitor_replanned:
+        if self._spell is None:
+            goal_distance = None if self.goal_world_m is None else float(np.linalg.norm(state.position_m - self.goal_world_m))
+            self._spell = _BlockedSpell(np.array(state.position_m, dtype=float), goal_distance)
+        if self._spell.monitor_replanned:
             self._monitor_stop = Stop(decision.reason, StopCode.COLLISION_MONITOR)
-        self._monitor_replanned = True
+        self._spell.monitor_replanned = True
 
     # -- the episode ---------------------------------------------------------------------------
     def execute(self) -> dict:
