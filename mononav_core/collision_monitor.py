@@ -128,7 +128,7 @@ class CollisionMonitorSettings(BaseModel):
         if isinstance(value, str) and value.strip().lower() in ("on", "off"):
             return {"enabled": value.strip().lower() == "on"}
         if value is None or isinstance(value, (str, int, float, list)):
-            raise ValueError(f"expected on, off or a mapping of settings, got {value!r}")
+            raise ValueError("expected on, off or a mapping of settings")
         return value
 
     @model_validator(mode="after")
