@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shlex
 import shutil
 import time
@@ -339,6 +340,19 @@ def _mononav_version() -> str:
         return "unknown"
 
 
+def _exit_with_parent(parent_pid: int, period_s: float = 1.0) -> None:
+    """Worker initializer: end this worker when the command that started it is gone (killed by
+    SIGTERM or SIGKILL, it cannot shut its pool down; the spawned workers would wait forever)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(period_s)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def run_record_training_data(args) -> int:
     from mononav_core.config import load_config
 
@@ -426,7 +440,8 @@ def run_record_training_data(args) -> int:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn: Open3D's scene and thread pools are not fork-safe
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(_record_world_task, a) for a in task_args]
             for k, future in enumerate(as_completed(futures), start=1):
                 finished(k, future.result())

@@ -146,6 +146,34 @@ def test_parallel_workers_write_the_same_data(tmp_path):
             assert f.read_bytes() == (tmp_path / "parallel" / world / "crazyflie-poses" / f.name).read_bytes()
 
 
+@pytest.mark.slow
+def test_workers_end_when_the_command_is_killed(tmp_path):
+    """SIGKILL leaves the pool no chance to shut down: its spawned workers must still end
+    (they watch their parent), not wait on a dead queue for ever."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    cmd = [sys.executable, "-m", "mononav_core.cli", "record-training-data", str(CONFIG), "--out", str(tmp_path / "d"),
+           "--seeds", "0-99", "--frames-per-world", "2", "--view-camera", SMALL_JSON, "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = ""
+        while not line.startswith("[1/"):  # the first finished world: the pool is up and working
+            line = proc.stdout.readline()
+            assert line, "the command ended before it finished a world"
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert len([w for w in workers if w.is_running()]) >= 2
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    gone, alive = psutil.wait_procs(workers, timeout=60)  # the watch polls every second
+    assert not alive, [w.pid for w in alive]
+
+
 def one_line_error(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
