@@ -6,12 +6,15 @@
 #   mononav bench benchmarks/standard.yaml --out runs/bench-standard
 #   mononav bench benchmarks/standard.yaml --out runs/bench-standard-rrt \
 #       --variant default --variant "rrtstar:planner={type: rrtstar}"
-#   mononav bench benchmarks/standard.yaml --out runs/bench-standard-compact --variant compact
+#   mononav bench benchmarks/standard.yaml --out runs/bench-compact --workers 2 \
+#       --variant "compact:depth={type: compact}"
+#   mononav bench benchmarks/standard.yaml --out runs/bench-compact-artifacts --workers 2 \
+#       --variant "compact-artifacts:depth={type: compact};vehicle.camera.artifacts={noise_std: 6, blobs_per_frame: 0.5, overexposure_probability: 0.05, line_glitch_probability: 0.05}"
 #
-# Variants: `default` (depth: the oracle, ground truth through an error model); `compact` (depth
-# from the camera's pixels: the compact network shipped with mononav-depth, trained on world
-# seeds 200-479, none of this suite's); `compact-artifacts` (the same with the analog camera's
-# artifacts turned up: noise, blobs, overexposed frames, line glitches).
+# From pixels (issue 23): `compact` is depth from the camera's image (the compact network shipped
+# with mononav-depth, trained on world seeds 200-479, none of this suite's); `compact-artifacts`
+# the same with the analog camera's artifacts turned up. They are --variant lines, not entries
+# below, so that the plain command still flies the 65 default episodes (docs/results.md).
 name: standard
 description: six navigable families x 10 seeds (2 random obstacles) + dead-end x 5, default config
 base: ../configs/default.yaml
@@ -26,6 +29,3 @@ cases:
   - {family: dead-end, world: {obstacles: []}, seeds: 5, expect: stop}
 variants:
   default: []
-  compact: ["depth={type: compact}"]
-  compact-artifacts: ["depth={type: compact}",
-                      "vehicle.camera.artifacts={noise_std: 6, blobs_per_frame: 0.5, overexposure_probability: 0.05, line_glitch_probability: 0.05}"]
