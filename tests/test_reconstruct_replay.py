@@ -34,7 +34,7 @@ SIM_CONFIG = {
     "map": {"type": "tsdf", "max_clearance_m": 0.5, "block_count": 600, "on_full": "error"},
     "planner": {"type": "primitives", "min_clearance_m": 0.3, "duration_s": 0.5},
     "retarget": {"camera": "kinect"},
-    "run": {"warm_start_plans": 0, "max_time_s": 1.8},
+    "run": {"warm_start_plans": 0, "max_time_s": 2.4},  # >= 15 frames at 10 Hz, a monitor stop's hover included
     "output": {"record_views": True, "plot": False},
 }
 
