@@ -98,7 +98,7 @@ def _densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
 
 
 class _MonitorStop(Exception):
-    """The collision monitor stopped a setpoint: the loop hovers, then asks the recoveries."""
+    """The collision monitor stopped a setpoint: the loop hovers, then replans or asks the recoveries."""
 
     def __init__(self, decision: MonitorDecision):
         super().__init__(decision.reason)
