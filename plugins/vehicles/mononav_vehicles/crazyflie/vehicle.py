@@ -25,12 +25,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from mononav_core.camera import CameraModel, camera_from_spec, load_intrinsics_json
-from mononav_core.errors import ConfigError
+from mononav_core.camera import CameraModel
 from mononav_core.frames import camera_mount
 from mononav_core.interfaces import Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, Observation, Setpoint, StepEvents, VehicleState
 
+from ..camera_config import camera_from_params
 from .errors import CrazyflieError
 from .hover_command import HoverCommand, hover_at, hover_command
 from .keyboard import KeyReader, terminal_available
@@ -80,17 +80,7 @@ class CrazyflieVehicle(Vehicle):
         self.key_log: list[tuple[float, str, str]] = []  # (time, key, action) for the run log
 
     def _load_camera(self, p: CrazyflieParams) -> CameraModel:
-        if p.intrinsics_path is not None:
-            path = self.context.resolve_path(p.intrinsics_path)
-            try:
-                # The original's intrinsics.json has no size: the capture size when asked for.
-                return load_intrinsics_json(path, width=p.capture_width, height=p.capture_height)
-            except ValueError as exc:
-                raise ConfigError(f"vehicle.intrinsics_path: {exc}") from None
-        try:
-            return camera_from_spec(p.camera_name, "vehicle.camera_name")
-        except ValueError as exc:
-            raise ConfigError(f"{exc} (or set vehicle.intrinsics_path)") from None
+        return camera_from_params(p.intrinsics_path, p.camera_name, p.capture_width, p.capture_height, self.context)
 
     # -- Vehicle interface: properties -----------------------------------------------------------
     @property

@@ -28,12 +28,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from mononav_core.camera import CameraModel, camera_from_spec, load_intrinsics_json
-from mononav_core.errors import ConfigError
+from mononav_core.camera import CameraModel
 from mononav_core.frames import camera_mount
 from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
+from ..camera_config import camera_from_params
 from ..crazyflie.safety import BatteryMonitor, Geofence, staleness
 from . import health
 from .command import HOLD, VelocityCommand, VelocityLimits, setpoint_frame, velocity_command
@@ -112,16 +112,7 @@ class MavlinkVehicle(Vehicle):
         self.events: list[dict] = []  # what happened, for the run folder (mavlink_events.json)
 
     def _load_camera(self, p: MavlinkParams) -> CameraModel:
-        if p.intrinsics_path is not None:
-            try:
-                return load_intrinsics_json(self.context.resolve_path(p.intrinsics_path), width=p.capture_width,
-                                            height=p.capture_height)
-            except ValueError as exc:
-                raise ConfigError(f"vehicle.intrinsics_path: {exc}") from None
-        try:
-            return camera_from_spec(p.camera_name, "vehicle.camera_name")
-        except ValueError as exc:
-            raise ConfigError(f"{exc} (or set vehicle.intrinsics_path)") from None
+        return camera_from_params(p.intrinsics_path, p.camera_name, p.capture_width, p.capture_height, self.context)
 
     # -- Vehicle interface: properties -------------------------------------------------------------
     @property
