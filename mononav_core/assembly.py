@@ -6,16 +6,18 @@ the benchmark runner build components the same way.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 from .config import RunConfig
+from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from .errors import ConfigError
 from .interfaces import Context, DepthEstimator, MapBackend, Planner, Vehicle
 
-__all__ = ["Components", "build_components", "check_compatibility"]
+__all__ = ["Components", "build_components", "check_compatibility", "declared_envelope"]
 
 
 @dataclass
@@ -26,6 +28,7 @@ class Components:
     planner: Planner
     names: dict
     recoveries: tuple = ()  # (name, Recovery) in the configured order
+    depth_envelope: DepthErrorEnvelope = UNDECLARED_ENVELOPE  # the estimator's declared error (checked)
 
     def close(self) -> None:
         for name, recovery in self.recoveries:
@@ -55,6 +58,18 @@ def check_compatibility(specs: dict) -> list[str]:
     return problems
 
 
+def declared_envelope(depth, name: str, source) -> DepthErrorEnvelope:
+    """The estimator's ``error_envelope``, checked (a third party's may be anything)."""
+    try:
+        envelope = depth.error_envelope
+    except Exception as exc:  # a plugin property: anything may come out of it
+        raise ConfigError(f"{source}: depth ({name}): error_envelope failed: {type(exc).__name__}: {exc}") from None
+    if not isinstance(envelope, DepthErrorEnvelope):
+        raise ConfigError(f"{source}: depth ({name}): error_envelope must be a DepthErrorEnvelope, "
+                          f"got {type(envelope).__name__}")
+    return envelope
+
+
 def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_depth: bool = True) -> Components:
     """Instantiate the four components of a validated config; config errors name the section.
 
@@ -76,6 +91,10 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
                 built[section] = spec.cls(spec.params, context)
             except (ValueError, TypeError, OSError) as exc:
                 raise ConfigError(f"{config.source}: {section} ({spec.name}): {exc}") from None
+            if section == "depth":
+                # The map (carving) and the planner are built knowing the estimator's error.
+                context = dataclasses.replace(context, depth_envelope=declared_envelope(built["depth"], spec.name,
+                                                                                       config.source))
     except BaseException:
         for section, c in built.items():
             _close_reporting(c, specs[section].name)
@@ -93,7 +112,8 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
         for name, r in recoveries:
             _close_reporting(r, name)
         raise
-    comps = Components(names={s: specs[s].name for s in specs}, recoveries=tuple(recoveries), **built)
+    comps = Components(names={s: specs[s].name for s in specs}, recoveries=tuple(recoveries),
+                       depth_envelope=context.depth_envelope or UNDECLARED_ENVELOPE, **built)
     # A built vehicle may provide less than its class (a recording without depth).
     problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth if uses_depth else object,
                                     "map": comps.map, "planner": comps.planner})

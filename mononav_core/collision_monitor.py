@@ -56,10 +56,12 @@ from typing import Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
+
 from .types import Setpoint
 
 __all__ = ["CollisionMonitorSettings", "MonitorDecision", "CollisionMonitor", "arc_poses", "segment_distances",
-           "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP"]
+           "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP", "DepthLaw", "resolve_law"]
 
 SLOWDOWN, STOP = "slowdown", "stop"
 _MOVING_M_S = 1e-6  # slower than this a setpoint does not move the body: nothing to sweep
@@ -93,15 +95,20 @@ class CollisionMonitorSettings(BaseModel):
         "when they were fused.")
     horizon_s: Optional[float] = Field(
         None, gt=0, le=10.0, description="Reaction time checked beyond a setpoint's own duration; null: latency + stopping_time_s.")
-    depth_near_factor: float = Field(
-        2.0, ge=1.0, le=20.0, description="k: a reading d stands for a surface no farther than d * k and no nearer than "
-        "d / k, nor nearer than the inverse of the estimator's near-field law (below) allows.")
-    depth_near_knee_m: float = Field(
-        2.01, ge=0.0, le=100.0, description="Near-field law: a surface nearer than this knee reads too far, at "
-        "knee (g / knee)^exponent, at most max_factor * g (the oracle's zoedepth profile, fitted to ZoeD_N: 2.01 m, "
-        "0.353, 3.41); 0: none.")
-    depth_near_exponent: float = Field(0.353, gt=0.0, le=1.0, description="Near-field law exponent (1: none).")
-    depth_near_max_factor: float = Field(3.41, ge=1.0, le=100.0, description="Near-field law: at most this many times too far.")
+    depth_sigmas: float = Field(
+        4.0, gt=0, le=20.0, description="How many standard deviations of the estimator's declared log-depth error "
+        "(its error_envelope) a reading's admissible depths cover: k = exp(depth_sigmas x log_sigma) (the oracle's "
+        "zoedepth profile: 4 x 0.172 gives k 1.99).")
+    depth_near_factor: Optional[float] = Field(
+        None, ge=1.0, le=20.0, description="k set by hand (null: from the estimator's envelope and depth_sigmas): a "
+        "reading d stands for a surface no farther than d * k and no nearer than d / k, nor nearer than the inverse "
+        "of the estimator's near-field law (below) allows.")
+    depth_near_knee_m: Optional[float] = Field(
+        None, ge=0.0, le=100.0, description="Near-field law set by hand (null: the estimator's declared one): a "
+        "surface nearer than this knee reads too far, at knee (g / knee)^exponent, at most max_factor * g (the "
+        "oracle's zoedepth profile, fitted to ZoeD_N: 2.01 m, 0.353, 3.41); 0: none.")
+    depth_near_exponent: Optional[float] = Field(None, gt=0.0, le=1.0, description="Near-field law exponent (1: none; null: declared).")
+    depth_near_max_factor: Optional[float] = Field(None, ge=1.0, le=100.0, description="Near-field law: at most this many times too far (null: declared).")
     depth_law_margin: float = Field(
         1.0, ge=1.0, le=20.0, description="The near-field law is inverted for readings up to this factor too far "
         "(1: the law's mean; each 0.1 costs a 0.28 factor of nearness below the knee).")
@@ -317,6 +324,34 @@ def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block
     return block, rays, z_lo, z_hi, z_hi * beta, seen
 
 
+@dataclass(frozen=True)
+class DepthLaw:
+    """The envelope the monitor applies: scale factor k and near-field law (knee 0: none)."""
+
+    k: float
+    knee_m: float
+    exponent: float
+    max_factor: float
+    from_estimator: bool
+
+    def describe(self) -> dict:
+        return {"k": round(self.k, 4), "near_knee_m": self.knee_m, "near_exponent": self.exponent,
+                "near_max_factor": self.max_factor, "from": "estimator" if self.from_estimator else "settings"}
+
+
+def resolve_law(settings: CollisionMonitorSettings, envelope: DepthErrorEnvelope) -> DepthLaw:
+    """Hand-set values win; the rest come from the estimator's declared envelope."""
+    s = settings
+    by_hand = (s.depth_near_factor, s.depth_near_knee_m, s.depth_near_exponent, s.depth_near_max_factor)
+    knee = envelope.near_knee_m if envelope.has_near_law else 0.0
+    return DepthLaw(
+        k=float(s.depth_near_factor if s.depth_near_factor is not None else envelope.scale_factor(s.depth_sigmas)),
+        knee_m=float(s.depth_near_knee_m if s.depth_near_knee_m is not None else knee),
+        exponent=float(s.depth_near_exponent if s.depth_near_exponent is not None else envelope.near_exponent),
+        max_factor=float(s.depth_near_max_factor if s.depth_near_max_factor is not None else envelope.near_max_factor),
+        from_estimator=all(v is None for v in by_hand))
+
+
 # -- the monitor ---------------------------------------------------------------------------------
 @dataclass
 class _Flown:
@@ -334,6 +369,7 @@ class CollisionMonitor:
     settings: CollisionMonitorSettings
     T_body_camera: np.ndarray
     max_duration_s: float = 5.0
+    depth_envelope: DepthErrorEnvelope = UNDECLARED_ENVELOPE  # the estimator's declared error
     active: bool = True
     off_reason: str = ""
     frames: deque = field(default_factory=deque)  # of lists of FrameObstacles (one per view), newest last
@@ -347,6 +383,9 @@ class CollisionMonitor:
     _spell: Optional[dict] = None
 
     LOG_LIMIT = 100  # spells kept in the summary's log (the counts go on)
+
+    def __post_init__(self):
+        self.law = resolve_law(self.settings, self.depth_envelope)
 
     # -- inputs ----------------------------------------------------------------------------------
     def add_frame(self, record, now_s: float) -> None:
@@ -363,9 +402,10 @@ class CollisionMonitor:
         T_level_body[:3, :3] = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]]) @ R  # roll, pitch only
         views = []
         for view, depth in zip(record.views, record.depths):
-            block, rays, z_lo, z_hi, infl, seen = reduce_view(depth.depth_m, depth.camera, s.depth_near_factor,
-                                                              s.max_range_m, s.block_angle_rad, s.depth_near_knee_m,
-                                                              s.depth_near_exponent, s.depth_near_max_factor,
+            law = self.law
+            block, rays, z_lo, z_hi, infl, seen = reduce_view(depth.depth_m, depth.camera, law.k,
+                                                              s.max_range_m, s.block_angle_rad, law.knee_m,
+                                                              law.exponent, law.max_factor,
                                                               s.depth_law_margin)
             T_level_view = T_level_body @ self.T_body_camera @ view.T_camera_view
             R, t = T_level_view[:3, :3], T_level_view[:3, 3]
@@ -611,7 +651,8 @@ class CollisionMonitor:
             "slowed_distance_m": round(self.slowed_distance_m, 4),
             "min_free_m": None if self.min_free_m is None else round(self.min_free_m, 4),
             "reaction_s": round(self.reaction_s(), 4),
-            "depth_near_factor": s.depth_near_factor,
+            "depth_law": self.law.describe(),
+            "depth_envelope_source": self.depth_envelope.source,
             "log": list(self.log),
         }
 

@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from .camera import CameraModel, PinholeCamera
+from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 
 if TYPE_CHECKING:
     from .datasets.recording import Recording
@@ -65,11 +66,14 @@ class Context:
     ``seed``: the run's seed (derive your own RNG from it, never use global state).
     ``config_dir``: folder of the config file; relative paths in params resolve against it.
     ``output_dir``: the run folder when there is one.
+    ``depth_envelope``: the run's depth estimator's declared error envelope (set for the map and
+    the planner, which are built after the estimator; None before that).
     """
 
     seed: int = 0
     config_dir: Path = field(default_factory=Path.cwd)
     output_dir: Optional[Path] = None
+    depth_envelope: Optional[DepthErrorEnvelope] = None
 
     def resolve_path(self, path) -> Path:
         p = Path(path).expanduser()
@@ -129,6 +133,14 @@ class DepthEstimator(Component[P]):
     @property
     def input_camera(self) -> Optional[PinholeCamera]:
         return None
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        """How far this estimator's readings may be from the truth, and its output range
+        (:mod:`mononav_core.depth_envelope`). Map carving and the collision monitor read it;
+        override it with your estimator's measured figures (the default assumes a ZoeD_N-like
+        network and says so in the run summary)."""
+        return UNDECLARED_ENVELOPE
 
     @abc.abstractmethod
     def estimate(self, view: View, history: Sequence[View] = ()) -> DepthImage:

@@ -15,6 +15,7 @@ import numpy as np
 
 from .camera import CameraModel, PinholeCamera, camera_from_spec
 from .config import RetargetSettings
+from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from .errors import ConfigError, PluginFailure, plugin_call
 from .geometry import check_rigid
 from .interfaces import GROUND_TRUTH, DepthEstimator, MapBackend
@@ -78,6 +79,11 @@ class FramePipeline:
             vehicle_camera, self.view_camera, settings.views_yaw_deg, settings.views_pitch_deg, settings.interpolation
         )
         self.attach_ground_truth = ground_truth_views or GROUND_TRUTH in depth.requires
+        envelope = getattr(depth, "error_envelope", None)
+        # Readings outside the estimator's declared range are not measurements (24 N12: depth of
+        # 3e38 m everywhere would otherwise read as open space); they are dropped and counted.
+        self.envelope = envelope if isinstance(envelope, DepthErrorEnvelope) else UNDECLARED_ENVELOPE
+        self.out_of_range_pixels = 0
         slots = len(self.retargeter.tables)
         self._history = [deque(maxlen=max(0, depth.history_frames)) for _ in range(slots)]
         self.frames = 0
@@ -142,11 +148,23 @@ class FramePipeline:
             # Pixels of a rotated view that fall outside the physical camera were filled black:
             # whatever the estimator said there is not a measurement.
             depth = self.retargeter.mask_uncovered(depth, view.view_index)
+            depth = self._drop_out_of_range(depth)
             t_depth += time.perf_counter() - t1
             history.append(view)
             depths.append(depth)
         timings["depth_ms"] = t_depth * 1e3
         return DepthEstimate(observation, tuple(views), tuple(depths), timings)
+
+    def _drop_out_of_range(self, depth: DepthImage) -> DepthImage:
+        d = depth.depth_m
+        with np.errstate(invalid="ignore"):
+            # NaN and +-inf stay as they are (the blind-flight watch counts infinities on their own).
+            bad = np.isfinite(d) & (d > 0) & ~self.envelope.in_range(d)
+        count = int(np.count_nonzero(bad))
+        if not count:
+            return depth
+        self.out_of_range_pixels += count
+        return DepthImage(np.where(bad, np.float32(np.nan), d).astype(np.float32, copy=False), depth.camera)
 
     def fuse(self, estimate: DepthEstimate) -> FrameRecord:
         """Integrate each view's depth at that view's own pose (derived from the estimated

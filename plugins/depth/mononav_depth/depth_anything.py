@@ -8,11 +8,15 @@ default, like ZoeD_N; set ``input_camera`` to render them in another pinhole cam
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
 
+from mononav_core.depth_envelope import DepthErrorEnvelope
+
+from .oracle import ZOEDEPTH_PROFILE, envelope_of
 from .transformers_runtime import TransformersDepthEstimator, TransformersParams, load_pretrained, resize_depth
 
 
@@ -50,7 +54,17 @@ class DepthAnythingEstimator(TransformersDepthEstimator):
                 f"depth-anything: checkpoint {self.params.checkpoint!r} predicts {kind or 'unknown'} depth; "
                 f"a metric checkpoint is needed (e.g. depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf)"
             )
+        self._max_depth_m = float(getattr(model.config, "max_depth", 0) or 0) or None
         return model, processor
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        # Not measured here (no pretrained weights can be fetched on our machines): the ZoeD_N
+        # envelope is assumed for a metric network trained on indoor scenes; the range is the
+        # checkpoint's metric head (config.max_depth: 20 m for the Hypersim-trained indoor models).
+        top = getattr(self, "_max_depth_m", None)
+        return replace(envelope_of(ZOEDEPTH_PROFILE, ""), min_depth_m=0.0, max_depth_m=top if top else float("inf"),
+                       source="assumed: the ZoeD_N envelope (Depth Anything V2 not measured here)")
 
     def _predict(self, image: np.ndarray):
         torch = self.torch

@@ -31,6 +31,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from mononav_core.camera import PinholeCamera
+from mononav_core.depth_envelope import DepthErrorEnvelope
 from mononav_core.geometry import is_rigid
 from mononav_core.interfaces import DepthEstimator, Params
 from mononav_core.types import DepthImage, View
@@ -141,6 +142,11 @@ class MultiViewParams(Params):
         return v
 
 
+# Normal-equivalent log-depth sigma at the 99th percentile of |log(d / g)| of kept pixels.
+MEASURED_LOG_SIGMA = 0.2
+MEASURED_SOURCE = "provisional"
+
+
 class MultiViewStereoDepth(DepthEstimator):
     """Plane-sweep multi-view stereo from the view history and its (estimated) poses."""
 
@@ -159,6 +165,14 @@ class MultiViewStereoDepth(DepthEstimator):
     def input_camera(self) -> Optional[PinholeCamera]:
         c = self.params.input_camera
         return None if c is None else c.camera()
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        # Geometry, not a network: no near-field law. The spread is measured on the pixels the
+        # validity checks keep (bench/fit_depth_envelope.py, docs/perception.md); the range is the
+        # sweep's, as no hypothesis lies outside it.
+        return DepthErrorEnvelope(log_sigma=MEASURED_LOG_SIGMA, min_depth_m=self.params.min_depth_m,
+                                  max_depth_m=self.params.max_depth_m, source=MEASURED_SOURCE)
 
     # -- preparation ---------------------------------------------------------------------------
     def _compute_camera(self, camera: PinholeCamera) -> PinholeCamera:

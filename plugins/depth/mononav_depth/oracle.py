@@ -51,6 +51,7 @@ from pydantic import AfterValidator, Field
 
 
 from mononav_core.camera import PinholeCamera
+from mononav_core.depth_envelope import DepthErrorEnvelope
 from mononav_core.errors import InputError
 from mononav_core.interfaces import GROUND_TRUTH, Context, DepthEstimator, Params
 from mononav_core.types import DepthImage, View
@@ -233,6 +234,20 @@ ZOEDEPTH_PROFILE = ErrorModel(
 PROFILES = {"none": NO_NOISE, "zoedepth": ZOEDEPTH_PROFILE}
 
 
+def envelope_of(model: ErrorModel, source: str) -> DepthErrorEnvelope:
+    """The error envelope an error model implies: log sigma of the scale, distortion and pixel
+    terms together (independent normals); the near-field law as modelled; the clip range. The
+    blobs are outliers (outside any envelope: the map's weights and the monitor's union over
+    frames handle them); far-field compression only shortens readings (inside the envelope)."""
+    sigma = float(np.sqrt(model.scale_log_sigma**2 + model.distortion_log_sigma**2 + model.pixel_log_sigma**2))
+    law = model.near_knee_m > 0 and model.near_compression < 1.0
+    max_factor = model.near_max_factor if np.isfinite(model.near_max_factor) else 1e3
+    return DepthErrorEnvelope(
+        log_sigma=sigma, near_knee_m=model.near_knee_m if law else 0.0,
+        near_exponent=model.near_compression if law else 1.0, near_max_factor=max(1.0, float(max_factor)) if law else 1.0,
+        min_depth_m=float(model.min_depth_m), max_depth_m=float(model.max_depth_m), source=source)
+
+
 class OracleDepth(DepthEstimator):
     """Ground-truth depth of the view, optionally corrupted like ZoeDepth's (``noise: zoedepth``)."""
 
@@ -262,6 +277,10 @@ class OracleDepth(DepthEstimator):
     @property
     def input_camera(self) -> PinholeCamera:
         return self._camera
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        return envelope_of(self.error_model, f"oracle noise {self.params.noise!r}: its own error model")
 
     def rng_for(self, view: View) -> np.random.Generator:
         return np.random.default_rng([self._base_seed, int(view.frame_index), int(view.view_index)])

@@ -9,11 +9,15 @@ prediction of the horizontally flipped image by default; ``flip_augmentation`` d
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
 
+from mononav_core.depth_envelope import DepthErrorEnvelope
+
+from .oracle import ZOEDEPTH_PROFILE, envelope_of
 from .transformers_runtime import TransformersDepthEstimator, TransformersParams, load_pretrained, resize_depth
 
 # ZoeDepth pads each side by int(sqrt(side / 2) * 3) (transformers' ZoeDepth image processor).
@@ -38,6 +42,14 @@ class ZoeDepthEstimator(TransformersDepthEstimator):
     class Params(TransformersParams):
         checkpoint: str = Field("Intel/zoedepth-nyu", min_length=1, description="Hub id (ZoeD_N) or a local folder.")
         flip_augmentation: bool = Field(True, description="Average with the flipped image's prediction (ZoeDepth's infer_pil default).")
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        # ZoeD_N on the MAV camera, through the oracle's zoedepth profile (fitted to the MonoNav
+        # paper's Table 1, docs/perception.md); its metric bins end at 10 m (transformers'
+        # ZoeDepthConfig bin_configurations for NYU).
+        return replace(envelope_of(ZOEDEPTH_PROFILE, ""), min_depth_m=0.0, max_depth_m=10.0,
+                       source="ZoeD_N: the oracle's zoedepth profile, fitted to the MonoNav paper's Table 1")
 
     def _load(self):
         from transformers import ZoeDepthForDepthEstimation

@@ -18,16 +18,20 @@ image, so an obstacle in front of the cell keeps it. Each contradiction
 is one free vote in the TSDF's own weighted average (value +1, weight 1, as a band update far in
 front of a surface would be), so an obstacle seen in W frames needs about as many against it.
 
-Defaults follow the oracle's ZoeD_N profile (docs/perception.md: knee 2.01 m, exponent 0.353,
-log error sigma 0.172 in all, scale margin exp(3 sigma) = 1.7) and a 0.5 m drift margin; set
-them for another estimator and odometry.
+The law and the scale margin come from the depth estimator's declared error envelope
+(``DepthEstimator.error_envelope``, mononav_core/depth_envelope.py: for the oracle's ZoeD_N
+profile knee 2.01 m, exponent 0.353, log error sigma 0.172, scale margin exp(3 sigma) = 1.68), so
+switching the estimator changes the carve; the 0.5 m drift margin is the map's own (odometry).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+
+from mononav_core.depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 
 # Cells covering more pixels than this are not carved (nearer than about fx * voxel / 32).
 _MAX_FOOTPRINT_PX = 32
@@ -41,6 +45,19 @@ class ReadingEnvelope:
     exponent: float = 0.353
     scale_margin: float = 1.7
     margin_m: float = 0.5
+
+    @classmethod
+    def resolve(cls, declared: Optional[DepthErrorEnvelope], sigmas: float, margin_m: float,
+                knee_m: Optional[float] = None, exponent: Optional[float] = None,
+                scale_margin: Optional[float] = None) -> "ReadingEnvelope":
+        """The carving envelope from the depth estimator's declared error (None: the core's
+        assumption), each value set by hand where given."""
+        env = declared if declared is not None else UNDECLARED_ENVELOPE
+        law_knee, law_exponent = (env.near_knee_m, env.near_exponent) if env.has_near_law else (1.0, 1.0)
+        return cls(knee_m=float(knee_m if knee_m is not None else law_knee),
+                   exponent=float(exponent if exponent is not None else law_exponent),
+                   scale_margin=float(scale_margin if scale_margin is not None else env.scale_factor(sigmas)),
+                   margin_m=float(margin_m))
 
     def largest_reading_m(self, z_m: np.ndarray) -> np.ndarray:
         z = np.maximum(np.asarray(z_m, dtype=np.float64), 1e-6)

@@ -71,9 +71,14 @@ class TSDFParams(VoxelMapParams):
         False, description="a fused obstacle cell that a new reading shows no surface can be in gets a free vote "
         "(carving.py): clears phantoms the truncation band never reaches again"
     )
-    carve_knee_m: float = Field(2.01, gt=0.0, description="carving: depth below which the estimator reads too far")
-    carve_exponent: float = Field(0.353, gt=0.0, le=1.0, description="carving: near-field law exponent (1: none)")
-    carve_scale_margin: float = Field(1.7, ge=1.0, description="carving: a reading may exceed the law's by this factor")
+    carve_sigmas: float = Field(
+        3.0, gt=0.0, le=20.0, description="carving: a reading may exceed the law's by exp(carve_sigmas x log_sigma) "
+        "of the depth estimator's declared error envelope (the oracle's zoedepth profile: 1.68)")
+    carve_knee_m: Optional[float] = Field(None, gt=0.0, description="carving: depth below which the estimator reads too far "
+                                          "(null: the estimator's declared near-field law)")
+    carve_exponent: Optional[float] = Field(None, gt=0.0, le=1.0, description="carving: near-field law exponent (1: none; null: declared)")
+    carve_scale_margin: Optional[float] = Field(None, ge=1.0, description="carving: a reading may exceed the law's by this "
+                                                "factor (null: from carve_sigmas and the declared envelope)")
     carve_margin_m: float = Field(0.5, ge=0.0, description="carving: and by this much (odometry drift since a cell was fused)")
 
     @field_validator("unknown")
@@ -120,7 +125,8 @@ class TSDFMap(VoxelMap):
         self._trunc = float(p.trunc_voxels)
         self._K_cache: dict = {}
         self._carved_votes = 0  # free votes cast by carving (stats)
-        self._envelope = ReadingEnvelope(p.carve_knee_m, p.carve_exponent, p.carve_scale_margin, p.carve_margin_m)
+        self._envelope = ReadingEnvelope.resolve(self.context.depth_envelope, p.carve_sigmas, p.carve_margin_m,
+                                                 p.carve_knee_m, p.carve_exponent, p.carve_scale_margin)
 
     def _new_grid(self):
         o3c, p = self._o3c, self.params
@@ -448,6 +454,10 @@ class TSDFMap(VoxelMap):
             "device": self.params.device,
             "carved_votes": int(self._carved_votes),
         }
+        if self.params.carve_contradicted:
+            e = self._envelope
+            out["carve_envelope"] = {"knee_m": e.knee_m, "exponent": e.exponent, "scale_margin": round(e.scale_margin, 4),
+                                     "margin_m": e.margin_m}
         out.update(self._common_stats())
         return out
 

@@ -13,6 +13,7 @@ the declared network; each failure is one line naming the file (InputError).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -20,6 +21,7 @@ from typing import Any, Optional
 
 from mononav_core.atomic import write_bytes_atomic
 from mononav_core.camera import PinholeCamera
+from mononav_core.depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from mononav_core.errors import InputError
 
 __all__ = ["FORMAT", "WEIGHTS_FILE", "META_FILE", "CARD_FILE", "shipped_model_dir", "sha256_file",
@@ -78,6 +80,28 @@ class ModelFolder:
     @property
     def name(self) -> str:
         return str(self.meta.get("name") or self.folder.name)
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        """The envelope model.json declares (``error_envelope``: log_sigma and, optionally, a
+        near-field law and the command that measured it); the network's output range either way.
+        A model that declares none gets the core's ZoeD_N-like assumption, and says so."""
+        lo, hi = float(self.network.min_depth_m), float(self.network.max_depth_m)
+        declared = self.meta.get("error_envelope")
+        where = str(self.folder / META_FILE)
+        if declared is None:
+            return dataclasses.replace(UNDECLARED_ENVELOPE, min_depth_m=lo, max_depth_m=hi,
+                                       source=f"{where} declares no error_envelope: {UNDECLARED_ENVELOPE.source}")
+        if not isinstance(declared, dict):
+            raise InputError(f"{where}: error_envelope must be a mapping, got {type(declared).__name__}")
+        known = {"log_sigma", "near_knee_m", "near_exponent", "near_max_factor", "source"}
+        extra = sorted(set(declared) - known)
+        if extra:
+            raise InputError(f"{where}: error_envelope: unknown key {extra[0]!r} (expected {sorted(known)})")
+        try:
+            return DepthErrorEnvelope(min_depth_m=lo, max_depth_m=hi, **{"source": where, **declared})
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{where}: error_envelope: {exc}") from None
 
     def load_network(self):
         """The CompactDepthNet with these weights, in eval mode (imports torch)."""

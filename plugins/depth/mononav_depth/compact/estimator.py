@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import Field
 
 from mononav_core.camera import PinholeCamera
+from mononav_core.depth_envelope import DepthErrorEnvelope
 from mononav_core.errors import InputError
 from mononav_core.interfaces import Context, DepthEstimator, Params
 from mononav_core.types import DepthImage, View
@@ -133,6 +134,10 @@ class CompactDepthEstimator(DepthEstimator):
     @property
     def input_camera(self) -> PinholeCamera:
         return self._camera
+
+    @property
+    def error_envelope(self) -> DepthErrorEnvelope:
+        return self.model_folder.error_envelope
 
     def _predict(self, image: np.ndarray) -> np.ndarray:
         torch = self.torch
