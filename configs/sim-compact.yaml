@@ -39,14 +39,10 @@ retarget:
   camera: auto
 
 run:
-  # The collision monitor's depth envelope, matched to this network's measured error instead of
-  # the default (the oracle's ZoeDepth near-field law: a reading under 2 m may be 3.4x too far,
-  # which stalls this network's runs: goal 0.35 on the standard suite). On held-out worlds of
-  # the suites' look, 98.7 % of its pixels (98.9 % under 2 m) are within 1.5625x of the truth
-  # (delta2, docs/perception.md), so a reading d stands for a surface anywhere in [d/1.6, 1.6 d].
-  # Not valid for looks unlike its training (randomised worlds: 89 %; real frames): keep the
-  # default envelope there.
-  collision_monitor: {depth_near_factor: 1.6, depth_near_knee_m: 0}
+  # The collision monitor and map carving take this network's error from its declared envelope
+  # (model.json error_envelope: log sigma 0.215 measured on held-out worlds, no near-field law;
+  # docs/perception.md). Looks unlike its training (randomised worlds, real frames) read worse
+  # than it declares: widen it there with run.collision_monitor.depth_near_factor.
   goal_m: vehicle
   goal_tolerance_m: 1.0
   warm_start_plans: 3

@@ -61,6 +61,12 @@ def test_training_lowers_the_loss_and_writes_logs_checkpoint_and_model(trained):
     assert not set(split["train"]) & set(split["val"])
     meta = json.loads((result.model_dir / META_FILE).read_text())
     assert meta["input_camera"]["width"] == CAMERA.width and meta["validation"]["rel"] == pytest.approx(result.best["rel"])
+    # The model declares the error it measured on its validation worlds (map carving and the
+    # collision monitor read it through the estimator's error_envelope).
+    assert meta["error_envelope"]["log_sigma"] == pytest.approx(result.best["log_sigma_p99"], abs=1e-4)
+    assert meta["error_envelope"]["log_sigma"] > 0
+    envelope = read_model_folder(result.model_dir).error_envelope
+    assert envelope.log_sigma == meta["error_envelope"]["log_sigma"] and "validation" in envelope.source
 
 
 @pytest.mark.parametrize("backend", ["torch", "onnxruntime", "openvino"])

@@ -95,6 +95,7 @@ def evaluate_pairs(net, pairs: PairSet, torch, batch_size: int = 32, loss_weight
     near_sum = far_sum = 0.0
     near_n = far_n = 0
     n = 0
+    log_errors = []  # |log(d / g)| of every 7th valid pixel: the error envelope's spread
     with torch.inference_mode():
         for start in range(0, len(pairs), batch_size):
             x = torch.from_numpy(pairs.images[start:start + batch_size]).permute(0, 3, 1, 2).to(torch.float32) / 255.0
@@ -116,6 +117,7 @@ def evaluate_pairs(net, pairs: PairSet, torch, batch_size: int = 32, loss_weight
                 sums["rel"] += float(np.mean(err))
                 sums["rmse_m"] += float(np.sqrt(np.mean((d - t) ** 2)))
                 sums["log10"] += float(np.mean(np.abs(np.log10(d) - np.log10(t))))
+                log_errors.append(np.abs(np.log(np.maximum(d, 1e-6) / t))[::7])
                 near = t < NEAR_M
                 if near.any():
                     near_sum += float(np.mean(err[near]))
@@ -129,6 +131,10 @@ def evaluate_pairs(net, pairs: PairSet, torch, batch_size: int = 32, loss_weight
     out["rel_near"] = near_sum / near_n if near_n else math.nan
     out["rel_far"] = far_sum / far_n if far_n else math.nan
     out["images"] = n
+    # Normal-equivalent sigma at the 99th percentile (q / 2.576): what the model declares as its
+    # error envelope's log_sigma (mononav_core.depth_envelope).
+    everything = np.concatenate(log_errors) if log_errors else np.zeros(0)
+    out["log_sigma_p99"] = float(np.quantile(everything, 0.99) / 2.576) if everything.size else math.nan
     return out
 
 
@@ -278,6 +284,11 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
                 "parameters": count_parameters(net)}, "validation": best,
                 # Which worlds the model saw: evaluation claims rest on seeds outside both lists.
                 "world_seeds": {"train": world_seeds(train_dirs), "validation": world_seeds(val_dirs)}}
+            if math.isfinite(best["log_sigma_p99"]):
+                meta["error_envelope"] = {
+                    "log_sigma": round(best["log_sigma_p99"], 4),
+                    "source": "train-depth validation recordings: normal-equivalent sigma at the 99th percentile "
+                              "of |log(d / g)|, ground truth up to 10 m"}
             write_model_folder(out / "model", net, camera, meta,
                                card=model_card(config, meta, train_dirs, val_dirs))
         plot_curves(out / TRAIN_LOG, out / VAL_LOG, out / "curves.png")
