@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..errors import ConfigError, InputError
 
 EXIT_EPISODE_ERRORS = 1
 EXIT_INTERRUPTED = 130
@@ -46,30 +46,47 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"--workers {args.workers}: expected 0 (in this process) or a positive number of CPUs")
     if args.address and args.workers:
         raise ConfigError("--workers and --address: a cluster brings its own CPUs; give one of them")
-    from .execute import run_suite
+    from ..signals import RunInterrupted, SignalGuard, exit_status_for
+    from . import cluster
+    from .execute import OutLock, claim_out_dir, run_suite
     from .report import write_reports
     from .suite import load_suite
 
     suite = load_suite(args.suite, check=False).with_variants(args.variant)
     suite.check()
+    target = cluster.resolve(args.workers, args.address)
     out = args.out if args.out is not None else Path("runs") / f"bench-{suite.name}"
-    where = f"cluster {args.address}" if args.address else ("this process" if args.workers == 0 else
-                                                           f"local Ray, {args.workers or 'all'} CPUs")
-    print(f"{suite.name}: {len(suite.episodes)} episodes ({len(suite.cases)} cases x seeds x {len(suite.variants)} variants) on {where} -> {out}",
-          file=sys.stderr)
-    rows, interrupted = run_suite(suite, out, workers=args.workers, address=args.address, resume=args.resume,
-                                  keep_runs=args.keep_runs, progress=not args.no_progress)
-    if interrupted:
-        print(f"mononav: interrupted; {len(rows)} of {len(suite.episodes)} episodes kept in {out}/episodes.jsonl "
-              f"(finish with --resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    write_reports(out, png=not args.no_png)
+    claim_out_dir(out)
+    # SIGINT, SIGTERM and SIGHUP: the episodes in flight land and save, the finished rows stay,
+    # Ray ends with the command; exit 130 / 143 / 129.
+    with SignalGuard() as signals:
+        try:
+            with OutLock(out):
+                print(f"{suite.name}: {len(suite.episodes)} episodes ({len(suite.cases)} cases x seeds x "
+                      f"{len(suite.variants)} variants) on {target.describe()} -> {out}", file=sys.stderr)
+                rows, interrupted = run_suite(suite, out, resume=args.resume, keep_runs=args.keep_runs,
+                                              progress=not args.no_progress, signals=signals, lock=False, target=target)
+                if interrupted:
+                    print(f"mononav: interrupted{_by(signals)}; {len(rows)} of {len(suite.episodes)} episodes kept in "
+                          f"{out}/episodes.jsonl (finish with --resume)", file=sys.stderr)
+                    return exit_status_for(signals.first_signal)
+                write_reports(out, png=not args.no_png)
+        except RunInterrupted as exc:  # before or after the flying: nothing in flight
+            print(f"mononav: interrupted by {exc.signal_name}; {out}/episodes.jsonl keeps every finished episode",
+                  file=sys.stderr)
+            return exit_status_for(exc.signal_name)
     _print_overview(out)
     errors = sum(1 for r in rows if r.get("outcome") == "error")
     if errors:
         print(f"mononav: {errors} of {len(rows)} episodes ended in error (see {out}/report.md)", file=sys.stderr)
         return EXIT_EPISODE_ERRORS
+    if signals.received:
+        return exit_status_for(signals.first_signal)
     return 0
+
+
+def _by(signals) -> str:
+    return f" by {signals.first_signal}" if signals.first_signal else ""
 
 
 def cmd_report(out: Path, png: bool = True) -> int:
@@ -80,19 +97,36 @@ def cmd_report(out: Path, png: bool = True) -> int:
     return 0
 
 
+OVERVIEW_RATES = (("goal", "goal"), ("stop", "stopped"), ("timeout", "timeout"), ("collision", "collision"), ("error", "error"))
+
+
 def _print_overview(out: Path) -> None:
+    """One line per variant and scope with every outcome class (goal, stopped, timeout,
+    collision, error): an all-timeout run reads as timeouts, not as nothing."""
     import json
 
-    report = json.loads((Path(out) / "report.json").read_text())
+    from .execute import why
+
+    path = Path(out) / "report.json"
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        reason = why(exc) if isinstance(exc, OSError) else "not JSON"
+        raise InputError(f"{path}: cannot read the report just written ({reason})") from None
     for scope, title in (("navigable", "navigable"), ("dead_end", "dead end")):
         for r in report.get(scope, {}).get("rows", []):
             if r["case"] != "all":
                 continue
+            rates = " ".join(f"{label}={_rate(r.get(key))}" for key, label in OVERVIEW_RATES)
             if scope == "navigable":
-                print(f"{title:<10} {r['variant']:<20} n={r['episodes']:<4} goal={r['goal']['rate']:.2f} "
-                      f"collision={r['collision']['rate']:.2f} stop={r['stop']['rate']:.2f} error={r['error']['rate']:.2f} "
-                      f"progress={r['progress']['mean'] if r['progress']['mean'] is not None else float('nan'):.3f}")
+                progress = r["progress"]["mean"]
+                print(f"{title:<10} {r['variant']:<20} n={r['episodes']:<4} {rates} "
+                      f"progress={progress if progress is not None else float('nan'):.3f}")
             else:
-                print(f"{title:<10} {r['variant']:<20} n={r['episodes']:<4} correct stop={r['correct_stop']['rate']:.2f} "
-                      f"collision={r['collision']['rate']:.2f} error={r['error']['rate']:.2f}")
+                print(f"{title:<10} {r['variant']:<20} n={r['episodes']:<4} correct_stop={_rate(r.get('correct_stop'))} {rates}")
     print(f"reports: {Path(out) / 'report.md'} (.csv .json" + (" .png)" if (Path(out) / "report.png").exists() else ")"))
+
+
+def _rate(entry) -> str:
+    rate = entry.get("rate") if isinstance(entry, dict) else None
+    return "-" if rate is None else f"{rate:.2f}"

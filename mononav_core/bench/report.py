@@ -9,6 +9,7 @@ clearance and plan time are over the episodes with a summary.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import statistics
 from collections import Counter
@@ -17,8 +18,9 @@ from typing import Optional
 
 import numpy as np
 
+from ..atomic import write_text_atomic, write_with_atomic
 from ..errors import InputError
-from .execute import EPISODES_FILE, MANIFEST_FILE, read_rows, row_key
+from .execute import EPISODES_FILE, MANIFEST_FILE, BenchWriteError, read_manifest, read_rows, row_key, why
 from .stats import bootstrap_mean_ci, wilson
 
 ALL = "all"
@@ -33,8 +35,7 @@ def load(out_dir: Path) -> tuple[list[dict], dict]:
     if not path.is_file():
         raise InputError(f"{path}: no episodes file; expected the --out folder of a `mononav bench` run")
     rows = {row_key(r): r for r in read_rows(path)}
-    manifest_path = out_dir / MANIFEST_FILE
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    manifest = read_manifest(out_dir / MANIFEST_FILE)
     return list(rows.values()), manifest
 
 
@@ -291,6 +292,15 @@ def plot(report: dict, path: Path) -> Optional[Path]:
     return path
 
 
+def _written(out_dir: Path, name: str, write) -> None:
+    path = out_dir / name
+    try:
+        write(path)
+    except OSError as exc:
+        raise BenchWriteError(f"{path}: cannot write the report ({why(exc)}); every episode is kept in "
+                              f"{out_dir / EPISODES_FILE}: make room and run `mononav bench report {out_dir}`") from None
+
+
 def write_reports(out_dir: Path, png: bool = True) -> dict:
     """Compute the report from ``out_dir``'s episodes.jsonl and write report.{md,csv,json,png}."""
     out_dir = Path(out_dir)
@@ -298,17 +308,21 @@ def write_reports(out_dir: Path, png: bool = True) -> dict:
     if not rows:
         raise InputError(f"{out_dir / EPISODES_FILE}: no episodes recorded yet")
     report = compute(rows, manifest)
-    (out_dir / "report.json").write_text(json.dumps(report, indent=1))
-    (out_dir / "report.md").write_text(to_markdown(report))
-    with open(out_dir / "report.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
-        writer.writeheader()
-        writer.writerows(_csv_rows(report))
-    if png:
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
+    writer.writeheader()
+    writer.writerows(_csv_rows(report))
+    # Each file is complete or absent (a full disk never leaves a torn or zero-byte report).
+    for name, text in (("report.json", json.dumps(report, indent=1)), ("report.md", to_markdown(report)),
+                       ("report.csv", buffer.getvalue())):
+        _written(out_dir, name, lambda path, text=text: write_text_atomic(path, text))
+    if png and report.get("navigable"):
         nav = [r for r in rows if r.get("expect", "goal") == "goal"]
         report["_progress_by_variant"] = {
             v: [_summary(r)["progress_to_goal"] for r in nav if r["variant"] == v and _summary(r).get("progress_to_goal") is not None]
             for v in report["variants"]}
-        plot(report, out_dir / "report.png")
-        del report["_progress_by_variant"]
+        try:
+            _written(out_dir, "report.png", lambda path: write_with_atomic(path, lambda tmp: plot(report, tmp)))
+        finally:
+            del report["_progress_by_variant"]
     return report

@@ -15,6 +15,12 @@
 An episode is (case, variant, seed). Its config is the base config with, in order: the suite's
 ``set``, the case's world (keys of ``vehicle.world`` replaced, family included), the case's
 ``set``, the variant's overrides, then ``seed``. Errors are one line: ``FILE: key: expected``.
+
+Names (the suite's, each case's, each variant's) become folder names (``runs/bench-NAME``,
+``--keep-runs``' ``runs/CASE/VARIANT/``): each must be one path component of letters, digits and
+``_.+-`` (no ``/``, no ``..``, not absolute). A suite is bounded: at most ``MAX_SEEDS`` seeds a
+case, ``MAX_CONFIGS`` (case, variant) pairs and ``MAX_EPISODES`` episodes (a typo such as
+``seeds: 1000000`` is refused in one line instead of filling memory and a 56 MB suite.json).
 """
 
 from __future__ import annotations
@@ -32,6 +38,15 @@ from ..errors import ConfigError
 from ..plugins import PluginRegistry
 
 Overrides = Union[list[str], dict[str, object]]
+
+
+# Bounds of one suite (issue 24 N33). A 10,000-episode sweep is well inside them; past them a suite
+# is a typo or belongs split in several (each config is validated before flying: MAX_CONFIGS
+# resolutions; the manifest lists every episode).
+MAX_SEEDS = 100_000
+MAX_EPISODES = 100_000
+MAX_CONFIGS = 2_000
+MAX_NAME_LENGTH = 100
 
 
 class Seeds(Strict):
@@ -53,16 +68,23 @@ def _seed_list(spec) -> list[int]:
 def _check_seeds(value):
     """Before parsing: a positive count, a list of distinct non-negative integers, or {start, count}."""
     expected = "expected a seed count (10), a list of seeds ([0, 4, 9]) or {start: 100, count: 10}"
+    too_many = f"at most {MAX_SEEDS} seeds a case"
     if isinstance(value, dict):
         count, start = value.get("count"), value.get("start", 0)
         if set(value) - {"start", "count"} or any(isinstance(v, bool) or not isinstance(v, int) for v in (count, start)) \
                 or count < 1 or start < 0:
             raise ValueError(f"{expected} (count >= 1, start >= 0)")
+        if count > MAX_SEEDS:
+            raise ValueError(f"{too_many} (count)")
         return Seeds(start=start, count=count)
     if isinstance(value, bool) or not isinstance(value, (int, list)):
         raise ValueError(expected)
     if isinstance(value, int) and value < 1:
         raise ValueError(f"{expected}; a count must be positive")
+    if isinstance(value, int) and value > MAX_SEEDS:
+        raise ValueError(too_many)
+    if isinstance(value, list) and len(value) > MAX_SEEDS:
+        raise ValueError(f"{too_many} ({len(value)} listed)")
     if isinstance(value, list):
         if not value or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in value):
             raise ValueError(f"{expected}; seeds are non-negative integers")
@@ -137,6 +159,18 @@ class Case:
 
 
 VARIANT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+NAME_RULE = f"one folder name of letters, digits and _.+- starting with a letter or digit, at most {MAX_NAME_LENGTH} characters"
+
+
+def is_safe_name(name) -> bool:
+    """One path component that stays inside its folder: no separator, not '.' or '..', not absolute."""
+    return isinstance(name, str) and len(name) <= MAX_NAME_LENGTH and bool(VARIANT_NAME.match(name))
+
+
+def _check_name(name, where: str, what: str) -> str:
+    if not is_safe_name(name):
+        raise ConfigError(f"{where}: {name!r}: expected {NAME_RULE} ({what})")
+    return name
 
 
 @dataclass(frozen=True)
@@ -161,6 +195,18 @@ class Suite:
             for c in self.cases for v, sets in self.variant_sets.items() for seed in c.seeds
         )
 
+    def check_size(self, where: str = "") -> None:
+        """The suite's bounds: ``MAX_CONFIGS`` (case, variant) pairs, ``MAX_EPISODES`` episodes."""
+        where = where or str(self.source)
+        configs = len(self.cases) * len(self.variant_sets)
+        episodes = sum(len(c.seeds) for c in self.cases) * len(self.variant_sets)
+        shape = f"{len(self.cases)} cases x {len(self.variant_sets)} variants"
+        if configs > MAX_CONFIGS:
+            raise ConfigError(f"{where}: {shape} = {configs} configs; at most {MAX_CONFIGS} a suite: split it into several suites")
+        if episodes > MAX_EPISODES:
+            raise ConfigError(f"{where}: {episodes} episodes ({shape} x seeds); at most {MAX_EPISODES} a suite: "
+                              "fewer seeds, or split it into several suites")
+
     def with_variants(self, specs: Optional[list[str]]) -> "Suite":
         """``--variant NAME`` keeps a variant of the suite; ``--variant "NAME:KEY=VALUE;KEY=VALUE"``
         adds one (``--set`` overrides separated by ';'). Given any, only those fly, in that order."""
@@ -170,8 +216,8 @@ class Suite:
         for spec in specs:
             name, colon, rest = spec.partition(":")
             name = name.strip()
-            if not VARIANT_NAME.match(name):
-                raise ConfigError(f"--variant {spec!r}: expected NAME or NAME:KEY=VALUE;KEY=VALUE (NAME of letters, digits, _.+-)")
+            if not is_safe_name(name):
+                raise ConfigError(f"--variant {spec!r}: expected NAME or NAME:KEY=VALUE;KEY=VALUE (NAME: {NAME_RULE})")
             if name in chosen:
                 raise ConfigError(f"--variant {name!r}: given twice")
             if colon:
@@ -182,7 +228,9 @@ class Suite:
             else:
                 raise ConfigError(f"--variant {name!r}: not in {self.source} (variants: {', '.join(self.variants)}); "
                                   f"define one with --variant \"{name}:KEY=VALUE;...\"")
-        return replace(self, variant_sets=chosen)
+        suite = replace(self, variant_sets=chosen)
+        suite.check_size(f"{self.source} with --variant")
+        return suite
 
     def config_data(self, episode: Episode) -> dict:
         """The episode's config as a dict (unvalidated), to resolve against ``base_path``'s folder."""
@@ -252,6 +300,14 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
         model = validate_model(SuiteModel, data, "suite", suite_dir)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {str(exc).removeprefix('suite.')}") from None
+    for key, items in (("cases", model.cases), ("variants", model.variants)):
+        if len(items) > MAX_CONFIGS:
+            raise ConfigError(f"{path}: {key}: {len(items)} given; at most {MAX_CONFIGS} (case, variant) configs a suite: "
+                              "split it into several suites")
+    if model.name is not None:
+        _check_name(model.name, f"{path}: name", "it names the default results folder runs/bench-NAME")
+    for name in model.variants:
+        _check_name(name, f"{path}: variants", "it names the --keep-runs folder of its episodes")
     base_path = (suite_dir / model.base).resolve()
     if not base_path.is_file():
         raise ConfigError(f"{path}: base: no config file at {base_path}")
@@ -265,6 +321,8 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
         name = case.name or case.family
+        _check_name(name, f"{path}: cases[{i}].{'name' if case.name else 'family'}",
+                    "it names the --keep-runs folder of the case's episodes")
         if name in names:
             raise ConfigError(f"{path}: cases[{i}].name: {name!r} repeats; give each case a unique name")
         names.append(name)
@@ -274,6 +332,7 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
         seeds = tuple(_seed_list(case.seeds if case.seeds is not None else model.seeds))
         cases.append(Case(name, case.family, case.expect, case_sets, seeds))
     suite = Suite(model.name or path.stem, path, base_path, base, tuple(cases), {k: tuple(v) for k, v in variants.items()})
+    suite.check_size()
     if check:
         suite.check(registry)
     return suite
