@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mononav_core.collision_monitor import CollisionMonitorSettings, nearest_surface_m
+from mononav_core.collision_monitor import CollisionMonitorSettings, nearest_surface_m, resolve_law
 from mononav_core.config import load_config
 from mononav_core.hooks import hookimpl
 from mononav_core.plugins import PluginRegistry
@@ -66,11 +66,13 @@ def main() -> None:
     a = np.concatenate(pairs.rows)
     g, d = a[:, 0], a[:, 1]
     s = CollisionMonitorSettings()
+    from mononav_depth.oracle import ZOEDEPTH_PROFILE, envelope_of
+
+    law = resolve_law(s, envelope_of(ZOEDEPTH_PROFILE, "oracle zoedepth"))  # what the monitor applies to the oracle
     envelopes = {
-        f"d / {s.depth_near_factor:g}": d / s.depth_near_factor,
+        f"d / {law.k:.2f}": d / law.k,
         "the monitor's default: min(d / k, near-law^-1(d))": np.minimum(
-            d / s.depth_near_factor,
-            nearest_surface_m(d, s.depth_law_margin, s.depth_near_knee_m, s.depth_near_exponent, s.depth_near_max_factor)),
+            d / law.k, nearest_surface_m(d, s.depth_law_margin, law.knee_m, law.exponent, law.max_factor)),
     }
     print(f"{len(g)} pixel pairs")
     for name, nearest in envelopes.items():

@@ -143,8 +143,11 @@ class MultiViewParams(Params):
 
 
 # Normal-equivalent log-depth sigma at the 99th percentile of |log(d / g)| of kept pixels.
-MEASURED_LOG_SIGMA = 0.2
-MEASURED_SOURCE = "provisional"
+MEASURED_LOG_SIGMA = 0.147
+MEASURED_SOURCE = ("measured on held-out worlds 1000-1002 (straight, curved, T; 14.5 M kept pixels, truth < 10 m): "
+                   "normal-equivalent sigma at the 99th percentile of |log(d / g)| (p95: 0.113, median bias +0.019): "
+                   "python bench/fit_depth_envelope.py configs/sim-multiview.yaml --seeds 1000 1001 1002 "
+                   "--families straight-hallway curved-hallway t-intersection")
 
 
 class MultiViewStereoDepth(DepthEstimator):
