@@ -13,9 +13,10 @@ vehicle:
   type: crazyflie
   # CHANGE: your Crazyflie's radio URI (cfclient shows it), or udp://127.0.0.1:19850 for CrazySim.
   uri: radio://0/80/2M/E7E7E7E7E7
-  # false: everything runs (link, estimator, camera, depth, map, planner) but no motor setpoint is
-  # sent; carry the vehicle by hand. Start with this.
-  fly: true
+  # false (as shipped): everything runs (link, estimator, camera, depth, map, planner) but no motor
+  # setpoint is sent; carry the vehicle by hand. Fly only after that dry run checks out
+  # (docs/crazyflie.md): set true here or run with --set vehicle.fly=true.
+  fly: false
   height_m: 1.0                 # flight height above the floor (the original's 1.0 m)
   setpoint_rate_hz: 20          # hover setpoints per second (the firmware wants >= 10)
   # The original's open-loop compensation "tuned for Crazyflie"; re-tune for another airframe:

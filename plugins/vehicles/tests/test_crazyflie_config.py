@@ -18,7 +18,8 @@ def test_crazyflie_config_validates():
     vehicle = config.components["vehicle"]
     assert vehicle.name == "crazyflie"
     p = vehicle.params
-    assert p.uri.startswith("radio://") and p.fly and p.height_m == 1.0
+    # Shipped safe: a dry run (no motor setpoints) until the user sets fly: true (docs/crazyflie.md).
+    assert p.uri.startswith("radio://") and p.fly is False and p.height_m == 1.0
     assert (p.yvel_gain, p.yawrate_gain) == (0.015, 1.25)
     assert config.components["depth"].name == "zoedepth"
     assert config.components["map"].name == "tsdf"
