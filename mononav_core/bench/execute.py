@@ -402,19 +402,42 @@ class _suppress_os:
 
 
 class _SignalsHeld:
-    """SIGINT / SIGTERM / SIGHUP are held (blocked) while a row is written, and delivered after:
-    a signal never tears a row."""
+    """SIGINT / SIGTERM / SIGHUP are noted, not acted on, while a row is written; the first one
+    goes to the previous handler once the row is whole (a signal never tears a row). Handlers,
+    not the signal mask: a process-directed signal reaches Python through any thread, and a
+    mask would only hold it in this one."""
 
     def __enter__(self):
-        self.previous = None
-        if hasattr(signal, "pthread_sigmask"):
-            with _suppress_os():
-                self.previous = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        import threading
+
+        self.caught: list[int] = []
+        self.previous: dict = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in _SIGNALS:
+                current = signal.getsignal(s)
+                if current is None:  # a handler installed outside Python: leave it alone
+                    continue
+                with _suppress_os():
+                    try:
+                        self.previous[s] = signal.signal(s, self._note)
+                    except ValueError:
+                        pass
         return self
 
+    def _note(self, signum, frame):
+        self.caught.append(signum)
+
     def __exit__(self, *exc):
-        if self.previous is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, self.previous)
+        for s, handler in self.previous.items():
+            with _suppress_os():
+                signal.signal(s, handler)
+        if self.caught:
+            signum = self.caught[0]
+            handler = self.previous.get(signum)
+            if callable(handler):
+                handler(signum, None)  # e.g. the SignalGuard's: raises RunInterrupted now
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
         return False
 
 

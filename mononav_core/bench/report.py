@@ -32,7 +32,7 @@ def load(out_dir: Path) -> tuple[list[dict], dict]:
     """Rows (the last line of each episode wins) and the manifest (empty when absent)."""
     out_dir = Path(out_dir)
     path = out_dir / EPISODES_FILE
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"{path}: no episodes file; expected the --out folder of a `mononav bench` run")
     rows = {row_key(r): r for r in read_rows(path)}
     manifest = read_manifest(out_dir / MANIFEST_FILE)
