@@ -18,7 +18,7 @@ from pydantic import Field, model_validator
 from mononav_core.interfaces import Context, MapBackend, Params
 
 from .blockstore import cells_of_points, pack, unpack
-from .clearance import ClearanceField
+from .clearance import ChangeLog, ClearanceField
 from .inputs import CheckedFrame, check_points
 from .recent_obstacles import RecentObstacles
 
@@ -157,6 +157,38 @@ class VoxelMap(MapBackend):
         if self._recent is not None and len(self._recent.keys()):
             cells = unpack(np.union1d(pack(cells), self._recent.keys()))
         return cells.astype(np.float64) * self.voxel_size_m
+
+    # -- for caches kept beside the map (the horizon route's planar obstacles) ----------------------
+    @property
+    def band_cells(self) -> tuple[int, int]:
+        """Inclusive range of cell z indices that can hold obstacles (``occupied_points`` lie in it)."""
+        return self._band_cells
+
+    def watch_occupied(self) -> ChangeLog:
+        """A log of the clearance field's blocks (``log.block_size`` cells per side) whose occupied
+        cells may change from now on; read it with :meth:`occupied_changes`."""
+        return self._field.watch()
+
+    def occupied_changes(self, log: ChangeLog) -> tuple[np.ndarray, bool]:
+        """Bring the map up to date, then ``log.take()``: (packed keys of changed blocks, reset)."""
+        self._sync()
+        return log.take()
+
+    def occupied_region(self, lo: np.ndarray, shape: np.ndarray) -> np.ndarray:
+        """Dense bool (x, y, z) over cells [lo, lo + shape): True at the cells of
+        :meth:`occupied_points` (fused obstacles and the recent layer's; unobserved cells are not
+        occupied here, whatever the unknown policy)."""
+        self._sync()
+        lo = np.asarray(lo, dtype=np.int64)
+        shape = np.asarray(shape, dtype=np.int64)
+        region = self._obstacle_region(lo, shape)
+        if self.unknown_policy == "occupied" and region.any():  # the region counts unobserved cells too
+            axes = [np.arange(a, a + n) for a, n in zip(lo, shape)]
+            cells = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+            region &= self._known_cells(cells).reshape(region.shape)
+        if self._recent is not None:
+            region |= self._recent.region(lo, shape)
+        return region
 
     def _sync_all(self) -> None:
         """Bring everything up to date, the whole clearance field included (for figures that

@@ -24,6 +24,7 @@ to 0.26 cell above the exact distance (at a cube centre next to an obstacle corn
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Callable
 
 import cv2
@@ -46,6 +47,27 @@ _CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)],
 # so both terms bound the field's interpolation error (checked numerically over sources within 4
 # cells and random points, and against brute force in the tests).
 _INTERPOLATION_OVERSHOOT = 1.0 - 1.0 / math.sqrt(3.0)
+
+
+class ChangeLog:
+    """The field blocks whose obstacle cells may have changed since the last :meth:`take`: for a
+    cache kept beside the field (the horizon route's planar obstacles) that must be brought up to
+    date where, and only where, the field itself is. The field holds its logs weakly."""
+
+    def __init__(self, block_size: int):
+        self.block_size = int(block_size)
+        self._keys: list[np.ndarray] = []
+        self._reset = False
+
+    def _add(self, keys: np.ndarray) -> None:
+        self._keys.append(keys)
+
+    def take(self) -> tuple[np.ndarray, bool]:
+        """(distinct packed keys of the changed blocks, reset) since the last call; ``reset``: the
+        whole field was replaced (a file loaded), so every cached value is out of date."""
+        keys = np.unique(np.concatenate(self._keys)) if self._keys else np.zeros(0, dtype=np.int64)
+        reset, self._keys, self._reset = self._reset, [], False
+        return keys, reset
 
 
 class ClearanceField:
@@ -77,6 +99,18 @@ class ClearanceField:
         self._stale = np.zeros(0, dtype=np.int64)  # sorted packed keys of out-of-date field blocks
         self._reach = self._reach_mask()
         self.blocks_computed = 0  # running total, for benchmarks and tests
+        self._logs: "weakref.WeakSet[ChangeLog]" = weakref.WeakSet()
+
+    def watch(self) -> ChangeLog:
+        """A log that receives, from now on, every block this field is told has changed."""
+        log = ChangeLog(self.block_size)
+        self._logs.add(log)
+        return log
+
+    def _note_changed(self, keys: np.ndarray) -> None:
+        self._changed.append(keys)
+        for log in self._logs:
+            log._add(keys)
 
     def _reach_mask(self) -> np.ndarray:
         """Block offsets whose cells can be within the cap of a cell of the centre block."""
@@ -97,7 +131,7 @@ class ClearanceField:
         """Cells whose obstacle state may have changed."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
         if len(cells):
-            self._changed.append(np.unique(pack(np.floor_divide(cells, self.block_size))))
+            self._note_changed(np.unique(pack(np.floor_divide(cells, self.block_size))))
 
     def mark_dirty_blocks(self, block_coords: np.ndarray, block_size: int) -> None:
         """Blocks of another grid (``block_size`` cells per side) whose obstacles may have changed."""
@@ -111,7 +145,7 @@ class ClearanceField:
         r = np.arange(span)
         offs = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
         blocks = (mine_lo[:, None, :] + offs[None]).reshape(-1, 3)
-        self._changed.append(np.unique(pack(blocks)))
+        self._note_changed(np.unique(pack(blocks)))
 
     def stale_blocks(self) -> np.ndarray:
         """Sorted packed keys of the blocks a query would have to recompute."""
@@ -317,6 +351,8 @@ class ClearanceField:
         key = f"{prefix}stale"
         self._stale = np.unique(np.asarray(data[key], dtype=np.int64)) if key in data else np.zeros(0, np.int64)
         self._changed = []
+        for log in self._logs:
+            log._reset = True
 
     @property
     def nbytes(self) -> int:

@@ -3,8 +3,10 @@
 Cells are free when the map has observed them (``map.known``, or the vehicle's own space: the
 camera never sees beneath or beside the vehicle) and their centre keeps the clearance c from the
 occupied cells near the flight height, measured in the plane on the grid (a distance transform
-of the rasterised ``map.occupied_points()``: one pass for the whole box, where asking the map's
-clearance field for every cell would bring its whole extent up to date each replan). From
+of those cells rasterised to the grid: one pass for the whole box). The cells come from the map's
+:mod:`planar_obstacles` cache (the voxel maps: only the box's columns, recomputed
+only where the map's change log says obstacles changed, so the cost does not grow with the map)
+or, for maps without a change log, from ``map.occupied_points()``; both give the same array. From
 the vehicle's cell the search finds every free cell it can reach; the target is the goal when it
 is reached (or, when a goal lies within c of an obstacle, the reached cell nearest to it if that
 lies within ``goal_radius_m``: a run ends within ``run.goal_tolerance_m`` of its goal),
@@ -17,8 +19,11 @@ nearest reached cell plus the distance to it (plus a penalty when they are unobs
 local search can score any end point.
 
 The grid is bounded to a box around the vehicle and the goal (coarsened past ``max_cells``); a
-replan costs one batched ``known`` query, one ``occupied_points`` call, two distance transforms
-and two Dijkstra searches on the grid.
+replan costs one batched ``known`` query, the box's obstacle columns, two distance transforms and
+two Dijkstra searches on the grid: all bounded by the box (``max_cells``), none by the map's size.
+The grid moves with the vehicle (its corner is ``min(start, goal) - margin``), so the transforms
+and searches are redone on it each route replan (a few ms on 20000 cells) rather than repaired: the
+route is then the same as before the cache, cell for cell.
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+
+from .planar_obstacles import PlanarObstacles, cache_for
 
 # 8-connected neighbourhood: (di, dj) and the step length in cells.
 _STEPS = [(1, 0, 1.0), (0, 1, 1.0), (1, 1, np.sqrt(2.0)), (1, -1, np.sqrt(2.0))]
@@ -98,14 +105,37 @@ def planar_clearance(occupied_world_m: np.ndarray, lower_xy_m: np.ndarray, cell_
     Obstacles are rasterised to the grid, so a distance may be off by half a cell diagonal."""
     occ = np.asarray(occupied_world_m, dtype=np.float64).reshape(-1, 3)
     occ = occ[np.abs(occ[:, 2] - height_m) <= reach_m]
+    return _distance_to_blocked(_rasterised(occ[:, :2], lower_xy_m, cell_m, shape), cell_m)
+
+
+def _rasterised(xy_m: np.ndarray, lower_xy_m: np.ndarray, cell_m: float, shape) -> np.ndarray:
+    """(nx, ny) True at the grid cells the points round to (points outside the grid are left out)."""
     blocked = np.zeros(shape, dtype=bool)
-    if len(occ):
-        idx = np.rint((occ[:, :2] - lower_xy_m) / cell_m).astype(np.int64)
+    if len(xy_m):
+        idx = np.rint((xy_m - lower_xy_m) / cell_m).astype(np.int64)
         inside = np.all((idx >= 0) & (idx < np.asarray(shape)), axis=1)
         blocked[idx[inside, 0], idx[inside, 1]] = True
+    return blocked
+
+
+def _distance_to_blocked(blocked: np.ndarray, cell_m: float) -> np.ndarray:
     if not blocked.any():
-        return np.full(shape, np.inf)
+        return np.full(blocked.shape, np.inf)
     return ndimage.distance_transform_edt(~blocked) * cell_m
+
+
+def planar_clearance_cached(cache: PlanarObstacles, map_backend, lower_xy_m: np.ndarray, cell_m: float, shape,
+                            height_m: float, reach_m: float) -> np.ndarray:
+    """:func:`planar_clearance` of ``map_backend.occupied_points()``, from the map's
+    :class:`PlanarObstacles` (only the columns of the box, brought up to date where the map
+    changed): the same cells, the same floating point, so the same array."""
+    v = cache.voxel_size_m
+    lower = np.asarray(lower_xy_m, dtype=np.float64)
+    # Columns whose centre can round into the grid (a cell wider each way; the exact test follows).
+    lo = np.floor((lower - cell_m) / v).astype(np.int64)
+    hi = np.ceil((lower + np.asarray(shape) * cell_m) / v).astype(np.int64)
+    columns = cache.columns(map_backend, lo, hi, cache.z_mask(height_m, reach_m))
+    return _distance_to_blocked(_rasterised(columns.astype(np.float64) * v, lower, cell_m, shape), cell_m)
 
 
 def _disk_cells(xy_m: np.ndarray, radius_m: float, lower_xy_m: np.ndarray, cell_m: float, shape) -> np.ndarray:
@@ -159,6 +189,7 @@ def plan_route(
     own_radius_m: float = 0.25,
     frontier_slack_m: float = 1.0,
     goal_radius_m: float = 0.0,
+    full_scan: bool = False,
 ) -> Optional[Route]:
     """The route from ``start_xy_m`` toward ``goal_xy_m``; None when no free cell lies within two
     cells of the start (the start itself is inside the margin or unobserved).
@@ -166,7 +197,9 @@ def plan_route(
     ``own_space_xy_m`` (N, 2): the start and the flown path; cells within ``own_radius_m`` of
     it count as observed. ``goal_radius_m``: when the goal's own cell is not reached (it may lie
     within c of an obstacle), the reached cell nearest the goal counts as the goal if it lies this
-    close to it."""
+    close to it. ``full_scan``: read the obstacles from ``map.occupied_points()`` even where the
+    map keeps a :class:`PlanarObstacles` cache (the way before it; the same route, for benchmarks
+    and tests)."""
     start = np.asarray(start_xy_m, dtype=np.float64)[:2]
     goal = np.asarray(goal_xy_m, dtype=np.float64)[:2]
     lower = np.minimum(start, goal) - margin_m
@@ -182,7 +215,11 @@ def plan_route(
     known = np.asarray(map_backend.known(points), dtype=bool).reshape(nx, ny)
     if own_space_xy_m is not None and len(own_space_xy_m):
         known |= _disk_cells(own_space_xy_m, own_radius_m, lower, cell_m, (nx, ny))
-    clearance = planar_clearance(map_backend.occupied_points(), lower, cell_m, (nx, ny), height_m, min_clearance_m)
+    cache = None if full_scan else cache_for(map_backend)
+    if cache is None:
+        clearance = planar_clearance(map_backend.occupied_points(), lower, cell_m, (nx, ny), height_m, min_clearance_m)
+    else:
+        clearance = planar_clearance_cached(cache, map_backend, lower, cell_m, (nx, ny), height_m, min_clearance_m)
     # Lenient by half a cell diagonal: the route is guidance (the local search checks exactly),
     # and a passage only just wide enough must not vanish between cell centres.
     free = known & (clearance >= min_clearance_m - 0.5 * np.sqrt(2.0) * cell_m)
