@@ -100,7 +100,8 @@ def _T_from_xyz_yaw(x, y, z, yaw) -> np.ndarray:
 
 def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] = None, mode: str = "save",
                     stride: int = 1, map_ply: Optional[Path] = None) -> dict:
-    """Write ``rrd_path`` from ``source`` (run folder or dataset); returns counts of what was logged."""
+    """Write ``rrd_path`` from ``source`` (run folder or dataset); returns counts of what was logged
+    and, as ``stream``, the :class:`~mononav_rerun.stream.Stream` (end it with ``close_stream``)."""
     from mononav_core.datasets import read_recording
 
     from .stream import open_stream
@@ -126,8 +127,11 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
     from .blueprint import eye_for
 
     first = np.asarray(recording[0].T_world_camera)[:3, 3] if recording is not None and len(recording) else None
-    stream, served = open_stream(params, mode, rrd_path, views=1, recording_id=source.name,
-                                 eye=eye_for(summary.get("start_world_m", first), summary.get("goal_world_m")))
+    live = open_stream(params, mode, rrd_path, views=1, recording_id=source.name,
+                       eye=eye_for(summary.get("start_world_m", first), summary.get("goal_world_m")))
+    stream = live.rec
+    if stream is None:
+        raise InputError(f"{source}: nothing to write to (no --output file and no live viewer)")
     lg = FlightLogger(stream, params)
     lg.at(0.0, 0)
     lg.world(summary.get("goal_world_m"))
@@ -201,5 +205,6 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
     from .stream import finish_stream
 
     finish_stream(stream, mode)
-    counts["served"] = served
+    counts["served"] = live.served
+    counts["stream"] = live  # the caller ends it (stream.close_stream), after serving
     return counts

@@ -4,22 +4,24 @@ screenshot test).
     python -m mononav_rerun.screenshot RUN/flight.rrd docs/figures/viewer.png [--wait-s 40]
 
 Three local processes: a static file server for the .rrd (with CORS, the viewer fetches it
-from another port), Rerun's web viewer (``python -m rerun --web-viewer``), and Chromium
+from another port), Rerun's web viewer (``rerun --serve-web`` bound to 127.0.0.1), and Chromium
 headless with software WebGL (SwiftShader), driven over the DevTools protocol
 (``websocket-client``): it waits ``wait_s`` (the viewer's wasm loads and renders in software)
-and captures the page. Needs Debian's ``chromium`` (``apt-get install chromium``).
+and captures the page. Needs Debian's ``chromium`` (``apt-get install chromium``). Both child
+processes are ended with their whole process group (:mod:`mononav_rerun.processes`): ``rerun``
+is a wrapper that starts the real binary, which would otherwise outlive each call.
 """
 
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import http.server
 import json
 import os
 import shutil
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -72,6 +74,22 @@ def _wait_http(url: str, timeout_s: float) -> None:
             time.sleep(0.2)
 
 
+@contextlib.contextmanager
+def web_viewer(env: dict):
+    """Rerun's web viewer served on 127.0.0.1 (a free web and gRPC port): yields the web port;
+    its process group is ended on the way out."""
+    from .processes import rerun_command, start, stop
+
+    web_port, grpc_port = _free_port(), _free_port()
+    proc = start([*rerun_command(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
+                  "--web-viewer-port", str(web_port)], env=env)
+    try:
+        _wait_http(f"http://127.0.0.1:{web_port}/", 30)
+        yield web_port
+    finally:
+        stop(proc)
+
+
 def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | None = None,
                playback_speed: float | None = None, views: int = 1, eye=None, ready=None,
                max_wait_s: float = 120.0) -> Path:
@@ -88,20 +106,20 @@ def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | No
 
     rrd, png = Path(rrd).resolve(), Path(png)
     env = dict(os.environ, CI=os.environ.get("CI") or "1")  # Rerun's analytics stay off (see docs/viewer.md)
+    stack_of_servers = contextlib.ExitStack()
     files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_CorsHandler, directory=str(rrd.parent)))
     threading.Thread(target=files.serve_forever, daemon=True).start()
-    web_port, grpc_port, cdp_port = _free_port(), _free_port(), _free_port()
-    procs = []
+    from .processes import start, stop
+
+    cdp_port = _free_port()
+    browser = None
     try:
-        procs.append(subprocess.Popen([sys.executable, "-m", "rerun", "--web-viewer", "--bind", "127.0.0.1",
-                                       "--port", str(grpc_port), "--web-viewer-port", str(web_port)],
-                                      env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        _wait_http(f"http://127.0.0.1:{web_port}/", 30)
-        procs.append(subprocess.Popen([find_browser(), "--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
-                                       "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist",
-                                       f"--window-size={size[0]},{size[1]}", f"--remote-debugging-port={cdp_port}",
-                                       "--remote-allow-origins=*", "--user-data-dir=" + str(png.parent / ".chromium-profile"),
-                                       "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        web_port = stack_of_servers.enter_context(web_viewer(env))
+        browser = start([find_browser(), "--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
+                         "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist",
+                         f"--window-size={size[0]},{size[1]}", f"--remote-debugging-port={cdp_port}",
+                         "--remote-allow-origins=*", "--user-data-dir=" + str(png.parent / ".chromium-profile"),
+                         "about:blank"])
         _wait_http(f"http://127.0.0.1:{cdp_port}/json/version", 30)
         tabs = json.load(urllib.request.urlopen(f"http://127.0.0.1:{cdp_port}/json"))
         page = next(t for t in tabs if t.get("type") == "page")
@@ -141,12 +159,8 @@ def screenshot(rrd, png, wait_s: float = 40.0, size=(1600, 1000), when: str | No
         png.write_bytes(data)
         return png
     finally:
-        for p in reversed(procs):
-            p.terminate()
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(browser)
+        stack_of_servers.close()  # the web viewer's process group
         files.shutdown()
         shutil.rmtree(png.parent / ".chromium-profile", ignore_errors=True)
 

@@ -1,53 +1,156 @@
-"""Opening a recording stream: the file sink, the live sink of the mode, the blueprint."""
+"""Opening a recording stream: the file sink, the live sink of the mode, the blueprint.
+
+Each live mode is checked before anything flies, and a live viewer that cannot be had is ONE
+warning line; the stream then goes on with the file only (the run is not stopped for a view):
+
+- ``spawn``: needs a display; ``rerun.spawn`` (with *this* recording: without it Rerun's
+  ``spawn()`` is a no-op when no global recording exists) starts ``rerun`` from PATH unless a
+  viewer already listens on the port; the port must then accept connections.
+- ``connect``: something must accept connections at the URL's host and port (Rerun's gRPC sink
+  connects lazily and would otherwise retry, warn and drop the data for the whole flight).
+- ``serve``: a ``rerun --serve-web --bind HOST`` child (HOST 127.0.0.1 unless the address names
+  another) hosts the web page and the gRPC server the page's viewer reads; the SDK's own web
+  server binds every interface and cannot be told otherwise. The child's process group is ended
+  with the stream (:func:`close_stream`).
+"""
 
 from __future__ import annotations
 
+import logging
+import os
+import socket
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
-from mononav_core.errors import ConfigError
+from .settings import DEFAULT_CONNECT_URL, DEFAULT_VIEWER_PORT, connect_host_port, has_display, serve_address
 
-from .settings import DEFAULT_CONNECT_URL
+log = logging.getLogger("mononav_core.viewer")
+
+SPAWN_WAIT_S = 15.0  # a viewer spawned on a busy machine: time to listen
+SERVE_WAIT_S = 30.0  # the serve child: both its ports listening
+CONNECT_CHECK_S = 2.0  # connect: the TCP check of the viewer's address
+
+
+class ViewerUnavailable(Exception):
+    """The mode's live viewer cannot be started or reached (the message is the one line)."""
+
+
+@dataclass
+class Stream:
+    """A recording stream and what its mode started."""
+
+    rec: object
+    mode: str
+    served: Optional[str] = None  # serve: the URL to open
+    server: Optional[object] = None  # serve: the rerun child (a Popen)
+    live: bool = False  # a live sink is attached
+    problem: Optional[str] = None  # why the mode's live view is missing
+
+
+def _spawn(rec, port: int, who: str):
+    import rerun as rr
+
+    from .processes import port_open, wait_for_port
+
+    if not has_display():
+        raise ViewerUnavailable(f"{who}: mode 'spawn': no display (DISPLAY and WAYLAND_DISPLAY are unset), the "
+                                "native viewer cannot open; use mode serve for a browser")
+    if not port_open("127.0.0.1", port, timeout_s=0.5):  # else a viewer already listens there: use it
+        try:
+            rr.spawn(port=port, connect=False, hide_welcome_screen=True, recording=rec)
+        except Exception as exc:  # no `rerun` on PATH, a failed start
+            raise ViewerUnavailable(f"{who}: mode 'spawn': the viewer did not start "
+                                    f"({type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''})") from None
+        if not wait_for_port("127.0.0.1", port, SPAWN_WAIT_S):
+            raise ViewerUnavailable(f"{who}: mode 'spawn': the viewer started by `rerun` did not listen on port "
+                                    f"{port} within {SPAWN_WAIT_S:g} s")
+    return rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy")
+
+
+def _connect(address: Optional[str], who: str):
+    import rerun as rr
+
+    from .processes import port_open
+
+    url = address or DEFAULT_CONNECT_URL
+    host, port = connect_host_port(url)
+    if not port_open(host, port, timeout_s=CONNECT_CHECK_S):
+        raise ViewerUnavailable(f"{who}: mode 'connect': no viewer at {url} (start one with `rerun`, or set "
+                                "viewer.address / --address)")
+    return rr.GrpcSink(url)
+
+
+def _serve(address: Optional[str], who: str):
+    """(gRPC sink to the child, the URL to open, the child)."""
+    import rerun as rr
+
+    from .processes import free_port, port_free, rerun_command, start, stop, wait_for_port
+
+    host, web_port, given = serve_address(address)
+    if not port_free(host, web_port):
+        if given:
+            raise ViewerUnavailable(f"{who}: mode 'serve': port {web_port} on {host} is in use (viewer.address / "
+                                    "--address: choose another)")
+        web_port = free_port(host)
+    grpc_port = DEFAULT_VIEWER_PORT if port_free(host, DEFAULT_VIEWER_PORT) else free_port(host)
+    local = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host  # where this process reaches the child
+    errors = tempfile.TemporaryFile()
+    proc = start([*rerun_command(), "--serve-web", "--bind", host, "--port", str(grpc_port),
+                  "--web-viewer-port", str(web_port)], env=dict(os.environ), stderr=errors)
+    try:
+        ok = wait_for_port(local, grpc_port, SERVE_WAIT_S, proc) and wait_for_port(local, web_port, SERVE_WAIT_S, proc)
+        if not ok:
+            errors.seek(0)
+            last = [line for line in errors.read().decode("utf-8", "replace").splitlines() if line.strip()]
+            why = f"exited ({last[-1].strip()[-200:]})" if proc.poll() is not None and last else (
+                "exited" if proc.poll() is not None else f"did not listen within {SERVE_WAIT_S:g} s")
+            stop(proc)
+            raise ViewerUnavailable(f"{who}: mode 'serve': `rerun --serve-web` {why}")
+    finally:
+        errors.close()
+    shown = socket.gethostname() if host in ("0.0.0.0", "::") else ("localhost" if local == "127.0.0.1" else host)
+    url = f"http://{shown}:{web_port}/?url=rerun+http://{shown}:{grpc_port}/proxy"
+    return rr.GrpcSink(f"rerun+http://{local}:{grpc_port}/proxy"), url, proc
 
 
 def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recording_id: Optional[str] = None,
-                who: str = "viewer (rerun)", eye=None):
-    """A RecordingStream writing ``rrd_path`` (when given) and, for spawn / serve / connect, a
-    second sink; the saved blueprint goes to both. Returns (stream or None, served URL or None).
-    A viewer that cannot be started or reached is one ConfigError line naming the mode."""
+                who: str = "viewer (rerun)", eye=None) -> Stream:
+    """A :class:`Stream` writing ``rrd_path`` (when given) and, for spawn / serve / connect, a
+    live sink; the saved blueprint goes to both. Its ``rec`` is None when there is nothing to
+    write to (no file, no live viewer)."""
     import rerun as rr
 
     from .blueprint import flight_blueprint
 
     rec = rr.RecordingStream("mononav", recording_id=recording_id, send_properties=False)
     sinks = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
-    served = None
+    stream = Stream(rec, mode)
     try:
         if mode == "spawn":
-            rr.spawn(connect=False, hide_welcome_screen=True)
-            sinks.append(rr.GrpcSink(DEFAULT_CONNECT_URL))
+            sinks.append(_spawn(rec, int(params.address or DEFAULT_VIEWER_PORT), who))
         elif mode == "connect":
-            sinks.append(rr.GrpcSink(params.address or DEFAULT_CONNECT_URL))
+            sinks.append(_connect(params.address, who))
         elif mode == "serve":
-            server = rr.GrpcServerSink()
-            sinks.append(server)
-            web_port = int(params.address) if params.address else 9090
-            rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=server.uri)
-            served = f"http://localhost:{web_port}/?url={server.uri}"
-    except Exception as exc:  # no viewer binary, a port in use, a bad URL: say which mode failed
-        raise ConfigError(f"{who}: mode {mode!r} failed: {type(exc).__name__}: {exc}") from None
+            sink, stream.served, stream.server = _serve(params.address, who)
+            sinks.append(sink)
+        stream.live = mode in ("spawn", "connect", "serve")
+    except ViewerUnavailable as exc:
+        kept = f"{rrd_path} is still written" if rrd_path is not None else "nothing is recorded"
+        stream.problem = f"{exc}; going on without the live view ({kept})"
+        log.warning(stream.problem)
     if not sinks:
-        return None, None
+        stream.rec = None
+        return stream
     rec.set_sinks(*sinks, default_blueprint=flight_blueprint(views, eye))
-    return rec, served
+    return stream
 
 
 def finish_stream(rec, mode: str, disconnect: bool = True) -> Optional[str]:
     """Flush (bounded) and, except for ``serve``, close the stream: the file gets its footer.
-    A live sink that never connected makes Rerun's flush raise; that costs the live view only,
+    A live sink that stopped listening makes Rerun's flush raise; that costs the live view only,
     so it is reported (returned and logged) and the file is still closed."""
-    import logging
-
     from .settings import FLUSH_TIMEOUT_S
 
     problem = None
@@ -55,7 +158,50 @@ def finish_stream(rec, mode: str, disconnect: bool = True) -> Optional[str]:
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
     except RuntimeError as exc:
         problem = f"viewer (rerun): the live {mode} stream failed ({exc}); the file is still written"
-        logging.getLogger("mononav_core.viewer").warning(problem)
+        log.warning(problem)
     if disconnect and mode != "serve":
         rec.disconnect()
     return problem
+
+
+def close_stream(stream: Optional[Stream]) -> None:
+    """The end of a stream: the file's footer, the live sink closed, a serve child ended."""
+    if stream is None:
+        return
+    from .processes import stop
+
+    try:
+        if stream.rec is not None:
+            stream.rec.disconnect()
+    finally:
+        stop(stream.server)
+        stream.server = None
+
+
+def wait_for_ctrl_c(message: str) -> None:
+    """Print ``message`` and block until Ctrl-C (SIGINT) or SIGTERM; the caller's handlers are
+    put back afterwards (the run's signal guard must not count this Ctrl-C as the run's)."""
+    import signal
+    import sys
+    import threading
+    import time
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    print(message, flush=True)
+
+    def stop_waiting(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            previous[sig] = signal.signal(sig, stop_waiting)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("", file=sys.stderr)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)

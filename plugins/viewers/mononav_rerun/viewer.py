@@ -27,6 +27,13 @@ def world_mesh(vehicle):
     return (v, t) if v is not None and t is not None else (None, None)
 
 
+def _recovery_log(run) -> list:
+    """The recoveries tried so far ({recovery, stop_code, time_s[, rejected]}), from the run's
+    recovery policy (older runs: ``run.recovery_log``)."""
+    log = getattr(getattr(run, "recovery", None), "log", None)
+    return list(log if log is not None else getattr(run, "recovery_log", []))
+
+
 class RerunViewer(Viewer):
     """Every stage of the pipeline on the ``sim_time`` and ``frame`` timelines (see
     :mod:`mononav_rerun.entities` for the entity paths and docs/viewer.md for the panels)."""
@@ -38,18 +45,25 @@ class RerunViewer(Viewer):
         self.mode = resolve_mode(self.params)
         out = self.context.output_dir
         self.path: Optional[Path] = Path(out) / self.params.file_name if out is not None else None
-        self.served: Optional[str] = None
+        self.stream = None  # stream.Stream, from the run start
         self.rec = None
         self.logger = None
         self._recoveries_seen = 0
+        self._flushed = False
         self._start_m = None
 
     @classmethod
     def combination_test_params(cls):
         return {"mode": "save"}
 
+    @property
+    def served(self) -> Optional[str]:
+        return self.stream.served if self.stream is not None else None
+
     # -- hooks -------------------------------------------------------------------------------
-    @hookimpl
+    # trylast: after the recorder has written config.yaml, so that a viewer failing here never
+    # leaves a run folder without its config (the vehicle has not started yet either way).
+    @hookimpl(trylast=True)
     def mononav_run_start(self, run):
         if self.path is None and self.mode == "save":
             log.warning("viewer rerun: mode save, but this run writes no folder: nothing is recorded")
@@ -63,9 +77,10 @@ class RerunViewer(Viewer):
         # Not started yet: the simulator's world says where it will start (others: the origin).
         start_xy = getattr(getattr(run.components.vehicle, "world", None), "start_xy_m", None)
         start = (float(start_xy[0]), float(start_xy[1]), 0.0) if start_xy is not None else None
-        self.rec, self.served = open_stream(self.params, self.mode, self.path, views,
-                                            recording_id=Path(run.output_dir).name if run.output_dir else None,
-                                            eye=eye_for(start, run.goal_world_m))
+        self.stream = open_stream(self.params, self.mode, self.path, views,
+                                  recording_id=Path(run.output_dir).name if run.output_dir else None,
+                                  eye=eye_for(start, run.goal_world_m))
+        self.rec = self.stream.rec
         if self.rec is None:
             return
         self.logger = FlightLogger(self.rec, self.params)
@@ -74,8 +89,11 @@ class RerunViewer(Viewer):
         self.logger.world(run.goal_world_m, vertices, triangles)
         names = ", ".join(f"{k} {v}" for k, v in run.components.names.items())
         self.logger.event(f"run started ({names}; viewer mode {self.mode})")
+        if self.stream.problem:
+            self.logger.event(self.stream.problem, "WARN")
         if self.served:
-            print(f"mononav: web viewer at {self.served} while this process runs", flush=True)
+            until = "until Ctrl-C after the run" if self.params.keep_serving else "while this run lasts"
+            print(f"mononav: web viewer at {self.served} ({until})", flush=True)
 
     @hookimpl
     def mononav_frame_processed(self, run, record):
@@ -100,10 +118,12 @@ class RerunViewer(Viewer):
 
         lg.at(state.time_s)
         required = float(run.components.planner.required_clearance_m)
-        if len(run.recovery_log) > self._recoveries_seen:  # the loop logs a recovery just before its plan
-            entry = run.recovery_log[-1]
-            self._recoveries_seen = len(run.recovery_log)
-            lg.event(f"recovery {entry['recovery']} after stop [{entry['stop_code']}]", "WARN")
+        recoveries = _recovery_log(run)
+        if len(recoveries) > self._recoveries_seen:  # the loop logs a recovery just before its plan
+            entry = recoveries[-1]
+            self._recoveries_seen = len(recoveries)
+            lg.event(f"recovery {entry['recovery']} after stop [{entry['stop_code']}]"
+                     + (f" rejected: {entry['rejected']}" if entry.get("rejected") else ""), "WARN")
         else:
             samples = getattr(run.timer, "samples_ms", {}).get("plan_ms")
             if samples:
@@ -155,14 +175,21 @@ class RerunViewer(Viewer):
         from .stream import finish_stream
 
         finish_stream(self.rec, self.mode, disconnect=False)
+        self._flushed = True  # close() need not flush (and warn) again
 
     def close(self) -> None:
-        """Ends the file (its footer) and the live stream; ``serve`` keeps serving until the
-        process exits."""
-        if self.rec is not None:
-            from .stream import finish_stream
+        """Ends the file (its footer), the live stream and a ``serve`` child; with
+        ``keep_serving`` the web viewer stays up until Ctrl-C first."""
+        from .stream import close_stream, finish_stream, wait_for_ctrl_c
 
-            finish_stream(self.rec, self.mode)
-            if self.mode != "serve":
-                self.rec = None
-        self.logger = None
+        stream, self.logger = self.stream, None
+        if stream is None:
+            return
+        self.stream = self.rec = None
+        try:
+            if stream.rec is not None and not self._flushed:
+                finish_stream(stream.rec, self.mode, disconnect=False)
+            if stream.served and self.params.keep_serving:
+                wait_for_ctrl_c(f"mononav: the run has ended; web viewer still at {stream.served} (Ctrl-C to stop)")
+        finally:
+            close_stream(stream)

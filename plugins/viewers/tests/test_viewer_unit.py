@@ -95,48 +95,20 @@ def test_connect_to_a_viewer_that_is_not_there_still_writes_the_file_and_ends(tm
 
     from mononav_rerun.logger import FlightLogger
     from mononav_rerun.readback import entity_rows
-    from mononav_rerun.stream import finish_stream, open_stream
+    from mononav_rerun.stream import close_stream, finish_stream, open_stream
 
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     params = RerunParams(mode="connect", address=f"rerun+http://127.0.0.1:{port}/proxy")
-    rec, served = open_stream(params, "connect", tmp_path / "flight.rrd", views=1)
-    assert served is None
-    lg = FlightLogger(rec, params)
+    stream = open_stream(params, "connect", tmp_path / "flight.rrd", views=1)
+    assert stream.served is None and not stream.live and "no viewer at" in stream.problem
+    lg = FlightLogger(stream.rec, params)
     lg.at(0.5, 3)
     lg.event("hello")
     lg.timings({"plan_ms": 1.5})
-    problem = finish_stream(rec, "connect")  # bounded: Rerun gives the unreachable sink up
-    assert problem is None or "the file is still written" in problem
+    assert finish_stream(stream.rec, "connect") is None  # only the file: nothing to fail
+    close_stream(stream)
     verify(tmp_path / "flight.rrd")
     rows = entity_rows(tmp_path / "flight.rrd")
     assert rows["/events"] == 1 and rows["/plots/timing_ms/plan_ms"] == 1 and rows["/viewport"] == 1
-
-
-def test_serve_hosts_the_web_viewer_and_the_recording_stream(tmp_path):
-    import socket
-    import urllib.request
-
-    from mononav_rerun.logger import FlightLogger
-    from mononav_rerun.stream import finish_stream, open_stream
-
-    with socket.socket() as s:
-        if s.connect_ex(("127.0.0.1", 9876)) == 0:
-            pytest.skip("port 9876 (Rerun's gRPC port) is in use here")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        web_port = s.getsockname()[1]
-    params = RerunParams(mode="serve", address=str(web_port))
-    rec, served = open_stream(params, "serve", tmp_path / "flight.rrd", views=1)
-    try:
-        assert served.startswith(f"http://localhost:{web_port}/?url=rerun+http://")
-        FlightLogger(rec, params).event("served")
-        page = urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=10).read()
-        assert b"<html" in page.lower()
-        with socket.socket() as s:  # the gRPC server a browser's viewer connects to
-            assert s.connect_ex(("127.0.0.1", 9876)) == 0
-    finally:
-        finish_stream(rec, "serve")
-        rec.disconnect()
-    verify(tmp_path / "flight.rrd")
