@@ -25,6 +25,38 @@ __all__ = ["PinholeCamera", "RadTanCamera", "FisheyeCamera", "CameraModel", "KIN
 
 _NEWTON_ITERATIONS = 30
 
+# Plausible cameras (issue 24 N26): a camera beyond these is a typo, and building it would try to
+# allocate its per-pixel tables (a 1e6 x 1e6 camera: 24 TB of rays) before anything else fails.
+MAX_CAMERA_SIDE_PX = 16384  # 16K; the largest video sensors are 8K (7680 x 4320)
+MAX_CAMERA_PIXELS = 50_000_000  # a 48 MP photo sensor (8000 x 6000); its ray table is 1.2 GB
+MAX_FOCAL_PX = 1.0e6  # a 16K-wide camera with a 1 degree field of view has fx ~ 0.94e6
+MAX_PRINCIPAL_POINT_PX = 1.0e6  # |cx|, |cy| (a calibration loaded at another size may lie off the image)
+MAX_DISTORTION = 1.0e4  # |coefficient|; calibrations give |k| < 10, a bad one hundreds
+
+
+def _check_plausible(camera) -> None:
+    """ValueError naming the field and the bound when a camera is beyond any real one."""
+    w, h = int(camera.width), int(camera.height)
+    for key, value in (("width", w), ("height", h)):
+        if value > MAX_CAMERA_SIDE_PX:
+            raise ValueError(f"{key} {value} px is beyond the bound of {MAX_CAMERA_SIDE_PX} px per side")
+    if w * h > MAX_CAMERA_PIXELS:
+        raise ValueError(f"width x height = {w} x {h} = {w * h / 1e6:.1f} MP is beyond the bound of "
+                         f"{MAX_CAMERA_PIXELS / 1e6:g} MP")
+    for key in ("fx", "fy"):
+        value = float(getattr(camera, key))
+        if not value <= MAX_FOCAL_PX:
+            raise ValueError(f"{key} {value:g} px is beyond the bound of {MAX_FOCAL_PX:g} px")
+    for key in ("cx", "cy"):
+        value = float(getattr(camera, key))
+        if not abs(value) <= MAX_PRINCIPAL_POINT_PX:
+            raise ValueError(f"{key} {value:g} px is beyond the bound of |{key}| <= {MAX_PRINCIPAL_POINT_PX:g} px")
+    for f in fields(camera):
+        if f.name.startswith(("k", "p")) and f.name[1:].isdigit():
+            value = float(getattr(camera, f.name))
+            if not abs(value) <= MAX_DISTORTION:
+                raise ValueError(f"{f.name} {value:g} is beyond the bound of |{f.name}| <= {MAX_DISTORTION:g}")
+
 
 @dataclass(frozen=True)
 class PinholeCamera:
@@ -43,6 +75,7 @@ class PinholeCamera:
             raise ValueError(f"camera size must be positive, got {self.width}x{self.height}")
         if not (self.fx > 0 and self.fy > 0):
             raise ValueError(f"camera focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        _check_plausible(self)
 
     # -- intrinsics -------------------------------------------------------------------------
     @property
@@ -350,6 +383,11 @@ def _image_size(image_dir: Path) -> tuple[int, int]:
     first = next((p for p in sorted(image_dir.iterdir()) if p.suffix.lower() in _IMAGE_SUFFIXES), None)
     if first is None:
         raise ValueError(f"no Width/Height keys and no images in {image_dir} to take the size from")
+    from .datasets.files import MAX_IMAGE_BYTES, file_problem
+
+    problem = file_problem(first, MAX_IMAGE_BYTES)  # a FIFO would block the header read, a device never end
+    if problem is not None:
+        raise ValueError(f"no Width/Height keys, and the first image {first} (to take the size from) {problem}")
     with Image.open(first) as im:
         return int(im.size[0]), int(im.size[1])
 
@@ -364,9 +402,16 @@ def load_intrinsics_json(path, width: int | None = None, height: int | None = No
     radtan or fisheye; without one, five coefficients are OpenCV radial-tangential and four
     OpenCV fisheye. Every error is a ValueError starting with the file name.
     """
+    from .datasets.files import MAX_JSON_BYTES, read_regular_text
+    from .errors import InputError
+
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        try:
+            text = read_regular_text(path, "file", MAX_JSON_BYTES)  # no FIFO, device or huge file
+        except InputError as exc:
+            raise ValueError(str(exc).removeprefix(f"{path}: file ")) from None
+        data = json.loads(text)
         if not isinstance(data, dict):
             raise ValueError(f"expected a JSON object, got {type(data).__name__}")
         K = np.asarray(data["CameraMatrix"], dtype=np.float64)

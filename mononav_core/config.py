@@ -42,11 +42,16 @@ def _resolve_config_path(value: Path, info: ValidationInfo) -> Path:
 ConfigPath = Annotated[Path, AfterValidator(_resolve_config_path)]
 
 
+MAX_GOAL_M = 1.0e6  # |x|, |y|, |z| of a goal: 1000 km; beyond it the arithmetic overflows (issue 24 N27)
+
+
 def _finite_vector3(v):
     if v is None:
         return v
     if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
         raise ValueError("expected three finite numbers [x, y, z] in metres")
+    if not all(abs(float(x)) <= MAX_GOAL_M for x in v):
+        raise ValueError(f"expected three numbers [x, y, z] in metres, each within +-{MAX_GOAL_M:g} m")
     return [float(x) for x in v]
 
 

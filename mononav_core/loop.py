@@ -141,10 +141,13 @@ class Run:
         self.hook = plugin_manager.hook
         self.output_dir = output_dir
         self.signals = signals if signals is not None else NO_GUARD
-        self.pipeline = FramePipeline(
-            components.vehicle.camera, components.depth, components.map, config.retarget,
-            ground_truth_views=ground_truth_views, names=components.names,
-        )
+        try:
+            self.pipeline = FramePipeline(
+                components.vehicle.camera, components.depth, components.map, config.retarget,
+                ground_truth_views=ground_truth_views, names=components.names,
+            )
+        except ConfigError as exc:  # e.g. views that see nothing of the camera: name the config file
+            raise ConfigError(f"{config.source}: {exc}") from None
         settings = config.run
         self.goal_world_m: Optional[np.ndarray] = None
         self.path_estimated: list[np.ndarray] = []

@@ -215,7 +215,10 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
                 f"{recording.path}: --use-recorded-depth needs depth in the camera of the "
                 "played images (TUM depth, or MonoNav kinect-depth-images with vehicle.images=kinect)"
             )
-        pipeline = FramePipeline(vehicle.camera, components.depth, components.map, config.retarget, names=components.names)
+        try:
+            pipeline = FramePipeline(vehicle.camera, components.depth, components.map, config.retarget, names=components.names)
+        except ConfigError as exc:  # views that see nothing of the camera: name the config file
+            raise ConfigError(f"{config.source}: {exc}") from None
         derived_view = identity_view_index(pipeline) if write_derived else None
         writer = MonoNavWriter(output) if derived_view is not None else None
         if write_derived and derived_view is None:

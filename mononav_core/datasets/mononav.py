@@ -16,6 +16,8 @@ it is not the Kinect default).
 
 from __future__ import annotations
 
+import io
+import os
 import re
 from pathlib import Path
 from typing import Optional
@@ -28,7 +30,8 @@ from ..camera import KINECT, CameraModel, PinholeCamera, load_intrinsics_json, s
 from ..errors import InputError
 from ..frames import T_world_camera_to_mononav_pose, mononav_pose_to_T_world_camera
 from ..geometry import is_rigid
-from .recording import RecordedFrame, Recording, image_problem, skip_or_raise
+from .files import MAX_DEPTH_BYTES, MAX_LIST_BYTES, MAX_POSE_FILE_BYTES, read_regular_bytes, read_regular_text
+from .recording import RecordedFrame, Recording, check_pose_track, image_problem, skip_or_raise
 
 __all__ = ["RGB_DIR", "POSE_DIR", "KINECT_RGB_DIR", "KINECT_DEPTH_DIR", "INTRINSICS", "KINECT_INTRINSICS",
            "TIMESTAMPS", "DEFAULT_FRAME_PERIOD_S", "DEPTH_SCALE_MM", "POSE_TOLERANCE", "frame_stem",
@@ -155,9 +158,7 @@ class MonoNavWriter:
 def read_pose_file(path: Path) -> np.ndarray:
     """A 4x4 pose file; InputError naming the file and line when malformed."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read pose file ({exc.strerror or exc})") from None
+        text = read_regular_text(path, "pose file", MAX_POSE_FILE_BYTES)
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text pose file (binary byte 0x{exc.object[exc.start]:02x} at offset "
                          f"{exc.start}); expected 4 lines of 4 numbers") from None
@@ -169,7 +170,7 @@ def read_pose_file(path: Path) -> np.ndarray:
         try:
             values = [float(v) for v in parts]
         except ValueError:
-            raise InputError(f"{path}:{line_number}: expected 4 numbers, got {line.strip()[:60]!r}") from None
+            raise InputError(f"{path}:{line_number}: expected 4 numbers, got {_shown(parts)}") from None
         if len(values) != 4:
             raise InputError(f"{path}:{line_number}: expected 4 numbers, got {len(values)}")
         if not all(np.isfinite(values)):
@@ -187,11 +188,31 @@ def read_pose_file(path: Path) -> np.ndarray:
     return pose
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _shown(parts: list[str]) -> str:
+    """A malformed pose line as the error shows it. Quoted only when it is plainly a pose row with
+    a typo (4 short fields, at least 3 of them numbers); anything else is described, not quoted,
+    since a pose file linked to another file (/etc/passwd) must not leak its contents."""
+    numbers = sum(_is_number(v) for v in parts)
+    if len(parts) == 4 and numbers >= 3 and all(len(v) <= 32 for v in parts):
+        return repr(" ".join(parts))
+    column = next(i for i, v in enumerate(parts, start=1) if not _is_number(v))
+    return f"{len(parts)} field{'s' if len(parts) != 1 else ''} (field {column} is not a number; not shown)"
+
+
 def read_depth_mm_npy(path: Path) -> np.ndarray:
     """A kinect-depth .npy (uint16 mm, 0 = none) as float32 metres with NaN = none."""
+    raw = read_regular_bytes(path, "depth file", MAX_DEPTH_BYTES)
     try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+        data = np.load(io.BytesIO(raw), allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
         raise InputError(f"{path}: unreadable depth file ({exc})") from None
     if data.ndim != 2 or not np.issubdtype(data.dtype, np.integer):
         raise InputError(f"{path}: expected a 2-D integer array of millimetres, got {data.dtype} {data.shape}")
@@ -216,12 +237,12 @@ def _read_timestamps(path: Path, lenient: bool, skipped: list[str]) -> dict[int,
     """INDEX -> seconds. NaN/inf times and an index given twice are errors (lenient: skipped);
     that times increase with the index is checked once the frames are known."""
     out: dict[int, float] = {}
-    if not path.exists():
+    if not os.path.lexists(path):
         return out
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read timestamps ({getattr(exc, 'strerror', None) or 'not UTF-8 text'})") from None
+        text = read_regular_text(path, "timestamps file", MAX_LIST_BYTES)
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: cannot read timestamps (not UTF-8 text)") from None
     first_line: dict[int, int] = {}
     for line_number, line in enumerate(text.splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
@@ -232,7 +253,8 @@ def _read_timestamps(path: Path, lenient: bool, skipped: list[str]) -> dict[int,
                 raise ValueError
             index, seconds = int(parts[0]), float(parts[1])
         except ValueError:
-            skip_or_raise(f"{path}:{line_number}: expected 'INDEX SECONDS', got {line.strip()[:60]!r}", lenient, skipped)
+            skip_or_raise(f"{path}:{line_number}: expected 'INDEX SECONDS', got {len(parts)} field{'s' if len(parts) != 1 else ''} that "
+                          "do not read as an index and seconds", lenient, skipped)  # not quoted: the file may be linked to another
             continue
         if not np.isfinite(seconds):
             skip_or_raise(f"{path}:{line_number}: time of frame {index} is {parts[1]}; expected finite seconds", lenient, skipped)
@@ -280,7 +302,7 @@ def read_mononav(
         raise InputError(f"{folder}: MonoNav dataset without poses (no {POSE_DIR}/ folder)")
     if camera is None:
         intrinsics = folder / INTRINSICS
-        if not intrinsics.exists():
+        if not os.path.lexists(intrinsics):
             raise InputError(f"{intrinsics}: missing (the raw camera calibration; write one with `mononav calibrate`)")
         try:
             camera = load_intrinsics_json(intrinsics, image_dir=folder / RGB_DIR)  # the original's has no size
@@ -297,7 +319,7 @@ def read_mononav(
     if depths:
         kinect_json = folder / KINECT_INTRINSICS
         try:
-            depth_camera = load_intrinsics_json(kinect_json, image_dir=folder / KINECT_RGB_DIR).pinhole() if kinect_json.exists() else KINECT
+            depth_camera = load_intrinsics_json(kinect_json, image_dir=folder / KINECT_RGB_DIR).pinhole() if os.path.lexists(kinect_json) else KINECT
         except ValueError as exc:
             raise InputError(str(exc)) from None
     timestamps = _read_timestamps(folder / TIMESTAMPS, lenient, skipped)
@@ -334,6 +356,7 @@ def read_mononav(
             )
         )
     frames = _check_time_order(frames, folder / TIMESTAMPS, lenient, skipped)
+    frames = check_pose_track(frames, lambda f: str(poses[f.index]), lenient, skipped)
     if not frames:
         raise InputError(f"{folder}: no usable frames" + (f" ({len(skipped)} skipped)" if skipped else ""))
     gaps = [b for a, b in zip(frames, frames[1:]) if b.index != a.index + 1]

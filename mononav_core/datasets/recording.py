@@ -17,9 +17,20 @@ import numpy as np
 
 from ..camera import CameraModel
 from ..errors import InputError
+from .files import MAX_IMAGE_BYTES, read_regular_bytes
 
-__all__ = ["DatasetWarning", "image_bytes", "read_rgb", "image_is_readable", "image_problem",
-           "RecordedFrame", "Recording", "skip_or_raise"]
+__all__ = ["DatasetWarning", "MAX_POSITION_M", "MAX_SPEED_M_S", "POSE_STEP_SLACK_M", "image_bytes", "read_rgb",
+           "image_is_readable", "image_problem", "RecordedFrame", "Recording", "check_pose_track", "skip_or_raise"]
+
+# Plausible poses (every reader checks its frames' camera poses against these, issue 24 N14).
+# A recording's world is local (the readers anchor it at the first frame, or it is the
+# recorder's odometry frame): a camera farther than MAX_POSITION_M from its origin is a broken
+# pose, not a flight. Between consecutive frames the camera may move at most
+# POSE_STEP_SLACK_M + MAX_SPEED_M_S x (their time step): 100 m/s is several times any drone
+# dataset's speed, and the 1 m slack absorbs an odometry reset or a stamp that is off.
+MAX_POSITION_M = 1.0e6
+MAX_SPEED_M_S = 100.0
+POSE_STEP_SLACK_M = 1.0
 
 
 class DatasetWarning(UserWarning):
@@ -35,14 +46,12 @@ def image_bytes(path: Path) -> bytes:
 
     A truncated JPEG/PNG would decode as a partly grey image (and libjpeg would print warnings),
     so the end marker is checked before decoding: JPEG ends in EOI (FF D9, trailing padding
-    allowed), PNG in its IEND chunk."""
+    allowed), PNG in its IEND chunk. Only a regular file of at most MAX_IMAGE_BYTES is read, and
+    an empty one is refused before OpenCV sees it."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: image file missing") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read image ({exc.strerror or type(exc).__name__})") from None
+    data = read_regular_bytes(path, "image file", MAX_IMAGE_BYTES)  # no FIFO, device or huge file
+    if not data:  # OpenCV would raise on an empty buffer (a traceback, not a message)
+        raise InputError(f"{path}: empty image file (0 bytes); expected a JPEG or PNG image")
     if data.startswith(_JPEG_START):
         if not data.rstrip(b"\x00\r\n ").endswith(_JPEG_END):
             raise InputError(f"{path}: truncated JPEG (no end-of-image marker; {len(data)} bytes)")
@@ -156,6 +165,38 @@ class Recording:
         from dataclasses import replace
 
         return replace(self, frames=tuple(self.frames[start:stop:stride]))
+
+
+def check_pose_track(frames, where: Callable[[RecordedFrame], str], lenient: bool, skipped: list[str]) -> list:
+    """The frames (in time order) whose camera poses are plausible: finite, within MAX_POSITION_M
+    of the world's origin, and moved at most POSE_STEP_SLACK_M + MAX_SPEED_M_S x dt from the
+    previous kept frame. Others are an error naming ``where(frame)`` (the file) and the frame
+    (lenient: dropped, and the next frame is compared with the last kept one)."""
+    kept = []
+    for f in frames:
+        T = np.asarray(f.T_world_camera, dtype=np.float64)
+        problem = None
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            problem = "the pose holds NaN or inf"
+        else:
+            distance = float(np.linalg.norm(T[:3, 3]))
+            if distance > MAX_POSITION_M:
+                problem = (f"the camera is {distance:.3g} m from the world's origin, beyond the bound of "
+                           f"{MAX_POSITION_M:g} m (a broken pose)")
+            elif kept:
+                previous = kept[-1]
+                dt = max(0.0, float(f.timestamp_s) - float(previous.timestamp_s))
+                step = float(np.linalg.norm(T[:3, 3] - np.asarray(previous.T_world_camera)[:3, 3]))
+                allowed = POSE_STEP_SLACK_M + MAX_SPEED_M_S * dt
+                if step > allowed:
+                    problem = (f"the camera jumps {step:.3g} m in {dt:.3g} s from frame {previous.index}, beyond the "
+                               f"bound of {POSE_STEP_SLACK_M:g} m + {MAX_SPEED_M_S:g} m/s x the time step "
+                               f"({allowed:.3g} m)")
+        if problem is not None:
+            skip_or_raise(f"{where(f)}: frame {f.index}: {problem}", lenient, skipped)
+            continue
+        kept.append(f)
+    return kept
 
 
 def skip_or_raise(message: str, lenient: bool, skipped: list[str]) -> None:

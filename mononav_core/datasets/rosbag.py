@@ -33,6 +33,7 @@ one reader opened on first use. Reading never writes: the bag is only opened for
 
 from __future__ import annotations
 
+import os
 import struct
 import threading
 from dataclasses import dataclass, field, replace
@@ -47,7 +48,8 @@ from ..camera import CameraModel, FisheyeCamera, PinholeCamera, RadTanCamera
 from ..errors import InputError
 from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import invert, make_transform
-from .recording import RecordedFrame, Recording, skip_or_raise
+from .files import MiB, file_problem
+from .recording import RecordedFrame, Recording, check_pose_track, skip_or_raise
 from .ros_frames import ROS_WORLD_MODES, T_world_ros_world, ros_pose_to_matrix, transform_from_ros
 
 __all__ = ["ROSBAG_SUFFIXES", "DEFAULT_MAX_DIFFERENCE_S", "DEFAULT_MAX_GAP_S", "IMAGE", "COMPRESSED_IMAGE",
@@ -97,8 +99,30 @@ def is_rosbag(path) -> bool:
     """A rosbag2 folder (metadata.yaml) or a .bag / .mcap / .db3 file."""
     path = Path(path)
     if path.is_dir():
-        return (path / "metadata.yaml").is_file()
-    return path.is_file() and path.suffix.lower() in ROSBAG_SUFFIXES
+        return os.path.lexists(path / "metadata.yaml")
+    # A bag name that is a FIFO or a device is still a bag to refuse (by _storage_problem), naming it.
+    return os.path.lexists(path) and path.suffix.lower() in ROSBAG_SUFFIXES
+
+
+_MAX_METADATA_BYTES = 16 * MiB
+
+
+def _storage_problem(path: Path) -> Optional[str]:
+    """Why the bag's files must not be opened (one line naming the file), or None: every file of
+    it must be a regular file (a FIFO blocks the reader for ever, /dev/zero is read without end);
+    metadata.yaml is also bounded in size. The storage files themselves are not (bags are large)."""
+    if not path.is_dir():
+        problem = file_problem(path, 1 << 62)
+        return None if problem is None else f"{path}: bag file {problem}"
+    problem = file_problem(path / "metadata.yaml", _MAX_METADATA_BYTES)
+    if problem is not None:
+        return f"{path / 'metadata.yaml'}: {problem}"
+    for member in sorted(path.iterdir()):
+        if member.suffix.lower() in ROSBAG_SUFFIXES or member.suffix.lower() in (".zstd", ".zst"):
+            problem = file_problem(member, 1 << 62)
+            if problem is not None:
+                return f"{member}: bag storage file {problem}"
+    return None
 
 
 def _one_line(exc: BaseException) -> str:
@@ -159,7 +183,10 @@ def decode_image(msg, msgtype: str, where: str) -> np.ndarray:
         fmt = (msg.format or "").lower()
         if "compresseddepth" in fmt or (fmt and not any(k in fmt for k in ("jpeg", "jpg", "png"))):
             raise InputError(f"{where}: unsupported CompressedImage format {msg.format!r} (expected jpeg or png)")
-        image = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+        data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+        if data.size == 0:  # OpenCV raises on an empty buffer
+            raise InputError(f"{where}: empty CompressedImage (0 bytes of data)")
+        image = cv2.imdecode(data, cv2.IMREAD_COLOR)
         if image is None:
             raise InputError(f"{where}: CompressedImage data does not decode as {msg.format or 'JPEG/PNG'}")
         return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
@@ -216,6 +243,9 @@ def _open_reader(path: Path):
     except ImportError:
         raise InputError(f"{path}: reading ROS bags needs the rosbags package; "
                          "install it with: pip install 'mononav[rosbag]'") from None
+    problem = _storage_problem(path)
+    if problem is not None:
+        raise InputError(problem)
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
@@ -756,6 +786,10 @@ def read_rosbag(
                 skip_or_raise(str(exc), lenient, skipped)
                 continue
         frames.append(frame)
+    plausible = check_pose_track(frames, lambda f: f"{path}: {pose_source}", lenient, skipped)
+    if frames and not plausible:
+        raise InputError(f"{path}: no camera frame with a plausible pose ({len(skipped)} skipped)")
+    frames = plausible
     if not frames:
         span = lambda s: f"{min(s) * 1e-9:.3f}..{max(s) * 1e-9:.3f} s" if len(s) else "none"  # noqa: E731
         pose_span = span([r for r in pose_stamps]) if options.tf_frames is None else "TF"

@@ -33,7 +33,8 @@ from ..camera import KINECT, CameraModel, load_intrinsics_json
 from ..errors import InputError
 from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import invert, make_transform
-from .recording import RecordedFrame, Recording, image_bytes, image_problem, skip_or_raise
+from .files import MAX_LIST_BYTES, read_regular_text
+from .recording import RecordedFrame, Recording, check_pose_track, image_bytes, image_problem, skip_or_raise
 
 __all__ = ["DEPTH_SCALE", "DEFAULT_MAX_DIFFERENCE_S", "WORLD_MODES", "is_tum_folder", "associate_one_to_one",
            "read_depth_png", "read_tum"]
@@ -44,15 +45,13 @@ WORLD_MODES = ("first_camera", "tum")
 
 
 def is_tum_folder(folder) -> bool:
-    return (Path(folder) / "rgb.txt").is_file()
+    return os.path.lexists(Path(folder) / "rgb.txt")  # a FIFO or device is refused when read, naming it
 
 
 def _read_list(path: Path, columns: int, lenient: bool, skipped: list[str]) -> list[tuple[float, list[str]]]:
     """Rows of ``timestamp value...`` with ``columns`` values; file:line errors."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        text = read_regular_text(path, "list file", MAX_LIST_BYTES)  # no FIFO, device or huge file
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
     rows = []
@@ -61,14 +60,18 @@ def _read_list(path: Path, columns: int, lenient: bool, skipped: list[str]) -> l
         if not stripped or stripped.startswith("#"):
             continue
         parts = stripped.replace(",", " ").split()
+        # Problems are described, never quoted: a list linked to another file must not leak it.
+        if len(parts) != columns + 1:
+            skip_or_raise(f"{path}:{line_number}: expected {columns + 1} fields, got {len(parts)}", lenient, skipped)
+            continue
         try:
-            if len(parts) != columns + 1:
-                raise ValueError(f"expected {columns + 1} fields, got {len(parts)}")
             stamp = float(parts[0])
-            if not np.isfinite(stamp):
-                raise ValueError("timestamp is not finite")
-        except ValueError as exc:
-            skip_or_raise(f"{path}:{line_number}: {exc} in {stripped[:60]!r}", lenient, skipped)
+        except ValueError:
+            skip_or_raise(f"{path}:{line_number}: could not convert string to float: the timestamp (field 1) "
+                          "is not a number", lenient, skipped)
+            continue
+        if not np.isfinite(stamp):
+            skip_or_raise(f"{path}:{line_number}: timestamp is not finite", lenient, skipped)
             continue
         rows.append((stamp, parts[1:]))
     return rows
@@ -79,7 +82,10 @@ def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np
     stamps, positions, quats = [], [], []
     for line_number, (stamp, values) in enumerate(rows, start=1):
         try:
-            v = np.array([float(x) for x in values])
+            try:
+                v = np.array([float(x) for x in values])
+            except ValueError:
+                raise ValueError("tx ty tz qx qy qz qw must be numbers") from None
             if not np.all(np.isfinite(v)):
                 raise ValueError("NaN or inf")
             q = v[3:]
@@ -170,19 +176,19 @@ def read_tum(
         raise ValueError(f"world must be one of {WORLD_MODES}, got {world!r}")
     if not folder.is_dir():
         raise InputError(f"{folder}: dataset folder not found")
-    if not (folder / "rgb.txt").is_file():
+    if not os.path.lexists(folder / "rgb.txt"):
         raise InputError(f"{folder}: not a TUM RGB-D folder (no rgb.txt)")
-    if not (folder / "groundtruth.txt").is_file():
+    if not os.path.lexists(folder / "groundtruth.txt"):
         raise InputError(f"{folder / 'groundtruth.txt'}: missing (poses are required)")
     if camera is None:
         intrinsics = folder / "intrinsics.json"
         try:
-            camera = load_intrinsics_json(intrinsics, image_dir=folder / "rgb") if intrinsics.exists() else KINECT
+            camera = load_intrinsics_json(intrinsics, image_dir=folder / "rgb") if os.path.lexists(intrinsics) else KINECT
         except ValueError as exc:
             raise InputError(str(exc)) from None
     skipped: list[str] = []
     rgb = _read_list(folder / "rgb.txt", 1, lenient, skipped)
-    has_depth_list = (folder / "depth.txt").is_file()
+    has_depth_list = os.path.lexists(folder / "depth.txt")
     depth = _read_list(folder / "depth.txt", 1, lenient, skipped) if has_depth_list else []
     gt_stamps, gt_positions, gt_rotations = _read_groundtruth(folder / "groundtruth.txt", lenient, skipped)
     slerp = Slerp(gt_stamps, gt_rotations) if len(gt_stamps) > 1 else None
@@ -201,7 +207,7 @@ def read_tum(
             skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {name!r} lies outside the dataset folder; "
                           "expected a path relative to it", lenient, skipped)
             continue
-        if not image_path.is_file():
+        if not os.path.lexists(image_path):  # a device or FIFO: refused, named, when the image is read
             skip_or_raise(f"{folder / 'rgb.txt'}: t={stamp:.6f}: image {image_path} missing", lenient, skipped)
             continue
         problem = image_problem(image_path) if check else None
@@ -233,7 +239,7 @@ def read_tum(
                 skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth[k][1][0]!r} lies outside "
                               "the dataset folder; expected a path relative to it", lenient, skipped)
                 continue
-            if not depth_path.is_file():
+            if not os.path.lexists(depth_path):
                 skip_or_raise(f"{folder / 'depth.txt'}: t={depth[k][0]:.6f}: depth image {depth_path} missing", lenient, skipped)
                 continue
         if world == "first_camera":
@@ -262,6 +268,10 @@ def read_tum(
     from dataclasses import replace
 
     frames = [replace(f, timestamp_s=f.timestamp_s - t0) for f in frames]
+    frames = check_pose_track(frames, lambda f: f"{folder / 'groundtruth.txt'} (the pose at t={f.timestamp_s + t0:.6f})",
+                              lenient, skipped)
+    if not frames:
+        raise InputError(f"{folder}: no frame with a plausible pose ({len(skipped)} skipped)")
     depth_camera = camera if any(f.has_depth for f in frames) else None
     return Recording(
         path=folder,

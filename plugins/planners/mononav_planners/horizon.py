@@ -32,6 +32,8 @@ from .planning_frame import checked_goal, checked_state, level_rotation
 from .route import Route, plan_route
 from .segment_library import SegmentLibrary, build_segment_library
 
+MAX_GUIDED_DISTANCE_M = 1.0e5  # goal distance bound of the straight-line check (2e6 samples at most)
+
 # Scores within this are equal; ties go to the lower node index (deterministic).
 TIE_TOLERANCE = 1e-9
 
@@ -195,6 +197,9 @@ class HorizonPlanner(Planner):
         start = state.position_m[:2]
         own_xy = np.concatenate([self._flown.positions()[:, :2], start[None]])
         length = float(np.linalg.norm(goal[:2] - start))
+        if length > MAX_GUIDED_DISTANCE_M:  # sampled every half cell, a 1e9 m line asked for 149 GiB (issue 24 N14)
+            raise ValueError(f"the goal is {length:.3g} m from the estimated position, beyond the {MAX_GUIDED_DISTANCE_M:g} m "
+                             "this planner guides over (an implausible pose estimate or goal)")
         n = max(2, int(np.ceil(length / (0.5 * p.route_cell_m))) + 1)
         line = start + np.linspace(0.0, 1.0, n)[:, None] * (goal[:2] - start)
         line = line[np.linalg.norm(line - start, axis=1) > p.body_radius_m]  # the camera never sees its own spot

@@ -25,7 +25,7 @@ import math
 from typing import Annotated, Literal, Optional, Union
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import ConfigDict, Field, field_validator
 
 from mononav_core.interfaces import Params
 
@@ -59,10 +59,23 @@ class FrameJitter(_Fault):
     std_s: float = Field(0.05, gt=0, le=1.0)
 
 
+# A jump farther than any simulated world is wide (params.MAX_WORLD_EXTENT_M) tests nothing more,
+# and an estimate 1e9 m away made the horizon planner ask for 149 GiB (issue 24 N14).
+MAX_POSE_JUMP_M = 1000.0
+
+
 class PoseJump(_Fault):
     kind: Literal["pose_jump"]
     offset_m: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.5, 0.0, 0.0]
     yaw_deg: float = Field(0.0, ge=-180, le=180)
+
+    @field_validator("offset_m")
+    @classmethod
+    def _bounded(cls, v):
+        if not all(abs(float(x)) <= MAX_POSE_JUMP_M for x in v):  # NaN fails too
+            raise ValueError(f"each component must be within +-{MAX_POSE_JUMP_M:g} m (the bound on a simulated "
+                             "pose jump)")
+        return [float(x) for x in v]
 
 
 class OdometryFreeze(_Fault):

@@ -34,6 +34,7 @@ XY = Annotated[list[float], Field(min_length=2, max_length=2)]
 
 # Resource bounds (issue 14, D4): past these a config asks for gigabytes or hours, not a flight.
 MAX_WORLD_EXTENT_M = 1000.0  # a building floor; also keeps float32 vertices exact to ~0.1 mm
+MAX_WORLD_POSITION_M = 10 * MAX_WORLD_EXTENT_M  # start / goal coordinates (a mesh need not be centred)
 MAX_CAMERA_PIXELS = 4096  # per side of the simulated camera
 MAX_OBSTACLES = 1000
 # The walls' thickness: the thinnest feature of a generated world (random obstacles are >= 0.3 m).
@@ -153,7 +154,12 @@ class WorldParams(SimSection):
     @field_validator("start_xy_m", "goal_m")
     @classmethod
     def _finite_xy(cls, v):
-        return None if v is None else _finite(v, "position")
+        if v is None:
+            return None
+        v = _finite(v, "position")
+        if not all(abs(x) <= MAX_WORLD_POSITION_M for x in v):  # 1e300 overflowed the float32 scene queries
+            raise ValueError(f"each coordinate must be within +-{MAX_WORLD_POSITION_M:g} m (no world reaches farther)")
+        return v
 
     @field_validator("mesh_path")
     @classmethod

@@ -30,10 +30,11 @@ from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEv
 from .dynamics import BodyState, HoverDynamics
 from .faults import FaultSchedule, jumped
 from .odometry import FlowOdometry
-from .params import SimParams
+from .params import MAX_WORLD_POSITION_M, SimParams
 
 _GROUND_CLEARANCE_M = 0.02  # sphere centre above its radius when resting on the floor
 _CONTACT_RESOLUTION_M = 1e-4
+_JITTER_MIN_STEP_S = 1e-3  # a jittered frame stamp is at least this after the previous frame's
 
 
 class SimConfigError(ConfigError, ValueError):
@@ -117,6 +118,7 @@ class SimVehicle(Vehicle):
         self.frames_rendered = 0
         self.faults = FaultSchedule(p.faults, self.seed)
         self._duplicate: Optional[Observation] = None  # a frame to deliver once more (duplicate_frames)
+        self._last_stamp_s = -math.inf  # the newest delivered frame's timestamp (frame_jitter keeps order)
 
     # -- properties ---------------------------------------------------------------------------
     @property
@@ -190,7 +192,7 @@ class SimVehicle(Vehicle):
         frame = Frame(
             image=image,
             camera=self._camera,
-            timestamp_s=newest.time_s + newest.timestamp_error_s,
+            timestamp_s=self._stamp(newest),
             T_world_camera=newest.T_world_body_est @ self._T_body_camera,
             index=newest.index,
         )
@@ -199,6 +201,17 @@ class SimVehicle(Vehicle):
         if self.faults.duplicated(newest.time_s, newest.index):
             self._duplicate = observation
         return observation
+
+    def _stamp(self, capture: _Capture) -> float:
+        """The delivered frame's timestamp: the capture time plus an injected frame_jitter error,
+        kept in delivery order. A host stamps frames as they arrive, in order, so a jittered stamp
+        never goes back: one at or before the previous frame's is moved 1 ms after it (and none
+        is before the clock's start). Without jitter the capture times already increase by a
+        whole frame period (and a duplicated frame is the same Observation, not stamped again).
+        The recording and every reader of it need increasing times."""
+        stamp = max(capture.time_s + capture.timestamp_error_s, 0.0, self._last_stamp_s + _JITTER_MIN_STEP_S)
+        self._last_stamp_s = stamp
+        return stamp
 
     def apply(self, setpoint: Setpoint) -> StepEvents:
         self._check_open()
@@ -284,9 +297,12 @@ class SimVehicle(Vehicle):
         goal = np.asarray(goal_world_m, dtype=np.float64).reshape(-1)
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal {goal.tolist()} must be three finite numbers [x, y, z] in metres")
+        shown = "[" + ", ".join(f"{v:g}" for v in goal) + "]"
+        if np.max(np.abs(goal)) > MAX_WORLD_POSITION_M:  # the scene's float32 queries would overflow
+            raise ValueError(f"goal {shown} m cannot be reached in the {self.world.name} world: it is beyond "
+                             f"+-{MAX_WORLD_POSITION_M:g} m, outside every simulated world")
         problem = self.scene.free_space_problem(goal, self.radius_m)
         if problem is not None:
-            shown = "[" + ", ".join(f"{v:g}" for v in goal) + "]"
             raise ValueError(f"goal {shown} m cannot be reached in the {self.world.name} world: {problem}")
 
     # -- internals ----------------------------------------------------------------------------
