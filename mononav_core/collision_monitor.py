@@ -664,8 +664,13 @@ def describe_report(report: Optional[dict]) -> str:
         return "collision monitor: not recorded"
     if not report.get("enabled"):
         return f"collision monitor: off ({report.get('why_off', '')})"
+    law = report.get("depth_law") or {}
+    envelope = ""
+    if law:
+        near = f", near-field knee {law['near_knee_m']:g} m" if law.get("near_knee_m") else ""
+        envelope = f"; depth envelope k {law['k']:.2f}{near} from the {law.get('from', 'settings')}"
     return (f"collision monitor: on ({report['stops']} stops, {report['slowdowns']} slowed setpoints "
-            f"of {report['checked']} checked)")
+            f"of {report['checked']} checked{envelope})")
 
 
 def _free_length(distances: np.ndarray, lengths: np.ndarray, radius_m: float) -> Optional[float]:

@@ -110,3 +110,8 @@ def test_replay_turns_the_monitor_off_and_says_so(tmp_path, registry):
     assert describe_report(report) == "collision monitor: off (the vehicle ignores commands (playback))"
     assert describe_report({"enabled": True, "stops": 1, "slowdowns": 2, "checked": 30}) == (
         "collision monitor: on (1 stops, 2 slowed setpoints of 30 checked)")
+    # The run line says which depth envelope applied and where it came from.
+    law = {"k": 1.9927, "near_knee_m": 2.01, "near_exponent": 0.353, "near_max_factor": 3.41, "from": "estimator"}
+    assert describe_report({"enabled": True, "stops": 0, "slowdowns": 0, "checked": 5, "depth_law": law}) == (
+        "collision monitor: on (0 stops, 0 slowed setpoints of 5 checked; depth envelope k 1.99, "
+        "near-field knee 2.01 m from the estimator)")
