@@ -49,7 +49,7 @@ from . import __version__
 from .errors import MonoNavError
 from .plugins import DISABLE_ENV, KINDS
 
-__all__ = ["main", "build_parser", "add_config_arguments", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
+__all__ = ["main", "build_parser", "add_config_arguments", "plugin_registry", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
 
 EXIT_RUN_ERROR = 1
 EXIT_INTERRUPTED = 130
@@ -58,13 +58,17 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a killed write
 log = logging.getLogger(__name__)
 
 
-def _registry(args=None):
+def plugin_registry(args=None):
     """The registry of installed plugins, less those switched off by ``MONONAV_DISABLE_PLUGINS``
-    and the global ``--disable-plugin`` flags of ``args``."""
+    and the global ``--disable-plugin`` flags of ``args`` (the parsed command line a command's
+    function receives). Public: what every command, built in or from a plugin, should use."""
     from .plugins import DISABLE_ENV, PluginRegistry, parse_disabled
 
     flags = getattr(args, "disable_plugin", None) or []
     return PluginRegistry(disabled=parse_disabled(os.environ.get(DISABLE_ENV), *flags))
+
+
+_registry = plugin_registry  # the old private name, kept for code written against it
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,13 +87,13 @@ def _cmd_run(args) -> int:
     # SIGINT, SIGTERM and SIGHUP end the run the safe way (hover, land, save) from here on.
     with SignalGuard() as signals:
         try:
-            registry = _registry(args)
+            registry = plugin_registry(args)
             overrides = list(args.overrides)
             if args.viewer:
                 name, _, mode = args.viewer.partition(":")
                 overrides.append("viewer=" + json.dumps({"type": name, **({"mode": mode} if mode else {})}))
             config = load_config(args.config, registry, overrides)
-            out = Path(args.output) if args.output else new_run_dir(config)
+            out = Path(args.output) if args.output else new_run_dir(config, overrides, args.name)
             progress = progress_enabled(config.output.progress)
             summary, run = execute_run(config, registry, out, progress=progress, signals=signals,
                                        overwrite=args.overwrite)
@@ -107,14 +111,14 @@ def _cmd_run(args) -> int:
     if summary.get("reason"):
         print(f"reason: {summary['reason']}")
     print(f"outputs: {out}")
-    if summary["outcome"] == "error":
-        print(f"mononav: error: {summary.get('error')}", file=sys.stderr)
-        return EXIT_RUN_ERROR
-    if summary["outcome"] == "interrupted" or signals.first_signal is not None:
-        # A signal that arrived while landing and saving was deferred: everything is saved, and
-        # the exit status still tells the caller the process was asked to stop.
-        return exit_status_for(signals.first_signal)
-    return 0
+    # A failed landing 3, an error 1, a signal (also one deferred while landing and saving: everything
+    # is saved, and the status still tells the caller the process was asked to stop), a hook failing at run end 1.
+    from .outcomes import run_exit_status
+
+    status, line = run_exit_status(summary, signals.first_signal)
+    if line:
+        print(line, file=sys.stderr)
+    return status
 
 
 def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
@@ -127,7 +131,7 @@ def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
             row["status"] = "disabled"
             rows.append(row)
             continue
-        problem = info.locate_problem()
+        problem = registry.conflict(info.kind, info.name) or info.locate_problem()
         loaded = None
         if problem is None and check:
             try:
@@ -143,7 +147,7 @@ def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
                 found = declared_hooks(path, attr) if path is not None else None
                 if found is not None:
                     row["hooks"] = found
-        row["status"] = "ok" if problem is None else "broken"
+        row["status"] = "ok" if problem is None else ("conflict" if registry.conflict(info.kind, info.name) else "broken")
         if problem:
             row["problem"] = problem
         rows.append(row)
@@ -151,7 +155,7 @@ def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
 
 
 def _cmd_plugins(args) -> int:
-    rows = _plugin_rows(_registry(args), args.kind, args.check)
+    rows = _plugin_rows(plugin_registry(args), args.kind, args.check)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -170,16 +174,19 @@ def _cmd_plugins(args) -> int:
 def _cmd_config_check(args) -> int:
     from .config import load_config
 
-    config = load_config(args.config, _registry(args), args.overrides)
+    config = load_config(args.config, plugin_registry(args), args.overrides)
     print(f"{config.source}: ok")
     return 0
 
 
 def _cmd_config_show(args) -> int:
-    from .config import load_config
+    from .config import describe_config, format_description, load_config
 
-    config = load_config(args.config, _registry(args), args.overrides)
-    sys.stdout.write(config.to_yaml())
+    config = load_config(args.config, plugin_registry(args), args.overrides)
+    if getattr(args, "describe", False):
+        sys.stdout.write(format_description(describe_config(config)))
+    else:
+        sys.stdout.write(config.to_yaml())
     return 0
 
 
@@ -200,7 +207,10 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
 
     p = sub.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
     add_config_arguments(p)
-    p.add_argument("--output", type=Path, help="run folder (default: output.dir/<time>-<config name>)")
+    p.add_argument("--output", type=Path, help="run folder (default: output.dir/<time>-<what ran>: the config name "
+                   "and the --set keys, or --name)")
+    p.add_argument("--name", help="what the default run folder is called after its time stamp "
+                   "(default: the config name plus the overridden keys, e.g. default+planner.min_clearance_m=0.3)")
     p.add_argument("--overwrite", action="store_true",
                    help="with --output: replace the previous run in that folder (default: refuse a non-empty folder)")
     p.add_argument("--viewer", metavar="NAME[:MODE]",
@@ -220,7 +230,12 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
     c.set_defaults(func=_cmd_config_check)
     c = csub.add_parser("show", help="print the fully resolved config with defaults, as YAML")
     add_config_arguments(c)
+    c.add_argument("--describe", action="store_true",
+                   help="each key with its value, unit, range and description instead of YAML")
     c.set_defaults(func=_cmd_config_show)
+    c = csub.add_parser("describe", help="each key of the resolved config with its value, unit, range and description")
+    add_config_arguments(c)
+    c.set_defaults(func=_cmd_config_show, describe=True)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     # Built-in commands: every module of mononav_core.commands with add_command().
@@ -232,7 +247,7 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
             module.add_command(sub)
 
     if with_plugin_commands:
-        _add_plugin_commands(sub, registry if registry is not None else _registry())
+        _add_plugin_commands(sub, registry if registry is not None else plugin_registry())
     return parser
 
 
@@ -306,7 +321,7 @@ def main(argv=None) -> int:
         parser = build_parser(with_plugin_commands=False)
         first = next((a for a in argv if not a.startswith("-")), None)
         if first is None or first not in _builtin_command_names(parser):
-            parser = build_parser(with_plugin_commands=True, registry=_registry(flags))
+            parser = build_parser(with_plugin_commands=True, registry=plugin_registry(flags))
         args = parser.parse_args(argv)
         args.disable_plugin, args.log_level = flags.disable_plugin, flags.log_level
         if not getattr(args, "func", None):

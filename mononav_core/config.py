@@ -20,12 +20,14 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 from .collision_monitor import CollisionMonitorSettings
+from .episode.settings import EndingSettings, EstimateWatchSettings
 from .errors import ConfigError, PluginError
 from .plugins import SECTION_KIND, PluginRegistry, unknown_name_message
 
 __all__ = ["PLUGIN_SECTIONS", "ConfigPath", "Strict", "RunSettings", "RetargetSettings", "OutputSettings",
            "ComponentSpec", "RunConfig", "TOP_LEVEL", "parse_yaml", "load_yaml", "apply_overrides",
-           "validate_model", "resolve_config", "load_config", "load_section"]
+           "validate_model", "resolve_config", "load_config", "load_section", "describe_config", "describe_model",
+           "format_description"]
 
 PLUGIN_SECTIONS = ("vehicle", "depth", "map", "planner")
 
@@ -112,6 +114,11 @@ class RunSettings(Strict):
         default_factory=CollisionMonitorSettings,
         description="Check every setpoint against the newest depth and the map before it is flown "
         "(mononav_core/collision_monitor.py; `off` for replay and analysis).")
+    ending: EndingSettings = Field(
+        default_factory=EndingSettings, description="Time limits of the landing and of signals deferred while landing "
+        "and saving (mononav_core/episode/ending.py).")
+    estimate_watch: EstimateWatchSettings = Field(
+        default_factory=EstimateWatchSettings, description="Watchdogs for frozen odometry and pose jumps (guards.py).")
     pipelined_depth: Literal["auto", "on", "off"] = Field(
         "auto", description="Estimate depth on a worker thread, overlapping fusion, planning and flying (newest frame "
         "wins, fused with its own pose): 'auto' = on for real-time vehicles, off for simulated and playback ones."
@@ -157,6 +164,9 @@ class OutputSettings(Strict):
     save_map: bool = True
     plot: bool = True
     progress: Literal["auto", "on", "off"] = "auto"
+    keep: Literal["everything", "summary+map", "summary"] = Field(
+        "everything", description="What the run folder keeps at the end: everything; summary+map (summary.json, "
+        "config.yaml, the map files); summary (summary.json and config.yaml). See docs/outputs.md.")
 
     @field_validator("progress", mode="before")
     @classmethod
@@ -271,6 +281,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
     import copy
 
     data = copy.deepcopy(data)
+    given: dict[tuple, str] = {}
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. planner.min_clearance_m=0.3")
@@ -278,8 +289,21 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
         parts = [p for p in key.strip().split(".") if p]
         if not parts:
             raise ConfigError(f"{source} {item!r}: empty key")
+        # A key given twice, or a section set after one of its keys (which it would silently
+        # replace), is a mistake: the last one would win without a word (issue 24 N18).
+        for earlier_parts, earlier in given.items():
+            if tuple(parts) == earlier_parts:
+                raise ConfigError(f"{source} {'.'.join(parts)}: given twice ({earlier!r} and {item!r}); give each key once")
+            if tuple(parts) == earlier_parts[:len(parts)]:
+                raise ConfigError(f"{source} {item!r}: replaces the whole of {'.'.join(parts)}, dropping the earlier "
+                                  f"{earlier!r}; put the section first or merge them into one value")
+        given[tuple(parts)] = item
         try:
-            value = yaml.safe_load(text)
+            value = parse_yaml(text)  # duplicate keys inside the value are refused too
+        except yaml.constructor.ConstructorError as exc:
+            if "duplicate key" in str(exc):
+                raise ConfigError(f"{source} {item!r}: {exc.problem}") from None
+            value = text
         except yaml.YAMLError:
             value = text
         node = data
@@ -369,6 +393,7 @@ def resolve_config(
         retarget = validate_model(RetargetSettings, data.get("retarget") or {}, "retarget", config_dir)
         output = validate_model(OutputSettings, data.get("output") or {}, "output", config_dir)
         faults = _resolve_faults(data.get("faults"), config_dir)
+        _check_fault_methods(faults, components)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     return RunConfig(source, config_dir, seed, components, run, retarget, output, raw=data, recoveries=recoveries,
@@ -386,6 +411,22 @@ def _resolve_faults(body, config_dir: Path) -> tuple:
                           f"got {type(body).__name__}")
     return tuple(validate_model(FaultSpec, item if isinstance(item, dict) else {"kind": item}, f"faults[{i}]", config_dir)
                  for i, item in enumerate(body))
+
+
+def _check_fault_methods(faults, components: dict) -> None:
+    """Every ``faults:`` entry acts on a method its target plugin has (issue 24 N23): found at
+    ``config check``, not as an error mid-flight."""
+    section_of = {"depth": "depth", "map": "map", "planner": "planner", "vehicle": "vehicle"}
+    for i, fault in enumerate(faults):
+        spec = components.get(section_of.get(fault.target, fault.target))
+        if spec is None:
+            continue
+        method = fault.call
+        if not callable(getattr(spec.cls, method, None)):
+            public = sorted(n for n in dir(spec.cls) if not n.startswith("_") and callable(getattr(spec.cls, n, None))
+                            and not isinstance(getattr(spec.cls, n, None), type))
+            raise ConfigError(f"faults[{i}].method: the {fault.target} plugin {spec.name!r} has no method {method!r}"
+                              f"{_suggest(method, public)} (methods: {', '.join(public)})")
 
 
 def _resolve_recoveries(body, registry: PluginRegistry, config_dir: Path) -> tuple[ComponentSpec, ...]:
@@ -418,7 +459,39 @@ def _resolve_component(section: str, body, registry: PluginRegistry, config_dir:
     except PluginError as exc:
         raise ConfigError(f"{section}.type: {exc}") from None
     params = validate_model(cls.Params, body, section, config_dir)
+    bad = _non_finite(params)
+    if bad is not None:
+        key, value = bad
+        raise ConfigError(f"{section}.{key}: expected a finite number, got {value!r} "
+                          f"(infinity and NaN are refused in plugin parameters; use null where the key allows none)")
     return ComponentSpec(section, kind, str(name), cls, params)
+
+
+def _non_finite(value, path: str = ""):
+    """(dotted key, value) of the first non-finite float the user set in ``value`` (a params
+    model, list or dict), else None. Only keys given explicitly are checked: a plugin may use
+    an infinite default internally; a user's ``.inf`` (which pydantic accepts unless a model
+    says allow_inf_nan=False) silently disables whatever limit it sets."""
+    if isinstance(value, float):
+        return (path, value) if not math.isfinite(value) else None
+    if isinstance(value, BaseModel):
+        for name in sorted(value.model_fields_set):
+            found = _non_finite(getattr(value, name, None), f"{path}.{name}" if path else name)
+            if found is not None:
+                return found
+        return None
+    if isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            found = _non_finite(item, f"{path}[{i}]")
+            if found is not None:
+                return found
+        return None
+    if isinstance(value, dict):
+        for k, item in value.items():
+            found = _non_finite(item, f"{path}.{k}" if path else str(k))
+            if found is not None:
+                return found
+    return None
 
 
 def load_config(path, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> RunConfig:
@@ -446,3 +519,109 @@ def load_section(path, section: str, registry: PluginRegistry, overrides: Option
         return _resolve_component(section, data.get(section), registry, path.resolve().parent)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+# -- describing a config (``mononav config describe`` / ``config show --describe``) --------------
+
+# Units read from the key's suffix (the project's naming rule: a key ends in its unit).
+_UNIT_SUFFIXES = (("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_deg_s", "deg/s"), ("_ms", "ms"),
+                  ("_hz", "Hz"), ("_deg", "deg"), ("_rad", "rad"), ("_px", "px"), ("_m", "m"), ("_s", "s"),
+                  ("_mb", "MB"), ("_gb", "GB"), ("_fraction", "fraction 0-1"))
+
+
+def _unit_of(key: str, field_info) -> str:
+    extra = field_info.json_schema_extra if isinstance(field_info.json_schema_extra, dict) else {}
+    if "unit" in extra:
+        return str(extra["unit"])
+    for suffix, unit in _UNIT_SUFFIXES:
+        if key.endswith(suffix):
+            return unit
+    return ""
+
+
+def _range_of(field_info) -> str:
+    """``> 0``, ``1 .. 60``, ``one of stop|clamp``: the field's constraints, in words."""
+    import typing
+
+    bounds = {}
+    for meta in field_info.metadata:
+        for name in ("gt", "ge", "lt", "le", "min_length", "max_length"):
+            value = getattr(meta, name, None)
+            if value is not None:
+                bounds[name] = value
+    lo = f"> {bounds['gt']}" if "gt" in bounds else (f">= {bounds['ge']}" if "ge" in bounds else "")
+    hi = f"< {bounds['lt']}" if "lt" in bounds else (f"<= {bounds['le']}" if "le" in bounds else "")
+    words = [w for w in (lo, hi) if w]
+    if "min_length" in bounds:
+        words.append(f"at least {bounds['min_length']} item(s)")
+    literals = []
+
+    def walk(annotation):
+        if typing.get_origin(annotation) is Literal:
+            literals.extend(str(a) for a in typing.get_args(annotation))
+        for arg in typing.get_args(annotation) if typing.get_origin(annotation) is not Literal else ():
+            walk(arg)
+
+    walk(field_info.annotation)
+    if literals:
+        words.append("one of " + "|".join(literals))
+    return ", ".join(words)
+
+
+def _is_model(annotation) -> bool:
+    return isinstance(annotation, type) and issubclass(annotation, BaseModel)
+
+
+def describe_model(model: type[BaseModel], values: dict, prefix: str) -> list[dict]:
+    """One row per key of ``model`` (nested models flattened to dotted keys): key, value,
+    unit, range and the field's description."""
+    rows = []
+    for key, info in model.model_fields.items():
+        dotted = f"{prefix}.{key}" if prefix else key
+        value = values.get(key) if isinstance(values, dict) else None
+        if _is_model(info.annotation):
+            doc = (info.annotation.__doc__ or "").strip().splitlines()
+            rows.append({"key": dotted, "value": None, "unit": "", "range": "", "section": True,
+                         "description": (info.description or (doc[0] if doc else "")).strip()})
+            rows.extend(describe_model(info.annotation, value if isinstance(value, dict) else {}, dotted))
+            continue
+        rows.append({"key": dotted, "value": value, "unit": _unit_of(key, info), "range": _range_of(info),
+                     "description": (info.description or "").strip()})
+    return rows
+
+
+def describe_config(config: RunConfig) -> list[dict]:
+    """Every key of a resolved config with its value, unit, range and description (from the
+    pydantic fields of the core sections and of each selected plugin's ``Params``)."""
+    dumped = config.dump()
+    rows = [{"key": "seed", "value": config.seed, "unit": "", "range": ">= 0",
+             "description": "Seed of every random draw of the run (simulator, planners, noise)."}]
+    specs = [(s, config.components[s]) for s in PLUGIN_SECTIONS]
+    specs += [(f"recoveries[{i}]", spec) for i, spec in enumerate(config.recoveries)]
+    if config.viewer is not None:
+        specs.append(("viewer", config.viewer))
+    for section, spec in specs:
+        doc = (spec.cls.__doc__ or "").strip().splitlines()
+        rows.append({"key": f"{section}.type", "value": spec.name, "unit": "", "range": "",
+                     "description": f"{spec.kind} plugin" + (f": {doc[0]}" if doc else "")})
+        rows.extend(describe_model(type(spec.params), spec.params.model_dump(mode="json"), section))
+    for section, model in (("retarget", RetargetSettings), ("run", RunSettings), ("output", OutputSettings)):
+        rows.extend(describe_model(model, dumped[section], section))
+    return rows
+
+
+def format_description(rows: list[dict]) -> str:
+    """The rows as text: ``key = value  [unit; range]`` then the description, indented."""
+    import json as _json
+
+    lines = []
+    for row in rows:
+        if row.get("section"):
+            lines.append(f"{row['key']}:  {row['description']}".rstrip())
+            continue
+        value = _json.dumps(row["value"]) if not isinstance(row["value"], str) else row["value"]
+        meta = "; ".join(x for x in (row["unit"], row["range"]) if x)
+        lines.append(f"{row['key']} = {value}" + (f"  [{meta}]" if meta else ""))
+        if row["description"]:
+            lines.append(f"    {row['description']}")
+    return "\n".join(lines) + "\n"

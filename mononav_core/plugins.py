@@ -138,6 +138,8 @@ class PluginRegistry:
                  disabled: Optional[Iterable[str]] = None, environ: Optional[Mapping[str, str]] = None):
         self._infos: dict[tuple[str, str], PluginInfo] = {}
         self._classes: dict[tuple[str, str], object] = {}
+        # Names claimed by two or more enabled distributions (issue 24 N15): refused on use.
+        self._conflicts: dict[tuple[str, str], list[PluginInfo]] = {}
         groups = {group_of(k): k for k in KINDS} | {HOOK_GROUP: "hooks"}
         if disabled is None:
             env = os.environ if environ is None else environ
@@ -146,6 +148,7 @@ class PluginRegistry:
         if entry_points is None:
             entry_points = [ep for group in groups for ep in md.entry_points(group=group)]
         eps = entry_points
+        claims: dict[tuple[str, str], list[PluginInfo]] = {}
         for ep in eps:
             kind = groups.get(ep.group)
             if kind is None:
@@ -159,10 +162,28 @@ class PluginRegistry:
                 version=dist.version if dist is not None else "?",
                 entry_point=ep,
             )
-            self._infos.setdefault((kind, ep.name), info)
+            found = claims.setdefault((kind, ep.name), [])
+            if all(i.distribution != info.distribution for i in found):  # one distribution seen twice is one claim
+                found.append(info)
+        for key, found in claims.items():
+            live = [i for i in found if not self.is_disabled(i)]
+            self._infos[key] = (live or found)[0]
+            if len(live) > 1:
+                self._conflicts[key] = live
 
     def is_disabled(self, info: PluginInfo) -> bool:
         return info.name in self.disabled or info.distribution in self.disabled
+
+    def conflict(self, kind: str, name: str) -> Optional[str]:
+        """Why ``name`` cannot be used when two enabled distributions claim it (else None): one
+        line naming both and how to choose (disable one with ``--disable-plugin``)."""
+        claimants = self._conflicts.get((kind, name))
+        if not claimants:
+            return None
+        who = " and ".join(f"{i.distribution} {i.version} ({i.value})" for i in claimants)
+        dists = ", ".join(i.distribution for i in claimants)
+        return (f"{kind} plugin {name!r} is claimed by two distributions: {who}; disable one with "
+                f"--disable-plugin DISTRIBUTION (one of {dists}) or {DISABLE_ENV}")
 
     # -- registration for tests and embedding ------------------------------------------------
     def register(self, kind: str, name: str, obj, distribution: str = "(registered in process)") -> None:
@@ -173,6 +194,7 @@ class PluginRegistry:
         _check_kind(kind, obj, info)  # the same contract as an entry point's
         self._infos[(kind, name)] = info
         self._classes[(kind, name)] = obj
+        self._conflicts.pop((kind, name), None)  # an explicit in-process registration decides
 
     # -- queries ---------------------------------------------------------------------------------
     def infos(self, kind: Optional[str] = None, include_disabled: bool = False) -> list[PluginInfo]:
@@ -190,6 +212,9 @@ class PluginRegistry:
         if self.is_disabled(found):
             raise PluginError(f"{kind} plugin {name!r} ({found.distribution}) is disabled "
                               f"(--disable-plugin / {DISABLE_ENV}: {', '.join(sorted(self.disabled))})")
+        clash = self.conflict(kind, name)
+        if clash is not None:
+            raise PluginError(clash)
         return found
 
     def load(self, kind: str, name: str):

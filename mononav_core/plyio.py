@@ -26,7 +26,10 @@ def write_ply_points(path, points: np.ndarray, colors: Optional[np.ndarray] = No
     if colors is not None:
         c = np.asarray(colors, dtype=np.uint8).reshape(-1, 3)
         data["red"], data["green"], data["blue"] = c.T
-    with open(path, "wb") as f:
-        f.write(("\n".join(header) + "\n").encode("ascii"))
-        f.write(data.tobytes())
+    from .atomic import atomic_path
+
+    with atomic_path(path) as tmp:  # complete or absent, even on a full disk
+        with open(tmp, "wb") as f:
+            f.write(("\n".join(header) + "\n").encode("ascii"))
+            f.write(data.tobytes())
     return path

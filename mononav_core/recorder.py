@@ -99,17 +99,10 @@ def unique_run_folder(base) -> Path:
 
 
 def _clear_previous_run(folder: Path) -> None:
-    targets = [folder / name for name in RUN_ARTIFACTS]
-    for pattern in RUN_ARTIFACT_GLOBS:
-        targets.extend(folder.glob(pattern))
-    for path in targets:
-        try:
-            if path.is_dir() and not path.is_symlink():
-                shutil.rmtree(path)
-            elif path.exists() or path.is_symlink():
-                path.unlink()
-        except OSError as exc:
-            raise InputError(f"{path}: cannot remove the previous run's file ({_why(exc)})") from None
+    # Only in a folder that holds a run, only its artefacts (issue 24 N4; mononav_core/output_folders.py).
+    from .output_folders import clear_previous_run
+
+    clear_previous_run(folder, RUN_ARTIFACTS)
 
 
 class CsvLog:

@@ -20,15 +20,18 @@ from .recorder import RunRecorder, unique_run_folder
 __all__ = ["execute_run", "new_run_dir"]
 
 
-def new_run_dir(config: RunConfig) -> Path:
-    """A new, empty ``output.dir/<timestamp>-<config name>[-N]``, claimed with an atomic
-    ``mkdir`` (:func:`~mononav_core.recorder.unique_run_folder`), so concurrent runs of one
-    config never share a folder."""
-    stem = Path(config.source).stem if config.source and not config.source.startswith("<") else "run"
+def new_run_dir(config: RunConfig, overrides: Iterable[str] = (), name: Optional[str] = None) -> Path:
+    """A new, empty ``output.dir/<timestamp>-<what ran>[-N]``, claimed with an atomic ``mkdir``
+    (:func:`~mononav_core.recorder.unique_run_folder`), so concurrent runs of one config never
+    share a folder. What ran: ``name`` (``--name``), else the config's stem plus the overridden
+    keys (:func:`~mononav_core.output_folders.run_folder_name`), one safe path component."""
+    from .output_folders import run_folder_name
+
     parent = Path(config.output.dir)
     if parent.exists() and not parent.is_dir():
         raise ConfigError(f"{config.source}: output.dir: {parent} is a file, expected a folder")
-    return unique_run_folder(parent / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{stem}")
+    what = run_folder_name(config.source, overrides, name)
+    return unique_run_folder(parent / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{what}")
 
 
 def execute_run(

@@ -127,15 +127,16 @@ def test_reading_never_writes_into_the_bag(flight, tmp_path, capsys):
         os.chmod(bag, 0o755)
     assert snapshot() == before
     out = capsys.readouterr().out
-    assert f"outputs: {tmp_path / 'flight-reconstruct'}" in out
-    assert (tmp_path / "flight-reconstruct" / "reconstruct.json").is_file()
+    written = Path(tmp_path, out.split("outputs: ", 1)[1].strip())  # a new folder in ./runs, not in the bag
+    assert written.parent == tmp_path / "runs" and written.name.endswith("-reconstruct-flight"), out
+    assert (written / "reconstruct.json").is_file()
     cwd = os.getcwd()
     os.chdir(bag)  # from inside the bag the default output would land in it: refused
     try:
         err = _one_line_error(capsys, ["replay", ".", "--no-draw"])
     finally:
         os.chdir(cwd)
-    assert "a bag is read-only input; choose the output folder with --output" in err
+    assert "lies inside the input" in err and "read-only" in err
     assert snapshot() == before
 
 

@@ -171,9 +171,9 @@ def test_reconstruct_errors(tmp_path, capsys):
         assert main(["reconstruct", str(rec), "--output", str(ro / "x")]) == 2
         assert "cannot write there (read-only)" in capsys.readouterr().err
         assert not (ro / "x").exists()
-        rec.chmod(0o555)  # the default output is the dataset folder itself
-        assert main(["reconstruct", str(rec)]) == 2
-        assert "cannot write there (read-only); choose another folder with --output" in capsys.readouterr().err
+        rec.chmod(0o555)  # an output inside the dataset is refused (the default is a new folder in runs/)
+        assert main(["reconstruct", str(rec), "--output", str(rec / "out")]) == 2
+        assert "lies inside the input" in capsys.readouterr().err
         assert main(["replay", str(rec), "--output", str(ro / "y")]) == 2
         assert "cannot write there (read-only)" in capsys.readouterr().err
     finally:

@@ -96,7 +96,7 @@ def _fmt(value) -> str:
 
 
 def _cmd(args) -> int:
-    from ..cli import _registry
+    from ..cli import plugin_registry
     from ..config import load_config
     from ..runner import execute_run
 
@@ -104,7 +104,7 @@ def _cmd(args) -> int:
         raise InputError(f"--max-depth-m: expected a positive distance in metres (or inf), got {args.max_depth_m}")
     if args.frames is not None and args.frames < 1:
         raise InputError(f"--frames: expected a positive number of frames, got {args.frames}")
-    registry = _registry()
+    registry = plugin_registry(args)
     config = load_config(args.config, registry, args.overrides)
     vehicle_cls = config.components["vehicle"].cls
     if GROUND_TRUTH not in getattr(vehicle_cls, "provides", frozenset()):

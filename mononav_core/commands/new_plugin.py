@@ -19,17 +19,58 @@ from ..plugins import group_of, HOOK_GROUP
 __all__ = ["write_plugin", "add_command"]
 
 _NAME = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")
+NAME_MAX = 40  # the package, the distribution and the entry point all carry the name
+RESERVED = frozenset({"core", "testing", "plugin", "plugins"})  # mononav_core and friends, whether installed or not
 
 
-def write_plugin(kind: str, name: str, folder: Path) -> Path:
-    """Write the distribution into ``folder`` (which must not exist yet); returns it."""
+def check_name(kind: str, name: str, registry=None) -> None:
+    """One line when ``name`` cannot be a plugin's name: not lowercase words joined by '-',
+    too long, or its package ``mononav_NAME`` / distribution ``mononav-NAME`` / entry point
+    would shadow what is installed (``core``, ``depth``, ``maps``...: a package of that name
+    on the path breaks ``mononav`` itself), issue 24 N30."""
+    import importlib.metadata as md
+    import importlib.util
+
+    shown = name if len(name) <= 60 else name[:57] + "..."
+    if not _NAME.match(name):
+        raise InputError(f"NAME {shown!r}: expected lowercase letters and digits, words joined by '-', "
+                         "e.g. 'creep' or 'wide-fan' (it becomes the Python package mononav_NAME)")
+    if len(name) > NAME_MAX:
+        raise InputError(f"NAME {shown!r}: {len(name)} characters, at most {NAME_MAX}")
+    package = "mononav_" + name.replace("-", "_")
+    if name in RESERVED:
+        raise InputError(f"NAME {name!r}: reserved (package {package} is MonoNav's own); choose another name")
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None:
+        where = spec.origin or ", ".join(spec.submodule_search_locations or []) or "?"
+        raise InputError(f"NAME {name!r}: a package {package} is already installed ({where}); a plugin of that "
+                         "name would shadow it: choose another name")
+    try:
+        dist = md.distribution(f"mononav-{name}")
+    except md.PackageNotFoundError:
+        dist = None
+    if dist is not None:
+        raise InputError(f"NAME {name!r}: the distribution mononav-{name} {dist.version} is already installed; "
+                         "choose another name")
+    if registry is not None:
+        info = next((i for i in registry.infos(kind, include_disabled=True) if i.name == name), None)
+        if info is not None:
+            raise InputError(f"NAME {name!r}: a {kind} plugin of that name is already installed "
+                             f"(distribution {info.distribution}); choose another name")
+
+
+def write_plugin(kind: str, name: str, folder: Path, registry=None) -> Path:
+    """Write the distribution into ``folder`` (which must not exist yet); returns it.
+    ``registry``: installed plugins, whose names are refused (:func:`check_name`)."""
     from ..plugin_templates import COMMON, TEMPLATES
 
     if kind not in TEMPLATES:
         raise InputError(f"KIND {kind!r}: templates exist for {', '.join(sorted(TEMPLATES))} "
                          "(maps, vehicles, recoveries: subclass the interface and its contract suite, see docs/plugins.md)")
-    if not _NAME.match(name):
-        raise InputError(f"NAME {name!r}: expected lowercase letters and digits, words joined by '-', e.g. 'creep' or 'wide-fan'")
+    check_name(kind, name, registry)
     folder = Path(folder)
     if folder.exists():
         raise InputError(f"{folder}: already exists; choose another --output or remove it")
@@ -55,7 +96,9 @@ def write_plugin(kind: str, name: str, folder: Path) -> Path:
 
 def _run(args) -> int:
     folder = Path(args.output) if args.output else Path(f"mononav-{args.name}")
-    write_plugin(args.kind, args.name, folder)
+    from ..cli import plugin_registry
+
+    write_plugin(args.kind, args.name, folder, plugin_registry(args))
     print(f"wrote {folder}: pip install -e {folder} && python -m pytest {folder / 'tests'}")
     return 0
 

@@ -3,10 +3,13 @@
 The recording is played by the ``dataset`` vehicle and every frame goes through the same
 :class:`mononav_core.pipeline.FramePipeline` as a live run (retarget -> depth -> integrate),
 with the depth plugin, map backend and retargeting of a config. Outputs (in ``--output``,
-default the dataset folder itself, as the original wrote its derived folders beside the raw
-ones): the map backend's file, its PLY exports, ``top_down.png`` with the camera path,
-``reconstruct.json`` (figures) and ``config.yaml``, and the derived ``kinect-rgb-images`` /
-``kinect-depth-images`` folders (view and depth of the un-rotated view).
+default a new ``output.dir/<time>-reconstruct-<dataset name>`` folder, ``runs/`` by default:
+the dataset is input and never written into): the map backend's file, its PLY exports,
+``top_down.png`` with the camera path, ``reconstruct.json`` (figures) and ``config.yaml``, and
+the derived ``kinect-rgb-images`` / ``kinect-depth-images`` folders (view and depth of the
+un-rotated view) with the frames' images, poses and intrinsics, so the output folder is itself
+a MonoNav dataset (``mononav replay OUTPUT --use-recorded-depth`` replays over the depth just
+estimated).
 
 ``--use-recorded-depth`` fuses the recording's own depth (MonoNav kinect-depth-images or TUM
 depth) instead of estimating it: it selects the internal ``recorded`` depth estimator, which
@@ -42,8 +45,13 @@ DEFAULT_CONFIG = {
     "retarget": {"camera": "kinect"},
 }
 _IGNORED_SETPOINT = Setpoint(0.0, 0.0, 0.0, 0.0, 0.0)  # a playback vehicle ignores commands
-# What reconstruct writes into its output folder (an earlier run's are never merged with new ones).
-OUTPUT_NAMES = ("reconstruct.json", "top_down.png", "config.yaml", "kinect-rgb-images", "kinect-depth-images")
+# What reconstruct writes into its output folder (an earlier run's are never merged with new
+# ones; --overwrite removes exactly these, and only in a folder reconstruct wrote).
+OUTPUT_NAMES = ("reconstruct.json", "top_down.png", "config.yaml", "kinect-rgb-images", "kinect-depth-images",
+                "kinect-intrinsics.json", "crazyflie-rgb-images", "crazyflie-poses", "intrinsics.json",
+                "crazyflie-timestamps.txt")
+# The map backend's file and its exports: map, map.bt, map_occupied.ply, map_mesh.ply ... (not maps.txt)
+MAP_OUTPUT = r"^map(_[a-z0-9]+)?(\.[a-z0-9]+)?$"
 log = logging.getLogger(__name__)
 
 
@@ -164,24 +172,41 @@ def check_writable(folder: Path, what: str = "--output") -> None:
         raise InputError(f"{folder}: cannot write there (read-only); choose another folder with {what}")
 
 
-def prepare_output(folder: Path, overwrite: bool = False, names: Sequence[str] = OUTPUT_NAMES,
-                   what: str = "--output") -> None:
-    """Make ``folder`` ready for a command's outputs, in one line when it cannot be: a file in
-    the way, no write permission, or an earlier run's outputs there (refused unless
-    ``overwrite``, which removes them first so stale frames never mix with new ones)."""
+def output_names(folder: Path, names: Sequence[str] = OUTPUT_NAMES, pattern: Optional[str] = None) -> list[str]:
+    """The outputs of a command present in ``folder``: ``names``, plus entries matching ``pattern``."""
+    import re
+
     folder = Path(folder)
+    found = [n for n in names if (folder / n).exists() or (folder / n).is_symlink()]
+    if pattern is not None and folder.is_dir():
+        found += sorted(p.name for p in folder.iterdir() if re.match(pattern, p.name) and p.name not in found)
+    return found
+
+
+def prepare_output(folder: Path, overwrite: bool = False, names: Sequence[str] = OUTPUT_NAMES,
+                   what: str = "--output", command: str = "reconstruct", pattern: Optional[str] = MAP_OUTPUT,
+                   inputs: Sequence = ()) -> None:
+    """Make ``folder`` ready for a command's outputs, in one line when it cannot be: inside an
+    input (inputs are read-only), a file in the way, no write permission, or an earlier run's
+    outputs there (refused unless ``overwrite``, which removes them first so stale frames never
+    mix with new ones: only ``names`` / ``pattern`` entries, and only in a folder the same
+    command wrote, see :mod:`mononav_core.output_folders`). Writes the folder's manifest."""
+    from ..output_folders import clear_previous_outputs, refuse_inside_inputs, write_manifest
+
+    folder = Path(folder)
+    refuse_inside_inputs(folder, inputs, what)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: {what} is a file, expected a folder")
     check_writable(folder, what)
-    stale = [n for n in names if (folder / n).exists()]
+    stale = output_names(folder, names, pattern) if folder.is_dir() else []
     if stale and not overwrite:
         raise InputError(f"{folder}: already holds outputs of an earlier run ({', '.join(stale)}); "
                          f"pass --overwrite to replace them or choose another {what}")
-    for n in stale:
-        target = folder / n
-        shutil.rmtree(target) if target.is_dir() and not target.is_symlink() else target.unlink()
+    if stale:
+        clear_previous_outputs(folder, command, stale, report=f"{command}.json")
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        write_manifest(folder, command)
     except OSError as exc:
         raise InputError(f"{folder}: cannot create the {what} folder ({exc.strerror or exc})") from None
 
@@ -194,15 +219,44 @@ def identity_view_index(pipeline) -> Optional[int]:
     return None
 
 
+class OutputWriteError(MonoNavError):
+    """An output file could not be written (disk full, quota, I/O error): one line, exit 1."""
+
+    exit_code = 1
+
+
 def reconstruct(config, output: Path, progress: bool = False, write_derived: bool = True, stream=None,
-                overwrite: bool = False) -> dict:
-    """Fuse every frame of the config's dataset vehicle; write the outputs; return the figures."""
+                overwrite: bool = False, inputs: Sequence = (), created: bool = False) -> dict:
+    """Fuse every frame of the config's dataset vehicle; write the outputs; return the figures.
+
+    ``inputs``: folders that must not be written into (the dataset; refused as ``output``).
+    ``created``: the caller made ``output`` for this command (it is removed again on failure).
+    A failure leaves none of this command's outputs behind; a failed write (full disk) is one
+    line naming the file (:class:`OutputWriteError`)."""
+    from ..output_folders import remove_own_outputs
+
+    output = Path(output)
+    prepare_output(output, overwrite=overwrite, inputs=inputs)
+    try:
+        return _reconstruct(config, output, progress, write_derived, stream)
+    except BaseException as exc:
+        remove_own_outputs(output, output_names(output), created)
+        if isinstance(exc, OSError):
+            raise OutputWriteError(_write_error_line(output, exc)) from None
+        raise
+
+
+def _write_error_line(output: Path, exc: OSError) -> str:
+    name = exc.filename if exc.filename else output
+    return f"{name}: cannot write the output ({exc.strerror or type(exc).__name__}); nothing was kept in {output}"
+
+
+def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stream) -> dict:
+    from ..atomic import write_text_atomic, write_with_atomic
     from ..datasets.mononav import MonoNavWriter
     from ..loop import StageTimer, build_components
     from ..pipeline import FramePipeline
 
-    output = Path(output)
-    prepare_output(output, overwrite=overwrite)
     components = build_components(config, output)
     try:
         vehicle = components.vehicle
@@ -223,6 +277,8 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
         writer = MonoNavWriter(output) if derived_view is not None else None
         if write_derived and derived_view is None:
             log.warning("no un-rotated view (retarget.views_yaw_deg has no 0 at pitch 0): kinect-* folders not written")
+        if writer is not None:
+            writer.write_intrinsics(vehicle.camera)
         timer = StageTimer()
         positions, valid_fractions, frame_indices = [], [], []
         total = len(recording)
@@ -240,6 +296,9 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
                 frame_indices.append(frame.index)
                 valid_fractions.append(float(np.mean([d.valid.mean() for d in record.depths])))
                 if writer is not None:
+                    # The output is a MonoNav dataset of its own: the frame (image, pose, time)
+                    # beside its retargeted view and estimated depth.
+                    writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)
                     view, depth = record.views[derived_view], record.depths[derived_view]
                     writer.write_kinect(frame.index, view.image, depth.depth_m, camera=view.camera)
                 bar.update(1)
@@ -251,13 +310,14 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
         from ..plotting import plot_top_down
 
         occupied = map_.occupied_points()
-        plot_top_down(output / "top_down.png", occupied, {"camera path": path}, path[0] if len(path) else None, None,
-                      title=f"{Path(recording.path).name}: {len(path)} frames, "
-                            f"{components.names['depth']} depth, {components.names['map']} map")
+        write_with_atomic(output / "top_down.png", lambda tmp: plot_top_down(
+            tmp, occupied, {"camera path": path}, path[0] if len(path) else None, None,
+            title=f"{Path(recording.path).name}: {len(path)} frames, "
+                  f"{components.names['depth']} depth, {components.names['map']} map"))
         artifacts["top_down"] = str(output / "top_down.png")
         if writer is not None:
             artifacts["derived"] = [str(output / "kinect-rgb-images"), str(output / "kinect-depth-images")]
-        (output / "config.yaml").write_text(config.to_yaml())
+        write_text_atomic(output / "config.yaml", config.to_yaml())
         summary = {
             "dataset": str(recording.path),
             "format": recording.format,
@@ -275,7 +335,8 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
             "field_of_view": pipeline.retargeter.field_of_view_report(),
             "artifacts": artifacts,
         }
-        (output / "reconstruct.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+        # Written last: a folder with reconstruct.json holds complete outputs.
+        write_text_atomic(output / "reconstruct.json", json.dumps(summary, indent=2, default=_json_default))
         return summary
     finally:
         components.close()
@@ -326,14 +387,14 @@ def ros_overrides(args) -> list[str]:
     return out
 
 
-def default_output_beside(dataset: Path, suffix: str) -> Path:
-    """Where a command writes for a ROS bag without --output: ``./<bag name>-<suffix>`` in the
-    current folder (a bag is read-only input, so never inside it)."""
-    out = Path.cwd() / f"{Path(dataset).resolve().name.split('.')[0]}-{suffix}"
-    bag = Path(dataset).resolve()
-    if bag.is_dir() and (out.resolve() == bag or bag in out.resolve().parents):
-        raise InputError(f"{dataset}: a bag is read-only input; choose the output folder with --output")
-    return out
+def default_output(config, command: str, source: Path, inputs: Sequence) -> Path:
+    """A new folder ``output.dir/<time>-<command>-<source name>`` for a command's outputs
+    (``runs/`` by default); never inside one of ``inputs`` (then ``./runs``; one line when that
+    is inside an input too)."""
+    from ..output_folders import default_output_folder
+
+    name = Path(source).resolve().name.split(".")[0] or "dataset"
+    return default_output_folder(config.output.dir, command, name, inputs)
 
 
 def check_dataset_folder(dataset: Path, what: str = "dataset") -> None:
@@ -353,7 +414,7 @@ def check_dataset_folder(dataset: Path, what: str = "dataset") -> None:
 
 
 def run_reconstruct(args) -> int:
-    from ..cli import _registry
+    from ..cli import plugin_registry
 
     dataset = Path(args.dataset)
     check_dataset_folder(dataset)
@@ -363,16 +424,22 @@ def run_reconstruct(args) -> int:
         raise InputError(f"--stride: expected a positive integer, got {args.stride}")
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames: expected a positive integer, got {args.max_frames}")
-    registry = registry_with_recorded_depth(_registry(args))
+    registry = registry_with_recorded_depth(plugin_registry(args))
     request = playback_request(args, args.use_recorded_depth)
     config = recording_config(dataset, args.config, list(args.overrides) + ros_overrides(args), registry, request,
                               args.use_recorded_depth, player=args.player)
-    from ..datasets.rosbag import is_rosbag
-
-    output = Path(args.output) if args.output else (default_output_beside(dataset, "reconstruct") if is_rosbag(dataset) else dataset)
+    inputs = [Path(args.dataset), dataset]
+    output, created = (Path(args.output), False) if args.output else (default_output(config, "reconstruct", args.dataset, inputs), True)
     progress = progress_enabled(config.output.progress)
-    write_derived = not args.no_derived and not (args.use_recorded_depth and output.resolve() == dataset.resolve())
-    summary = reconstruct(config, output, progress=progress, write_derived=write_derived, overwrite=args.overwrite)
+    try:
+        summary = reconstruct(config, output, progress=progress, write_derived=not args.no_derived,
+                              overwrite=args.overwrite, inputs=inputs, created=created)
+    except BaseException:
+        if created:
+            from ..output_folders import remove_own_outputs
+
+            remove_own_outputs(output, (), created)  # refused before it began: no empty folder left
+        raise
     print(
         f"frames={summary['frames']} depth={summary['plugins']['depth']} map={summary['plugins']['map']} "
         f"valid_depth={summary['valid_depth_fraction_mean']} occupied_points={summary['occupied_points']} "
@@ -390,7 +457,8 @@ def add_command(subparsers) -> None:
     )
     p.add_argument("dataset", help="recording folder (MonoNav layout, a run's recording/ folder, or TUM RGB-D) or ROS bag (rosbag2 folder, .bag, .mcap, .db3)")
     add_dataset_arguments(p)
-    p.add_argument("--output", type=Path, help="output folder (default: the dataset folder, beside the raw folders)")
+    p.add_argument("--output", type=Path, help="output folder (default: a new output.dir/<time>-reconstruct-<name>, "
+                   "runs/ unless the config says otherwise; never inside the dataset)")
     p.add_argument("--use-recorded-depth", action="store_true", help="fuse the recording's own depth instead of estimating it")
     p.add_argument("--no-derived", action="store_true", help="do not write the kinect-rgb-images / kinect-depth-images folders")
     p.set_defaults(func=run_reconstruct)

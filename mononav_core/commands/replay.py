@@ -36,7 +36,10 @@ from ..types import Plan, Stop
 from .reconstruct import (
     _json_default,
     add_dataset_arguments,
-    default_output_beside,
+    OutputWriteError,
+    _write_error_line,
+    default_output,
+    output_names,
     prepare_output,
     playback_request,
     recording_config,
@@ -48,8 +51,10 @@ CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "resul
                "feasible", "candidates", "reason"]
 
 
-# What replay writes (an earlier replay's are replaced only with --overwrite).
+# What replay writes (an earlier replay's are replaced only with --overwrite, and only in a
+# folder replay wrote).
 REPLAY_OUTPUTS = ("replay.csv", "replay.json", "replay.mp4", "frames", "config.yaml")
+DEPTH_HINT = "--set 'depth={type: multiview}'"  # weight-free depth from the recorded images
 
 
 def find_run(folder: Path) -> Optional[dict]:
@@ -84,6 +89,8 @@ class ReplayDrawer:
         from ..plotting import draw_top_down
 
         ax = self.ax
+        if getattr(self, "_inset", None) is not None:
+            self._inset.remove()
         ax.clear()
         draw_top_down(ax, np.zeros((0, 3)), {"recorded path": path}, path[0] if len(path) else None, goal)
         occ = np.asarray(occupied, dtype=float).reshape(-1, 3)
@@ -114,6 +121,9 @@ class ReplayDrawer:
         ax.set_xlim(self.lo[0], self.hi[0])
         ax.set_ylim(self.lo[1], self.hi[1])
         ax.set_aspect("equal", adjustable="box")
+        from ..plotting import draw_candidates_inset  # zoomed: short candidates are sub-pixel at map scale
+
+        self._inset = draw_candidates_inset(ax, candidates, feasible, chosen, p, yaw, occ)
         ax.set_title(textwrap.fill(title, 90), fontsize=9, color="tab:red" if isinstance(result, Stop) else "black")
         ax.legend(loc="upper left", fontsize=7)
         self.fig.canvas.draw()
@@ -227,6 +237,8 @@ def replay(
     progress: bool = False,
     stream=None,
     overwrite: bool = False,
+    inputs=(),
+    created: bool = False,
 ) -> dict:
     """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames.
 
@@ -234,16 +246,30 @@ def replay(
     pipeline, plugin calls and hook dispatch as a live run; the drawing and the CSV are the
     :class:`ReplayLog` hook plugin. Installed hook plugins (recorders, viewers of live runs) are
     not loaded: a replay is not a flight."""
-    from tqdm import tqdm
-
-    from ..assembly import build_components
-    from ..hooks import make_plugin_manager
-    from ..playback import PlaybackRun
+    from ..output_folders import remove_own_outputs
 
     if mode not in ("incremental", "final"):
         raise ValueError(f"mode must be incremental or final, got {mode!r}")
     output = Path(output)
-    prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS)
+    prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS, command="replay", pattern=None, inputs=inputs)
+    try:
+        return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream)
+    except BaseException as exc:
+        # A failed replay leaves none of its outputs (and no empty folder it made) behind.
+        remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
+        if isinstance(exc, OSError):
+            raise OutputWriteError(_write_error_line(output, exc)) from None
+        raise
+
+
+def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream) -> dict:
+    from tqdm import tqdm
+
+    from ..assembly import build_components
+    from ..atomic import write_text_atomic
+    from ..hooks import make_plugin_manager
+    from ..playback import PlaybackRun
+
     components = build_components(config, output, uses_depth=(mode != "final"))
     log = None
     try:
@@ -302,13 +328,36 @@ def replay(
                 "video": str(output / "replay.mp4") if log.writer is not None else None,
             },
         }
-        (output / "replay.json").write_text(json.dumps(summary, indent=2, default=_json_default))
-        (output / "config.yaml").write_text(config.to_yaml())
+        if log is not None:
+            log.close()  # the video and the CSV complete before the report that lists them
+            log = None
+        write_text_atomic(output / "config.yaml", config.to_yaml())
+        write_text_atomic(output / "replay.json", json.dumps(summary, indent=2, default=_json_default))
         return summary
     finally:
         if log is not None:
             log.close()
         components.close()
+
+
+def _with_fix_hint(exc, config, args, run, dataset):
+    """The config's depth needs ground truth the recording lacks (a default-config run flew
+    the simulator's oracle depth): the same line with the fix (issue 26 item 4, issue 24 N31)."""
+    from ..interfaces import GROUND_TRUTH
+
+    depth_cls = config.components["depth"].cls
+    said = str(exc).replace("-", "_")
+    if GROUND_TRUTH not in getattr(depth_cls, "requires", frozenset()) or GROUND_TRUTH not in said:
+        return exc
+    saved_map = bool(run and run["summary"].get("artifacts", {}).get("map"))
+    if (args.final_map or args.map) and saved_map and not args.use_run_map:
+        fix = "add --use-run-map to plan over the map the run saved, or rebuild it with " + DEPTH_HINT
+    elif (Path(dataset) / "kinect-depth-images").is_dir() and not args.use_recorded_depth:
+        fix = "add --use-recorded-depth (the recording holds depth) or " + DEPTH_HINT
+    else:
+        fix = "replay with depth estimated from the images: " + DEPTH_HINT + (
+            "; or --final-map --use-run-map to plan over the map the run saved" if saved_map and not args.final_map else "")
+    return ConfigError(f"{exc}; {fix}")  # a choice of the user's: exit 2, as for any config mistake
 
 
 def run_replay(args) -> int:
@@ -323,9 +372,9 @@ def run_replay(args) -> int:
             raise InputError(f"--{name.replace('_', '-')}: expected a positive integer, got {value}")
     if args.fps <= 0:
         raise InputError(f"--fps: expected a positive number, got {args.fps}")
-    from ..cli import _registry
+    from ..cli import plugin_registry
 
-    registry = registry_with_recorded_depth(_registry(args))
+    registry = registry_with_recorded_depth(plugin_registry(args))
     run = find_run(source)
     dataset = run["recording"] if run else source
     request = playback_request(args, args.use_recorded_depth)
@@ -347,11 +396,21 @@ def run_replay(args) -> int:
         if not saved:
             raise InputError(f"{source / 'summary.json'}: the run saved no map (artifacts.map missing)")
         map_file = Path(saved)
-    output = Path(args.output) if args.output else (default_output_beside(source, "replay") if is_rosbag(source) else source / "replay")
+    inputs = [source, dataset]
+    output, created = (Path(args.output), False) if args.output else (default_output(config, "replay", source, inputs), True)
     progress = progress_enabled(config.output.progress)
-    summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
-                     video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
-                     overwrite=args.overwrite)
+    try:
+        summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
+                         video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
+                         overwrite=args.overwrite, inputs=inputs, created=created)
+    except (ConfigError, PluginFailure) as exc:
+        raise _with_fix_hint(exc, config, args, run, dataset) from None
+    finally:
+        if created:
+            from ..output_folders import remove_own_outputs
+
+            if not (output / "replay.json").exists():
+                remove_own_outputs(output, (), created)  # refused before it began: no empty folder left
     print(f"steps={summary['steps']} plans={summary['plans']} stops={summary['stops']} mode={mode} "
           f"map={summary['map_source']} chosen={summary['chosen_counts']}")
     print(f"outputs: {output}")
