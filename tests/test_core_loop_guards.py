@@ -268,17 +268,24 @@ SLOW_HOOK = '''
 import os, time
 from mononav_core.hooks import hookimpl
 
+def _hold(cue):
+    """Tell the test where the run is (write ``cue``), then wait here until the test has sent its
+    signals (it writes ``cue``.go): the moment is an ordering, not a race against the scheduler."""
+    open(cue, "w").close()
+    for _ in range(12000):  # 120 s, only a deadlock breaker
+        if os.path.exists(cue + ".go"):
+            return
+        time.sleep(0.01)
+
 @hookimpl
 def mononav_step(run, record):
     if record.step == 5 and record.phase == "flight":
-        open(os.environ["MONONAV_TEST_READY"], "w").close()
-    time.sleep(0.05)
+        _hold(os.environ["MONONAV_TEST_READY"])
 
 @hookimpl
 def mononav_run_end(run, summary):
     if os.environ.get("MONONAV_TEST_SLOW_END"):
-        open(os.environ["MONONAV_TEST_READY"] + ".end", "w").close()
-        time.sleep(1.5)
+        _hold(os.environ["MONONAV_TEST_READY"] + ".end")
 '''
 
 
@@ -301,20 +308,26 @@ def _start_run(tmp_path, slow_end=False):
     return proc, ready
 
 
-def _wait_for(path, proc, timeout_s=60):
+def _wait_for(path, proc, timeout_s=120):
     t0 = time.monotonic()
     while not path.exists():
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < timeout_s, "the run never got going"
+        assert time.monotonic() - t0 < timeout_s, "the run never got going"  # a deadlock breaker
         time.sleep(0.02)
+
+
+def _release(path):
+    """Let the hook that wrote ``path`` go on (after the test's signals were sent)."""
+    path.with_name(path.name + ".go").touch()
 
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
 def test_signals_mid_flight_land_and_save(tmp_path, sig, status):
     proc, ready = _start_run(tmp_path)
-    _wait_for(ready, proc)
+    _wait_for(ready, proc)  # the hook holds the run at step 5 of the flight
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
+    _release(ready)
+    out, err = proc.communicate(timeout=120)
     assert proc.returncode == status, err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["outcome"] == "interrupted"
@@ -328,10 +341,12 @@ def test_a_second_signal_while_saving_does_not_lose_the_summary(tmp_path):
     proc, ready = _start_run(tmp_path, slow_end=True)
     _wait_for(ready, proc)
     proc.send_signal(signal.SIGINT)
-    _wait_for(tmp_path / "ready.end", proc)  # the run-end hooks are running: the saving phase
+    _release(ready)
+    _wait_for(tmp_path / "ready.end", proc)  # the run-end hook holds the saving phase
     proc.send_signal(signal.SIGINT)
     proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=60)
+    _release(tmp_path / "ready.end")
+    out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "finishing that first" in err and "Traceback" not in err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())

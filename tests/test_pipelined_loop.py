@@ -33,6 +33,33 @@ class Trace:
         self.depth_threads: set[str] = set()
         self.map_points_at_plans: list[int] = []
         self.freeze_after: int | None = None
+        # Set by a test: each estimate after the first returns only once the loop has flown this many
+        # more setpoints, so "the loop never waits for depth" is a count, not a race.
+        self.gate_steps: int | None = None
+        self.applied = 0
+        self.flying = True
+        self.changed = threading.Condition()
+        self.loop_waited: list[int] = []  # frames whose estimate the loop waited for (a gate timed out)
+
+    def count_step(self):
+        with self.changed:
+            self.applied += 1
+            self.changed.notify_all()
+
+    def end_flight(self):
+        with self.changed:
+            self.flying = False
+            self.changed.notify_all()
+
+    def gate(self, frame_index: int, first: bool):
+        """Hold an estimate until the loop has flown ``gate_steps`` more setpoints (or has ended)."""
+        if self.gate_steps is None or first:
+            return
+        with self.changed:
+            target = self.applied + self.gate_steps
+            # The timeout only breaks a deadlock: a loop that waits for this estimate never flies on.
+            if not self.changed.wait_for(lambda: self.applied >= target or not self.flying, timeout=120):
+                self.loop_waited.append(frame_index)
 
 
 @pytest.fixture
@@ -56,7 +83,17 @@ def trace(registry):
 
         def apply(self, setpoint):
             time.sleep(setpoint.duration_s * WALL_PER_SIM)
-            return super().apply(setpoint)
+            result = super().apply(setpoint)
+            trace.count_step()
+            return result
+
+        def hover(self, duration_s=0.5):
+            trace.end_flight()
+            return super().hover(duration_s)
+
+        def land(self):
+            trace.end_flight()
+            return super().land()
 
     class SlowTruth(truth):
         def estimate(self, view, history=()):
@@ -64,6 +101,7 @@ def trace(registry):
             if trace.freeze_after is not None and view.frame_index > trace.freeze_after:
                 time.sleep(1.0)  # stuck for 10 simulated seconds
             time.sleep(DEPTH_S)
+            trace.gate(view.frame_index, first=not trace.truth)
             depth = super().estimate(view, history)
             trace.truth[view.frame_index] = depth.depth_m
             return depth
@@ -147,15 +185,22 @@ def test_each_fusion_uses_its_own_frames_depth_and_pose(tmp_path, registry, trac
 
 
 def test_the_first_plan_waits_for_the_first_depth_then_the_loop_never_waits(tmp_path, registry, trace):
+    # Every estimate after the first is held until the loop has flown 3 more setpoints: a loop that
+    # waited for depth would never get there (the gate then times out and records the frame). So
+    # the counts below follow from the code's guarantee, whatever the scheduler does.
+    trace.gate_steps = 3
     summary, run = fly(tmp_path, registry, **realtime(run={"warm_start_plans": 0}))
     assert summary["outcome"] == "goal_reached", summary["reason"]
+    assert trace.loop_waited == [], f"the loop waited for the depth of frames {trace.loop_waited}"
     assert trace.map_points_at_plans[0] > 0, "the first plan saw the first frame's depth"
     report = summary["pipelined_depth"]
-    assert 0 < report["warm_start_wait_s"]
-    # Depth lags the loop: fewer frames are fused than observed, and more setpoints are flown
-    # than depth results come back (the toy's 0.1 s setpoints vs a 0.3 s estimate).
+    assert 0 < report["warm_start_wait_s"]  # the first estimate sleeps DEPTH_S before it returns
+    # Depth lags the loop by construction: frames that came while an estimate was held were
+    # superseded, and each fused estimate spans at least 3 flown setpoints.
+    assert report["fused"] >= 2 and report["dropped_frames"] > 0
     assert report["fused"] < report["submitted"]
-    assert summary["steps"] > report["fused"]
+    assert summary["steps"] >= 3 * (report["fused"] - 1) > report["fused"]
+    assert_worker_gone(summary, run)
 
 
 def test_a_worker_fault_is_raised_in_the_loop_lands_and_saves(tmp_path, registry, trace):

@@ -8,6 +8,7 @@ while the test watches the run folder (rows reach the disk as they are written) 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import time
 
@@ -32,12 +33,29 @@ def summary_written(out):
         return False
 
 
+def catches(pid: int, sig: signal.Signals) -> bool:
+    """Whether process ``pid`` has a handler installed for ``sig`` (Linux: SigCgt in /proc)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(mask >> (sig - 1) & 1)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads signal handlers from /proc (Linux)")
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_signal_during_import_is_quiet(tmp_path, sig):
-    """Nothing has started: the process ends without a traceback and leaves no half run."""
+    """Nothing has started: the process ends without a traceback and leaves no half run.
+
+    The signal goes once the CLI module has installed its start-up handlers (SIGTERM caught: Python
+    itself never catches it), so the moment is set by the process, not by a sleep: before that,
+    the interpreter is still compiling the CLI and Python's own KeyboardInterrupt applies. Usually
+    the CLI is then still importing; on a fast machine it may be further, and the run must then
+    end completely (checked below)."""
     cfg = write_config(tmp_path, sim_config())
     proc = start_cli("run", cfg, "--output", tmp_path / "out")
-    time.sleep(0.3)  # python is importing numpy / the CLI
+    wait_for(lambda: catches(proc.pid, signal.SIGTERM), proc=proc)
     proc.send_signal(getattr(signal, sig))
     rc, _, err = finish(proc)
     assert "Traceback" not in err, err
@@ -90,12 +108,15 @@ def test_sigterm_mid_playback_lands_and_saves(tmp_path):
 @pytest.mark.parametrize("signals_sent", [["SIGTERM"], ["SIGINT", "SIGINT"]], ids=["SIGTERM", "double-SIGINT"])
 def test_signal_while_saving_is_deferred_until_everything_is_saved(tmp_path, signals_sent):
     out = tmp_path / "out"
-    faults = [{"target": "map", "kind": "hang", "method": "save", "duration_s": 3.0}]
+    # The map's save blocks 8 s: the signals below go out inside it (sent as soon as the first
+    # summary, written before the map, is seen) unless this process is starved for 8 s; and it is
+    # below run.ending.signal_grace_s (10 s), after which a deferred signal abandons the save.
+    faults = [{"target": "map", "kind": "hang", "method": "save", "duration_s": 8.0}]
     cfg = write_config(tmp_path, sim_config(faults=faults, run={"max_time_s": 3}))
     proc = start_cli("run", cfg, "--output", out)
     wait_for(lambda: summary_written(out), proc=proc)  # the first summary is written before the map
     for sig in signals_sent:
-        time.sleep(0.3)
+        assert proc.poll() is None, "the run ended before the signal"
         proc.send_signal(getattr(signal, sig))
     rc, _, err = finish(proc)
     assert rc == STATUS[signals_sent[0]], (rc, err)
