@@ -6,6 +6,10 @@ post-processing resizes with torchvision, which this project does not install).
 
 Where the network runs (torch, ONNX Runtime, OpenVINO; precision, threads, input size) is
 ``inference_backends``; the estimators call ``self.net(pixel_values)`` whatever the backend.
+With a runtime backend the torch model is never built in this process: ``load_pretrained``
+returns a ``DeferredModel`` (the config, the folder, the model class) beside the image
+processor, the weights are identified by the sha256 of their files, and the network is loaded
+only by the export child, once per cache entry.
 
 Imported only when a config selects one of these estimators: it imports torch.
 """
@@ -13,6 +17,8 @@ Imported only when a config selects one of these estimators: it imports torch.
 from __future__ import annotations
 
 import abc
+import contextvars
+import json
 import os
 import re
 import socket
@@ -30,14 +36,18 @@ from mononav_core.errors import InputError
 from mononav_core.interfaces import Context, DepthEstimator, Params
 from mononav_core.types import DepthImage, View
 
-from .export_cache import default_cache_dir
-from .inference_backends import check_backend_precision, make_runner
+from .export_cache import default_cache_dir, file_fingerprint
+from .inference_backends import (ExportSource, check_backend_precision, make_runner, resolve_backend,
+                                 resolve_precision)
 from .common import CameraSpec, check_view_image, resolve_input_camera, validate_camera_spec
 
 # Files a local checkpoint folder must hold (transformers' save_pretrained layout).
 WEIGHT_FILES = ("model.safetensors", "model.safetensors.index.json", "pytorch_model.bin", "pytorch_model.bin.index.json")
 REQUIRED_CONTENTS = "config.json, model weights (model.safetensors or pytorch_model.bin) and preprocessor_config.json"
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
+# Set by the estimator around ``_load()`` when a runtime backend will run the network: the
+# subclasses' ``load_pretrained`` call then returns a DeferredModel instead of the torch model.
+_DEFER_MODEL: contextvars.ContextVar[bool] = contextvars.ContextVar("mononav_defer_model", default=False)
 
 
 def import_torch():
@@ -112,11 +122,109 @@ def hub_unreachable(timeout_s: float = 3.0) -> Optional[str]:
     return None
 
 
+class DeferredModel:
+    """Stands for a transformers model that this process does not build: its config (read from
+    config.json), the local folder holding it and the class that would load it."""
+
+    def __init__(self, model_cls, folder: Path, config):
+        self.model_class = f"{model_cls.__module__}:{model_cls.__qualname__}"
+        self.folder = Path(folder)
+        self.config = config
+
+    def eval(self):
+        return self
+
+    def weight_files(self) -> list[Path]:
+        """config.json and the weight files (every shard an index names), in a fixed order."""
+        files = [self.folder / "config.json"]
+        for name in WEIGHT_FILES:
+            path = self.folder / name
+            if path.is_file():
+                files.append(path)
+                if name.endswith(".index.json"):
+                    shards = sorted(set(json.loads(path.read_text()).get("weight_map", {}).values()))
+                    files.extend(self.folder / shard for shard in shards)
+                break
+        return files
+
+    def export_source(self, memo_dir: Optional[Path] = None) -> ExportSource:
+        return ExportSource(
+            model_id=str(self.folder), loader="mononav_depth.inference_backends:load_transformers_depth",
+            args={"model_class": self.model_class, "folder": str(self.folder)},
+            fingerprint=file_fingerprint(self.weight_files(), memo_dir), input_kind="processor",
+        )
+
+
+def _check_weights_readable(folder: Path) -> None:
+    """Parse the safetensors headers (cheap: no tensor is read) so a broken file is one line here,
+    not a failure deep in the export child."""
+    files = sorted(folder.glob("*.safetensors"))
+    if not files:
+        return
+    from safetensors import safe_open
+
+    for path in files:
+        with safe_open(str(path), framework="numpy") as f:
+            f.keys()
+
+
+def _snapshot_folder(repo_id: str) -> Path:
+    """The local folder of a hub checkpoint: the cached snapshot, downloaded first if the hub is
+    reachable; InputError otherwise."""
+    from huggingface_hub import snapshot_download
+
+    try:
+        return Path(snapshot_download(repo_id, local_files_only=True))
+    except Exception:
+        offline = hub_unreachable()
+        if offline:
+            raise InputError(
+                f"checkpoint {repo_id!r}: the weights are not in the local cache and cannot be downloaded "
+                f"({offline}); download them first, e.g. `huggingface-cli download {repo_id}`, "
+                f"or set checkpoint to a local folder"
+            ) from None
+    try:
+        return Path(snapshot_download(repo_id))
+    except Exception as exc:
+        raise InputError(
+            f"checkpoint {repo_id!r}: the weights are not in the local cache and could not be downloaded "
+            f"({type(exc).__name__}); download them first, e.g. `huggingface-cli download {repo_id}`, "
+            f"or set checkpoint to a local folder"
+        ) from None
+
+
+def _load_deferred(model_cls, processor_cls, source: str, local: bool):
+    folder = Path(source) if local else _snapshot_folder(source)
+    if not local:
+        check_checkpoint_folder(folder)
+    try:
+        processor = processor_cls.from_pretrained(str(folder), local_files_only=True)
+        config_cls = getattr(model_cls, "config_class", None)
+        if config_cls is None:  # the Auto* classes: the config names its own class
+            from transformers import AutoConfig as config_cls
+        config = config_cls.from_pretrained(str(folder), local_files_only=True)
+        _check_weights_readable(folder)
+    except InputError:
+        raise
+    except Exception as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(
+            f"checkpoint folder {folder} could not be read ({type(exc).__name__}: {reason}); "
+            f"it should contain {REQUIRED_CONTENTS}"
+        ) from None
+    return DeferredModel(model_cls, folder, config), processor
+
+
 def load_pretrained(model_cls, processor_cls, spec: str, context: Context, dtype):
-    """Load model and image processor from a folder or a hub id; InputError (one line) on failure."""
+    """Load model and image processor from a folder or a hub id; InputError (one line) on failure.
+
+    Inside an estimator that runs a runtime backend (``_DEFER_MODEL``) the model is a
+    ``DeferredModel``: its config and files, not its weights."""
     source, local = resolve_checkpoint(spec, context)
     if local:
         check_checkpoint_folder(Path(source))
+    if _DEFER_MODEL.get():
+        return _load_deferred(model_cls, processor_cls, source, local)
     try:
         if local:
             processor = processor_cls.from_pretrained(source, local_files_only=True)
@@ -189,13 +297,23 @@ class TransformersParams(Params):
     input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
         "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
     )
-    backend: Literal["torch", "onnxruntime", "openvino"] = Field(
-        "torch", description="Where the network runs: torch (eager), onnxruntime or openvino (an export, cached)."
+    backend: Literal["auto", "torch", "onnxruntime", "openvino"] = Field(
+        "auto", description="Where the network runs: auto (openvino on the CPU when installed, else onnxruntime, "
+        "else torch; torch on CUDA), torch (eager), onnxruntime or openvino (an export, cached).",
     )
-    precision: Literal["fp32", "bf16", "fp16", "int8"] = Field(
+    precision: Literal["fp32", "bf16", "fp16", "int8", "auto"] = Field(
         "fp32",
         description="fp32; bf16 (torch, openvino; CPUs with bf16 instructions or CUDA); fp16 (torch on CUDA, "
-        "openvino on fp16 CPUs); int8 (onnxruntime only: quantised weights, changes the output).",
+        "openvino on fp16 CPUs); int8 (onnxruntime, openvino: post-training quantised, changes the output); "
+        "auto (bf16 where openvino runs it on this CPU, else fp32).",
+    )
+    int8_mode: Literal["static", "dynamic"] = Field(
+        "static", description="precision int8: static (weights and activations, calibrated on synthetic hallway "
+        "views) or dynamic (weights only; onnxruntime only).",
+    )
+    export_memory_mb: Optional[int] = Field(
+        None, ge=0, description="Address-space limit of the export child in MB (default $MONONAV_EXPORT_MEMORY_MB, "
+        "else 80% of physical memory; 0: no limit).",
     )
     threads: int = Field(0, ge=0, description="Inference threads (0: the backend's default, all cores). torch: process-wide.")
     input_size: Optional[tuple[PositiveInt, PositiveInt]] = Field(
@@ -218,7 +336,9 @@ class TransformersParams(Params):
     @model_validator(mode="after")
     def _backend_options(self):
         check_backend_precision(self.backend, self.precision)
-        if self.backend != "torch" and (self.compile or self.channels_last):
+        if self.precision == "int8" and self.int8_mode == "dynamic" and self.backend == "openvino":
+            raise ValueError("int8_mode 'dynamic' is onnxruntime's (weights only); with openvino use int8_mode: static")
+        if self.backend not in ("torch", "auto") and (self.compile or self.channels_last):
             raise ValueError(f"compile and channels_last apply to backend 'torch' only, not {self.backend!r}")
         if self.half_precision and self.precision not in ("fp32", "fp16"):
             raise ValueError(f"half_precision (fp16) contradicts precision {self.precision!r}; set precision only")
@@ -261,21 +381,38 @@ class TransformersDepthEstimator(DepthEstimator):
         self.device = select_device(self.params.device)
         p = self.params
         precision = "fp16" if p.half_precision and self.device.type == "cuda" else p.precision
+        backend = p.backend
+        if backend == "auto" and (p.compile or p.channels_last):
+            backend = "torch"  # torch-only options
+        elif backend == "auto" and precision == "int8" and p.int8_mode == "dynamic":
+            backend = "onnxruntime"  # dynamic quantisation is onnxruntime's
+        self.backend = resolve_backend(backend, self.device.type, precision)
+        precision = resolve_precision(self.backend, precision, self.device.type)
         self.precision = precision
         # fp16 weights only where they run (CUDA); make_runner refuses fp16 torch on the CPU
         self.dtype = self.torch.float16 if precision == "fp16" and self.device.type == "cuda" else select_dtype(p.half_precision, self.device)
-        self.model, self.processor = self._load()
-        self.model.to(self.device)
+        deferred = self.backend != "torch"
+        token = _DEFER_MODEL.set(deferred)
+        try:
+            self.model, self.processor = self._load()
+        finally:
+            _DEFER_MODEL.reset(token)
+        self.model_config = self.model.config
+        if not deferred:
+            self.model.to(self.device)
         if p.input_size is not None:
             self._apply_input_size(p.input_size)
         self.input_shape = self._network_input_shape()
         cache_dir = Path(self.context.resolve_path(p.cache_dir)) if p.cache_dir else default_cache_dir()
-        source, _ = resolve_checkpoint(p.checkpoint, self.context)
+        source = self.model.export_source(cache_dir) if deferred else None
         self.net, self.export_path, self.exported_now = make_runner(
-            model=self.model, backend=p.backend, precision=precision, device=self.device,
-            input_shape=self.input_shape, threads=p.threads, compile_model=p.compile,
-            channels_last=p.channels_last, cache_dir=cache_dir, checkpoint=source, label=self.name,
+            model=None if deferred else self.model, source=source, backend=self.backend, precision=precision,
+            device=self.device, input_shape=self.input_shape, threads=p.threads, compile_model=p.compile,
+            channels_last=p.channels_last, cache_dir=cache_dir, label=self.name, int8_mode=p.int8_mode,
+            calibration=self._calibration_inputs, memory_limit_mb=p.export_memory_mb,
         )
+        if deferred:
+            self.model = None  # nothing of the torch network lives in this process
         self.warmup_s = self._warm_up(p.warmup_runs)
 
     # -- subclass API ---------------------------------------------------------------------------
@@ -308,6 +445,20 @@ class TransformersDepthEstimator(DepthEstimator):
             )
         self.processor.size = {"height": h, "width": w}
         self.processor.keep_aspect_ratio = False
+
+    def _calibration_inputs(self):
+        """Static int8 calibration: synthetic hallway views in the input camera through this
+        estimator's own pre-processing (and their mirror images, as the flip pass sees them)."""
+        from mononav_core.testing.depth import make_view
+
+        from .inference_backends import CALIBRATION_VIEWS
+
+        cam = self._camera
+        out = []
+        for s in range(CALIBRATION_VIEWS // 2):
+            x = self._pixel_values(make_view(cam, seed=s, frame_index=s).image).to("cpu", self.torch.float32).numpy()[0]
+            out += [x, x[:, :, ::-1]]
+        return np.stack(out)
 
     def _network_input_shape(self) -> tuple[int, int, int, int]:
         """The (1, 3, H, W) the processor makes of a view in the input camera (fixed per run)."""

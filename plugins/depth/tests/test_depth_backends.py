@@ -117,14 +117,14 @@ def test_torch_bf16_runs_where_the_cpu_has_it(folders, view, tmp_path):
         with pytest.raises(InputError, match="no bf16 instructions"):
             build("depth-anything", folders["depth-anything"], tmp_path, backend="torch", precision="bf16")
         return
-    ref = build("depth-anything", folders["depth-anything"], tmp_path).estimate(view).depth_m
-    bf16 = build("depth-anything", folders["depth-anything"], tmp_path, precision="bf16").estimate(view).depth_m
+    ref = build("depth-anything", folders["depth-anything"], tmp_path, backend="torch").estimate(view).depth_m
+    bf16 = build("depth-anything", folders["depth-anything"], tmp_path, backend="torch", precision="bf16").estimate(view).depth_m
     worst, mean = rel_diff(bf16, ref)
     assert 0 < worst < 0.1 and mean < 0.02, (worst, mean)
 
 
 def test_torch_channels_last_is_the_same_computation(folders, view, tmp_path):
-    ref = build("zoedepth", folders["zoedepth"], tmp_path).estimate(view).depth_m
+    ref = build("zoedepth", folders["zoedepth"], tmp_path, backend="torch").estimate(view).depth_m
     cl = build("zoedepth", folders["zoedepth"], tmp_path, channels_last=True).estimate(view).depth_m
     assert rel_diff(cl, ref)[0] < 1e-4
 
@@ -199,10 +199,10 @@ def test_other_input_size_is_another_export(folders, tmp_path):
 @pytest.mark.parametrize(
     "data,message",
     [
-        ({"backend": "tensorrt"}, r"^depth\.backend: Input should be 'torch', 'onnxruntime' or 'openvino'"),
+        ({"backend": "tensorrt"}, r"^depth\.backend: Input should be 'auto', 'torch', 'onnxruntime' or 'openvino'"),
         ({"backend": "onnxruntime", "precision": "bf16"}, r"^depth: precision 'bf16' is not supported by backend 'onnxruntime' \(it supports fp32, int8\)"),
         ({"backend": "torch", "precision": "int8"}, r"int8 is offered by onnxruntime"),
-        ({"precision": "int4"}, r"^depth\.precision: Input should be 'fp32', 'bf16', 'fp16' or 'int8'"),
+        ({"precision": "int4"}, r"^depth\.precision: Input should be 'fp32', 'bf16', 'fp16', 'int8' or 'auto'"),
         ({"backend": "openvino", "compile": True}, r"compile and channels_last apply to backend 'torch' only"),
         ({"threads": -1}, r"^depth\.threads:"),
         ({"input_size": [0, 14]}, r"^depth\.input_size"),
@@ -225,7 +225,7 @@ def test_fp16_on_cpu_torch_is_refused(folders, tmp_path):
     if torch.cuda.is_available():
         pytest.skip("CUDA present: fp16 is allowed")
     with pytest.raises(InputError, match="precision 'fp16' with backend 'torch' needs CUDA"):
-        build("depth-anything", folders["depth-anything"], tmp_path, precision="fp16")
+        build("depth-anything", folders["depth-anything"], tmp_path, backend="torch", precision="fp16")
 
 
 @pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
@@ -257,7 +257,7 @@ def test_openvino_bf16_reloaded_from_the_cache_stays_right(folders, view, tmp_pa
         with pytest.raises(InputError, match="no bf16 instructions"):
             build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino", precision="bf16")
         return
-    ref = build("zoedepth", folders["zoedepth"], tmp_path).estimate(view).depth_m
+    ref = build("zoedepth", folders["zoedepth"], tmp_path, backend="torch").estimate(view).depth_m
     build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino").estimate(view)  # fp32 first, same cache
     for _ in range(2):  # a blob cache once returned 1e27 here on the second bf16 load
         est = build("zoedepth", folders["zoedepth"], tmp_path, backend="openvino", precision="bf16")

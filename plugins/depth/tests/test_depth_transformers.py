@@ -35,6 +35,7 @@ def da_folder(tmp_path_factory):
 def build(cls, folder, **kw):
     kw.setdefault("warmup_runs", 0)
     kw.setdefault("device", "cpu")
+    kw.setdefault("backend", "torch")  # these are torch-path tests; the runtimes: test_depth_backends*.py
     return cls(cls.Params(checkpoint=str(folder), **kw), Context(seed=0))
 
 
@@ -126,7 +127,7 @@ def test_unreadable_weights_are_one_line(tmp_path, zoe_folder):
 
 def test_relative_folder_resolves_against_the_config_dir(zoe_folder):
     est = ZoeDepthEstimator(
-        ZoeDepthEstimator.Params(checkpoint=zoe_folder.name, warmup_runs=0, device="cpu"),
+        ZoeDepthEstimator.Params(checkpoint=zoe_folder.name, warmup_runs=0, device="cpu", backend="torch"),
         Context(config_dir=zoe_folder.parent),
     )
     assert est.estimate(make_view(KINECT.scaled(64, 48))).depth_m.shape == (48, 64)

@@ -103,11 +103,11 @@ class CompactDepthEstimator(DepthEstimator):
         folder = self.context.resolve_path(p.checkpoint) if p.checkpoint else shipped_model_dir()
         self.model_folder = read_model_folder(folder)
         self._camera = self.model_folder.input_camera
-        network = self.model_folder.load_network()
+        network = self.model_folder.load_network() if resolve_backend(p.backend) == "torch" else None  # runtimes: only the export child loads it
         self.backend = resolve_backend(p.backend)
         precision = p.precision
         from ..export_cache import default_cache_dir
-        from ..inference_backends import check_backend_precision, make_runner
+        from ..inference_backends import check_backend_precision, compact_export_source, make_runner
 
         try:
             check_backend_precision(self.backend, precision)
@@ -116,7 +116,7 @@ class CompactDepthEstimator(DepthEstimator):
         cam = self._camera
         cache_dir = Path(self.context.resolve_path(p.cache_dir)) if p.cache_dir else default_cache_dir()
         self.net, self.export_path, self.exported_now = make_runner(
-            model=_PredictedDepth(network), backend=self.backend, precision=precision, device=torch.device("cpu"),
+            model=_PredictedDepth(network) if network is not None else None, source=compact_export_source(self.model_folder), backend=self.backend, precision=precision, device=torch.device("cpu"),
             input_shape=(1, 3, cam.height, cam.width), threads=p.threads, compile_model=False, channels_last=False,
             cache_dir=cache_dir, checkpoint=str(self.model_folder.folder), label="compact",
             fingerprint=lambda: self.model_folder.weights_sha256,
