@@ -48,6 +48,43 @@ class Trace:
         self.fail_at: int | None = None
         self.freeze_after: int | None = None
         self.freeze_s = 0.0
+        # Set by a test: each estimate after the first returns only once the loop has flown
+        # ``gate_steps`` more setpoints and the commander has sent ``gate_packets`` more hover packets
+        # (so "slow depth does not slow them" is a count, not a race); the vehicle reports finished
+        # after ``finish_after`` fusions (so the flight's length is a count, not a wall-clock budget).
+        self.gate_steps: int | None = None
+        self.gate_packets = 0
+        self.finish_after: int | None = None
+        self.firmware = None
+        self.applied = 0
+        self.flying = True
+        self.changed = threading.Condition()
+        self.waited: list[int] = []  # frames whose gate timed out: the loop or commander waited for depth
+
+    def hover_packets(self) -> int:
+        return len(self.firmware.packets("hover")) if self.firmware is not None else 0
+
+    def gate(self, frame_index: int):
+        if self.gate_steps is None or not self.fused:
+            return
+        with self.changed:
+            steps, packets = self.applied + self.gate_steps, self.hover_packets() + self.gate_packets
+            # The commander sends without notifying this condition: poll it (the timeout only breaks a deadlock).
+            for _ in range(1200):
+                if not self.flying or (self.applied >= steps and self.hover_packets() >= packets):
+                    return
+                self.changed.wait(0.05)
+            self.waited.append(frame_index)
+
+    def step(self):
+        with self.changed:
+            self.applied += 1
+            self.changed.notify_all()
+
+    def end_flight(self):
+        with self.changed:
+            self.flying = False
+            self.changed.notify_all()
 
 
 def make_registry(trace: Trace) -> PluginRegistry:
@@ -58,6 +95,22 @@ def make_registry(trace: Trace) -> PluginRegistry:
                 trace.delivered[observation.frame.index] = np.array(observation.frame.T_world_camera)
             return observation
 
+        def apply(self, setpoint):
+            events = super().apply(setpoint)
+            trace.step()
+            return events
+
+        def finished(self):
+            return super().finished() or (trace.finish_after is not None and len(trace.fused) >= trace.finish_after)
+
+        def hover(self, *args, **kwargs):
+            trace.end_flight()
+            return super().hover(*args, **kwargs)
+
+        def land(self):
+            trace.end_flight()
+            return super().land()
+
     class SlowIndexDepth(DepthEstimator):
         def estimate(self, view, history=()):
             trace.depth_threads.add(threading.current_thread().name)
@@ -66,6 +119,7 @@ def make_registry(trace: Trace) -> PluginRegistry:
             if trace.freeze_after is not None and view.frame_index > trace.freeze_after:
                 time.sleep(trace.freeze_s)  # a stuck worker (it ends, so the test can see the thread go)
             time.sleep(DEPTH_S)
+            trace.gate(view.frame_index)
             return DepthImage(np.full(view.camera.shape, BASE_M + view.frame_index * STEP_M, np.float32), view.camera)
 
     class RecordingMap(OccupancyMap):
@@ -82,6 +136,7 @@ def make_registry(trace: Trace) -> PluginRegistry:
 
 def fly(tmp_path, trace: Trace, name: str, **run):
     fw = support.fake.FakeFirmware(name=name)
+    trace.firmware = fw
     support.fake.register(fw)
     try:
         registry = make_registry(trace)
@@ -120,22 +175,21 @@ def assert_own_poses(trace: Trace):
 
 def test_slow_depth_does_not_slow_the_commander_and_frames_keep_their_poses(tmp_path):
     trace = Trace()
-    summary, loop_run, fw, (t0, t1) = fly(tmp_path, trace, "pipelined")  # run.pipelined_depth: auto
-    assert summary["outcome"] == "timeout", summary["reason"]
+    trace.gate_steps, trace.gate_packets, trace.finish_after = 3, 3, 4
+    summary, loop_run, fw, _ = fly(tmp_path, trace, "pipelined", max_time_s=120.0)  # run.pipelined_depth: auto
+    assert summary["outcome"] == "stopped" and len(trace.fused) >= 4, summary["reason"]
+    assert trace.waited == [], f"the loop or the commander waited for the depth of frames {trace.waited}"
     report = summary["pipelined_depth"]
     assert trace.depth_threads == {"mononav-depth"}, "depth ran on the worker thread only"
     fusions = report["fused"]
     assert fusions == summary["frames"] == len(trace.fused) >= 3
     assert report["dropped_frames"] > 0, "the 30 fps camera outpaces a 0.4 s estimate: older frames are dropped"
     assert_own_poses(trace)
-    # The loop keeps flying while depth runs: several 0.05 s planner setpoints per depth result
-    # (about 8 at 0.4 s per estimate, 2 asked for under load; sequentially at most one per fused frame).
+    # The loop keeps flying while depth runs: each gated estimate spans 3 flown setpoints and 3
+    # commander packets (sequentially there would be at most one setpoint per fused frame, and the
+    # gates would have timed out). The commander's rate in wall time is not a test's business.
     steps = summary["steps"]
-    assert steps >= 2 * fusions, f"{steps} setpoints for {fusions} depth results"
-    # The commander's setpoint packets on the link over the flight: >= 10 per wall second.
-    flight = [r for r in fw.packets("hover") if t0 + 0.5 < r.time_s < t1 - 0.5]
-    span_s = flight[-1].time_s - flight[0].time_s
-    assert (len(flight) - 1) / span_s >= 10.0
+    assert steps >= 3 * (fusions - 1) >= 2 * fusions, f"{steps} setpoints for {fusions} depth results"
     # Frames.csv lists each fusion with the frame index it used.
     rows = (tmp_path / "pipelined" / "frames.csv").read_text().splitlines()[1:]
     assert [int(r.split(",")[0]) for r in rows] == [k for k, _ in trace.fused]
