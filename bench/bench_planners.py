@@ -23,12 +23,21 @@ Measured in the same process, per map size:
   per replan: no cached route, no stall count). The line to the goal is open in this scene, so it
   is guided by the straight distance and computes no route; the route through observed free
   space (``route.plan_route``, what it adds per replan when the line is blocked or unseen) is
-  timed alone.
+  timed alone;
+* the route against the way before its planar obstacle cache (``full_scan=True``: the box's
+  obstacles from ``map.occupied_points()``, the whole map each replan), interleaved in one loop,
+  and the two routes compared cell for cell;
+* ``horizon + route``: the default planner's replan (c 0.2 m here, route every replan) toward a
+  goal 9 m ahead, past the observed part of the hallway, so every replan computes the route (to
+  the frontier); median and 95th percentile of CPU time (steadier than wall time on a loaded
+  machine), cached against full scan interleaved, and the same plan asked of both.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import gc
 import time
 
@@ -39,6 +48,7 @@ from mononav_core.testing.planners import state_at
 from mononav_core.types import Plan
 from mononav_planners.primitive_selection import select_primitive
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
+from mononav_planners import horizon as horizon_module
 from mononav_planners.horizon import HorizonParams, HorizonPlanner
 from mononav_planners.route import plan_route
 from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
@@ -90,11 +100,54 @@ def timed(fn, repeats: int, clock=time.perf_counter):
     return np.array(times), result
 
 
+@contextlib.contextmanager
+def full_scan_route():
+    """``horizon`` with the route as before its planar obstacle cache (for ratios in one process)."""
+    original = horizon_module.plan_route
+    horizon_module.plan_route = functools.partial(plan_route, full_scan=True)
+    try:
+        yield
+    finally:
+        horizon_module.plan_route = original
+
+
+def same_route(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return a.kind == b.kind and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in
+                                    ("lower_xy_m", "free", "known", "reached", "value_m", "route_xy_m", "target_xy_m"))
+
+
+def same_plan(a, b) -> bool:
+    if not (isinstance(a, Plan) and isinstance(b, Plan)):
+        return type(a) is type(b) and getattr(a, "reason", None) == getattr(b, "reason", None)
+    return a.setpoints == b.setpoints and np.array_equal(a.path_world_m, b.path_world_m)
+
+
+def route_replans(m, state, goal, repeats: int):
+    """(CPU times cached, CPU times full scan, ms route alone each, same plans, guidance) of the
+    default planner's replan (c 0.2 m, route every replan), interleaved."""
+    new, old, same, guidance = [], [], True, None
+    for _ in range(repeats):
+        results = []
+        for scan in (False, True):
+            planner = HorizonPlanner(HorizonParams(min_clearance_m=0.2, route_every_replans=1), Context())
+            with full_scan_route() if scan else contextlib.nullcontext():
+                t0 = time.process_time()
+                r = planner.plan(state, goal, m)
+                (old if scan else new).append(time.process_time() - t0)
+            results.append(r)
+        same &= same_plan(*results)
+        guidance = results[0].info.get("guidance") if isinstance(results[0], Plan) else f"Stop: {results[0].reason}"
+    return np.array(new), np.array(old), same, guidance
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[30_000, 100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=50, help="primitive replans per size")
     parser.add_argument("--rrt-repeats", type=int, default=3)
+    parser.add_argument("--route-repeats", type=int, default=20, help="horizon + route replans per size (each side)")
     args = parser.parse_args()
 
     primitives = MotionPrimitivePlanner(PrimitivesParams(preset="paper-comparison"), Context())
@@ -148,9 +201,23 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
         horizon = (np.median(times), result)
         hp = HorizonParams()
-        t_route, route = timed(lambda: plan_route(m, state.position_m[:2], goal[:2], 0.4, 0.2, hp.route_cell_m,
-                                                  hp.route_margin_m, hp.route_max_cells, hp.unseen_penalty_m,
-                                                  state.position_m[None, :2], hp.body_radius_m), max(3, args.repeats // 5))
+
+        def route_of(scan: bool):
+            return plan_route(m, state.position_m[:2], goal[:2], 0.4, 0.2, hp.route_cell_m, hp.route_margin_m,
+                              hp.route_max_cells, hp.unseen_penalty_m, state.position_m[None, :2], hp.body_radius_m,
+                              full_scan=scan)
+
+        t_route, t_scan, route, route_same = [], [], None, True
+        for _ in range(max(3, args.repeats // 5)):  # interleaved: the load on the machine hits both alike
+            t0 = time.process_time()
+            route = route_of(False)
+            t_route.append(time.process_time() - t0)
+            t0 = time.process_time()
+            scanned = route_of(True)
+            t_scan.append(time.process_time() - t0)
+            route_same &= same_route(route, scanned)
+        far_goal = state.position_m + np.array([9.0, 0.5, 0.0])  # past the observed hallway: the route leads
+        r_new, r_old, plans_same, r_guidance = route_replans(m, state, far_goal, args.route_repeats)
 
         def describe(result):
             if isinstance(result, Plan):
@@ -160,7 +227,8 @@ def main() -> None:
             return f"Stop: {result.reason}"
 
         rows.append((n, np.median(t_prim), np.percentile(t_prim, 90), np.median(t_exact), np.median(t_base),
-                     np.median(rrt_times), np.median(connect_times), horizon[0], np.median(t_route)))
+                     np.median(rrt_times), np.median(connect_times), horizon[0], np.median(t_route), np.median(t_scan),
+                     np.median(r_new), np.percentile(r_new, 95), np.median(r_old), np.percentile(r_old, 95)))
         print(
             f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied,"
             f" {scene_n} in the scene):\n"
@@ -174,14 +242,23 @@ def main() -> None:
             f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks, stopped by {'/'.join(sorted(stops))})\n"
             f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms\n"
             f"    horizon     {horizon[0] * 1e3:8.1f} ms   ({describe(horizon[1])})\n"
-            f"    route alone {np.median(t_route) * 1e3:8.1f} ms   "
-            f"({'length %.1f m' % route.length_m if route is not None else 'no route'})"
+            f"    route alone {np.median(t_route) * 1e3:8.1f} ms CPU ({'length %.1f m' % route.length_m if route is not None else 'no route'});"
+            f" full scan {np.median(t_scan) * 1e3:8.1f} ms: x{np.median(t_scan) / np.median(t_route):.1f};"
+            f" same route: {'yes' if route_same else 'NO'}\n"
+            f"    horizon + route (goal 9 m ahead, guided by {r_guidance}, {len(r_new)} replans, CPU):"
+            f" {np.median(r_new) * 1e3:.1f} ms median, {np.percentile(r_new, 95) * 1e3:.1f} ms p95;"
+            f" full scan {np.median(r_old) * 1e3:.1f} / {np.percentile(r_old, 95) * 1e3:.1f} ms"
+            f" (x{np.median(r_old) / np.median(r_new):.2f} / x{np.percentile(r_old, 95) / np.percentile(r_new, 95):.2f});"
+            f" same plans: {'yes' if plans_same else 'NO'}"
         )
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
         print(f"growth {first[0]} -> {last[0]} voxels: primitives x{last[1] / first[1]:.2f}, exhaustive x{last[4] / first[4]:.1f},"
               f" RRTstar x{last[5] / first[5]:.2f}, RRTConnect x{last[6] / first[6]:.2f}, horizon x{last[7] / first[7]:.2f},"
-              f" route x{last[8] / first[8]:.2f}")
+              f" route x{last[8] / first[8]:.2f} (full scan x{last[9] / first[9]:.2f})")
+        print(f"default planner with its route, growth {first[0]} -> {last[0]} voxels (CPU, goal <= 1.3):"
+              f" median x{last[10] / first[10]:.2f}, p95 x{last[11] / first[11]:.2f};"
+              f" with the full scan: median x{last[12] / first[12]:.2f}, p95 x{last[13] / first[13]:.2f}")
     print("per replan against the paper's single-step selection (primitives): "
           + ", ".join(f"{r[0]}: horizon {r[7] / r[1]:.0f}x, horizon + route {(r[7] + r[8]) / r[1]:.0f}x" for r in rows))
     worst = max(r[1] for r in rows)

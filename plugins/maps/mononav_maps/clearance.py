@@ -61,6 +61,8 @@ class ChangeLog:
 
     def _add(self, keys: np.ndarray) -> None:
         self._keys.append(keys)
+        if len(self._keys) > 64:  # nobody reads for a while: keep the distinct keys only
+            self._keys = [np.unique(np.concatenate(self._keys))]
 
     def take(self) -> tuple[np.ndarray, bool]:
         """(distinct packed keys of the changed blocks, reset) since the last call; ``reset``: the
