@@ -7,10 +7,12 @@ view (what the oracle depth estimator asks for). Prints the real-time factor and
 time goes, plus a baseline measured in this process: a bare Open3D cast_rays of the same
 640x480 rays at each frame's pose, timed during the flight but left out of its wall time (and,
 as before, 10 such casts after it), so render figures can be read independently of the
-machine's load. The bound
-("if only the bare ray casts were paid") counts every pixel of the Kinect view as one cast;
-the ground truth is rendered from block corners (vehicle.ground_truth_block_px, 4 here),
-which casts fewer rays than that, so the real-time factor may exceed the bound.
+machine's load. The bounds ("if only the bare ray casts were paid") price each 640x480 cast at
+that baseline: the bound of the casts the simulator really makes (its renderer's ray count; the
+ground truth is rendered from block corners, vehicle.ground_truth_block_px, 4 here, so it casts
+far fewer rays than its pixels) is the one the goal (>= 0.8) is measured against; the nominal
+bound (ray-cast camera pixels plus one full cast per oracle view, the only one reported before)
+and the bound of a full-resolution render (every camera and oracle pixel) are printed beside it.
 
     python bench/bench_sim.py [--sim-seconds 20] [--setpoint-s 0.1] [--no-oracle]
     python bench/bench_sim.py --ground-truth-block-px 1    # cast every ground-truth pixel (before)
@@ -165,14 +167,31 @@ def main() -> int:
         print(f"baseline (same process): bare Open3D cast_rays of {rays_c.shape[1]} rays = {interleaved_ms:.1f} ms "
               f"(one per frame, at its pose, during the flight); {bare_ms:.1f} ms after it (10 at the last pose); "
               f"an RGB frame costs {per_frame / interleaved_ms:.2f}x the first")
+        # Three bounds, each "the real-time factor if only bare casts of 640x480 rays were paid":
+        # for the casts the simulator really makes (the renderer's ray count: the ray-cast camera
+        # at its render scale plus the ground truth from block corners), for the nominal count
+        # (the ray-cast camera's pixels plus one per oracle view: what this script reported before
+        # as its only bound, though the block-corner ground truth casts far fewer rays), and for a
+        # full-resolution render (every camera pixel plus every oracle pixel).
+        actual = rays_per_frame / (640 * 480)
         casts = (rc.width * rc.height) / (640 * 480) + (0 if args.no_oracle else 1)
+        full = (cam.width * cam.height) / (640 * 480) + (0 if args.no_oracle else 1)
+        bound_actual = sim / (frames * actual * interleaved_ms / 1000)
         bound = sim / (frames * casts * interleaved_ms / 1000)
-        bound_after = sim / (frames * casts * bare_ms / 1000)
-        print(f"real-time factor if only the bare ray casts were paid ({casts:.2f} x 640x480 per frame): {bound:.2f}x "
-              f"({bound_after:.2f}x with the baseline after the flight)")
-        print(f"rays actually cast per frame: {rays_per_frame:.0f} ({rays_per_frame / (640 * 480):.2f} x 640x480)")
-        print(f"REAL-TIME FACTOR / BARE-CAST BOUND: {sim / wall / bound:.2f} (goal >= 0.8; "
-              f"{sim / wall / bound_after:.2f} with the baseline after the flight)")
+        bound_full = sim / (frames * full * interleaved_ms / 1000)
+        bound_actual_after = sim / (frames * actual * bare_ms / 1000)
+        print(f"rays actually cast per frame: {rays_per_frame:.0f} ({actual:.2f} x 640x480)")
+        print(f"bare-cast bounds (real-time factor if only bare casts of 640x480 rays were paid, interleaved baseline):"
+              f" the casts made ({actual:.2f} per frame) {bound_actual:.2f}x; nominal ({casts:.2f} per frame: ray-cast"
+              f" camera + one per oracle view) {bound:.2f}x; full-resolution render ({full:.2f} per frame) {bound_full:.2f}x")
+        print(f"REAL-TIME FACTOR / BOUND OF THE CASTS MADE: {sim / wall / bound_actual:.2f} (goal >= 0.8; "
+              f"{sim / wall / bound_actual_after:.2f} with the baseline after the flight)")
+        print(f"real-time factor / nominal bound {sim / wall / bound:.2f}; / full-resolution bound {sim / wall / bound_full:.2f}")
+        # The same ratio in CPU time (the flight's CPU against the bare casts' CPU): steadier on a
+        # loaded machine, where wall time waits for other processes.
+        bare_cpu_per_frame = skip_cpu_s / max(frames, 1)
+        print(f"in CPU time: {sim / max(cpu, 1e-9):.2f} simulated s per CPU s; bound of the casts made"
+              f" {sim / (frames * actual * bare_cpu_per_frame):.2f}; ratio {frames * actual * bare_cpu_per_frame / max(cpu, 1e-9):.2f}")
     vehicle.close()
     return 0
 
