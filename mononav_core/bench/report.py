@@ -242,54 +242,11 @@ def _csv_rows(report: dict):
 
 
 def plot(report: dict, path: Path) -> Optional[Path]:
-    """Grouped bars per case (progress with its CI, collision rate with its Wilson interval) and the
-    progress distribution per variant; navigable cases only (dead ends have no progress to make)."""
-    import matplotlib
+    """report.png: goal and collision rates per case and variant with k/n, the outcome mix and
+    the progress per variant, dead-end correct stops (drawn by :func:`mononav_core.plotting.plot_bench_report`)."""
+    from ..plotting import plot_bench_report
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    nav = report.get("navigable")
-    if not nav:
-        return None
-    variants = report["variants"]
-    cases = [c for c in report["cases"] if any(r["case"] == c for r in nav["rows"])]
-    get = {(r["variant"], r["case"]): r for r in nav["rows"]}
-    fig = plt.figure(figsize=(max(10.0, 1.6 * len(cases) + 2), 8.0))
-    grid = fig.add_gridspec(2, 2, height_ratios=[1.2, 1.0])
-    axes = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, :])]
-    width = 0.8 / max(len(variants), 1)
-    x = np.arange(len(cases))
-    for i, v in enumerate(variants):
-        for ax, key, what in ((axes[0], "progress", "mean"), (axes[1], "collision", "rate")):
-            centre = np.array([get[(v, c)][key][what] if (v, c) in get and get[(v, c)][key][what] is not None else np.nan for c in cases])
-            lo = np.array([get[(v, c)][key]["ci95"][0] if (v, c) in get and get[(v, c)][key]["ci95"][0] is not None else np.nan for c in cases])
-            hi = np.array([get[(v, c)][key]["ci95"][1] if (v, c) in get and get[(v, c)][key]["ci95"][1] is not None else np.nan for c in cases])
-            err = np.vstack([np.clip(centre - lo, 0, None), np.clip(hi - centre, 0, None)])
-            ax.bar(x + (i - (len(variants) - 1) / 2) * width, centre, width, yerr=err, capsize=2, label=v)
-    for ax, title in ((axes[0], "mean progress to goal (95 % CI)"), (axes[1], "collision rate (Wilson 95 %)")):
-        ax.set_xticks(x)
-        ax.set_xticklabels(cases, rotation=30, ha="right", fontsize=8)
-        ax.set_ylim(0, 1.05)
-        ax.set_title(title, fontsize=10)
-        ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    data = report.get("_progress_by_variant", {})
-    dist = [data.get(v, []) for v in variants]
-    axes[2].boxplot([d if d else [np.nan] for d in dist], showfliers=False)
-    rng = np.random.default_rng(0)
-    for i, d in enumerate(dist, 1):
-        axes[2].scatter(i + rng.uniform(-0.15, 0.15, len(d)), d, s=8, alpha=0.6)
-    axes[2].set_xticks(range(1, len(variants) + 1))
-    axes[2].set_xticklabels(variants, rotation=30, ha="right", fontsize=8)
-    axes[2].set_ylim(-0.05, 1.05)
-    axes[2].set_title("progress to goal per episode (box: quartiles; points: episodes)", fontsize=10)
-    axes[2].grid(axis="y", alpha=0.3)
-    fig.suptitle(f"{report.get('suite') or 'benchmark'}: navigable cases", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plot_bench_report(report, path)
 
 
 def _written(out_dir: Path, name: str, write) -> None:
@@ -316,7 +273,7 @@ def write_reports(out_dir: Path, png: bool = True) -> dict:
     for name, text in (("report.json", json.dumps(report, indent=1)), ("report.md", to_markdown(report)),
                        ("report.csv", buffer.getvalue())):
         _written(out_dir, name, lambda path, text=text: write_text_atomic(path, text))
-    if png and report.get("navigable"):
+    if png and (report.get("navigable") or report.get("dead_end")):
         nav = [r for r in rows if r.get("expect", "goal") == "goal"]
         report["_progress_by_variant"] = {
             v: [_summary(r)["progress_to_goal"] for r in nav if r["variant"] == v and _summary(r).get("progress_to_goal") is not None]

@@ -20,7 +20,7 @@ def _run(args) -> int:
 @hookimpl
 def mononav_add_commands(subparsers, registry):
     parser = subparsers.add_parser(
-        "primitives", help="draw the motion-primitive library of a config's planner (paths and yaw rates)"
+        "primitives", help="draw the motion-primitive library of a config's planner (primitives, horizon: paths and yaw rates)"
     )
     from mononav_core.cli import add_config_arguments  # CONFIG and --set, as for `mononav run`
 
