@@ -46,10 +46,12 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import MonoNavError
+from typing import Optional
+
+from .errors import MonoNavError, PluginError
 from .plugins import DISABLE_ENV, KINDS
 
-__all__ = ["main", "build_parser", "add_config_arguments", "plugin_registry", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
+__all__ = ["main", "build_parser", "add_config_arguments", "plugin_registry", "CommandSet", "add_plugin_commands", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
 
 EXIT_RUN_ERROR = 1
 EXIT_INTERRUPTED = 130
@@ -198,14 +200,68 @@ def _add_global_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=["debug", "info", "warning", "error"], help="diagnostics on stderr (default warning)")
 
 
-def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.ArgumentParser:
-    """The parser; ``with_plugin_commands`` imports hook plugins to add their subcommands."""
+class CommandSet:
+    """Where commands are added: what ``mononav_add_commands(subparsers, registry)`` receives as
+    ``subparsers`` (the stable, documented API for plugin commands; argparse's private
+    ``_SubParsersAction`` is never handed out).
+
+    ``add(NAME, help=..., run=FUNCTION)`` adds the command ``mononav NAME`` and returns its
+    ``argparse.ArgumentParser`` for the command's own arguments; ``FUNCTION(args)`` gets the
+    parsed arguments (``args.registry``: the installed plugins with ``--disable-plugin``
+    applied) and returns the exit status. ``config_arguments=True`` adds the CONFIG positional
+    and ``--set`` as for ``mononav run``. ``add_parser(NAME, **kwargs)`` (then
+    ``set_defaults(func=...)``) is kept for plugins written before ``add``. A name that is
+    already a command is refused with one line naming both owners."""
+
+    def __init__(self, subparsers, owner: str = "mononav", _owners: Optional[dict] = None):
+        self._sub = subparsers
+        self.owner = owner
+        self._owners: dict = {} if _owners is None else _owners
+
+    def names(self) -> list:
+        """Every command added so far (built-in and from plugins)."""
+        return sorted(self._owners)
+
+    def owner_of(self, name: str) -> Optional[str]:
+        return self._owners.get(name)
+
+    def for_owner(self, owner: str) -> "CommandSet":
+        """The same set, adding on behalf of ``owner`` (named when a command clashes)."""
+        return CommandSet(self._sub, owner, self._owners)
+
+    def _claim(self, name: str, aliases=()) -> None:
+        for word in (name, *aliases):
+            if not isinstance(word, str) or not word or word.startswith("-") or any(c.isspace() for c in word):
+                raise PluginError(f"{self.owner}: command name {word!r}: expected one word")
+            if word in self._owners:
+                raise PluginError(f"{self.owner}: command {word!r} already belongs to {self._owners[word]}")
+
+    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        self._claim(name, kwargs.get("aliases", ()))
+        parser = self._sub.add_parser(name, **kwargs)
+        for word in (name, *kwargs.get("aliases", ())):
+            self._owners[word] = self.owner
+        return parser
+
+    def add(self, name: str, *, help: str, run, description: Optional[str] = None,
+            config_arguments: bool = False) -> argparse.ArgumentParser:
+        if not callable(run):
+            raise PluginError(f"{self.owner}: command {name!r}: run must be a function of the parsed arguments")
+        parser = self.add_parser(name, help=help, description=description or help)
+        if config_arguments:
+            add_config_arguments(parser)
+        parser.set_defaults(func=run)
+        return parser
+
+
+def _build(registry=None, with_plugin_commands: bool = False):
+    """(parser, its CommandSet): the built-in commands, and the plugins' when asked."""
     parser = argparse.ArgumentParser(prog="mononav", description="MonoNav: monocular navigation for small robots")
     parser.add_argument("--version", action="version", version=f"mononav {__version__}")
     _add_global_arguments(parser)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    commands = CommandSet(parser.add_subparsers(dest="command", metavar="COMMAND"))
 
-    p = sub.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
+    p = commands.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
     add_config_arguments(p)
     p.add_argument("--output", type=Path, help="run folder (default: output.dir/<time>-<what ran>: the config name "
                    "and the --set keys, or --name)")
@@ -217,13 +273,13 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
                    help="watch the run with a viewer plugin, e.g. rerun or rerun:save (same as --set 'viewer={type: NAME, mode: MODE}')")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("plugins", help="list installed plugins (imports none of them)")
+    p = commands.add_parser("plugins", help="list installed plugins (imports none of them)")
     p.add_argument("--json", action="store_true", help="JSON list of {kind, name, distribution, version, status}")
     p.add_argument("--check", action="store_true", help="also import every plugin to report import errors")
     p.add_argument("--kind", choices=[*KINDS, "hooks"], help="list only plugins of this kind")
     p.set_defaults(func=_cmd_plugins)
 
-    p = sub.add_parser("config", help="check or show a config")
+    p = commands.add_parser("config", help="check, show or describe a config")
     csub = p.add_subparsers(dest="config_command", metavar="ACTION")
     c = csub.add_parser("check", help="validate a config (exit 0 or 2)")
     add_config_arguments(c)
@@ -239,40 +295,53 @@ def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.A
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     # Built-in commands: every module of mononav_core.commands with add_command().
-    from . import commands
+    from . import commands as builtin
 
-    for mod in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
-        module = importlib.import_module(f"{commands.__name__}.{mod.name}")
+    for mod in sorted(pkgutil.iter_modules(builtin.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{builtin.__name__}.{mod.name}")
         if hasattr(module, "add_command"):
-            module.add_command(sub)
+            module.add_command(commands)
 
     if with_plugin_commands:
-        _add_plugin_commands(sub, registry if registry is not None else plugin_registry())
-    return parser
+        add_plugin_commands(commands, registry if registry is not None else plugin_registry())
+    return parser, commands
 
 
-def _add_plugin_commands(sub, registry) -> None:
-    """Commands from hook plugins; a broken hook plugin is reported (one line) and skipped here
-    so that the other commands stay usable (``mononav run`` still refuses to run with it)."""
+def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.ArgumentParser:
+    """The parser; ``with_plugin_commands`` imports hook plugins to add their subcommands."""
+    return _build(registry, with_plugin_commands)[0]
+
+
+def add_plugin_commands(commands: CommandSet, registry) -> None:
+    """Commands from the enabled hook plugins of ``registry``, each plugin on its own (so a clash
+    or a failure names that plugin); a broken hook plugin is reported (one line) and skipped so
+    that the other commands stay usable (``mononav run`` still refuses to run with it). Every
+    hook plugin passes the same hook-name check as in a run; disabled ones are not loaded."""
     import pluggy
 
     from .hooks import PROJECT, MonoNavHookSpec, register_checked
 
     pm = pluggy.PluginManager(PROJECT)
     pm.add_hookspecs(MonoNavHookSpec)
+    loaded = []
     for info in registry.infos("hooks"):
         try:
-            register_checked(pm, registry.load("hooks", info.name), info.name, f"hook plugin {info.describe()}")
+            plugin = registry.load("hooks", info.name)
+            register_checked(pm, plugin, info.name, f"hook plugin {info.describe()}")
         except MonoNavError as exc:
             log.warning("%s; its commands are unavailable", exc)
-    pm.hook.mononav_add_commands(subparsers=sub, registry=registry)
+            continue
+        loaded.append((info, plugin))
+    for info, plugin in loaded:
+        others = [p for _, p in loaded if p is not plugin]
+        caller = pm.subset_hook_caller("mononav_add_commands", remove_plugins=others)
+        try:
+            caller(subparsers=commands.for_owner(f"hook plugin {info.name!r} ({info.distribution})"), registry=registry)
+        except (MonoNavError, argparse.ArgumentError) as exc:
+            log.warning("%s; its other commands are unavailable", exc)
 
 
-def _builtin_command_names(parser) -> set:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return set(action.choices)
-    return set()
+_add_plugin_commands = add_plugin_commands  # the old private name
 
 
 def _split_global_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
@@ -317,13 +386,18 @@ def main(argv=None) -> int:
         except SystemExit as exc:  # a bad --log-level: argparse printed its one line
             return int(exc.code or 2)
         _configure_logging(flags.log_level)
-        # Built-in commands never import plugin modules; other words may be plugin commands.
-        parser = build_parser(with_plugin_commands=False)
+        # Built-in commands never import plugin modules; other words may be plugin commands
+        # (added to the same parser: it is built once).
+        parser, commands = _build()
         first = next((a for a in argv if not a.startswith("-")), None)
-        if first is None or first not in _builtin_command_names(parser):
-            parser = build_parser(with_plugin_commands=True, registry=plugin_registry(flags))
+        registry = None
+        if first is None or first not in commands.names():
+            registry = plugin_registry(flags)
+            add_plugin_commands(commands, registry)
         args = parser.parse_args(argv)
         args.disable_plugin, args.log_level = flags.disable_plugin, flags.log_level
+        if getattr(args, "registry", None) is None and registry is not None:
+            args.registry = registry  # plugin commands: the installed plugins, --disable-plugin applied
         if not getattr(args, "func", None):
             parser.print_help()
             return 2

@@ -23,13 +23,14 @@ from .errors import PluginError
 from .suggest import did_you_mean
 
 if TYPE_CHECKING:  # annotations only: the loop imports this module
+    from .cli import CommandSet
     from .loop import Run, StepRecord
     from .pipeline import FrameRecord
     from .plugins import PluginRegistry
     from .types import Plan, Stop, VehicleState
 
 __all__ = ["PROJECT", "hookspec", "hookimpl", "MonoNavHookSpec", "HOOK_NAMES", "make_plugin_manager",
-           "register_checked", "check_hooks", "implemented_hooks", "declared_hooks"]
+           "register_checked", "refuse_unknown_hooks", "check_hooks", "implemented_hooks", "declared_hooks"]
 
 PROJECT = "mononav"
 hookspec = pluggy.HookspecMarker(PROJECT)
@@ -58,10 +59,12 @@ class MonoNavHookSpec:
         """The run ended; ``summary`` is the dict written to summary.json (hooks may add keys)."""
 
     @hookspec
-    def mononav_add_commands(self, subparsers: "argparse._SubParsersAction", registry: "PluginRegistry") -> None:
-        """Add CLI subcommands: ``subparsers`` is argparse's; set ``func`` via ``set_defaults``.
-
-        The function gets the parsed ``args`` and returns an exit status.
+    def mononav_add_commands(self, subparsers: "CommandSet", registry: "PluginRegistry") -> None:
+        """Add CLI subcommands through ``subparsers``, a :class:`mononav_core.cli.CommandSet`:
+        ``subparsers.add(NAME, help=..., run=FUNCTION)`` returns the command's
+        ``argparse.ArgumentParser`` for its arguments (``add_parser`` + ``set_defaults(func=...)``
+        still work). ``FUNCTION(args)`` returns the exit status; ``args.registry`` is the plugin
+        registry with ``--disable-plugin`` applied. See docs/plugins.md, "Commands".
         """
 
 
@@ -88,6 +91,15 @@ def check_hooks(pm: pluggy.PluginManager, plugin: object, name: str, describe: s
     for hook_name in implemented_hooks(plugin):
         if hook_name not in HOOK_NAMES:
             pm.unregister(plugin)
+            raise PluginError(f"{who} implements {hook_name!r}, which is not a mononav hook"
+                              f"{did_you_mean(hook_name, HOOK_NAMES)} (hooks: {', '.join(HOOK_NAMES)})")
+
+
+def refuse_unknown_hooks(plugin: object, name: str, describe: str = "") -> None:
+    """:func:`check_hooks` before registering: one line for a hook name that is no mononav hook."""
+    who = describe or f"hook plugin {name!r}"
+    for hook_name in implemented_hooks(plugin):
+        if hook_name not in HOOK_NAMES:
             raise PluginError(f"{who} implements {hook_name!r}, which is not a mononav hook"
                               f"{did_you_mean(hook_name, HOOK_NAMES)} (hooks: {', '.join(HOOK_NAMES)})")
 

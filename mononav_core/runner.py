@@ -10,7 +10,7 @@ from typing import Iterable, Optional
 from .config import RunConfig
 from .errors import ConfigError
 from .interfaces import Context
-from .hooks import make_plugin_manager
+from .hooks import make_plugin_manager, refuse_unknown_hooks, register_checked
 from .assembly import build_components
 from .loop import Run
 from .plugins import PluginRegistry
@@ -50,15 +50,25 @@ def execute_run(
     ``signals``: the CLI's :class:`~mononav_core.signals.SignalGuard`, so the safe ending is
     shielded."""
     pm = make_plugin_manager(registry, load_installed=load_installed_hooks)
-    if output_dir is not None:
-        pm.register(RunRecorder(Path(output_dir), overwrite=overwrite), name="mononav-recorder")
-    if progress:
-        pm.register(ProgressDisplay(), name="mononav-progress")
+    # Every hook plugin goes through the same check, whatever registers it (issue 25 item 4):
+    # a misspelt hook of an extra plugin or a viewer is one line, never a silently uncalled function.
+    extra_plugins = list(extra_plugins)
     for i, plugin in enumerate(extra_plugins):
-        pm.register(plugin, name=f"extra-{i}")
+        refuse_unknown_hooks(plugin, f"extra-{i}")
+    if output_dir is not None:
+        register_checked(pm, RunRecorder(Path(output_dir), overwrite=overwrite), "mononav-recorder")
+    if progress:
+        register_checked(pm, ProgressDisplay(), "mononav-progress")
+    for i, plugin in enumerate(extra_plugins):
+        register_checked(pm, plugin, f"extra-{i}")
     viewer = _build_viewer(config, output_dir)
     if viewer is not None:
-        pm.register(viewer, name=f"viewer-{config.viewer.name}")
+        try:
+            register_checked(pm, viewer, f"viewer-{config.viewer.name}", f"viewer plugin {config.viewer.name!r}")
+        except BaseException:
+            viewer.close()
+            _remove_if_empty(output_dir)
+            raise
     try:
         components = build_components(config, Path(output_dir) if output_dir is not None else None)
     except BaseException:

@@ -311,3 +311,89 @@ def test_replay_of_an_oracle_run_gives_the_fix_and_leaves_nothing(oracle_run, tm
     # the hint works as written
     assert main(["replay", str(oracle_run), "--final-map", "--use-run-map", "--no-draw", "--max-frames", "3"]) == 0, \
         capsys.readouterr().err
+
+
+# -- issue 25 item 4: one hook check for every hook plugin; plugin commands -------------------------
+
+class _Misspelt:
+    from mononav_core.hooks import hookimpl
+
+    @hookimpl
+    def mononav_run_ended(self, run, summary):  # no such hook: would never be called
+        pass
+
+
+def test_an_extra_hook_plugin_with_a_misspelt_hook_is_refused_before_anything_is_written(tmp_path):
+    from mononav_core.runner import execute_run
+
+    registry = PluginRegistry()
+    config = resolve_config(RUN_CONFIG, registry, source="<sim>", config_dir=tmp_path)
+    with pytest.raises(PluginError, match="implements 'mononav_run_ended', which is not a mononav hook; did you mean "
+                                          "'mononav_run_end'"):
+        execute_run(config, registry, tmp_path / "run", extra_plugins=[_Misspelt()], load_installed_hooks=False)
+    assert not (tmp_path / "run").exists()
+
+
+def _registry_with(monkeypatch, *plugins):
+    """``mononav`` in this process sees the installed plugins plus ``plugins`` (hook plugins)."""
+    import mononav_core.cli as cli
+    from mononav_core.plugins import parse_disabled
+
+    def fake(args=None):
+        reg = PluginRegistry(disabled=parse_disabled(os.environ.get("MONONAV_DISABLE_PLUGINS"),
+                                                     *(getattr(args, "disable_plugin", None) or [])))
+        for name, plugin in plugins:
+            reg.register("hooks", name, plugin, distribution=f"mononav-{name}")
+        return reg
+
+    monkeypatch.setattr(cli, "plugin_registry", fake)
+
+
+class _Hello:
+    from mononav_core.hooks import hookimpl
+
+    @hookimpl
+    def mononav_add_commands(self, subparsers, registry):
+        def run(args):
+            print("planners:", ",".join(args.registry.names("planners")), "shout:", args.shout)
+            return 0
+
+        parser = subparsers.add("hello", help="say hello", run=run)
+        parser.add_argument("--shout", action="store_true")
+
+
+class _Clash:
+    from mononav_core.hooks import hookimpl
+
+    @hookimpl
+    def mononav_add_commands(self, subparsers, registry):
+        subparsers.add("run", help="a second run", run=lambda args: 0)
+
+
+def test_plugin_commands_use_the_stable_api_and_obey_disable_plugin(monkeypatch, capsys):
+    _registry_with(monkeypatch, ("hello-cli", _Hello()))
+    assert main(["hello", "--shout"]) == 0
+    out = capsys.readouterr().out
+    assert "horizon" in out and "shout: True" in out
+    # --disable-plugin reaches the command's registry ...
+    assert main(["--disable-plugin", "horizon", "hello"]) == 0
+    assert "horizon" not in capsys.readouterr().out
+    # ... and a disabled hook plugin's commands do not exist
+    with pytest.raises(SystemExit) as stopped:  # argparse's own one-line usage error
+        main(["--disable-plugin", "hello-cli", "hello"])
+    assert stopped.value.code == 2 and "invalid choice: 'hello'" in capsys.readouterr().err
+
+
+def test_a_plugin_command_that_clashes_is_one_line_naming_the_plugin(monkeypatch, capsys):
+    _registry_with(monkeypatch, ("clash-cli", _Clash()), ("hello-cli", _Hello()))
+    assert main(["hello"]) == 0  # the other plugin's commands stay usable
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hook plugin 'clash-cli' (mononav-clash-cli): command 'run' already belongs to mononav" in err[0]
+
+
+def test_core_commands_use_the_public_registry_function():
+    for path in sorted((ROOT / "mononav_core" / "commands").glob("*.py")):
+        text = path.read_text()
+        assert "cli import _registry" not in text and "cli._registry" not in text, path.name
+    cli_text = (ROOT / "mononav_core" / "cli.py").read_text()
+    assert "parser._actions" not in cli_text and "argparse._SubParsersAction" not in cli_text

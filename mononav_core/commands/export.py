@@ -224,7 +224,7 @@ def _cmd_export(args) -> int:
 
 
 def _fly_and_export(args, config_path: Path) -> int:
-    from ..cli import EXIT_RUN_ERROR, _registry
+    from ..cli import EXIT_RUN_ERROR, plugin_registry
     from ..config import load_config
     from ..progress import progress_enabled
     from ..runner import execute_run, new_run_dir
@@ -238,9 +238,9 @@ def _fly_and_export(args, config_path: Path) -> int:
     capture = PlanRecorder(args.map_period_s)
     with SignalGuard() as signals:
         try:
-            registry = _registry(args)
+            registry = plugin_registry(args)
             config = load_config(config_path, registry, args.overrides)
-            run_dir = Path(args.run_output) if args.run_output else new_run_dir(config)
+            run_dir = Path(args.run_output) if args.run_output else new_run_dir(config, args.overrides)
             output = _output_for(run_dir, args.output, args.overwrite)
             summary, _ = execute_run(config, registry, run_dir, extra_plugins=[capture],
                                      progress=progress_enabled(config.output.progress), signals=signals)
