@@ -59,7 +59,7 @@ def _shown_value(value) -> str:
 
 def run_folder_name(source: Optional[str], overrides: Iterable[str] = (), name: Optional[str] = None) -> str:
     """What ran, as one safe path component: ``name`` when given (``--name``), else the config's
-    stem followed by each ``--set`` override as ``key=value`` (a section swap shows its type:
+    stem followed by each ``--set`` override as ``key=value`` but ``output.*`` (a section swap shows its type:
     ``default+depth=multiview+planner.min_clearance_m=0.3``). Too long, the keys shorten to their
     last part, then the text is cut and ends in a hash of all overrides, so two different runs
     never read the same."""
@@ -75,6 +75,8 @@ def run_folder_name(source: Optional[str], overrides: Iterable[str] = (), name: 
     for item in items:
         key, _, text = item.partition("=")
         key = key.strip()
+        if key == "output" or key.startswith("output."):
+            continue  # where and how it was written, not what flew
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError:

@@ -62,6 +62,8 @@ def test_run_folder_names_say_what_ran(tmp_path):
     assert folder.parent == tmp_path and folder.is_dir()
     assert folder.name.endswith("-default+planner.min_clearance_m=0.3+depth=multiview"), folder.name
     assert new_run_dir(config, [], "my flight").name.endswith("-my_flight")
+    # where it was written is not what flew
+    assert run_folder_name(str(DEFAULT), [f"output.dir={tmp_path}", "output.plot=false", "seed=4"]) == "default+seed=4"
     assert new_run_dir(config).name.endswith("-default")
     # hostile values stay one short component inside output.dir, and two long runs never read the same
     for hostile in ("../../etc/x", "a/b\nc", "/" * 300, "é" * 200):
@@ -242,7 +244,7 @@ def _fill(disk: Path, leave_bytes: int) -> None:
 
 def _check_full_disk_reconstruct(capsys, rec, out):
     err = one_line_error(capsys, ["reconstruct", str(rec), "--use-recorded-depth", "--output", str(out), *FAST], status=1)
-    assert "No space left on device" in err, err
+    assert "No space left on device" in err and f"{out}/" in err, err  # names the file being written
     assert not (out / "reconstruct.json").exists()  # nothing torn is listed as good
     leftovers = [p.name for p in out.rglob("*")] if out.exists() else []
     assert not [n for n in leftovers if ".tmp" in n], leftovers
