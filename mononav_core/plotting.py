@@ -24,6 +24,7 @@ __all__ = ["draw_top_down", "plot_top_down", "top_down_figure", "plot_run_top_do
 EST_STYLE = dict(color="tab:blue", ls="--", lw=1.6)
 TRUE_STYLE = dict(color="tab:orange", ls="-", lw=2.0)
 WORLD_STYLE = dict(color="0.15", lw=1.4)
+NEARBY_MAP_M = 2.5  # top-down pictures show the map this far around the paths, start and goal
 OUTCOME_COLOURS = {"goal_reached": "tab:green", "collision": "tab:red", "error": "tab:red", "stopped": "tab:purple",
                    "timeout": "0.3", "interrupted": "0.3"}
 
@@ -160,10 +161,19 @@ def top_down_figure(occupied_world_m, paths=None, start_world_m=None, goal_world
             if p is not None:
                 c = np.asarray(p, dtype=float)[:2]
                 key.append(np.array([c - r, c + r]))
+        occ = np.asarray(occupied_world_m, dtype=float).reshape(-1, 3)[:, :2]
+        occ = occ[np.all(np.isfinite(occ), axis=1)]
         if not any(len(k) for k in key):
-            occ = np.asarray(occupied_world_m, dtype=float).reshape(-1, 3)
-            key = [occ[:, :2]]
-        extent = fit_extent(key, margin_m=1.0)
+            key = [occ]
+        lo, hi = fit_extent(key, margin_m=0.8)
+        # The map near the paths (what the vehicle flew past) is shown, far cells are not, and
+        # the canvas ends where the nearby cells end (no empty half beyond the walls).
+        reach = NEARBY_MAP_M - 0.8
+        near = occ[np.all((occ >= lo - reach) & (occ <= hi + reach), axis=1)] if len(occ) else occ
+        if len(near):
+            lo = np.minimum(lo, near.min(axis=0) - 0.3)
+            hi = np.maximum(hi, near.max(axis=0) + 0.3)
+        extent = (lo, hi)
     width_m, height_m = (extent[1] - extent[0]) if extent is not None else (10.0, 10.0)
     axes_w = 10.0
     axes_h = float(np.clip(axes_w * height_m / max(width_m, 1e-6), 2.5, 9.0))

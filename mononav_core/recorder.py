@@ -255,15 +255,10 @@ class RunRecorder:
                 errors["map_formats"] = f"{type(exc).__name__}: {exc}"
         if out.plot:
             try:
-                from .plotting import plot_top_down
+                from .plotting import plot_run_top_down
 
-                paths = {"estimated path": np.array(run.path_estimated)}
-                if run.path_true:
-                    paths["true path"] = np.array(run.path_true)
-                start = run.path_true[0] if run.path_true else (run.path_estimated[0] if run.path_estimated else None)
-                write_with_atomic(self.folder / "top_down.png", lambda tmp: plot_top_down(
-                    tmp, map_.occupied_points(), paths, start, run.goal_world_m,
-                    title=f"{summary['outcome']}: progress {summary.get('progress_to_goal')}"))
+                write_with_atomic(self.folder / "top_down.png",
+                                  lambda tmp: plot_run_top_down(tmp, run, summary, self.folder / "steps.csv"))
                 artifacts["top_down"] = str(self.folder / "top_down.png")
             except Exception as exc:
                 errors["top_down"] = f"{type(exc).__name__}: {exc}"
