@@ -365,10 +365,11 @@ def test_disk_full_with_keep_runs_flown_episodes(tmp_path, small_disk):
 HANG_AT_FRAME = 8  # the depth plugin hangs there (the simulator's first frame is 4)
 
 
-def signal_suite(tmp_path: Path) -> Path:
-    """Two cases: 'quick' flies one simulated second; 'hang' hangs in its depth plugin."""
+def signal_suite(tmp_path: Path, kind: str = "hang") -> Path:
+    """Two cases: 'quick' flies one simulated second; 'hang' hangs in its depth plugin (``hang``:
+    blocked in one call; ``slow``: each depth call 200 times as long, still flying)."""
     base = write_config(tmp_path, sim_config(run={"max_time_s": 1}))
-    hang = f"faults=[{{target: depth, kind: hang, at_frame: {HANG_AT_FRAME}}}]"
+    hang = f"faults=[{{target: depth, kind: {kind}, at_frame: {HANG_AT_FRAME}" + (", factor: 200}]" if kind == "slow" else "}]")
     return suite_file(tmp_path, base=base, set=[], cases=[
         {"name": "quick", "family": "straight-hallway"},
         {"name": "hang", "family": "straight-hallway", "set": [hang, "run.max_time_s=60"]},
@@ -421,7 +422,8 @@ def test_sigterm_with_workers_0_lands_the_episode_in_flight(tmp_path):
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, sig):
     out = tmp_path / "out"
-    proc = start_cli("bench", signal_suite(tmp_path), "--workers", "1", "--out", out, "--keep-runs", "--no-progress",
+    # In flight, not blocked: a Ray cancel interrupts Python code, not a call blocked in the kernel.
+    proc = start_cli("bench", signal_suite(tmp_path, "slow"), "--workers", "1", "--out", out, "--keep-runs", "--no-progress",
                      "--no-png")
     run_dir = out / "runs" / "hang" / "default" / "seed-0"
     wait_for(lambda: len(csv_rows(run_dir / "frames.csv")) >= 3, timeout_s=400, proc=proc)

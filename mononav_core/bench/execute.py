@@ -41,7 +41,7 @@ MANIFEST_FILE = "suite.json"
 LOCK_FILE = ".bench.lock"
 # On an interruption, how long episodes in flight on Ray get to land and save before their
 # workers are killed (a second signal kills them at once).
-RAY_LANDING_GRACE_S = 20.0
+RAY_LANDING_GRACE_S = 60.0
 _SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None),
                              getattr(signal, "SIGHUP", None)) if s is not None)
 
@@ -140,9 +140,19 @@ def run_episode(task: dict) -> dict:
 
 
 def _ray_episode(task: dict) -> dict:
+    """One episode in a Ray worker, under a signal guard as ``mononav run``: a cancel or a signal
+    (SIGINT / SIGTERM) ends its flight the safe way, and the landing is shielded from the next one."""
     import ray
 
-    row = run_episode(task)
+    from ..signals import SignalGuard
+
+    global _local_signals
+    with SignalGuard() as guard:
+        _local_signals = guard
+        try:
+            row = run_episode(task)
+        finally:
+            _local_signals = None
     row["node"] = ray.get_runtime_context().get_node_id()
     return row
 
@@ -688,13 +698,17 @@ def _run_on_ray(ray, tasks: list[dict], record) -> None:
 
 
 def _land_in_flight(ray, pending: dict, record) -> None:
-    """Interrupted: each running episode gets a KeyboardInterrupt in its worker (``ray.cancel``
-    without force), which its loop ends the safe way (hover, land, save); those that finish within
+    """Interrupted: each running episode is ended the safe way (hover, land, save) by its loop:
+    ``ray.cancel`` without force raises KeyboardInterrupt (RunInterrupted, under the worker's
+    signal guard) in its worker at the next Python instruction. Episodes that finish within
     ``RAY_LANDING_GRACE_S`` and are real results are still recorded; the rest are then killed. A
-    second signal kills them at once."""
+    second signal kills them at once. Limit: a plugin blocked inside one call (a hung sleep or
+    socket read) is not interrupted by the cancel and is killed after the grace period."""
     if not pending:
         return
     refs = list(pending)
+    print(f"mononav: landing the {len(refs)} episode(s) in flight (at most {RAY_LANDING_GRACE_S:g} s; signal again "
+          "to stop them at once)", file=sys.stderr)
     for ref in refs:
         with _suppress_any():
             ray.cancel(ref, force=False)
