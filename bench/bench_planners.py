@@ -2,6 +2,7 @@
 
     python bench/bench_planners.py                 # 3e4, 1e5, 1e6 occupied voxels
     python bench/bench_planners.py --sizes 30000 100000 --repeats 20
+    python bench/bench_planners.py --route-only --route-repeats 40   # the route rows alone
 
 Scene (the same at every map size, so the figures vary with the map size alone): the occupancy
 backend (plugins/maps) built directly from occupied cells shaped like a fused TSDF hallway (two
@@ -142,13 +143,73 @@ def route_replans(m, state, goal, repeats: int):
     return np.array(new), np.array(old), same, guidance
 
 
+def route_rows(m, state, hp, route_repeats: int):
+    """Route alone (cached, full scan) and horizon + route (cached, full scan), interleaved."""
+    goal = state.position_m + np.array([6.0, 0.5, 0.0])
+
+    def route_of(scan: bool):
+        return plan_route(m, state.position_m[:2], goal[:2], 0.4, 0.2, hp.route_cell_m, hp.route_margin_m,
+                          hp.route_max_cells, hp.unseen_penalty_m, state.position_m[None, :2], hp.body_radius_m,
+                          full_scan=scan)
+
+    t_route, t_scan, route, route_same = [], [], None, True
+    for _ in range(route_repeats):  # interleaved: the load on the machine hits both alike
+        t0 = time.process_time()
+        route = route_of(False)
+        t_route.append(time.process_time() - t0)
+        t0 = time.process_time()
+        scanned = route_of(True)
+        t_scan.append(time.process_time() - t0)
+        route_same &= same_route(route, scanned)
+    far_goal = state.position_m + np.array([9.0, 0.5, 0.0])  # past the observed hallway: the route leads
+    r_new, r_old, plans_same, r_guidance = route_replans(m, state, far_goal, route_repeats)
+    line = (f"    route alone {np.median(t_route) * 1e3:8.1f} ms CPU ({'length %.1f m' % route.length_m if route is not None else 'no route'});"
+            f" full scan {np.median(t_scan) * 1e3:8.1f} ms: x{np.median(t_scan) / np.median(t_route):.1f};"
+            f" same route: {'yes' if route_same else 'NO'}\n"
+            f"    horizon + route (goal 9 m ahead, guided by {r_guidance}, {len(r_new)} replans, CPU):"
+            f" {np.median(r_new) * 1e3:.1f} ms median, {np.percentile(r_new, 95) * 1e3:.1f} ms p95;"
+            f" full scan {np.median(r_old) * 1e3:.1f} / {np.percentile(r_old, 95) * 1e3:.1f} ms"
+            f" (x{np.median(r_old) / np.median(r_new):.2f} / x{np.percentile(r_old, 95) / np.percentile(r_new, 95):.2f});"
+            f" same plans: {'yes' if plans_same else 'NO'}")
+    figures = (np.median(t_route), np.median(t_scan), np.median(r_new), np.percentile(r_new, 95),
+               np.median(r_old), np.percentile(r_old, 95))
+    return line, figures, route
+
+
+def print_route_growth(first, last) -> None:
+    """``first``, ``last``: (size, route, scan, new median, new p95, old median, old p95)."""
+    print(f"route alone, growth {first[0]} -> {last[0]} voxels: x{last[1] / first[1]:.2f} (full scan x{last[2] / first[2]:.2f})")
+    print(f"default planner with its route, growth {first[0]} -> {last[0]} voxels (CPU, goal <= 1.3):"
+          f" median x{last[3] / first[3]:.2f}, p95 x{last[4] / first[4]:.2f};"
+          f" with the full scan: median x{last[5] / first[5]:.2f}, p95 x{last[6] / first[6]:.2f}")
+
+
+def route_only(args) -> None:
+    rows = []
+    for n in args.sizes:
+        m, build_s, scene_n = build_map(n)
+        state = state_at(1.0, 0.0, 0.4)
+        t0 = time.perf_counter()
+        m.clearance(state.position_m[None])  # the map's first query, apart
+        first_s = time.perf_counter() - t0
+        line, figures, _ = route_rows(m, state, HorizonParams(), args.route_repeats)
+        print(f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {scene_n} in the scene):\n{line}")
+        rows.append((n, *figures))
+    if len(rows) > 1:
+        print_route_growth(rows[0], rows[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[30_000, 100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=50, help="primitive replans per size")
     parser.add_argument("--rrt-repeats", type=int, default=3)
-    parser.add_argument("--route-repeats", type=int, default=20, help="horizon + route replans per size (each side)")
+    parser.add_argument("--route-repeats", type=int, default=20, help="route and horizon + route replans per size (each side)")
+    parser.add_argument("--route-only", action="store_true", help="only the route rows (cached vs full scan)")
     args = parser.parse_args()
+    if args.route_only:
+        route_only(args)
+        return
 
     primitives = MotionPrimitivePlanner(PrimitivesParams(preset="paper-comparison"), Context())
     exact = MotionPrimitivePlanner(PrimitivesParams(preset="paper-comparison", collision_check="exact"), Context())
@@ -200,24 +261,7 @@ def main() -> None:
             result = planner.plan(state, goal, m)
             times.append(time.perf_counter() - t0)
         horizon = (np.median(times), result)
-        hp = HorizonParams()
-
-        def route_of(scan: bool):
-            return plan_route(m, state.position_m[:2], goal[:2], 0.4, 0.2, hp.route_cell_m, hp.route_margin_m,
-                              hp.route_max_cells, hp.unseen_penalty_m, state.position_m[None, :2], hp.body_radius_m,
-                              full_scan=scan)
-
-        t_route, t_scan, route, route_same = [], [], None, True
-        for _ in range(max(3, args.repeats // 5)):  # interleaved: the load on the machine hits both alike
-            t0 = time.process_time()
-            route = route_of(False)
-            t_route.append(time.process_time() - t0)
-            t0 = time.process_time()
-            scanned = route_of(True)
-            t_scan.append(time.process_time() - t0)
-            route_same &= same_route(route, scanned)
-        far_goal = state.position_m + np.array([9.0, 0.5, 0.0])  # past the observed hallway: the route leads
-        r_new, r_old, plans_same, r_guidance = route_replans(m, state, far_goal, args.route_repeats)
+        route_line, route_figures, route = route_rows(m, state, HorizonParams(), args.route_repeats)
 
         def describe(result):
             if isinstance(result, Plan):
@@ -227,8 +271,7 @@ def main() -> None:
             return f"Stop: {result.reason}"
 
         rows.append((n, np.median(t_prim), np.percentile(t_prim, 90), np.median(t_exact), np.median(t_base),
-                     np.median(rrt_times), np.median(connect_times), horizon[0], np.median(t_route), np.median(t_scan),
-                     np.median(r_new), np.percentile(r_new, 95), np.median(r_old), np.percentile(r_old, 95)))
+                     np.median(rrt_times), np.median(connect_times), horizon[0], *route_figures))
         print(
             f"{n:>9d} voxels (built {build_s:5.1f} s, first query {first_s * 1e3:7.1f} ms, {len(occupied)} occupied,"
             f" {scene_n} in the scene):\n"
@@ -242,23 +285,14 @@ def main() -> None:
             f"    RRTstar     {np.median(rrt_times) * 1e3:8.1f} ms   ({int(np.median(rrt_checks))} state checks, stopped by {'/'.join(sorted(stops))})\n"
             f"    RRTConnect  {np.median(connect_times) * 1e3:8.1f} ms\n"
             f"    horizon     {horizon[0] * 1e3:8.1f} ms   ({describe(horizon[1])})\n"
-            f"    route alone {np.median(t_route) * 1e3:8.1f} ms CPU ({'length %.1f m' % route.length_m if route is not None else 'no route'});"
-            f" full scan {np.median(t_scan) * 1e3:8.1f} ms: x{np.median(t_scan) / np.median(t_route):.1f};"
-            f" same route: {'yes' if route_same else 'NO'}\n"
-            f"    horizon + route (goal 9 m ahead, guided by {r_guidance}, {len(r_new)} replans, CPU):"
-            f" {np.median(r_new) * 1e3:.1f} ms median, {np.percentile(r_new, 95) * 1e3:.1f} ms p95;"
-            f" full scan {np.median(r_old) * 1e3:.1f} / {np.percentile(r_old, 95) * 1e3:.1f} ms"
-            f" (x{np.median(r_old) / np.median(r_new):.2f} / x{np.percentile(r_old, 95) / np.percentile(r_new, 95):.2f});"
-            f" same plans: {'yes' if plans_same else 'NO'}"
+            f"{route_line}"
         )
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
         print(f"growth {first[0]} -> {last[0]} voxels: primitives x{last[1] / first[1]:.2f}, exhaustive x{last[4] / first[4]:.1f},"
               f" RRTstar x{last[5] / first[5]:.2f}, RRTConnect x{last[6] / first[6]:.2f}, horizon x{last[7] / first[7]:.2f},"
               f" route x{last[8] / first[8]:.2f} (full scan x{last[9] / first[9]:.2f})")
-        print(f"default planner with its route, growth {first[0]} -> {last[0]} voxels (CPU, goal <= 1.3):"
-              f" median x{last[10] / first[10]:.2f}, p95 x{last[11] / first[11]:.2f};"
-              f" with the full scan: median x{last[12] / first[12]:.2f}, p95 x{last[13] / first[13]:.2f}")
+        print_route_growth((first[0], *first[8:]), (last[0], *last[8:]))
     print("per replan against the paper's single-step selection (primitives): "
           + ", ".join(f"{r[0]}: horizon {r[7] / r[1]:.0f}x, horizon + route {(r[7] + r[8]) / r[1]:.0f}x" for r in rows))
     worst = max(r[1] for r in rows)
