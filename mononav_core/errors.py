@@ -49,13 +49,24 @@ def plugin_call(kind: str, name: str, frame: Optional[int] = None, what: str = "
 
     ``kind``: depth | map | planner | vehicle | recovery | hook; ``what``: the call, for hooks
     (e.g. "mononav_step"). MonoNav errors pass unchanged; Ctrl-C and signals pass; a plugin's
-    ``sys.exit()`` is a failure like any other (the loop must still land and save)."""
+    ``sys.exit()`` is a failure like any other (the loop must still land and save), and so is a
+    KeyboardInterrupt the plugin raised itself while a SignalGuard turns real signals into
+    ``RunInterrupted`` (it is not the user's Ctrl-C)."""
     try:
         yield
     except MonoNavError:
         raise
-    except (KeyboardInterrupt, GeneratorExit):
+    except GeneratorExit:
         raise
+    except KeyboardInterrupt as exc:
+        from .signals import RunInterrupted, guard_active
+
+        if isinstance(exc, RunInterrupted) or not guard_active():
+            raise
+        where = f" on frame {frame}" if frame is not None else ""
+        doing = f" in {what}" if what else ""
+        raise PluginFailure(f"{kind} plugin {name!r}{doing} raised KeyboardInterrupt{where} (not a signal: "
+                            "no Ctrl-C was pressed)", kind=kind, name=name, frame=frame) from exc
     except BaseException as exc:  # SystemExit from a plugin included: never skip the safe ending
         doing = f" in {what}" if what else ""
         where = f" on frame {frame}" if frame is not None else ""

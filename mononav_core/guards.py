@@ -5,6 +5,8 @@
 - :class:`BlindFlightWatch`: stop when the views have shown (almost) no valid depth for K frames
   in a row, or no camera frame arrived for a while.
 - :class:`FrozenClockWatch`: stop when the vehicle clock does not advance over N applied setpoints.
+- :class:`EstimateWatch`: stop when the pose estimate freezes while motion is commanded, or jumps
+  farther than the vehicle can move (``run.estimate_watch``).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import numpy as np
 
 from .types import DepthImage, Setpoint
 
-__all__ = ["SetpointRejected", "validate_setpoint", "depth_quality", "BlindFlightWatch", "FrozenClockWatch"]
+__all__ = ["SetpointRejected", "validate_setpoint", "depth_quality", "BlindFlightWatch", "FrozenClockWatch",
+           "EstimateWatch"]
 
 
 class SetpointRejected(Exception):
@@ -131,3 +134,62 @@ class FrozenClockWatch:
         if self.stalled >= self.max_steps:
             return f"frozen clock: the vehicle clock stayed at {after_s:.3f} s over {self.stalled} setpoints"
         return None
+
+
+@dataclass
+class EstimateWatch:
+    """Watches the vehicle's pose estimate between observations (``run.estimate_watch``).
+
+    Frozen odometry: the estimated position and yaw have not changed for ``frozen_s`` of vehicle
+    time while every setpoint flown since commanded motion (speed >= ``moving_speed_m_s`` or a
+    yaw rate). Pose jump: the estimate moved farther between two observations than ``jump_m`` +
+    2 x ``max_speed_m_s`` x the time between them. ``observe`` returns a reason to stop, or None."""
+
+    frozen_s: Optional[float]
+    moving_speed_m_s: float
+    jump_m: Optional[float]
+    max_speed_m_s: float
+    frozen_stops: int = 0
+    pose_jumps: int = 0
+    longest_frozen_s: float = 0.0
+    largest_jump_m: float = 0.0
+    _last_pose: Optional[np.ndarray] = None
+    _last_s: Optional[float] = None
+    _still_since_s: Optional[float] = None  # when the estimate last changed while motion was commanded
+    _moving: bool = False  # every setpoint since the estimate last changed commanded motion
+
+    def commanded(self, setpoint: Setpoint) -> None:
+        """A setpoint was flown: a hold restarts the window; motion after a hold starts a new one."""
+        moving = math.hypot(setpoint.vx_m_s, setpoint.vy_m_s) >= self.moving_speed_m_s or abs(setpoint.yaw_rate_rad_s) > 1e-3
+        if moving != self._moving:
+            self._moving, self._still_since_s = moving, None
+
+    def observe(self, position_m, yaw_rad: float, now_s: float) -> Optional[str]:
+        pose = np.array([*np.asarray(position_m, dtype=float).reshape(3), float(yaw_rad)])
+        last, last_s = self._last_pose, self._last_s
+        self._last_pose, self._last_s = pose, now_s
+        if last is None or not np.all(np.isfinite(pose)):
+            return None
+        moved = float(np.linalg.norm(pose[:3] - last[:3]))
+        dt = max(0.0, now_s - last_s)
+        if self.jump_m is not None and moved > self.jump_m + 2.0 * self.max_speed_m_s * dt:
+            self.pose_jumps += 1
+            self.largest_jump_m = max(self.largest_jump_m, moved)
+            return (f"pose jump: the estimate moved {moved:.3g} m in {dt:.3f} s (limit {self.jump_m:g} m + "
+                    f"2 x {self.max_speed_m_s:g} m/s x {dt:.3f} s)")
+        if moved > 1e-9 or abs(pose[3] - last[3]) > 1e-9 or self._still_since_s is None:
+            self._still_since_s = now_s  # changed (or a new window): frozen from here at the earliest
+            return None
+        if not self._moving:
+            return None
+        still = now_s - self._still_since_s
+        self.longest_frozen_s = max(self.longest_frozen_s, still)
+        if self.frozen_s is not None and still >= self.frozen_s:
+            self.frozen_stops += 1
+            return (f"frozen odometry: the pose estimate has not changed for {still:.2f} s while motion "
+                    f"was commanded (limit {self.frozen_s:g} s)")
+        return None
+
+    def report(self) -> dict:
+        return {"frozen_odometry_stops": self.frozen_stops, "pose_jumps": self.pose_jumps,
+                "longest_frozen_s": round(self.longest_frozen_s, 3), "largest_jump_m": round(self.largest_jump_m, 4)}

@@ -14,7 +14,10 @@ What a user can rely on (issue 14):
 - Every other file is written to a temporary name and renamed, so it is complete or absent.
 - summary.json exists from the start (outcome ``running``), padded to reserve its blocks; if the
   disk is full at the end it is rewritten in place within that reservation. When even that is
-  impossible the run ends with one line naming the file.
+  impossible the run ends with one line naming the file. The recorder alone writes it: the
+  typed ``run.result`` once the flight is over (before the map, so a hung or killed save loses
+  nothing), and again with the artifacts.
+- ``output.keep`` (everything / summary+map / summary) removes what is not kept at the end.
 """
 
 from __future__ import annotations
@@ -180,7 +183,8 @@ class RunRecorder:
         except OSError as exc:
             raise RecorderError(f"{self.folder}: cannot write the run folder ({_why(exc)})") from None
         out = run.config.output
-        self.record_frames, self.record_views = out.record_frames, out.record_views
+        recorded = out.keep == "everything"  # output.keep drops the recording at the end: do not write it
+        self.record_frames, self.record_views = out.record_frames and recorded, out.record_views and recorded
         if self.record_frames or self.record_views:
             from .datasets.mononav import MonoNavWriter
 
@@ -226,46 +230,81 @@ class RunRecorder:
 
     @hookimpl(trylast=True)
     def mononav_run_end(self, run, summary):
-        for log in (self._steps, self._frames):
-            if log is not None:
-                log.close()
-                if log.error:
-                    self.errors.setdefault(log.path.name, log.error)
-        summary["run_dir"] = str(self.folder)
-        if self.errors:
-            summary["record_errors"] = dict(self.errors)
-        self._write_summary(summary)
-        artifacts, errors = {}, {}
-        out = run.config.output
-        map_ = run.components.map
-        if out.save_map:
-            try:
-                artifacts["map"] = str(map_.save(self.folder / "map"))
-            except Exception as exc:
-                errors["map"] = f"{type(exc).__name__}: {exc}"
-            try:
-                artifacts["ply"] = [str(p) for p in map_.export_ply(self.folder, "map")]
-            except Exception as exc:
-                errors["ply"] = f"{type(exc).__name__}: {exc}"
-            try:
-                exported = [str(p) for p in map_.export_formats(self.folder, "map")]
-                if exported:
-                    artifacts["map_formats"] = exported
-            except Exception as exc:
-                errors["map_formats"] = f"{type(exc).__name__}: {exc}"
-        if out.plot:
-            try:
-                from .plotting import plot_run_top_down
+        """Last of the run-end hooks: the typed summary (``run.result``) is written once the flight
+        is over, then the map and the picture (each abandoned after a deferred signal's grace
+        period), then the summary again with them; ``output.keep`` then removes what is not kept."""
+        result = run.result
+        with run.signals.critical():
+            for log in (self._steps, self._frames):
+                if log is not None:
+                    log.close()
+                    if log.error:
+                        self.errors.setdefault(log.path.name, log.error)
+            result.run_dir = str(self.folder)
+            result.record_errors = dict(self.errors) or None
+            self._write_summary(result.to_dict())  # safe before any artifact: a hung or killed save loses nothing
+        artifacts, errors = self._artifacts(run, result)
+        with run.signals.critical():
+            keep = run.config.output.keep
+            if keep != "everything":
+                removed = self._keep_only(keep)
+                if removed:
+                    artifacts["removed_by_keep"] = removed
+            result.artifacts, result.artifact_errors = artifacts, errors or None
+            result.record_errors = dict(self.errors) or None
+            self._write_summary(result.to_dict())
 
-                write_with_atomic(self.folder / "top_down.png",
-                                  lambda tmp: plot_run_top_down(tmp, run, summary, self.folder / "steps.csv"))
-                artifacts["top_down"] = str(self.folder / "top_down.png")
+    def _artifacts(self, run, result) -> tuple[dict, dict]:
+        """The map (backend file, PLY, other formats) and top_down.png, as ``output`` asks."""
+        from .signals import EndingEscalated
+
+        artifacts, errors = {}, {}
+        out, map_ = run.config.output, run.components.map
+        jobs = []
+        if out.save_map and out.keep != "summary":
+            jobs += [("map", lambda: str(map_.save(self.folder / "map"))),
+                     ("ply", lambda: [str(p) for p in map_.export_ply(self.folder, "map")]),
+                     ("map_formats", lambda: [str(p) for p in map_.export_formats(self.folder, "map")] or None)]
+        if out.plot and out.keep == "everything":
+            jobs.append(("top_down", lambda: self._plot(run, result)))
+        for name, job in jobs:
+            try:
+                with run.signals.abandonable():
+                    value = job()
+                if value is not None:
+                    artifacts[name] = value
+            except EndingEscalated as exc:
+                errors[name] = f"abandoned after {exc.signal_name} and the {exc.grace_s:g} s grace period"
             except Exception as exc:
-                errors["top_down"] = f"{type(exc).__name__}: {exc}"
-        summary["artifacts"] = artifacts
-        if errors:
-            summary["artifact_errors"] = errors
-        self._write_summary(summary)
+                errors[name] = f"{type(exc).__name__}: {exc}"
+        return artifacts, errors
+
+    def _plot(self, run, result) -> str:
+        from .plotting import plot_run_top_down
+
+        write_with_atomic(self.folder / "top_down.png",
+                          lambda tmp: plot_run_top_down(tmp, run, result, self.folder / "steps.csv"))
+        return str(self.folder / "top_down.png")
+
+    def _keep_only(self, keep: str) -> list[str]:
+        """``output.keep``: remove the step / frame logs and the recording (``summary+map``), and
+        the map files too (``summary``); summary.json and config.yaml always stay."""
+        targets = [self.folder / n for n in ("steps.csv", "frames.csv", "top_down.png", "recording")]
+        if keep == "summary":
+            targets.extend(self.folder.glob("map*"))
+        removed = []
+        for path in targets:
+            try:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                elif path.exists() or path.is_symlink():
+                    path.unlink()
+                else:
+                    continue
+                removed.append(path.name)
+            except OSError as exc:
+                self.errors.setdefault("keep", f"{path.name}: cannot remove ({_why(exc)})")
+        return sorted(removed)
 
     # -- summary.json ----------------------------------------------------------------------------
     def _reserve_summary(self) -> None:

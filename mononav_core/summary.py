@@ -1,14 +1,17 @@
 """The typed result of one episode: :class:`RunSummary`, written as ``summary.json``.
 
-The loop builds a ``RunSummary``; ``to_dict()`` gives the JSON mapping that the
-``mononav_run_end`` hook receives (hooks may add keys to that mapping) and the recorder writes.
-Every key of the mapping is a field here, so a reader of ``summary.json`` can rely on them.
+The loop builds a ``RunSummary`` (:mod:`mononav_core.episode.summary_builder`); ``to_dict()``
+gives the JSON mapping that the ``mononav_run_end`` hook receives and the recorder writes, once,
+at the end. Every key of the mapping is a field here, so a reader of ``summary.json`` can rely on
+them. Hook plugins extend it through one declared field, ``extras``, keyed by plugin name: a key a
+hook adds to the mapping it receives is kept under ``extras[<its plugin name>]`` (or it writes
+``summary["extras"][name]`` itself). Optional fields (``OPTIONAL``) appear only when set.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from enum import Enum
 from typing import Any, Optional
 
@@ -17,7 +20,7 @@ import numpy as np
 from .outcomes import Outcome
 from .types import StopCode
 
-__all__ = ["RunSummary", "Landing", "rounded", "vector"]
+__all__ = ["RunSummary", "Landing", "JSON", "OPTIONAL", "rounded", "vector", "read_summary_key"]
 
 
 @dataclass
@@ -27,6 +30,9 @@ class Landing:
     hovered: bool = False
     landed: bool = False
     error: Optional[str] = None
+
+
+JSON = Any  # a JSON value: None, bool, int, float, str, list of JSON, dict of str -> JSON
 
 
 @dataclass
@@ -67,17 +73,37 @@ class RunSummary:
     landing: Landing = field(default_factory=Landing)
     map: dict = field(default_factory=dict)
     collision_monitor: dict = field(default_factory=dict)  # on/off, interventions by zone and source (collision_monitor.py)
-    extra: dict = field(default_factory=dict)  # optional keys (ground_truth_error, hook_errors, ...)
+    ending: dict = field(default_factory=dict)  # the ending's vehicle calls [{call, ok, wall_s, error?}], motors_off
+    estimate_watch: dict = field(default_factory=dict)  # frozen-odometry and pose-jump watchdogs (guards.py)
+    provenance: dict = field(default_factory=dict)  # version, commit, date, command line, config hash
+    extras: dict[str, JSON] = field(default_factory=dict)  # hook plugins' additions, keyed by plugin name
+    # Optional (absent from the mapping while None):
+    episode_outcome: Optional[dict] = None  # {outcome, reason} before a failed landing turned it into an error
+    warm_start_cut_at_replan: Optional[int] = None
+    ground_truth_error: Optional[str] = None
+    pipelined_depth: Optional[dict] = None  # the depth worker's report (run.pipelined_depth)
+    hook_errors: Optional[list] = None  # hooks that failed (or were abandoned) at run end
+    run_dir: Optional[str] = None  # the recorder's: its folder, what it could not record, what it wrote
+    record_errors: Optional[dict] = None
+    artifacts: Optional[dict] = None
+    artifact_errors: Optional[dict] = None
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``summary.json`` mapping: enums as their values, ``extra`` merged at the top level."""
+        """The ``summary.json`` mapping: enums as their values, optional fields only when set."""
         out = {}
         for key, value in asdict(self).items():
-            if key == "extra":
+            if key in OPTIONAL and value is None:
                 continue
             out[key] = value.value if isinstance(value, Enum) else value
-        out.update(self.extra)
         return out
+
+    @classmethod
+    def field_names(cls) -> frozenset:
+        return frozenset(f.name for f in fields(cls))
+
+
+OPTIONAL = frozenset({"episode_outcome", "warm_start_cut_at_replan", "ground_truth_error", "pipelined_depth",
+                      "hook_errors", "run_dir", "record_errors", "artifacts", "artifact_errors"})
 
 
 def rounded(v, nd: int = 4) -> Optional[float]:
@@ -90,3 +116,17 @@ def rounded(v, nd: int = 4) -> Optional[float]:
 
 def vector(v) -> Optional[list]:
     return None if v is None else [round(float(x), 4) for x in np.asarray(v).reshape(-1)]
+
+
+# Keys renamed since older run folders were written: new name -> old names (read_summary_key).
+RENAMED_KEYS = {"min_true_clearance_m": ("min_clearance_m",)}
+
+
+def read_summary_key(summary: dict, key: str, default=None):
+    """``summary[key]``, or the value under the key's older name in an older summary.json."""
+    if key in summary:
+        return summary[key]
+    for old in RENAMED_KEYS.get(key, ()):
+        if old in summary:
+            return summary[old]
+    return default

@@ -41,7 +41,9 @@ def test_goal_reached_and_summary_is_consistent(tmp_path, registry):
     assert set(summary["timings_ms"]) >= {"retarget_ms", "depth_ms", "integrate_ms", "plan_ms"}
     assert summary["map"]["occupied_cells"] > 0
     # Every hook fired as often as the loop did its work.
-    events = summary["toy_hook_events"]
+    # A hook's additions are kept under the summary's declared field, keyed by its plugin name.
+    events = summary["extras"]["toy-counter"]["toy_hook_events"]
+    assert "toy_hook_events" not in summary
     # Steps are the flown setpoints plus the safe ending's hover and land records.
     assert events == {"run_start": 1, "frame": summary["frames"], "plan": summary["replans"], "step": summary["steps"] + 2}
     assert summary["landing"] == {"hovered": True, "landed": True, "error": None}

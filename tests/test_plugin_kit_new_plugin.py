@@ -59,7 +59,7 @@ def test_generated_plugins_are_discovered_and_fly(generated, tmp_path):
     assert res.returncode == 0, res.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["replans"] >= 1 and summary["collisions"] == 0
-    counts = summary["mononav_kit_hooks_counts"]
+    counts = summary["extras"]["kit-hooks"]["mononav_kit_hooks_counts"]
     with open(out / "steps.csv") as f:
         steps_logged = sum(1 for _ in f) - 1  # every flown setpoint, the final hover and landing included
     assert counts["steps"] == steps_logged and counts["frames"] == summary["frames"]

@@ -1,0 +1,51 @@
+"""Where a run came from, for its summary: MonoNav version, git commit (when MonoNav runs from a
+checkout), date, command line and a hash of the resolved config (``summary.provenance``)."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import functools
+import hashlib
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Optional
+
+__all__ = ["provenance", "config_hash", "git_commit"]
+
+
+def config_hash(config) -> str:
+    """sha256 of the resolved config as the run folder's config.yaml holds it."""
+    return "sha256:" + hashlib.sha256(config.to_yaml().encode("utf-8")).hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> Optional[str]:
+    """The commit of the checkout MonoNav is imported from (``+dirty`` with local changes to
+    tracked files), or None when it is not a git checkout (an installed wheel) or git is missing."""
+    root = Path(__file__).resolve().parents[2]
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+
+
+def provenance(config, argv: Optional[list] = None) -> dict:
+    from .. import __version__
+
+    argv = sys.argv if argv is None else argv
+    return {
+        "mononav_version": __version__,
+        "git_commit": git_commit(),
+        "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "command_line": shlex.join([Path(argv[0]).name if argv else "python", *argv[1:]]) if argv else None,
+        "config_sha256": config_hash(config),
+    }

@@ -1,0 +1,154 @@
+"""The recovery policy: which recovery flies after a planner or collision-monitor stop.
+
+Inputs are explicit: the ``run:`` settings, the components (map, planner, recoveries, names),
+the stage timer, the vehicle clock and a callback that announces an accepted recovery plan (the
+loop fires ``mononav_plan_computed`` with it). One rule holds for every recovery, whoever wrote
+it: its path, densified, never comes closer to an occupied cell than min(the planner's required
+clearance, the clearance where it starts).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..errors import PluginFailure, plugin_call
+from ..interfaces import RecoveryRequest
+from ..outcomes import Outcome
+from ..summary import rounded
+from ..types import Plan, Stop, StopCode, VehicleState
+from .records import EpisodeEnd
+from .timer import StageTimer
+
+__all__ = ["BlockedSpell", "RecoveryPolicy", "densified", "path_keeps_clearance"]
+
+
+def densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """The polyline through ``points`` sampled at most ``spacing_m`` apart (a sparse path must not
+    step over a wall between its vertices)."""
+    if len(points) < 2 or spacing_m <= 0:
+        return points
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
+        t = np.arange(1, n + 1)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+def path_keeps_clearance(components, plan, floor_m: Optional[float] = None) -> bool:
+    """Whether every point of ``plan.path_world_m`` keeps ``floor_m`` (default: the planner's
+    required clearance) from the map's occupied cells (a Stop, or a plan without a path: True)."""
+    if not isinstance(plan, Plan):
+        return True
+    points = densified(np.asarray(plan.path_world_m, dtype=float).reshape(-1, 3),
+                       0.5 * float(components.map.voxel_size_m))
+    if not len(points):
+        return True
+    need = float(components.planner.required_clearance_m) if floor_m is None else floor_m
+    with plugin_call("map", components.names.get("map", "map")):
+        clearance = np.asarray(components.map.clearance(points), dtype=float)
+    return bool(np.all(clearance >= need - 1e-9))
+
+
+@dataclass
+class BlockedSpell:
+    """Recoveries tried since the planner last got the vehicle moving."""
+
+    origin_world_m: np.ndarray
+    goal_distance_m: Optional[float] = None  # distance to the goal where the spell began
+    attempts: dict = field(default_factory=dict)
+    tried: list = field(default_factory=list)
+    monitor_replanned: bool = False  # a collision-monitor stop of this spell already got a fresh plan
+
+
+class RecoveryPolicy:
+    """Blocked spells and the recoveries flown in them (``counts``, ``log`` go to the summary)."""
+
+    def __init__(self, settings, components, timer: StageTimer, clock: Callable[[], float],
+                 announce: Callable[[VehicleState, Plan], None]):
+        self.settings, self.components, self.timer = settings, components, timer
+        self.clock, self.announce = clock, announce
+        self.spell: Optional[BlockedSpell] = None
+        self.counts: dict[str, int] = {}
+        self.log: list[dict] = []
+
+    @property
+    def last_tried(self) -> str:
+        """The recovery flown last in this spell ("?" when none)."""
+        return self.spell.tried[-1] if self.spell is not None and self.spell.tried else "?"
+
+    def begin_spell(self, state: VehicleState, goal_world_m) -> BlockedSpell:
+        if self.spell is None:
+            goal_distance = None if goal_world_m is None else float(np.linalg.norm(state.position_m - goal_world_m))
+            self.spell = BlockedSpell(np.array(state.position_m, dtype=float), goal_distance)
+        return self.spell
+
+    def end_spell_if_moved(self, state: VehicleState, goal_world_m) -> None:
+        """A blocked spell ends once planner plans have made progress: with a goal, the vehicle is
+        ``recovery_reset_distance_m`` closer to it than where the spell began (wandering toward
+        frontiers and back, as in a dead end, does not reset the recoveries' attempts); without
+        one, that far from where the spell began."""
+        spell = self.spell
+        if spell is None:
+            return
+        reset = self.settings.recovery_reset_distance_m
+        if spell.goal_distance_m is not None and goal_world_m is not None:
+            progressed = spell.goal_distance_m - float(np.linalg.norm(state.position_m - goal_world_m)) >= reset
+        else:
+            progressed = float(np.linalg.norm(state.position_m - spell.origin_world_m)) >= reset
+        if progressed:
+            self.spell = None
+
+    def recover(self, stop: Stop, state: VehicleState, goal_world_m, flown_path_world_m: np.ndarray) -> Plan:
+        """A recovery's plan after ``stop``, or :class:`EpisodeEnd` (none configured, none helps,
+        or the run's limit of recoveries reached)."""
+        who = "monitor stop" if stop.code is StopCode.COLLISION_MONITOR else "planner stop"
+        if not self.components.recoveries:
+            raise EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}", stop.code)
+        spell = self.begin_spell(state, goal_world_m)
+        total = sum(self.counts.values())
+        if total < self.settings.max_recoveries:
+            for name, recovery in self.components.recoveries:
+                plan = self._attempt(name, recovery, stop, state, goal_world_m, flown_path_world_m, spell)
+                if plan is not None:
+                    return plan
+        tried = ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)) or "none applied"
+        limit = self.settings.max_recoveries
+        capped = f" (limit of {limit} recoveries per run reached)" if total >= limit else ""
+        raise EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}; recoveries tried: {tried}{capped}",
+                         StopCode.RECOVERIES_EXHAUSTED)
+
+    def _attempt(self, name, recovery, stop, state, goal_world_m, flown, spell) -> Optional[Plan]:
+        """One recovery's answer, held to the path rule; None when it does not apply or is refused."""
+        components = self.components
+        request = RecoveryRequest(
+            state=state, goal_world_m=goal_world_m, map=components.map, stop=stop,
+            flown_path_world_m=flown, attempt=spell.attempts.get(name, 0), tried=tuple(spell.tried),
+            min_clearance_m=float(components.planner.required_clearance_m),
+        )
+        t0 = time.perf_counter()
+        with plugin_call("recovery", name):
+            plan = recovery.attempt(request)
+        self.timer.add({"recovery_ms": (time.perf_counter() - t0) * 1e3})
+        if plan is None:
+            return None
+        if not isinstance(plan, Plan) or not plan.setpoints:
+            raise PluginFailure(f"recovery plugin {name!r} returned {type(plan).__name__}; expected a Plan with setpoints or None")
+        with plugin_call("map", components.names.get("map", "map")):
+            here = float(np.asarray(components.map.clearance(np.asarray(state.position_m, float)[None, :]))[0])
+        floor = min(float(components.planner.required_clearance_m), here)
+        if not path_keeps_clearance(components, plan, floor):
+            self.log.append({"recovery": name, "stop_code": stop.code.value, "rejected":
+                             f"its path comes closer than {floor:.3f} m to an occupied cell",
+                             "time_s": rounded(self.clock())})
+            return None
+        spell.attempts[name] = spell.attempts.get(name, 0) + 1
+        spell.tried.append(name)
+        self.counts[name] = self.counts.get(name, 0) + 1
+        self.log.append({"recovery": name, "stop_code": stop.code.value, "time_s": rounded(self.clock())})
+        self.announce(state, plan)
+        return plan
