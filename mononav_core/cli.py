@@ -105,7 +105,7 @@ def _cmd_run(args) -> int:
         except MemoryError:
             print("mononav: error: out of memory while preparing the run (lower the config's sizes)", file=sys.stderr)
             return EXIT_RUN_ERROR
-    keys = ("outcome", "progress_to_goal", "collisions", "min_clearance_m", "distance_m", "frames", "replans", "sim_time_s", "wall_time_s")
+    keys = ("outcome", "progress_to_goal", "collisions", "min_true_clearance_m", "distance_m", "frames", "replans", "sim_time_s", "wall_time_s")
     print(" ".join(f"{k}={summary.get(k)}" for k in keys))
     from .collision_monitor import describe_report
 

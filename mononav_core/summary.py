@@ -46,7 +46,9 @@ class RunSummary:
     progress_to_goal_estimated: Optional[float] = None
     collisions: int = 0
     collision_point_world_m: Optional[list] = None
-    min_clearance_m: Optional[float] = None  # true clearance along the flown path (simulator)
+    # The measured true clearance (simulator ground truth: smallest distance of the body centre to the
+    # world along the flown path); older summaries call it min_clearance_m (read_summary_key reads both).
+    min_true_clearance_m: Optional[float] = None
     distance_m: Optional[float] = None
     distance_estimated_m: Optional[float] = None
     frames: int = 0

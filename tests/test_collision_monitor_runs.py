@@ -35,7 +35,7 @@ def test_a_planner_that_flies_into_walls_never_collides_with_the_monitor_on(tmp_
     summary, out = fly(tmp_path, monitor_registry, wall_episode(family, seed=3))
     assert summary["collisions"] == 0 and summary["outcome"] == "stopped", summary["reason"]
     assert summary["stop_code"] == "collision_monitor" and summary["reason"].startswith("monitor stop: collision monitor: stop zone")
-    assert summary["min_clearance_m"] > BODY_RADIUS_M + 0.05  # the sphere's centre: 5 cm and more from the surface
+    assert summary["min_true_clearance_m"] > BODY_RADIUS_M + 0.05  # the sphere's centre: 5 cm and more from the surface
     report = summary["collision_monitor"]
     assert report["enabled"] and report["stops"] >= 1 and report["checked"] > 10
     assert summary["landing"]["hovered"] and summary["landing"]["landed"]

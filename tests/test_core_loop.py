@@ -37,7 +37,7 @@ def test_goal_reached_and_summary_is_consistent(tmp_path, registry):
     assert summary["progress_to_goal"] == pytest.approx(expected, abs=1e-3)
     assert summary["distance_m"] == pytest.approx(np.linalg.norm(end - start), abs=0.02)
     assert summary["frames"] > 0 and summary["replans"] > 1 and summary["sim_time_s"] > 0
-    assert summary["min_clearance_m"] == pytest.approx(1.25, abs=1e-6)
+    assert summary["min_true_clearance_m"] == pytest.approx(1.25, abs=1e-6) and "min_clearance_m" not in summary
     assert set(summary["timings_ms"]) >= {"retarget_ms", "depth_ms", "integrate_ms", "plan_ms"}
     assert summary["map"]["occupied_cells"] > 0
     # Every hook fired as often as the loop did its work.

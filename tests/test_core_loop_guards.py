@@ -361,7 +361,7 @@ def test_warm_start_plans_must_clear_what_is_already_mapped(tmp_path, registry):
                        run={"warm_start_plans": 3, "goal_m": [5, 0, 0.5], "collision_monitor": "off"})
     assert summary["outcome"] == "stopped" and summary["collisions"] == 0
     assert summary["warm_start_cut_at_replan"] == 1  # the second straight plan was refused, the planner stopped
-    assert summary["min_clearance_m"] >= 0.3 - 0.06
+    assert summary["min_true_clearance_m"] >= 0.3 - 0.06
 
 
 class Lunge(Recovery):

@@ -75,7 +75,7 @@ def build_summary(ended: Ended, landing: Landing, figures: EpisodeFigures, confi
                                            if goal is not None and start_est is not None else None),
         collisions=1 if ended.outcome is Outcome.COLLISION else 0,
         collision_point_world_m=vector(coll_point),
-        min_clearance_m=rounded(gt.get("min_clearance_m")),
+        min_true_clearance_m=rounded(gt.get("min_true_clearance_m", gt.get("min_clearance_m"))),  # the vehicle's key
         distance_m=rounded(gt.get("true_distance_m", _path_length(true) if true is not None else _path_length(est))),
         distance_estimated_m=rounded(_path_length(est)),
         frames=pipeline.frames, views_per_frame=len(pipeline.retargeter.tables),
