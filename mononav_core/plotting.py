@@ -19,6 +19,8 @@ import numpy as np
 
 from .summary import read_summary_key
 
+from .summary import read_summary_key
+
 __all__ = ["draw_top_down", "plot_top_down", "top_down_figure", "plot_run_top_down", "run_top_down_figure", "run_picture",
            "world_outline_segments", "draw_candidates_inset", "fit_extent", "plot_bench_report", "bench_report_figure"]
 
@@ -282,7 +284,7 @@ def run_picture(run, result, steps_csv: Optional[Path] = None) -> dict:
                f"{summary['sim_time_s']:.1f} s" if isinstance(summary.get("sim_time_s"), (int, float)) else None,
                f"{summary.get('replans')} replans" if summary.get("replans") is not None else None,
                f"{len(summary.get('recovery_log') or [])} recoveries",
-               f"min clearance {summary['min_clearance_m']:.2f} m" if isinstance(summary.get("min_clearance_m"), (int, float)) else None]
+               f"min true clearance {clearance:.2f} m" if isinstance(clearance := read_summary_key(summary, "min_true_clearance_m"), (int, float)) else None]
     title = "\n".join(textwrap.wrap(head, 110)[:3]) + "\n" + ", ".join(f for f in figures if f)
     return dict(occupied_world_m=run.components.map.occupied_points(), paths=paths, start_world_m=start,
                 goal_world_m=run.goal_world_m, title=title,

@@ -21,6 +21,7 @@ import numpy as np
 from ..atomic import write_text_atomic, write_with_atomic
 from ..errors import InputError
 from ..summary import read_summary_key
+from ..summary import read_summary_key
 from .execute import EPISODES_FILE, MANIFEST_FILE, BenchWriteError, read_manifest, read_rows, row_key, why
 from .stats import bootstrap_mean_ci, wilson
 
@@ -61,7 +62,8 @@ def group_stats(rows: list[dict], seed: int = 0) -> dict:
     progress = [p for p in progress if p is not None]
     lo, hi = bootstrap_mean_ci(progress, seed=seed)
     out["progress"] = {"mean": float(np.mean(progress)) if progress else None, "ci95": [lo, hi], "n": len(progress)}
-    clearance = [c for c in (_summary(r).get("min_clearance_m") for r in rows) if c is not None]
+    # the measured true clearance; episodes.jsonl files written before the rename call it min_clearance_m
+    clearance = [c for c in (read_summary_key(_summary(r), "min_true_clearance_m") for r in rows) if c is not None]
     out["clearance_m"] = {"mean": float(np.mean(clearance)) if clearance else None,
                           "min": float(np.min(clearance)) if clearance else None}
     # Per episode: its median plan time where the loop reports it, else its mean plan time.

@@ -144,7 +144,7 @@ def test_default_episode_summary_is_the_same_with_every_pixel_cast():
     from mononav_core.runner import execute_run
 
     config = Path(__file__).resolve().parents[3] / "configs" / "default.yaml"
-    keys = ("outcome", "reason", "progress_to_goal", "min_clearance_m", "final_world_m", "distance_m", "steps", "frames")
+    keys = ("outcome", "reason", "progress_to_goal", "min_true_clearance_m", "final_world_m", "distance_m", "steps", "frames")
     summaries = []
     for block_px in (1, 4):
         registry = PluginRegistry()
