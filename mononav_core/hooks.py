@@ -56,7 +56,8 @@ class MonoNavHookSpec:
 
     @hookspec
     def mononav_run_end(self, run: "Run", summary: dict) -> None:
-        """The run ended; ``summary`` is the dict written to summary.json (hooks may add keys)."""
+        """The run ended; ``summary``: the summary so far (:class:`mononav_core.summary.RunSummary` as a
+        dict). Keys a hook adds are kept under ``extras[<its plugin name>]``; the recorder writes it last."""
 
     @hookspec
     def mononav_add_commands(self, subparsers: "CommandSet", registry: "PluginRegistry") -> None:
