@@ -1,0 +1,121 @@
+"""Suite-wide test configuration: which tests are ``slow``.
+
+``python -m pytest -n 2`` runs everything (README.md, .ci/run); ``-m "not slow"`` is the fast
+subset. A test is slow when it carries ``@pytest.mark.slow`` or when the rule below finds that
+it, a helper it calls or a fixture it takes (in its own file, a helper module it imports from,
+or a conftest.py beside it) flies an episode or starts a process: the loop entry points
+(``execute_run``, ``run_combination``, ``Run.execute``), a ``mononav`` subcommand that flies,
+reconstructs, replays, benchmarks, views, exports or trains (``main(["run", ...])``), a suite or
+a training run, or ``subprocess``. Those are what takes the suite's minutes; the rest are unit
+and contract tests. The rule reads the source (no import), once per file.
+"""
+
+from __future__ import annotations
+
+import ast
+from functools import lru_cache
+from pathlib import Path
+
+import pytest
+
+# Calls that fly an episode, run a suite or a training, or start a process.
+HEAVY_CALLS = frozenset({
+    "execute_run", "run_combination", "execute", "start_cli", "run_cli", "Popen", "run_suite", "run_episode",
+    "run_episodes", "record_training_data", "train_depth", "train", "reconstruct", "replay",
+})
+# mononav subcommands that fly, reconstruct, replay, benchmark, view, export or train.
+HEAVY_COMMANDS = frozenset({
+    "run", "reconstruct", "replay", "bench", "eval-depth", "record-training-data", "train-depth", "export", "view",
+})
+
+
+def _called(node: ast.AST) -> set[str]:
+    names: set[str] = set()
+    for n in ast.walk(node):
+        if not isinstance(n, ast.Call):
+            continue
+        f = n.func
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
+        if name is None:
+            continue
+        names.add(name)
+        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "subprocess":
+            names.add("Popen")
+        if name == "main" and n.args and isinstance(n.args[0], (ast.List, ast.Tuple)) and n.args[0].elts:
+            first = n.args[0].elts[0]
+            if isinstance(first, ast.Constant) and first.value in HEAVY_COMMANDS:
+                names.add("execute_run")
+    return names
+
+
+@lru_cache(maxsize=None)
+def _module(path: Path):
+    """(functions by name, {imported name: helper module path}) of a Python file."""
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (OSError, SyntaxError, UnicodeDecodeError):
+        return {}, {}
+    functions = {}
+    for n in ast.walk(tree):
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            functions.setdefault(n.name, n)
+    imported = {}
+    for n in tree.body:
+        if isinstance(n, ast.ImportFrom) and n.module and n.level == 0:
+            helper = path.parent / (n.module.replace(".", "/") + ".py")
+            if helper.is_file():
+                for alias in n.names:
+                    imported[alias.asname or alias.name] = helper
+    return functions, imported
+
+
+@lru_cache(maxsize=None)
+def _heavy(path: Path, name: str, depth: int = 0) -> bool:
+    if depth > 8:
+        return False
+    functions, imported = _module(path)
+    fn = functions.get(name)
+    if fn is None:
+        if name in imported:
+            return _heavy(imported[name], name, depth + 1)
+        conftest = path.parent / "conftest.py"
+        return conftest != path and conftest.is_file() and _heavy(conftest, name, depth + 1)
+    calls = _called(fn)
+    if calls & HEAVY_CALLS:
+        return True
+    candidates = (calls | {a.arg for a in fn.args.args}) - {name}
+    return any(_heavy(path, c, depth + 1) for c in candidates if c in functions or c in imported
+               or (path.parent / "conftest.py").is_file())
+
+
+# Heavy tests the rule does not see (measured at 1-4 CPU seconds each), by node id prefix.
+SLOW_TESTS = {
+    "tests/test_calibrate.py::test_radtan_calibration_recovers_the_camera": "ray-traces and calibrates 10 board views",
+    "tests/test_calibrate.py::test_fisheye_calibration_recovers_the_camera": "ray-traces and calibrates 8 board views",
+    "tests/test_calibrate.py::test_check_retargets_to_the_kinect_camera": "calibrates retargeted board views",
+    "tests/test_eval_depth.py::test_": "eval-depth over simulated frames",
+    "tests/test_inputs_read_only.py::test_every_command_leaves_its_inputs_untouched": "runs each command",
+    "tests/test_depth_envelope.py::test_a_phantom_the_exact_estimator_contradicts": "fuses a flight twice",
+    "tests/test_depth_envelope.py::test_switching_the_estimator_changes_the_carve": "fuses a flight per estimator",
+}
+
+
+def flies_or_spawns(item) -> bool:
+    path = getattr(item, "path", None)
+    fn = getattr(item, "function", None)
+    if path is None or fn is None or Path(path).suffix != ".py":
+        return False
+    return _heavy(Path(path), fn.__name__)
+
+
+def pytest_collection_modifyitems(config, items):
+    used = set()
+    for item in items:
+        listed = [prefix for prefix in SLOW_TESTS if item.nodeid.startswith(prefix)]
+        used.update(listed)
+        if item.get_closest_marker("slow") is None and (listed or flies_or_spawns(item)):
+            item.add_marker(pytest.mark.slow)
+    files = {item.nodeid.split("::")[0] for item in items}
+    stale = [p for p in SLOW_TESTS if p not in used and p.split("::")[0] in files]
+    if stale:
+        raise pytest.UsageError(f"conftest.py SLOW_TESTS: no collected test starts with {stale}; update the list")
