@@ -252,17 +252,24 @@ def replay(
         raise ValueError(f"mode must be incremental or final, got {mode!r}")
     output = Path(output)
     prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS, command="replay", pattern=None, inputs=inputs)
+    logged = {"steps": 0}
     try:
-        return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream)
+        return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged)
     except BaseException as exc:
-        # A failed replay leaves none of its outputs (and no empty folder it made) behind.
-        remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError):  # a full disk: nothing it wrote can be trusted
+            remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
             raise OutputWriteError(_write_error_line(output, exc)) from None
+        if logged["steps"] and isinstance(exc, PluginFailure):
+            # A plugin failed mid-replay: the steps before it stay in replay.csv (no replay.json,
+            # so nothing reads as a finished replay), and the line says where.
+            raise PluginFailure(f"{exc}; the {logged['steps']} step(s) before it are in {output / 'replay.csv'}",
+                                kind=exc.kind, name=exc.name, frame=exc.frame) from None
+        # Refused or failed before it planned: none of its outputs (and no folder it made) stay.
+        remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
         raise
 
 
-def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream) -> dict:
+def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged) -> dict:
     from tqdm import tqdm
 
     from ..assembly import build_components
@@ -336,6 +343,7 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
         return summary
     finally:
         if log is not None:
+            logged["steps"] = len(log.rows)
             log.close()
         components.close()
 
@@ -406,11 +414,8 @@ def run_replay(args) -> int:
     except (ConfigError, PluginFailure) as exc:
         raise _with_fix_hint(exc, config, args, run, dataset) from None
     finally:
-        if created:
-            from ..output_folders import remove_own_outputs
-
-            if not (output / "replay.json").exists():
-                remove_own_outputs(output, (), created)  # refused before it began: no empty folder left
+        if created and output.is_dir() and not any(output.iterdir()):
+            output.rmdir()  # refused before it began: no empty folder left
     print(f"steps={summary['steps']} plans={summary['plans']} stops={summary['stops']} mode={mode} "
           f"map={summary['map_source']} chosen={summary['chosen_counts']}")
     print(f"outputs: {output}")
