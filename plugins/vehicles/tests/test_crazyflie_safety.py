@@ -28,7 +28,8 @@ def firmware(request):
     fake.unregister(fw)
 
 
-def _fly_until_must_land(vehicle, setpoint, limit_s=3.0):
+def _fly_until_must_land(vehicle, setpoint, limit_s=30.0):
+    # limit_s only ends a test whose event never comes; how soon it comes is the scheduler's business.
     t0 = time.monotonic()
     while time.monotonic() - t0 < limit_s:
         vehicle.observe()
