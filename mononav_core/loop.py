@@ -29,18 +29,19 @@ from typing import Optional
 import numpy as np
 
 from .assembly import Components, build_components, check_compatibility
-from .collision_monitor import STOP, CollisionMonitor, MonitorDecision
+from .collision_monitor import CollisionMonitor, MonitorDecision
 from .config import RunConfig
 from .episode.ending import CallLog, Ended, after_landing, end_flight, ending_for
 from .episode.navigation import HOLD_STEP_S, LiveNavigation
 from .episode.provenance import provenance
-from .episode.records import EpisodeEnd, MonitorStop, StepRecord
+from .episode.records import EpisodeEnd, StepRecord
+from .episode.setpoints import monitored, validated
 from .episode.recovery import RecoveryPolicy, path_keeps_clearance
 from .episode.run_end import call_run_end_hooks
 from .episode.summary_builder import EpisodeFigures, build_summary
 from .episode.timer import StageTimer
 from .errors import ConfigError, PluginFailure, plugin_call
-from .guards import BlindFlightWatch, EstimateWatch, FrozenClockWatch, SetpointRejected, depth_quality, validate_setpoint
+from .guards import BlindFlightWatch, EstimateWatch, FrozenClockWatch, depth_quality
 from .outcomes import Outcome
 from .pipeline import FramePipeline
 from .pipelined_perception import DepthWorker
@@ -272,50 +273,18 @@ class Run:
             raise EpisodeEnd(Outcome.TIMEOUT, f"time limit of {settings.max_time_s} s reached", StopCode.TIMEOUT)
         return state
 
-    def _checked(self, setpoint: Setpoint, phase: str) -> Setpoint:
-        """The setpoint validated against the vehicle's limits (clamped and counted, or refused)."""
-        vehicle = self.components.vehicle
-        try:
-            setpoint, clamped = validate_setpoint(
-                setpoint, vehicle.setpoint_limits, clamp=self.config.run.setpoint_limits == "clamp",
-                check_limits=not vehicle.commands_ignored,
-            )
-        except SetpointRejected as exc:
-            who = "recovery" if phase == "recovery" else "planner"
-            name = self.components.names["planner"] if who == "planner" else self.recovery.last_tried
-            raise EpisodeEnd(Outcome.ERROR, f"{who} plugin {name!r} gave an unflyable setpoint: {exc}",
-                             StopCode.INVALID_SETPOINT) from None
-        self.setpoints_clamped += int(clamped)
-        return setpoint
-
-    def _monitored(self, setpoint: Setpoint, state: VehicleState) -> Optional[MonitorDecision]:
-        """The collision monitor's decision for ``setpoint`` (None: fly it as it is); raises
-        :class:`MonitorStop` when it stops it."""
-        vehicle = self.components.vehicle
-        t0 = time.perf_counter()
-        checked = self.monitor.check(setpoint, state, vehicle.clock_s(), self._map_clearance)
-        if checked.zone is not None and checked.zone != STOP:
-            # A slowed setpoint is slower and no longer than the limits allow (the monitor keeps
-            # duration / scale <= max_duration_s): validated again all the same.
-            try:
-                validate_setpoint(checked.setpoint, vehicle.setpoint_limits, clamp=False,
-                                  check_limits=not vehicle.commands_ignored)
-            except SetpointRejected as exc:
-                checked = self.monitor.refused(checked, str(exc), vehicle.clock_s())
-        self.timer.add({"monitor_ms": (time.perf_counter() - t0) * 1e3})
-        if checked.zone == STOP:
-            raise MonitorStop(checked)
-        return checked if checked.zone is not None else None
-
     def fly(self, setpoint: Setpoint, state: VehicleState, phase: str, noted: Optional[MonitorDecision] = None) -> None:
         """Validate, monitor and fly one setpoint; record it; end the episode on a collision or
         landing request. Raises :class:`MonitorStop` when the collision monitor stops it
         (nothing flown); ``noted``: a monitor decision to record on this step (the stop's hover)."""
         vehicle = self.components.vehicle
-        setpoint = self._checked(setpoint, phase)
+        who = "recovery" if phase == "recovery" else "planner"
+        name = self.recovery.last_tried if who == "recovery" else self.components.names["planner"]
+        setpoint, clamped = validated(setpoint, vehicle, self.config.run.setpoint_limits, who, name)
+        self.setpoints_clamped += int(clamped)
         decision = noted
         if phase != "hold" and self.monitor.active:
-            slowed = self._monitored(setpoint, state)
+            slowed = monitored(self.monitor, setpoint, state, vehicle, self._map_clearance, self.timer)
             if slowed is not None:
                 decision, setpoint = slowed, slowed.setpoint
         before = vehicle.clock_s()

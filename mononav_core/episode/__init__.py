@@ -4,6 +4,7 @@
 - :mod:`.timer`: the stage timer (mean and median milliseconds per stage);
 - :mod:`.recovery`: the recovery policy after a planner or monitor stop (blocked spells, the path rule);
 - :mod:`.navigation`: the live step cycle (plan, recover, fly, hover after a monitor stop);
+- :mod:`.setpoints`: the path of every setpoint: validation, then the collision monitor;
 - :mod:`.ending`: how an exception becomes an outcome, and the landing that cannot be skipped;
 - :mod:`.summary_builder`: the typed :class:`~mononav_core.summary.RunSummary` from the run's figures;
 - :mod:`.provenance`: version, commit, date, command line and config hash of the run;

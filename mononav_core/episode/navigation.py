@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections import deque
 from typing import TYPE_CHECKING, Optional
 
-import numpy as np
 
 from ..collision_monitor import MonitorDecision
 from ..outcomes import Outcome
