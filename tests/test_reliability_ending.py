@@ -236,3 +236,21 @@ def test_a_deferred_signal_abandons_only_abandonable_calls_after_the_grace_perio
                 with guard.abandonable():  # ... so the next abandonable call is abandoned at once
                     time.sleep(30)
     assert guard.received == ["SIGTERM"] and guard.escalations == 2
+
+
+# -- N21 (second part): replay on SIGTERM died by the signal (rc -15) without saving ------------
+def test_replay_on_sigterm_saves_what_was_replayed(tmp_path):
+    from mononav_core.plugins import PluginRegistry
+
+    dataset = PluginRegistry().load("vehicles", "dataset").combination_test_params()["path"]
+    out = tmp_path / "replay"
+    hang = "faults=[{target: planner, kind: hang, at_frame: 4, duration_s: 3600}]"
+    proc = _cli(["replay", dataset, "--use-recorded-depth", "--no-draw", "--output", out, "--set", hang], cli_env())
+    wait_for(lambda: len(csv_rows(out / "replay.csv")) >= 2, 240, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert f"mononav: replay interrupted by SIGTERM; what was replayed is saved in {out}" in err
+    report = json.loads((out / "replay.json").read_text())
+    assert report["interrupted"] == "SIGTERM" and report["steps"] == len(csv_rows(out / "replay.csv")) >= 2
+    assert (out / "config.yaml").exists()

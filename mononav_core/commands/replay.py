@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import ConfigError, InputError, PluginFailure
 from ..hooks import hookimpl
 from ..progress import progress_enabled
+from ..signals import RunInterrupted, SignalGuard, exit_status_for
 from ..types import Plan, Stop
 from .reconstruct import (
     _json_default,
@@ -216,12 +217,18 @@ class _FrameCounter:
         self.bar.update(1)
 
 
-def _raise_if_failed(summary: dict) -> None:
-    """A playback that failed or was interrupted ends the command as a live run would."""
+def _raise_if_failed(summary: dict, signals=None, interrupted_ok: bool = False) -> Optional[str]:
+    """A playback that failed or was interrupted ends the command as a live run would. With
+    ``interrupted_ok`` an interruption is returned (the signal's name) so that what was replayed is
+    saved first (then :class:`RunInterrupted`), as ``run`` lands and saves."""
     if summary["outcome"] == "error":
         raise PluginFailure(summary.get("error") or summary.get("reason") or "replay failed")
     if summary["outcome"] == "interrupted":
-        raise KeyboardInterrupt
+        name = getattr(signals, "first_signal", None) or "SIGINT"
+        if interrupted_ok:
+            return name
+        raise RunInterrupted(name)
+    return None
 
 
 def replay(
@@ -239,6 +246,7 @@ def replay(
     overwrite: bool = False,
     inputs=(),
     created: bool = False,
+    signals=None,
 ) -> dict:
     """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames.
 
@@ -254,8 +262,11 @@ def replay(
     prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS, command="replay", pattern=None, inputs=inputs)
     logged = {"steps": 0}
     try:
-        return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged)
+        return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged,
+                       signals)
     except BaseException as exc:
+        if isinstance(exc, RunInterrupted) and (output / "replay.json").exists():
+            raise  # interrupted mid-replay: what was replayed is saved (replay.json says "interrupted")
         if isinstance(exc, OSError):  # a full disk: nothing it wrote can be trusted
             remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
             raise OutputWriteError(_write_error_line(output, exc)) from None
@@ -269,7 +280,8 @@ def replay(
         raise
 
 
-def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged) -> dict:
+def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged,
+            signals=None) -> dict:
     from tqdm import tqdm
 
     from ..assembly import build_components
@@ -297,8 +309,8 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
                 bar = tqdm(total=len(recording), unit="frame", desc="rebuild map", disable=not progress, file=stream or sys.stderr)
                 try:
                     rebuild = PlaybackRun(config, components, make_plugin_manager(None, extra=[("mononav-progress", _FrameCounter(bar))]),
-                                          output, plan_every_frame=False)
-                    _raise_if_failed(rebuild.execute())
+                                          output, plan_every_frame=False, signals=signals)
+                    _raise_if_failed(rebuild.execute(), signals)
                 finally:
                     bar.close()
                 map_source = "rebuilt from the recording"
@@ -308,8 +320,8 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
         goal_world_m = None if goal_world_m is None else np.asarray(goal_world_m, dtype=float)
         log = ReplayLog(output, recording, goal_world_m, components.names["planner"], draw, video, fps, every, progress, stream)
         run = PlaybackRun(config, components, make_plugin_manager(None, extra=[("mononav-replay", log)]), output,
-                          fuse=(mode == "incremental"), plan_map=plan_map, goal_world_m=goal_world_m)
-        _raise_if_failed(run.execute())
+                          fuse=(mode == "incremental"), plan_map=plan_map, goal_world_m=goal_world_m, signals=signals)
+        interrupted = _raise_if_failed(run.execute(), signals, interrupted_ok=True)
         rows = log.rows
         plans = [r for r in rows if r["result"] == "plan"]
         chosen_counts: dict[str, int] = {}
@@ -329,6 +341,7 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
             "plugins": dict(components.names),
             "map": components.map.stats(),
             "timings_ms": run.summary.get("timings_ms", {}),
+            "interrupted": interrupted,  # the signal that ended the replay early (null: it ran to its end)
             "outputs": {
                 "csv": str(output / "replay.csv"),
                 "frames": str(output / "frames") if draw else None,
@@ -340,6 +353,8 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
             log = None
         write_text_atomic(output / "config.yaml", config.to_yaml())
         write_text_atomic(output / "replay.json", json.dumps(summary, indent=2, default=_json_default))
+        if interrupted is not None:
+            raise RunInterrupted(interrupted)
         return summary
     finally:
         if log is not None:
@@ -408,9 +423,15 @@ def run_replay(args) -> int:
     output, created = (Path(args.output), False) if args.output else (default_output(config, "replay", source, inputs), True)
     progress = progress_enabled(config.output.progress)
     try:
-        summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
-                         video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
-                         overwrite=args.overwrite, inputs=inputs, created=created)
+        with SignalGuard() as signals:  # SIGINT / SIGTERM / SIGHUP: end the playback, save what was replayed
+            summary = replay(config, output, mode=mode, map_file=map_file, goal_world_m=goal, draw=not args.no_draw,
+                             video=not args.no_video, fps=args.fps, every=args.every or 1, progress=progress,
+                             overwrite=args.overwrite, inputs=inputs, created=created, signals=signals)
+    except RunInterrupted as exc:
+        saved = (output / "replay.json").exists()
+        print(f"mononav: replay interrupted by {exc.signal_name}" + (f"; what was replayed is saved in {output}" if saved else ""),
+              file=sys.stderr)
+        return exit_status_for(exc.signal_name)
     except (ConfigError, PluginFailure) as exc:
         raise _with_fix_hint(exc, config, args, run, dataset) from None
     finally:
