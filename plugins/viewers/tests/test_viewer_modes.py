@@ -172,7 +172,8 @@ def test_connect_with_no_viewer_is_one_line_and_no_rerun_noise(tmp_path, caplog,
     close_stream(stream)
     warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert len(warnings) == 1 and f"no viewer at {url}" in warnings[0], warnings
-    native = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
+    # Our own line may reach stderr too (when an earlier test installed the CLI's log handler).
+    native = [line for line in capfd.readouterr().err.splitlines() if line.strip() and not line.startswith("mononav:")]
     assert native == [], f"Rerun's own warnings leaked: {native}"
     verify(tmp_path / "flight.rrd")
 
