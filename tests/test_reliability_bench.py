@@ -385,6 +385,12 @@ def start_and_wait_for_the_hang(tmp_path, *extra):
     return proc, out, run_dir
 
 
+def ray_env() -> dict:
+    # The shared test machine runs near its memory limit: Ray's OOM killer would end the episode
+    # under test as an error row; these tests are about signals.
+    return {**cli_env(), "RAY_memory_monitor_refresh_ms": "0"}
+
+
 def descendants(pid: int) -> list:
     import psutil
 
@@ -423,10 +429,11 @@ def test_sigterm_with_workers_0_lands_the_episode_in_flight(tmp_path):
 def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, sig):
     out = tmp_path / "out"
     # In flight, not blocked: a Ray cancel interrupts Python code, not a call blocked in the kernel.
-    proc = start_cli("bench", signal_suite(tmp_path, "slow"), "--workers", "1", "--out", out, "--keep-runs", "--no-progress",
-                     "--no-png")
+    proc = subprocess.Popen([sys.executable, "-m", "mononav_core.cli", "bench", str(signal_suite(tmp_path, "slow")),
+                             "--workers", "1", "--out", str(out), "--keep-runs", "--no-progress", "--no-png"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ray_env())
     run_dir = out / "runs" / "hang" / "default" / "seed-0"
-    wait_for(lambda: len(csv_rows(run_dir / "frames.csv")) >= 3, timeout_s=400, proc=proc)
+    wait_for(lambda: len(csv_rows(run_dir / "frames.csv")) >= 3, timeout_s=900, proc=proc)  # Ray's start on a loaded machine
     time.sleep(0.5)
     ray_processes = descendants(proc.pid)
     assert ray_processes  # the local Ray instance: GCS, raylet, the worker flying 'hang'
@@ -527,6 +534,7 @@ def test_where_the_episodes_fly(monkeypatch):
 def test_ray_address_in_the_environment_is_joined_and_named(tmp_path, monkeypatch, capsys):
     from ray.cluster_utils import Cluster
 
+    monkeypatch.setenv("RAY_memory_monitor_refresh_ms", "0")  # see ray_env()
     node = {"num_cpus": 1, "object_store_memory": 100 * 1024**2}
     head = Cluster(initialize_head=True, head_node_args={**node, "include_dashboard": False})
     try:

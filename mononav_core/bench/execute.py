@@ -475,14 +475,17 @@ class RowLog:
         if size == 0:
             return
         with open(self.path, "rb") as f:
-            f.seek(max(0, size - 1))
+            f.seek(size - 1)
             if f.read(1) == b"\n":
                 return
-            f.seek(0)
-            data = f.read(size)
-        cut = data.rfind(b"\n") + 1
+            tail, start = b"", size
+            while start > 0 and b"\n" not in tail:  # back to the last newline, a block at a time
+                start = max(0, start - 65536)
+                f.seek(start)
+                tail = f.read(size - start)
+        cut = start + tail.rfind(b"\n") + 1
         try:
-            complete = isinstance(json.loads(data[cut:].decode("utf-8")), dict)
+            complete = isinstance(json.loads(tail[cut - start:].decode("utf-8")), dict)
         except (ValueError, RecursionError):
             complete = False
         if complete:
