@@ -224,7 +224,7 @@ def _cmd_export(args) -> int:
 
 
 def _fly_and_export(args, config_path: Path) -> int:
-    from ..cli import EXIT_RUN_ERROR, plugin_registry
+    from ..cli import plugin_registry
     from ..config import load_config
     from ..progress import progress_enabled
     from ..runner import execute_run, new_run_dir
@@ -250,12 +250,12 @@ def _fly_and_export(args, config_path: Path) -> int:
     print(" ".join(f"{k}={summary.get(k)}" for k in ("outcome", "progress_to_goal", "collisions", "frames", "replans")))
     print(f"run: {run_dir}")
     _print(export_run_mcap(run_dir, output, plans=capture.plans, maps=capture.maps))
-    if summary["outcome"] == "error":
-        print(f"mononav: error: {summary.get('error')}", file=sys.stderr)
-        return EXIT_RUN_ERROR
-    if summary["outcome"] == "interrupted" or signals.first_signal is not None:
-        return exit_status_for(signals.first_signal)
-    return 0
+    from ..outcomes import run_exit_status
+
+    status, line = run_exit_status(summary, signals.first_signal)  # as `mononav run`: a failed landing 3
+    if line:
+        print(line, file=sys.stderr)
+    return status
 
 
 def add_command(subparsers) -> None:
