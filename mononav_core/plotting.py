@@ -19,8 +19,6 @@ import numpy as np
 
 from .summary import read_summary_key
 
-from .summary import read_summary_key
-
 __all__ = ["draw_top_down", "plot_top_down", "top_down_figure", "plot_run_top_down", "run_top_down_figure", "run_picture",
            "world_outline_segments", "draw_candidates_inset", "fit_extent", "plot_bench_report", "bench_report_figure"]
 

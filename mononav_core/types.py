@@ -192,6 +192,8 @@ class StopCode(str, Enum):
     REQUESTED = "requested"  # a hook asked the run to stop
     BLIND_FLIGHT = "blind_flight"  # watchdog: no valid depth for too long
     FROZEN_CLOCK = "frozen_clock"  # watchdog: the vehicle clock does not advance
+    FROZEN_ODOMETRY = "frozen_odometry"  # watchdog: the pose estimate does not change while motion is commanded
+    POSE_JUMP = "pose_jump"  # watchdog: the pose estimate jumped farther than the vehicle can move
     INVALID_SETPOINT = "invalid_setpoint"  # a planner's setpoint was not finite / not flyable
     COLLISION_MONITOR = "collision_monitor"  # the collision monitor stopped a setpoint (then the recoveries)
 

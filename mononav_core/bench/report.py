@@ -21,7 +21,6 @@ import numpy as np
 from ..atomic import write_text_atomic, write_with_atomic
 from ..errors import InputError
 from ..summary import read_summary_key
-from ..summary import read_summary_key
 from .execute import EPISODES_FILE, MANIFEST_FILE, BenchWriteError, read_manifest, read_rows, row_key, why
 from .stats import bootstrap_mean_ci, wilson
 
