@@ -299,8 +299,8 @@ def test_a_file_far_larger_than_its_kind_is_refused_unread(tmp_path):
     folder = mononav_sample(tmp_path)
     path = pose_file(folder, 1)
     with open(path, "r+b") as f:
-        f.truncate(8 << 30)  # a sparse 8 GiB "pose file"
-    with pytest.raises(InputError, match=rf"^{path}: pose file is 8192\.0 MiB, more than the 65536 bytes such a file may hold$"):
+        f.truncate(1 << 20)  # a sparse 1 MiB "pose file" (an 8 GiB one was read whole before the bound)
+    with pytest.raises(InputError, match=rf"^{path}: pose file is 1\.0 MiB, more than the 65536 bytes such a file may hold$"):
         read_mononav(folder)
 
 
