@@ -6,7 +6,8 @@ occupied cells near the flight height, measured in the plane on the grid (a dist
 of those cells rasterised to the grid: one pass for the whole box). The cells come from the map's
 :mod:`planar_obstacles` cache (the voxel maps: only the box's columns, recomputed
 only where the map's change log says obstacles changed, so the cost does not grow with the map)
-or, for maps without a change log, from ``map.occupied_points()``; both give the same array. From
+or, for maps without a change log or a box of more than ``MAX_CACHED_COLUMNS`` map columns, from
+``map.occupied_points()``; both give the same array. From
 the vehicle's cell the search finds every free cell it can reach; the target is the goal when it
 is reached (or, when a goal lies within c of an obstacle, the reached cell nearest to it if that
 lies within ``goal_radius_m``: a run ends within ``run.goal_tolerance_m`` of its goal),
@@ -37,6 +38,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .planar_obstacles import PlanarObstacles, cache_for
+
+# Above this many map columns in the route's box (a goal tens of metres away diagonally) the box's
+# tiles would cost more than one scan of occupied_points(): the route reads the map the old way.
+MAX_CACHED_COLUMNS = 2_000_000
 
 # 8-connected neighbourhood: (di, dj) and the step length in cells.
 _STEPS = [(1, 0, 1.0), (0, 1, 1.0), (1, 1, np.sqrt(2.0)), (1, -1, np.sqrt(2.0))]
@@ -134,6 +139,8 @@ def planar_clearance_cached(cache: PlanarObstacles, map_backend, lower_xy_m: np.
     # Columns whose centre can round into the grid (a cell wider each way; the exact test follows).
     lo = np.floor((lower - cell_m) / v).astype(np.int64)
     hi = np.ceil((lower + np.asarray(shape) * cell_m) / v).astype(np.int64)
+    if int(np.prod(hi - lo + 1)) > MAX_CACHED_COLUMNS:  # a huge box (a far goal): the scan is cheaper
+        return planar_clearance(map_backend.occupied_points(), lower, cell_m, shape, height_m, reach_m)
     columns = cache.columns(map_backend, lo, hi, cache.z_mask(height_m, reach_m))
     return _distance_to_blocked(_rasterised(columns.astype(np.float64) * v, lower, cell_m, shape), cell_m)
 

@@ -131,3 +131,15 @@ def test_maps_without_a_change_log_are_read_the_old_way():
     assert cache_for(m) is None
     new, old = both(m, [0.0, 0.0], [6.0, 0.0], 0.4, 0.5, cell_m=0.1)
     assert_same_route(new, old)
+
+
+def test_a_box_too_large_for_the_cache_is_read_the_old_way(monkeypatch):
+    from mononav_planners import route as route_module
+
+    m = random_map(7, voxel=0.05)
+    cache = cache_for(m)
+    before = cache.tiles_computed
+    monkeypatch.setattr(route_module, "MAX_CACHED_COLUMNS", 1000)
+    new, old = both(m, [0.0, 0.0], [9.0, 2.0], 0.4, 0.3, cell_m=0.1)
+    assert_same_route(new, old, "large box")
+    assert cache.tiles_computed == before, "the cache was read for a box above MAX_CACHED_COLUMNS"
