@@ -124,7 +124,8 @@ class Run:
     def _make_monitor(self) -> CollisionMonitor:
         settings, vehicle = self.config.run.collision_monitor, self.components.vehicle
         monitor = CollisionMonitor(settings, np.asarray(vehicle.T_body_camera, dtype=float),
-                                   max_duration_s=float(vehicle.setpoint_limits.max_duration_s))
+                                   max_duration_s=float(vehicle.setpoint_limits.max_duration_s),
+                                   depth_envelope=self.components.depth_envelope)
         if not settings.enabled:
             monitor.active, monitor.off_reason = False, "run.collision_monitor.enabled: false"
         elif vehicle.commands_ignored:

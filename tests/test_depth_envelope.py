@@ -146,6 +146,16 @@ def test_finite_but_absurd_depth_is_blind_flight_not_open_space(tmp_path, regist
     assert run.pipeline.out_of_range_pixels > 0
 
 
+def test_a_run_hands_the_estimators_envelope_to_the_monitor(tmp_path, registry):
+    """The loop builds its monitor from the run's declared envelope (not the core's assumption)."""
+    registry.register("depth", "absurd", AbsurdDepth)
+    cfg = load_config(write_toy_config(tmp_path, depth={"type": "absurd"}, run={"blind_frames_max": 3}), registry, [])
+    summary, run = execute_run(cfg, registry, None)
+    law = summary["collision_monitor"]["depth_law"]
+    assert law["from"] == "estimator" and law["k"] == pytest.approx(math.exp(4 * 0.1), abs=1e-3)
+    assert summary["collision_monitor"]["depth_envelope_source"] == "test"
+
+
 class BrokenEnvelope(AbsurdDepth):
     @property
     def error_envelope(self):
