@@ -353,7 +353,10 @@ class Run:
         return self.summary
 
     def _figures(self, wall_start: float) -> EpisodeFigures:
-        reports = {"depth_quality": self._blind.report(), "collision_monitor": self.monitor.report(),
+        # Readings outside the estimator's declared range were dropped before the map (24 N12).
+        depth_report = {**self._blind.report(), "out_of_range_pixels": int(self.pipeline.out_of_range_pixels),
+                        "depth_envelope": self.components.depth_envelope.describe()}
+        reports = {"depth_quality": depth_report, "collision_monitor": self.monitor.report(),
                    "ending": self.ending_log.report(), "estimate_watch": self.estimate_watch.report(),
                    "recoveries": self.recovery}
         if self.depth_worker is not None:

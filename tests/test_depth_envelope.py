@@ -144,6 +144,9 @@ def test_finite_but_absurd_depth_is_blind_flight_not_open_space(tmp_path, regist
     summary, run = execute_run(cfg, registry, tmp_path / "run")
     assert summary["outcome"] == "stopped" and summary["stop_code"] == "blind_flight", summary["reason"]
     assert run.pipeline.out_of_range_pixels > 0
+    quality = summary["depth_quality"]
+    assert quality["out_of_range_pixels"] == run.pipeline.out_of_range_pixels
+    assert quality["depth_envelope"]["max_depth_m"] == 10.0 and quality["depth_envelope"]["source"] == "test"
 
 
 def test_a_run_hands_the_estimators_envelope_to_the_monitor(tmp_path, registry):
