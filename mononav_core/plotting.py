@@ -291,9 +291,11 @@ def run_picture(run, result, steps_csv: Optional[Path] = None) -> dict:
 
 
 def draw_candidates_inset(ax, candidates, feasible=None, chosen: Optional[int] = None, position_m=None, yaw_rad=None,
-                          occupied_world_m=None, margin_m: float = 0.6, size: float = 0.42, max_share: float = 0.3):
+                          occupied_world_m=None, margin_m: float = 0.6, size: float = 0.42, max_share: float = 0.3,
+                          avoid_xy=None):
     """A zoomed inset of a replan's candidates around the vehicle, in the corner of ``ax`` (its
-    limits already set) farthest from the vehicle, not the upper left (the legend's): at
+    limits already set; not the upper left, the legend's) that hides the fewest map cells and
+    ``avoid_xy`` points (the path so far), then the farthest from the vehicle: at
     whole-map scale a receding-horizon planner's 1-2 m candidates are a few pixels. Returns the
     inset axes (remove it before the next frame), or None without candidates or when they
     already span more than ``max_share`` of the view."""
@@ -313,8 +315,31 @@ def draw_candidates_inset(ax, candidates, feasible=None, chosen: Optional[int] =
     if 2 * half > max_share * view:
         return None
     here = ((centre[0] - x0) / (x1 - x0), (centre[1] - y0) / (y1 - y0))
-    corners = [(1 - size - 0.02, 0.02), (1 - size - 0.02, 1 - size - 0.02), (0.1, 0.02)]  # left: clear of the tick labels
-    corner = max(corners, key=lambda c: (c[0] + size / 2 - here[0]) ** 2 + (c[1] + size / 2 - here[1]) ** 2)
+    zoom = (np.array([lo[0] - x0, lo[1] - y0]) / (x1 - x0, y1 - y0), np.array([hi[0] - x0, hi[1] - y0]) / (x1 - x0, y1 - y0))
+    occ_xy = np.asarray(occupied_world_m if occupied_world_m is not None else np.zeros((0, 3)), dtype=float).reshape(-1, 3)[:, :2]
+    avoid = np.asarray(avoid_xy if avoid_xy is not None and len(avoid_xy) else np.zeros((0, 2)), dtype=float)
+    hidden_by = np.vstack([occ_xy, avoid.reshape(-1, avoid.shape[-1])[:, :2]])
+    frac = (hidden_by - (x0, y0)) / (x1 - x0, y1 - y0) if len(hidden_by) else np.zeros((0, 2))
+    marked = [line for line in ax.lines if line.get_marker() not in (None, "None", "", " ") and 0 < len(line.get_xdata()) <= 2]
+    # The start and goal markers (the goal, a star, counts twice: hiding it hides where the flight went).
+    marks = [np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float) for line in marked
+             for _ in range(2 if line.get_marker() == "*" else 1)]
+    marks = (np.vstack(marks) - (x0, y0)) / (x1 - x0, y1 - y0) if marks else np.zeros((0, 2))
+
+    def inside(points, c, side):
+        return int(np.sum(np.all((points >= c) & (points <= (c[0] + side, c[1] + side)), axis=1))) if len(points) else 0
+
+    def cost(c, side):  # never over the zoomed region, the start or the goal; then the fewest cells and path points
+        overlaps = bool(np.all(np.array(c) < zoom[1]) and np.all(np.array(c) + side > zoom[0]))
+        return (int(overlaps), inside(marks, c, side), inside(frac, c, side),
+                -((c[0] + side / 2 - here[0]) ** 2 + (c[1] + side / 2 - here[1]) ** 2))
+
+    options = []
+    for side in (size, 0.75 * size):  # a smaller inset when every corner of the large one hides something
+        # Left: clear of the tick labels; top: room for the inset's title below the axes' own.
+        for c in ((1 - side - 0.02, 0.02), (1 - side - 0.02, 1 - side - 0.06), (0.1, 0.02)):
+            options.append((cost(c, side)[:2] + (side != size,) + cost(c, side)[2:], c, side))
+    _, corner, size = min(options, key=lambda o: o[0])
     inset = ax.inset_axes([corner[0], corner[1], size, size])
     inset.set_zorder(10)
     occ = np.asarray(occupied_world_m if occupied_world_m is not None else np.zeros((0, 3)), dtype=float).reshape(-1, 3)

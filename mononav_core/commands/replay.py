@@ -124,7 +124,7 @@ class ReplayDrawer:
         ax.set_aspect("equal", adjustable="box")
         from ..plotting import draw_candidates_inset  # zoomed: short candidates are sub-pixel at map scale
 
-        self._inset = draw_candidates_inset(ax, candidates, feasible, chosen, p, yaw, occ)
+        self._inset = draw_candidates_inset(ax, candidates, feasible, chosen, p, yaw, occ, avoid_xy=path)
         ax.set_title(textwrap.fill(title, 90), fontsize=9, color="tab:red" if isinstance(result, Stop) else "black")
         ax.legend(loc="upper left", fontsize=7)
         self.fig.canvas.draw()
