@@ -84,6 +84,7 @@ def episode_task(episode: Episode, suite: Suite, run_root: Optional[Path]) -> di
     return {
         "case": episode.case, "family": episode.family, "expect": episode.expect,
         "variant": episode.variant, "seed": episode.seed, "overrides": list(episode.overrides),
+        "layers": [list(layer) for layer in episode.layers] or [list(episode.overrides)],
         "base": suite.base, "base_dir": str(suite.base_path.parent), "source": str(suite.source),
         "run_dir": run_dir,
     }
@@ -112,7 +113,8 @@ _local_signals = None
 
 def run_episode(task: dict) -> dict:
     """Fly one episode; never raises for an episode's failure (it becomes an ``error`` row)."""
-    from ..config import apply_overrides, resolve_config
+    from ..config import resolve_config
+    from .suite import apply_layers
     from ..plugins import PluginRegistry
     from ..runner import execute_run
 
@@ -122,7 +124,7 @@ def run_episode(task: dict) -> dict:
     try:
         where = f"{task['source']}: case {task['case']!r}, variant {task['variant']!r}, seed {task['seed']}"
         registry = PluginRegistry()
-        data = apply_overrides(task["base"], task["overrides"], source=where)
+        data = apply_layers(task["base"], task.get("layers") or [task["overrides"]], where)
         config = resolve_config(data, registry, source=where, config_dir=Path(task["base_dir"]))
         run_dir = Path(task["run_dir"]) if task.get("run_dir") else None
         summary, _ = execute_run(config, registry, run_dir, progress=False, signals=_local_signals)

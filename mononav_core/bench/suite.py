@@ -143,6 +143,9 @@ class Episode:
     variant: str
     seed: int
     overrides: tuple[str, ...]
+    # The same overrides in their layers (suite set, case world, case set, variant, seed): a later
+    # layer may replace what an earlier one set; within one layer a key is given once.
+    layers: tuple[tuple[str, ...], ...] = ()
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -156,6 +159,7 @@ class Case:
     expect: str
     overrides: tuple[str, ...]  # suite set, world, case set
     seeds: tuple[int, ...]
+    layers: tuple[tuple[str, ...], ...] = ()  # the same three, apart
 
 
 VARIANT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
@@ -191,7 +195,8 @@ class Suite:
     @property
     def episodes(self) -> tuple[Episode, ...]:
         return tuple(
-            Episode(c.name, c.family, c.expect, v, seed, (*c.overrides, *sets, f"seed={seed}"))
+            Episode(c.name, c.family, c.expect, v, seed, (*c.overrides, *sets, f"seed={seed}"),
+                    (*(c.layers or (c.overrides,)), tuple(sets), (f"seed={seed}",)))
             for c in self.cases for v, sets in self.variant_sets.items() for seed in c.seeds
         )
 
@@ -234,7 +239,7 @@ class Suite:
 
     def config_data(self, episode: Episode) -> dict:
         """The episode's config as a dict (unvalidated), to resolve against ``base_path``'s folder."""
-        return apply_overrides(self.base, list(episode.overrides), source=f"{self.source}: {episode.case}/{episode.variant}")
+        return apply_layers(self.base, episode.layers or (episode.overrides,), f"{self.source}: {episode.case}/{episode.variant}")
 
     def check(self, registry: Optional[PluginRegistry] = None) -> None:
         """Validate every (case, variant) config (first seed) so a typo fails before any episode flies."""
@@ -250,6 +255,15 @@ class Suite:
             except ConfigError as exc:
                 msg = str(exc)
                 raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+
+def apply_layers(base: dict, layers, source: str) -> dict:
+    """The base config with each layer of overrides applied in turn (a later layer wins)."""
+    data = base
+    for layer in layers:
+        if layer:
+            data = apply_overrides(data, list(layer), source=source)
+    return data if data is not base else apply_overrides(base, [], source=source)
 
 
 # Keys whose relative string values are file paths: rebased onto the suite's folder.
@@ -328,9 +342,10 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
         names.append(name)
         world = {"family": case.family, **case.world}
         world_sets = [f"vehicle.world.{k}={json.dumps(_rebase(k, v, suite_dir))}" for k, v in world.items()]
-        case_sets = (*common, *world_sets, *_override_strings(case.set, suite_dir, f"{path}: cases[{i}].set"))
+        own = tuple(_override_strings(case.set, suite_dir, f"{path}: cases[{i}].set"))
+        case_sets = (*common, *world_sets, *own)
         seeds = tuple(_seed_list(case.seeds if case.seeds is not None else model.seeds))
-        cases.append(Case(name, case.family, case.expect, case_sets, seeds))
+        cases.append(Case(name, case.family, case.expect, case_sets, seeds, (tuple(common), tuple(world_sets), own)))
     suite = Suite(model.name or path.stem, path, base_path, base, tuple(cases), {k: tuple(v) for k, v in variants.items()})
     suite.check_size()
     if check:
