@@ -97,6 +97,12 @@ SLOW_TESTS = {
     "tests/test_inputs_read_only.py::test_every_command_leaves_its_inputs_untouched": "runs each command",
     "tests/test_depth_envelope.py::test_a_phantom_the_exact_estimator_contradicts": "fuses a flight twice",
     "tests/test_depth_envelope.py::test_switching_the_estimator_changes_the_carve": "fuses a flight per estimator",
+    "tests/test_calibrate.py::test_command_writes_mononav_intrinsics": "ray-traces and calibrates 6 board views",
+    "plugins/depth/tests/test_depth_backends.py::test_export_load_infer_matches_torch_fp32":
+        "exports a model to ONNX / OpenVINO and runs it (9-15 CPU s each)",
+    "plugins/depth/tests/test_depth_oracle.py::test_zoedepth_profile_lands_near_table1": "scores many hallway frames",
+    "plugins/maps/tests/test_maps_carving.py::test_a_phantom_wall_the_band_never_reaches_again_is_carved": "fuses many frames",
+    "plugins/maps/tests/test_maps_carving.py::test_one_contradicting_frame_is_one_vote_not_a_verdict": "fuses many frames",
 }
 
 
