@@ -29,10 +29,11 @@ does before it writes (a reader gets the same cell states either way; the file i
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
+
+from mononav_core.atomic import write_bytes_atomic
 
 HEADER = "# Octomap OcTree binary file"
 TREE_DEPTH = 16
@@ -110,11 +111,8 @@ def encode_bt(cells: np.ndarray, occupied: np.ndarray, resolution_m: float) -> b
 
 def write_bt(path, cells: np.ndarray, occupied: np.ndarray, resolution_m: float) -> Path:
     """Write :func:`encode_bt` to ``path`` atomically (a temporary file, then a rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(encode_bt(cells, occupied, resolution_m))
-    os.replace(tmp, path)
-    return path
+    # The shared atomic path removes the temporary file when the write fails (a full disk).
+    return write_bytes_atomic(Path(path), encode_bt(cells, occupied, resolution_m))
 
 
 def decode_bt(data: bytes):

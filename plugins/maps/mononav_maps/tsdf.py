@@ -24,6 +24,7 @@ rebuild, once per query however many frames arrived; memory N depth+colour image
 
 from __future__ import annotations
 
+import errno
 import json
 import re
 from collections import deque
@@ -33,6 +34,7 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import Field, field_validator
 
+from mononav_core.atomic import write_with_atomic
 from mononav_core.geometry import invert
 from mononav_core.interfaces import Context
 from mononav_core.open3d_loader import import_open3d
@@ -97,6 +99,16 @@ class TSDFParams(VoxelMapParams):
         if not re.fullmatch(r"(CPU|CUDA):\d+", v):
             raise ValueError(f"device must look like 'CPU:0' or 'CUDA:0', got {v!r}")
         return v
+
+
+def _write_open3d(path: Path, write) -> Path:
+    """An Open3D writer through the atomic path: Open3D reports a failed write (a full disk) by
+    returning False, not by raising, so a torn file would otherwise be listed as written."""
+    def checked(tmp: Path) -> None:
+        if not write(tmp) or not tmp.is_file() or tmp.stat().st_size == 0:
+            raise OSError(errno.EIO, "Open3D could not write the file (is the disk full?)", str(path))
+
+    return write_with_atomic(path, checked)
 
 
 class TSDFMap(VoxelMap):
@@ -423,13 +435,11 @@ class TSDFMap(VoxelMap):
             w = self.params.weight_threshold
             pcd = self._vbg.extract_point_cloud(w)
             if len(pcd.point.positions) > 0:
-                path = folder / f"{stem}_surface.ply"
-                self._o3d.t.io.write_point_cloud(str(path), pcd)
-                out.append(path)
+                out.append(_write_open3d(folder / f"{stem}_surface.ply",
+                                         lambda tmp: self._o3d.t.io.write_point_cloud(str(tmp), pcd)))
                 mesh = self._vbg.extract_triangle_mesh(w)
-                path = folder / f"{stem}_mesh.ply"
-                self._o3d.t.io.write_triangle_mesh(str(path), mesh)
-                out.append(path)
+                out.append(_write_open3d(folder / f"{stem}_mesh.ply",
+                                         lambda tmp: self._o3d.t.io.write_triangle_mesh(str(tmp), mesh)))
         return out
 
     @property

@@ -150,3 +150,16 @@ def test_carving_survives_the_sliding_window_rebuild():
     assert _occupied_between(kept, 3.5, 4.5) > 100
     assert _occupied_between(carved, 3.5, 4.5) == 0
     assert _occupied_between(carved, 8.3, 8.9) > 100
+
+
+def test_a_failed_open3d_write_is_an_error_and_leaves_no_file(tmp_path, monkeypatch):
+    """Open3D returns False on a failed write (a full disk) instead of raising: the mesh and
+    surface exports must say so and leave nothing under the real name (24 N5)."""
+    m = _tsdf(False)
+    for x in np.arange(0.0, 0.51, 0.1):
+        _look(m, x, wall_depth(CAM, camera_pose(x, 0, EYE_Z, 0), 2.0))
+    assert {p.name for p in m.export_ply(tmp_path / "ok")} >= {"map_surface.ply", "map_mesh.ply"}
+    monkeypatch.setattr(m._o3d.t.io, "write_triangle_mesh", lambda path, mesh: False)
+    with pytest.raises(OSError, match="Open3D could not write.*map_mesh.ply"):
+        m.export_ply(tmp_path / "full")
+    assert sorted(p.name for p in (tmp_path / "full").iterdir()) == ["map_occupied.ply", "map_surface.ply"]
