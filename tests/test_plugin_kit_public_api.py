@@ -14,6 +14,7 @@ from core_helpers import REPO
 # docs/plugins.md lists these; a name is public when it is in the module's __all__.
 PUBLIC_MODULES = (
     "mononav_core.interfaces", "mononav_core.types", "mononav_core.errors", "mononav_core.outcomes",
+    "mononav_core.depth_envelope",
     "mononav_core.camera", "mononav_core.retarget", "mononav_core.frames", "mononav_core.geometry", "mononav_core.hooks",
     "mononav_core.plugins", "mononav_core.config", "mononav_core.suggest", "mononav_core.progress",
     "mononav_core.metrics", "mononav_core.depth_metrics", "mononav_core.plyio", "mononav_core.open3d_loader",
