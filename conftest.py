@@ -100,6 +100,12 @@ SLOW_TESTS = {
     "tests/test_calibrate.py::test_command_writes_mononav_intrinsics": "ray-traces and calibrates 6 board views",
     "plugins/depth/tests/test_depth_backends.py::test_export_load_infer_matches_torch_fp32":
         "exports a model to ONNX / OpenVINO and runs it (9-15 CPU s each)",
+    "plugins/depth/tests/test_depth_backends.py::test_corrupt_export_is_rebuilt_with_one_notice": "exports a model twice",
+    "plugins/depth/tests/test_depth_backends.py::test_int8_is_opt_in_and_changes_the_output_a_little":
+        "exports and quantises a model",
+    "plugins/depth/tests/test_depth_backends.py::test_input_size_sets_what_the_network_sees": "exports a model",
+    "plugins/planners/tests/test_planners_route_incremental.py::test_cache_follows_the_map_frame_by_frame[tsdf":
+        "fuses a TSDF frame by frame",
     "plugins/depth/tests/test_depth_oracle.py::test_zoedepth_profile_lands_near_table1": "scores many hallway frames",
     "plugins/maps/tests/test_maps_carving.py::test_a_phantom_wall_the_band_never_reaches_again_is_carved": "fuses many frames",
     "plugins/maps/tests/test_maps_carving.py::test_one_contradicting_frame_is_one_vote_not_a_verdict": "fuses many frames",
