@@ -89,8 +89,12 @@ def sim_config(tmp_path, **vehicle):
 
 
 @pytest.mark.parametrize("vehicle, key, expected", [
+    # Beyond the simulator's own bound (4096 px a side) but within any camera's (16384 px).
+    ({"camera": {"intrinsics": {"model": "pinhole", "width": 6000, "height": 6000, "fx": 3e3, "fy": 3e3,
+                                "cx": 3e3, "cy": 3e3}}}, "vehicle.camera.intrinsics", "too large to simulate"),
+    # Beyond every camera's bound: refused by the camera model itself, naming the key and the bound.
     ({"camera": {"intrinsics": {"model": "pinhole", "width": 100000, "height": 100000, "fx": 5e4, "fy": 5e4,
-                                "cx": 5e4, "cy": 5e4}}}, "vehicle.camera.intrinsics", "too large to simulate"),
+                                "cx": 5e4, "cy": 5e4}}}, "vehicle.camera.intrinsics", "beyond the bound of 16384 px"),
     ({"physics_step_s": 1e-9}, "vehicle.physics_step_s", "greater than or equal to 0.0001"),
     ({"world": {"length_m": 1e7}}, "vehicle.world.length_m", "less than or equal to 1000"),
     ({"world": {"obstacles": [{"kind": "box", "center_xy_m": [".nan", 0]}]}}, "vehicle.world.obstacles.0", "finite"),
