@@ -227,19 +227,25 @@ def test_serve_with_keep_serving_stays_up_after_the_run_until_ctrl_c(fake_rerun,
     viewer = RerunViewer(params, Context(seed=0, output_dir=tmp_path))
     viewer.stream = open_stream(params, "serve", tmp_path / "flight.rrd", views=1)
     seen = {}
+    closed = threading.Event()
 
     def user():  # once close() waits for Ctrl-C: is the page still served? then press Ctrl-C
-        for _ in range(600):
+        # Ctrl-C only once close() has installed its handler (never before: on a loaded machine
+        # that would interrupt the test process itself); if close() returns without waiting, stop.
+        while not closed.is_set():
             if getattr(signal.getsignal(signal.SIGINT), "__name__", "") == "stop_waiting":
-                break
+                seen["up_while_waiting"] = port_open("127.0.0.1", web_port)
+                os.kill(os.getpid(), signal.SIGINT)
+                return
             time.sleep(0.05)
-        seen["up_while_waiting"] = port_open("127.0.0.1", web_port)
-        os.kill(os.getpid(), signal.SIGINT)
 
     thread = threading.Thread(target=user, daemon=True)
     thread.start()
     before = signal.getsignal(signal.SIGINT)
-    viewer.close()  # the run has ended: waits for Ctrl-C, then ends the server
+    try:
+        viewer.close()  # the run has ended: waits for Ctrl-C, then ends the server
+    finally:
+        closed.set()
     thread.join(10)
     assert seen == {"up_while_waiting": True}
     assert signal.getsignal(signal.SIGINT) is before
