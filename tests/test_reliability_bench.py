@@ -537,6 +537,7 @@ def test_ray_address_in_the_environment_is_joined_and_named(tmp_path, monkeypatc
     monkeypatch.setenv("RAY_memory_monitor_refresh_ms", "0")  # see ray_env()
     node = {"num_cpus": 1, "object_store_memory": 100 * 1024**2}
     head = Cluster(initialize_head=True, head_node_args={**node, "include_dashboard": False})
+    address = head.address
     try:
         monkeypatch.setenv("RAY_ADDRESS", head.address)  # as `ray job submit` sets it
         suite = suite_file(tmp_path, set=["run.max_time_s=1", "run.warm_start_plans=1"])
@@ -545,6 +546,6 @@ def test_ray_address_in_the_environment_is_joined_and_named(tmp_path, monkeypatc
     finally:
         head.shutdown()
     err = capsys.readouterr().err
-    assert f"on the Ray cluster at {head.address} (named by RAY_ADDRESS)" in err, err
+    assert f"on the Ray cluster at {address} (named by RAY_ADDRESS)" in err, err
     assert "ray: Ray cluster (named by RAY_ADDRESS) at " in err and ": 1 node, 1 CPUs" in err, err
     assert [r["node"] is not None for r in read_rows(tmp_path / "out" / "episodes.jsonl")] == [True]

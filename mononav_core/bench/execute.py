@@ -60,11 +60,15 @@ def is_timing_key(key: str) -> bool:
     return key.endswith("_ms") or "wall" in key
 
 
+# Summary blocks that describe the run, not the flight (version, commit, date, command line).
+NOT_FLIGHT_KEYS = frozenset({"provenance"})
+
+
 def comparable(summary):
-    """The summary without its timing fields, at any depth: equal for the same episode on any
-    machine and worker count."""
+    """The summary without its timing fields (at any depth) and its provenance: equal for the
+    same episode on any machine and worker count."""
     if isinstance(summary, dict):
-        return {k: comparable(v) for k, v in summary.items() if not is_timing_key(str(k))}
+        return {k: comparable(v) for k, v in summary.items() if not is_timing_key(str(k)) and k not in NOT_FLIGHT_KEYS}
     if isinstance(summary, list):
         return [comparable(v) for v in summary]
     return summary
