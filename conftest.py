@@ -104,6 +104,10 @@ SLOW_TESTS = {
     "plugins/depth/tests/test_depth_backends.py::test_int8_is_opt_in_and_changes_the_output_a_little":
         "exports and quantises a model",
     "plugins/depth/tests/test_depth_backends.py::test_input_size_sets_what_the_network_sees": "exports a model",
+    "plugins/depth/tests/test_depth_backends.py::test_changed_weights_make_the_export_stale": "exports a model twice",
+    "plugins/depth/tests/test_depth_backends.py::test_backend_version_is_part_of_the_key": "exports a model twice",
+    "plugins/depth/tests/test_depth_backends.py::test_other_input_size_is_another_export": "exports a model twice",
+    "plugins/depth/tests/test_depth_backends_export.py::": "exports models in child processes (5-14 CPU s each)",
     "plugins/planners/tests/test_planners_route_incremental.py::test_cache_follows_the_map_frame_by_frame[tsdf":
         "fuses a TSDF frame by frame",
     "plugins/depth/tests/test_depth_oracle.py::test_zoedepth_profile_lands_near_table1": "scores many hallway frames",
