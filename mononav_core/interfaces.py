@@ -344,6 +344,12 @@ class Vehicle(Component[P]):
         """True for playback vehicles whose motion does not depend on setpoints."""
         return False
 
+    @property
+    def sends_setpoints(self) -> bool:
+        """False for a dry run (connected and streaming, the motors never commanded): commanded
+        motion is then never flown, so the frozen-odometry watch does not apply."""
+        return True
+
     @abc.abstractmethod
     def start(self) -> VehicleState:
         """Connect, take off to the flight height; returns the state after takeoff."""

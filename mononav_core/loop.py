@@ -105,7 +105,8 @@ class Run:
                                        None if vehicle.commands_ignored else settings.frame_timeout_s)
         self._clock = FrozenClockWatch(settings.frozen_clock_steps)
         watch = settings.estimate_watch
-        self.estimate_watch = EstimateWatch(None if vehicle.commands_ignored else watch.frozen_odometry_s,
+        flown = vehicle.sends_setpoints and not vehicle.commands_ignored  # else a still pose is no fault
+        self.estimate_watch = EstimateWatch(watch.frozen_odometry_s if flown else None,
                                             watch.moving_speed_m_s, watch.pose_jump_m,
                                             float(vehicle.setpoint_limits.max_speed_m_s))
         self.ending_log = CallLog()

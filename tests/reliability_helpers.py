@@ -111,9 +111,14 @@ def csv_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def check_safe_ending(out: Path, summary: dict | None = None, started: bool = True) -> dict:
+def check_safe_ending(out: Path, summary: dict | None = None, started: bool = True,
+                      frame_in_flight: bool = False) -> dict:
     """The promised ending: hovering then landed, recorded in summary.json and steps.csv; every
-    recorded file complete and loadable. Returns the saved summary."""
+    recorded file complete and loadable. Returns the saved summary.
+
+    ``frame_in_flight``: the run was cancelled asynchronously (Ray's cancel raises inside running
+    Python, not at the loop's safe points), so the recording may hold the one frame the camera
+    delivered whose processing the cancel cut short; every processed frame is still recorded."""
     saved = json.loads((out / "summary.json").read_text())
     if summary is not None:
         assert saved["outcome"] == summary["outcome"] and saved["reason"] == summary["reason"]
@@ -133,7 +138,10 @@ def check_safe_ending(out: Path, summary: dict | None = None, started: bool = Tr
         from mononav_core.datasets.mononav import read_mononav
 
         recording = read_mononav(rec)  # strict: every file present and well formed
-        assert [f.index for f in recording] == sorted({int(r["frame"]) for r in frames})
+        recorded, processed = [f.index for f in recording], sorted({int(r["frame"]) for r in frames})
+        if frame_in_flight and len(recorded) == len(processed) + 1:
+            recorded = recorded[:-1]  # the last delivered frame, cut short by the cancel
+        assert recorded == processed, (recorded[-5:], processed[-5:])
         for f in recording:
             assert cv2.imread(str(f.image_path)) is not None
         for pose in (rec / "crazyflie-poses").glob("*.txt"):

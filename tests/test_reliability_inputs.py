@@ -4,6 +4,7 @@ or a silent wrong run. One test per defect (D-numbers of issue 14)."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -223,8 +224,10 @@ def test_tum_paths_outside_the_dataset_are_refused(tmp_path, escape):
 
 # -- D23b: cflib connect failures are one line ---------------------------------------------------
 @pytest.mark.parametrize("uri, expected", [
-    ("usb://0", "Couldn't load link driver: Could not open usb://0"),
-    ("bogus://x", "No driver found or malformed URI: bogus://x"),
+    # cflib's reason for a missing USB radio depends on its driver state (once another test has
+    # initialised its USB drivers it reports no driver for the URI): either is cflib's one line.
+    ("usb://0", r"(Couldn't load link driver: Could not open|No driver found or malformed URI:) usb://0"),
+    ("bogus://x", r"No driver found or malformed URI: bogus://x"),
 ])
 def test_crazyflie_connect_failure_is_one_line_without_traceback(uri, expected, capfd):
     import time
@@ -235,6 +238,6 @@ def test_crazyflie_connect_failure_is_one_line_without_traceback(uri, expected, 
     link = CrazyflieLink(uri, time.monotonic)
     with pytest.raises(CrazyflieError) as info:
         link.connect(2.0)
-    assert str(info.value) == f"cannot connect to the Crazyflie at {uri}: {expected}"
+    assert re.fullmatch(f"cannot connect to the Crazyflie at {re.escape(uri)}: {expected}", str(info.value)), str(info.value)
     err = capfd.readouterr().err
-    assert "Traceback" not in err and expected not in err, err
+    assert "Traceback" not in err and not re.search(expected, err), err

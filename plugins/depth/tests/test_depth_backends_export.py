@@ -83,7 +83,9 @@ def test_openvino_is_the_default_on_the_cpu_and_equals_torch_fp32(da_folder, cac
     manifest = json.loads((est.export_path.parent / "manifest.json").read_text())
     info = manifest["export"]
     # the child measured its own peak and ran under the address-space bound
-    assert 0 < info["peak_rss_mb"] <= info["peak_vm_mb"] and info["memory_limit_mb"] == export_cache.default_memory_limit_mb()
+    # (peak RSS and peak address space come from two sources, getrusage and /proc: not comparable)
+    assert info["peak_rss_mb"] > 0 and info["peak_vm_mb"] > 0
+    assert info["memory_limit_mb"] == export_cache.default_memory_limit_mb()
     assert len(manifest["built_from"]["weights"]) == 64  # sha256 of the weight files
 
 

@@ -27,6 +27,11 @@ CONFIG = Path(__file__).resolve().parents[3] / "configs" / "mavlink.yaml"
 # A shorter hallway without the box, so the episode lasts seconds; everything else as shipped.
 SHORT = ["vehicle.sim_camera.world.length_m=4.0", "vehicle.sim_camera.world.obstacles=[]", "run.max_time_s=30",
          "vehicle.takeoff_hold_s=0.2"]
+
+
+def with_time_limit(sets: list, seconds: float) -> list:
+    """SHORT with another run.max_time_s (--set refuses a key given twice)."""
+    return [o for o in sets if not o.startswith("run.max_time_s=")] + [f"run.max_time_s={seconds}"]
 # The wall-clock watchdogs a shared, loaded CI machine trips without any fault (the pipelined fused
 # depth older than 2 s at load ~13 on 2 cores; a starved telemetry or camera thread), widened where
 # a test is about something else; each is tested on its own (test_mavlink_safety.py, the loop's tests).
@@ -41,7 +46,7 @@ def _events(run: Path) -> list[dict]:
 def test_configs_mavlink_yaml_flies_the_default_pipeline_to_the_goal(tmp_path):
     """PX4 flavour here; the combination test flies the ArduPilot one."""
     registry = PluginRegistry()
-    config = load_config(CONFIG, registry, SHORT + SLACK + ["vehicle.standin.flavour=px4", "run.max_time_s=60"])
+    config = load_config(CONFIG, registry, with_time_limit(SHORT, 60) + SLACK + ["vehicle.standin.flavour=px4"])
     assert config.components["planner"].name == "horizon", "the default planner"
     run = tmp_path / "run"
     summary, _ = execute_run(config, registry, output_dir=run, load_installed_hooks=False)
@@ -69,8 +74,9 @@ def test_dry_run_of_configs_mavlink_yaml_sends_nothing_that_moves_motors(tmp_pat
 
     registry = PluginRegistry()
     with running_standin("px4") as standin:
-        sets = SHORT + ["vehicle.fly=false", "vehicle.standin=null", f"vehicle.connection={standin.connection_for_vehicle}",
-                        "run.blind_frames_max=null", "run.max_time_s=3", *SLACK]
+        sets = with_time_limit(SHORT, 3) + ["vehicle.fly=false", "vehicle.standin=null",
+                                             f"vehicle.connection={standin.connection_for_vehicle}",
+                                             "run.blind_frames_max=null", *SLACK]
         config = load_config(CONFIG, registry, sets)
         run = tmp_path / "run"
         summary, _ = execute_run(config, registry, output_dir=run, load_installed_hooks=False)

@@ -92,6 +92,10 @@ class CrazyflieVehicle(Vehicle):
         return self._T_body_camera
 
     @property
+    def sends_setpoints(self) -> bool:
+        return bool(self.params.fly)  # fly: false is the dry run: nothing commanded is flown
+
+    @property
     def setpoint_limits(self) -> SetpointLimits:
         """The configured command limits (max_speed_m_s bounds |vx| and |vy| each, so it bounds the
         horizontal speed conservatively) and the geofence ceiling."""

@@ -130,6 +130,10 @@ class MavlinkVehicle(Vehicle):
         return self._sim_camera.default_goal_world_m(self.params.height_m)
 
     @property
+    def sends_setpoints(self) -> bool:
+        return bool(self.params.fly)  # fly: false is the dry run: nothing commanded is flown
+
+    @property
     def setpoint_limits(self) -> SetpointLimits:
         """The command limits (the loop refuses setpoints beyond them). In a dry run
         (``fly: false``) nothing is sent and the vehicle stands on the bench or is carried, so the
