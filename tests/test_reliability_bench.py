@@ -452,31 +452,36 @@ def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, 
     assert [r["case"] for r in jsonl_is_whole_rows(out / "episodes.jsonl")] == ["quick"]
 
 
-def test_rows_are_written_whole_with_signals_held(tmp_path, monkeypatch):
-    """A signal that arrives while a row is being written is delivered after the row is whole."""
-    log = execute.RowLog(tmp_path / "episodes.jsonl")
-    written = []
-    real_write = os.write
+ROW_UNDER_SIGNAL = """
+import os, signal, sys
+import mononav_core.bench.execute as execute
+from pathlib import Path
+log = execute.RowLog(Path(sys.argv[1]))
+real_write, written = os.write, []
+def write_then_signal(fd, data):
+    if fd == log.fd and not written:
+        written.append(len(data))
+        os.kill(os.getpid(), signal.SIGINT)  # held until the row is complete
+        return real_write(fd, bytes(data)[: len(data) // 2])  # a short write: the rest follows
+    return real_write(fd, data)
+execute.os.write = write_then_signal
+try:
+    log.append({"case": "c", "variant": "v", "seed": 0, "outcome": "timeout", "summary": {}}, kept=0)
+except KeyboardInterrupt:
+    print("interrupted after the row")
+log.close()
+"""
 
-    def write_then_signal(fd, data):
-        if fd == log.fd and not written:
-            written.append(len(data))
-            os.kill(os.getpid(), signal.SIGINT)  # held until the row is complete
-            n = real_write(fd, bytes(data)[: len(data) // 2])  # a short write: the rest follows
-            return n
-        return real_write(fd, data)
 
-    monkeypatch.setattr(execute.os, "write", write_then_signal)
-    # Python's own Ctrl-C handler, whatever the test runner installed (an xdist worker may have
-    # none, and a SIGINT delivered after the row would then end the worker instead of raising).
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            log.append({"case": "c", "variant": "v", "seed": 0, "outcome": "timeout", "summary": {}}, kept=0)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    log.close()
-    assert [r["seed"] for r in jsonl_is_whole_rows(tmp_path / "episodes.jsonl")] == [0]
+def test_rows_are_written_whole_with_signals_held(tmp_path):
+    """A signal that arrives while a row is being written is delivered after the row is whole.
+    In a child process: a plain Python main thread with Python's own Ctrl-C handler (a test
+    runner's worker process may handle SIGINT its own way)."""
+    path = tmp_path / "episodes.jsonl"
+    done = subprocess.run([sys.executable, "-c", ROW_UNDER_SIGNAL, str(path)], capture_output=True, text=True,
+                          timeout=120, env=cli_env())
+    assert done.returncode == 0 and done.stdout.strip() == "interrupted after the row", (done.stdout, done.stderr)
+    assert [r["seed"] for r in jsonl_is_whole_rows(path)] == [0]
 
 
 # ---------- N32 and issue 26 item 8: where the episodes fly ----------
