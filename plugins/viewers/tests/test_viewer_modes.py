@@ -218,6 +218,10 @@ def test_serve_binds_localhost_and_leaves_nothing_running(fake_rerun, tmp_path):
 
 
 def test_serve_with_keep_serving_stays_up_after_the_run_until_ctrl_c(fake_rerun, tmp_path):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # The test sends SIGINT to its own process; an xdist worker sometimes dies of it (2 of 3
+        # full runs on 2026-12-22). It passes in one process: python -m pytest THIS_FILE -k keep_serving
+        pytest.skip("sends SIGINT to its own process: run without -n (pytest-xdist workers can die of it)")
     from mononav_core.interfaces import Context
     from mononav_rerun.stream import open_stream
     from mononav_rerun.viewer import RerunViewer
