@@ -176,20 +176,6 @@ class CompactDepthEstimator(DepthEstimator):
 def _PredictedDepth(network):
     """The network behind the transformers-style call the shared runners make
     (``model(pixel_values=x).predicted_depth``), so one inference path serves every estimator."""
-    import torch
+    from ..inference_backends import _predicted_depth_module
 
-    class Output:
-        __slots__ = ("predicted_depth",)
-
-        def __init__(self, depth):
-            self.predicted_depth = depth
-
-    class PredictedDepth(torch.nn.Module):
-        def __init__(self, inner):
-            super().__init__()
-            self.inner = inner
-
-        def forward(self, pixel_values):
-            return Output(self.inner(pixel_values))
-
-    return PredictedDepth(network).eval()
+    return _predicted_depth_module(network)
