@@ -222,24 +222,37 @@ def test_a_bounded_call_records_every_way_a_call_can_fail():
         ("ok", True, None), ("raises", False, "OSError: radio gone"), ("hangs", False, "did not return within 0.2 s")]
 
 
+DEFERRED_SIGNAL = """
+import os, signal, time
+from mononav_core.signals import EndingEscalated, SignalGuard
+
+def expect_escalation(guard):
+    try:
+        with guard.abandonable():
+            time.sleep(30)  # a hung call: abandoned once the grace period is over
+    except EndingEscalated as escalation:
+        return escalation
+    raise AssertionError("the hung call was not abandoned")
+
+with SignalGuard(grace_s=0.2) as guard:
+    with guard.shielded():
+        os.kill(os.getpid(), signal.SIGTERM)  # deferred: nothing is raised here
+        first = expect_escalation(guard)
+        assert first.signal_name == "SIGTERM" and first.grace_s == 0.2, vars(first)
+        with guard.critical():
+            time.sleep(0.6)  # never abandoned (the next grace period runs out meanwhile)
+        expect_escalation(guard)  # ... so the next abandonable call is abandoned at once
+assert guard.received == ["SIGTERM"] and guard.escalations == 2, (guard.received, guard.escalations)
+print("escalated twice")
+"""
+
+
 def test_a_deferred_signal_abandons_only_abandonable_calls_after_the_grace_period():
-    import os
-
-    from mononav_core.signals import EndingEscalated
-
-    with SignalGuard(grace_s=0.2) as guard:
-        with guard.shielded():
-            os.kill(os.getpid(), signal.SIGTERM)  # deferred: nothing is raised here
-            with pytest.raises(EndingEscalated) as info:
-                with guard.abandonable():
-                    time.sleep(30)  # a hung call: abandoned once the grace period is over
-            assert info.value.signal_name == "SIGTERM" and info.value.grace_s == 0.2
-            with guard.critical():
-                time.sleep(0.6)  # never abandoned (the next grace period runs out meanwhile)
-            with pytest.raises(EndingEscalated):
-                with guard.abandonable():  # ... so the next abandonable call is abandoned at once
-                    time.sleep(30)
-    assert guard.received == ["SIGTERM"] and guard.escalations == 2
+    """In a child process: the guard installs its own SIGTERM handler and the test signals itself,
+    which can end a test runner's worker process (a pytest-xdist worker crashed on it in CI)."""
+    done = subprocess.run([sys.executable, "-c", DEFERRED_SIGNAL], capture_output=True, text=True, timeout=120,
+                          env=cli_env())
+    assert done.returncode == 0 and done.stdout.strip() == "escalated twice", (done.returncode, done.stdout, done.stderr)
 
 
 # -- N21 (second part): replay on SIGTERM died by the signal (rc -15) without saving ------------
