@@ -14,6 +14,7 @@ from typing import Optional
 
 from .config import RunConfig
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
+from .episode.recovery import recovery_problems
 from .errors import ConfigError
 from .interfaces import Context, DepthEstimator, MapBackend, Planner, Vehicle
 
@@ -80,7 +81,9 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
     checked = {s: spec.cls for s, spec in specs.items()}
     if not uses_depth:
         checked["depth"] = object
-    problems = check_compatibility(checked)
+    problems = check_compatibility(checked) or recovery_problems(
+        [(f"recoveries[{i}]", r.name, r.cls) for i, r in enumerate(config.recoveries)], checked,
+        {s: spec.name for s, spec in specs.items()})
     if problems:
         raise ConfigError(f"{config.source}: {problems[0]}")
     built = {}
@@ -117,6 +120,9 @@ def build_components(config: RunConfig, output_dir: Optional[Path] = None, uses_
     # A built vehicle may provide less than its class (a recording without depth).
     problems = check_compatibility({"vehicle": comps.vehicle, "depth": comps.depth if uses_depth else object,
                                     "map": comps.map, "planner": comps.planner})
+    problems = problems or recovery_problems(
+        [(f"recoveries[{i}]", name, r) for i, (name, r) in enumerate(comps.recoveries)],
+        {"vehicle": comps.vehicle, "map": comps.map, "planner": comps.planner, "depth": comps.depth}, comps.names)
     if problems:
         comps.close()
         raise ConfigError(f"{config.source}: {problems[0]}")

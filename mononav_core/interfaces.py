@@ -248,6 +248,9 @@ class RecoveryRequest:
     first. ``attempt``: how many times this recovery already ran since the planner last
     produced a plan (0 on the first call). ``tried``: names of the recoveries run so far in
     this blocked spell, in order. ``min_clearance_m``: the clearance the planner asks for.
+    ``setpoint_limits``: the vehicle's :class:`SetpointLimits`; every setpoint of the answer must
+    lie within them (the loop refuses one that does not and ends the episode as an error), so a
+    long move is several setpoints of at most ``max_duration_s`` each.
     """
 
     state: VehicleState
@@ -258,6 +261,7 @@ class RecoveryRequest:
     attempt: int = 0
     tried: tuple[str, ...] = ()
     min_clearance_m: float = 0.0
+    setpoint_limits: "SetpointLimits" = field(default_factory=lambda: SetpointLimits())
 
 
 class Recovery(Component[P]):

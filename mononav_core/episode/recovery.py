@@ -4,7 +4,8 @@ Inputs are explicit: the ``run:`` settings, the components (map, planner, recove
 the stage timer, the vehicle clock and a callback that announces an accepted recovery plan (the
 loop fires ``mononav_plan_computed`` with it). One rule holds for every recovery, whoever wrote
 it: its path, densified, never comes closer to an occupied cell than min(the planner's required
-clearance, the clearance where it starts).
+clearance, the clearance where it starts) (docs/plugins.md, "The path rule for recoveries").
+Assembly refuses recoveries whose ``requires`` no component provides (:func:`recovery_problems`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,31 @@ from ..types import Plan, Stop, StopCode, VehicleState
 from .records import EpisodeEnd
 from .timer import StageTimer
 
-__all__ = ["BlockedSpell", "RecoveryPolicy", "densified", "path_keeps_clearance"]
+__all__ = ["BlockedSpell", "RecoveryPolicy", "densified", "path_keeps_clearance", "recovery_problems"]
+
+# Who may provide what a recovery requires, in the order the refusal names them.
+_PROVIDERS = ("vehicle", "map", "planner", "depth")
+
+
+def recovery_problems(recoveries, components: dict, names: Optional[dict] = None) -> list[str]:
+    """Reasons why configured recoveries cannot run with the selected components: each
+    recovery's ``requires`` must be provided by the vehicle, the map, the planner or the depth
+    estimator (their ``provides``; classes or built instances). ``recoveries``: (label, name,
+    class or instance) with label e.g. ``recoveries[0]``; ``components``: section -> class or
+    instance; ``names``: section -> plugin name, for the message. One line per recovery."""
+    names = names or {}
+    provided: set[str] = set()
+    for section in _PROVIDERS:
+        if section in components:
+            provided |= set(getattr(components[section], "provides", frozenset()))
+    problems = []
+    for label, name, recovery in recoveries:
+        missing = sorted(set(getattr(recovery, "requires", frozenset())) - provided)
+        if missing:
+            who = ", ".join(f"the {s} ({names[s]})" if s in names else f"the {s}" for s in _PROVIDERS if s in components)
+            problems.append(f"{label} ({name}): recovery requires {', '.join(repr(m) for m in missing)}, "
+                            f"which none of {who} provides")
+    return problems
 
 
 def densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
@@ -129,6 +154,7 @@ class RecoveryPolicy:
             state=state, goal_world_m=goal_world_m, map=components.map, stop=stop,
             flown_path_world_m=flown, attempt=spell.attempts.get(name, 0), tried=tuple(spell.tried),
             min_clearance_m=float(components.planner.required_clearance_m),
+            setpoint_limits=components.vehicle.setpoint_limits,
         )
         t0 = time.perf_counter()
         with plugin_call("recovery", name):

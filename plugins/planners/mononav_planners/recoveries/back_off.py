@@ -22,7 +22,8 @@ from pydantic import Field
 from mononav_core.interfaces import Params, Recovery, RecoveryRequest
 from mononav_core.types import Plan, StopCode
 
-from .motion import first_violation, recovery_plan, setpoint_path, translation_setpoints
+from .motion import (first_violation, held_height, recovery_plan, setpoint_path, translation_setpoints,
+                     within_limits)
 
 BACK_OFF_CODES = ("no_valid_path", "goal_unseen", "no_progress", "start_occupied", "unknown", "collision_monitor")
 
@@ -97,10 +98,11 @@ class BackOffRecovery(Recovery):
             return None
         start_index = len(flown) - 1 if self._resume_index is None else min(self._resume_index, len(flown) - 1)
         waypoints, owners = _retrace(here, flown, start_index, p.distance_m, p.path_resolution_m)
-        waypoints[:, 2] = state.height_m  # the height is held; the flown path's is the estimate's
+        limits = request.setpoint_limits
+        waypoints[:, 2] = held_height(state, limits)  # the height is held; the flown path's is the estimate's
         if len(waypoints) < 2:
             return None
-        setpoints = translation_setpoints(state, waypoints, p.speed_m_s, p.step_s)
+        setpoints = translation_setpoints(state, waypoints, *within_limits(limits, p.speed_m_s, p.step_s))
         path = setpoint_path(state, setpoints)
         bad = first_violation(request.map, path, need)
         if bad is not None:

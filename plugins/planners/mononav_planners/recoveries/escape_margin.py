@@ -22,7 +22,8 @@ from pydantic import Field
 from mononav_core.interfaces import Params, Recovery, RecoveryRequest
 from mononav_core.types import Plan, StopCode
 
-from .motion import first_violation, recovery_plan, setpoint_path, translation_setpoints
+from .motion import (first_violation, held_height, recovery_plan, setpoint_path, translation_setpoints,
+                     within_limits)
 
 
 class EscapeMarginParams(Params):
@@ -72,7 +73,9 @@ class EscapeMarginRecovery(Recovery):
         waypoints, values = self._ascent(request.map, here, target)
         if len(waypoints) < 2 or values[0] < p.body_radius_m:
             return None
-        setpoints = translation_setpoints(state, waypoints, p.speed_m_s, p.step_s)
+        limits = request.setpoint_limits
+        waypoints[:, 2] = held_height(state, limits)
+        setpoints = translation_setpoints(state, waypoints, *within_limits(limits, p.speed_m_s, p.step_s))
         path = setpoint_path(state, setpoints)
         bad = first_violation(request.map, path, max(p.body_radius_m, values[0]))
         if bad is not None:

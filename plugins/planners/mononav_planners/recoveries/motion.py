@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from mononav_core.interfaces import MapBackend
+from mononav_core.interfaces import MapBackend, SetpointLimits
 from mononav_core.types import Plan, Setpoint, VehicleState
 
 
@@ -37,6 +37,16 @@ def setpoint_path(state: VehicleState, setpoints: Sequence[Setpoint]) -> np.ndar
         psi += w * T
         out.append(p.copy())
     return np.array(out)
+
+
+def within_limits(limits: SetpointLimits, speed_m_s: float, step_s: float) -> tuple[float, float]:
+    """(speed, longest setpoint duration) no larger than the vehicle's ``limits`` allow."""
+    return min(speed_m_s, limits.max_speed_m_s), min(step_s, limits.max_duration_s)
+
+
+def held_height(state: VehicleState, limits: SetpointLimits) -> float:
+    """The height a recovery holds: the state's, inside the vehicle's height limits."""
+    return float(min(max(state.height_m, limits.min_height_m), limits.max_height_m))
 
 
 def check_spacing_m(map: MapBackend) -> float:

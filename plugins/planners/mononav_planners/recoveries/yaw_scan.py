@@ -21,10 +21,10 @@ from typing import Optional
 import numpy as np
 from pydantic import Field, field_validator
 
-from mononav_core.interfaces import Params, Recovery, RecoveryRequest
+from mononav_core.interfaces import Params, Recovery, RecoveryRequest, SetpointLimits
 from mononav_core.types import Plan, Setpoint, StopCode
 
-from .motion import recovery_plan
+from .motion import held_height, recovery_plan
 
 # Stops a look at the sides can help with (not the loop's own endings).
 SCAN_CODES = ("no_valid_path", "goal_unseen", "no_progress", "unknown", "collision_monitor")  # a goal inside the margin stays there
@@ -71,22 +71,27 @@ class YawScanRecovery(Recovery):
         if clearance < p.body_radius_m:
             return None
         if request.attempt == 0:
-            return self._scan(state, clearance)
+            return self._scan(state, clearance, request.setpoint_limits)
         return self._face_open(request, clearance) if p.face_open else None
 
-    def _yaw(self, angle_rad: float, height_m: float) -> list[Setpoint]:
-        """n equal steps of step_s, the rate trimmed so that the move ends exactly at the angle."""
+    def _yaw(self, angle_rad: float, state, limits: SetpointLimits) -> list[Setpoint]:
+        """n equal steps of step_s, the rate trimmed so that the move ends exactly at the angle;
+        rate, step and dwell pieces within the vehicle's ``limits``."""
         p = self.params
-        n = max(1, math.ceil(abs(angle_rad) / (p.yaw_rate_rad_s * p.step_s) - 1e-9))
-        out = [Setpoint(0.0, 0.0, angle_rad / (n * p.step_s), height_m, p.step_s)] * n
+        height_m = held_height(state, limits)
+        rate = min(p.yaw_rate_rad_s, limits.max_yaw_rate_rad_s)
+        step = min(p.step_s, limits.max_duration_s)
+        n = max(1, math.ceil(abs(angle_rad) / (rate * step) - 1e-9))
+        out = [Setpoint(0.0, 0.0, angle_rad / (n * step), height_m, step)] * n
         if p.dwell_s > 0:
-            out.append(Setpoint(0.0, 0.0, 0.0, height_m, p.dwell_s))
+            pieces = max(1, math.ceil(p.dwell_s / limits.max_duration_s - 1e-9))
+            out += [Setpoint(0.0, 0.0, 0.0, height_m, p.dwell_s / pieces)] * pieces
         return out
 
-    def _scan(self, state, clearance: float) -> Plan:
+    def _scan(self, state, clearance: float, limits: SetpointLimits) -> Plan:
         setpoints: list[Setpoint] = []
         for angle in self.params.angles_deg:
-            setpoints += self._yaw(math.radians(angle), state.height_m)
+            setpoints += self._yaw(math.radians(angle), state, limits)
         return recovery_plan(state, setpoints, "yaw-scan", clearance_m=clearance,
                              end_yaw_change_rad=math.radians(sum(self.params.angles_deg)))
 
@@ -125,6 +130,6 @@ class YawScanRecovery(Recovery):
         best = int(np.argmax(score))
         if open_m[best] < here + p.min_gain_m or abs(offsets[best]) < math.radians(5.0):
             return None
-        return recovery_plan(state, self._yaw(float(offsets[best]), state.height_m), "yaw-scan",
+        return recovery_plan(state, self._yaw(float(offsets[best]), state, request.setpoint_limits), "yaw-scan",
                              clearance_m=clearance, turn_rad=float(offsets[best]), open_m=float(open_m[best]),
                              open_ahead_m=here)
