@@ -1,0 +1,105 @@
+"""Config files as data: YAML read safely (a key given twice is an error) and ``KEY=VALUE`` overrides applied."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from .errors import ConfigError
+
+__all__ = ["parse_yaml", "load_yaml", "apply_overrides"]
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping (YAML says keys are unique;
+    PyYAML would silently keep the last one)."""
+
+
+def _construct_unique_mapping(loader, node, deep=False):
+    loader.flatten_mapping(node)
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            continue  # the base constructor reports unhashable keys
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first given on line {seen[key] + 1})", key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+
+
+def parse_yaml(text: str):
+    """YAML text -> Python data (safe types only; duplicate keys are errors)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def load_yaml(path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
+    try:
+        data = parse_yaml(text)
+    except RecursionError:
+        raise ConfigError(f"{path}: invalid YAML (nested too deeply)") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}{where}: invalid YAML ({problem})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections at the top level, got {type(data).__name__}")
+    return data
+
+
+def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> dict:
+    """Apply ``a.b.c=value`` overrides (value parsed as YAML) to a nested dict copy."""
+    import copy
+
+    data = copy.deepcopy(data)
+    given: dict[tuple, str] = {}
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. planner.min_clearance_m=0.3")
+        key, _, text = item.partition("=")
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise ConfigError(f"{source} {item!r}: empty key")
+        # A key given twice, or a section set after one of its keys (which it would silently
+        # replace), is a mistake: the last one would win without a word (issue 24 N18).
+        for earlier_parts, earlier in given.items():
+            if tuple(parts) == earlier_parts:
+                raise ConfigError(f"{source} {'.'.join(parts)}: given twice ({earlier!r} and {item!r}); give each key once")
+            if tuple(parts) == earlier_parts[:len(parts)]:
+                raise ConfigError(f"{source} {item!r}: replaces the whole of {'.'.join(parts)}, dropping the earlier "
+                                  f"{earlier!r}; put the section first or merge them into one value")
+        given[tuple(parts)] = item
+        try:
+            value = parse_yaml(text)  # duplicate keys inside the value are refused too
+        except yaml.constructor.ConstructorError as exc:
+            if "duplicate key" in str(exc):
+                raise ConfigError(f"{source} {item!r}: {exc.problem}") from None
+            value = text
+        except yaml.YAMLError:
+            value = text
+        node = data
+        for p in parts[:-1]:
+            if node.get(p) is None:
+                node[p] = {}
+            if not isinstance(node[p], dict):
+                raise ConfigError(f"{source} {item!r}: {p!r} is not a section")
+            node = node[p]
+        node[parts[-1]] = value
+    return data
