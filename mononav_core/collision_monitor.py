@@ -41,9 +41,11 @@ the plan still starts where the planner expects. A **stop** (no safe scale, or s
 ``min_scale``) makes the loop hover; the first stop of a blocked spell asks the planner afresh,
 a later one hands over to the recoveries, as after a planner Stop (``StopCode.COLLISION_MONITOR``).
 
-One concept: :class:`CollisionMonitor` (settings, the per-frame obstacle sets, the check). The
-geometry helpers (:func:`arc_poses`, :func:`segment_distances`, :func:`nearest_surface_m`) are
-public for the tests.
+Modules: this one holds :class:`CollisionMonitor` (the inputs it keeps, the check and its
+decision, the bookkeeping); :mod:`.monitor_settings` the settings, the decision record and the
+run line; :mod:`.monitor_geometry` the swept-volume geometry (:func:`arc_poses`,
+:func:`segment_distances`); :mod:`.monitor_depth` the depth views (:class:`FrameObstacles`,
+:func:`nearest_surface_m`, the envelope applied). Everything public is importable from here.
 """
 
 from __future__ import annotations
@@ -54,305 +56,20 @@ from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
-
+from .monitor_depth import DepthLaw, FrameObstacles, in_view, nearest_surface_m, reduce_view, resolve_law
+from .monitor_geometry import arc_poses, compose_se2, free_length, segment_distances, wrap_angle
+from .monitor_settings import SLOWDOWN, STOP, CollisionMonitorSettings, MonitorDecision, describe_report
 from .types import Setpoint
 
 __all__ = ["CollisionMonitorSettings", "MonitorDecision", "CollisionMonitor", "arc_poses", "segment_distances",
            "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP", "DepthLaw", "resolve_law"]
 
-SLOWDOWN, STOP = "slowdown", "stop"
 _MOVING_M_S = 1e-6  # slower than this a setpoint does not move the body: nothing to sweep
 _TURNING_RAD_S = 1e-6
 
 
-class CollisionMonitorSettings(BaseModel):
-    """``run.collision_monitor:`` (``off`` / ``on`` or a mapping). On by default; off for replay
-    and analysis (a vehicle that ignores commands turns it off by itself)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    enabled: bool = Field(True, description="Check every setpoint before it is flown (off: fly what is commanded).")
-    body_radius_m: float = Field(
-        0.1, gt=0, le=2.0, description="Horizontal radius of the body's footprint (the Crazyflie 2.1 with propellers: "
-        "0.07 m, the simulator's body_radius_m; 3 cm more for its tilt and tracking).")
-    body_half_height_m: float = Field(
-        0.08, gt=0, le=2.0, description="Half the height of the band the body sweeps (the simulator's 0.07 m sphere "
-        "and 1 cm); the zones are footprints in that band, as Nav2's polygons are in the plane.")
-    stop_margin_m: float = Field(0.05, ge=0, le=2.0, description="Stop zone: the body swept over the horizon, this much wider.")
-    slowdown_margin_m: float = Field(0.15, ge=0, le=2.0, description="Slowdown zone: the body swept over the horizon "
-                                     "plus slowdown_distance_m, this much wider (>= stop_margin_m).")
-    slowdown_distance_m: float = Field(0.25, ge=0, le=5.0, description="How much farther than the stop horizon the slowdown zone reaches.")
-    slowdown_scale: float = Field(0.5, gt=0, le=1.0, description="Setpoint scale in the slowdown zone.")
-    min_scale: float = Field(0.2, gt=0, le=1.0, description="A setpoint that would need a smaller scale is a stop.")
-    stopping_time_s: float = Field(
-        0.5, ge=0, le=10.0, description="Time to stop, as a distance: speed x this (the simulator's first-order "
-        "velocity lag, 0.25 s, coasts speed x 0.25 s; twice that for a real airframe).")
-    latency_s: Optional[float] = Field(
-        None, ge=0, le=5.0, description="Capture-to-check delay of a depth frame; null: the newest frames' measured age "
-        "when they were fused.")
-    horizon_s: Optional[float] = Field(
-        None, gt=0, le=10.0, description="Reaction time checked beyond a setpoint's own duration; null: latency + stopping_time_s.")
-    depth_sigmas: float = Field(
-        4.0, gt=0, le=20.0, description="How many standard deviations of the estimator's declared log-depth error "
-        "(its error_envelope) a reading's admissible depths cover: k = exp(depth_sigmas x log_sigma) (the oracle's "
-        "zoedepth profile: 4 x 0.172 gives k 1.99).")
-    depth_near_factor: Optional[float] = Field(
-        None, ge=1.0, le=20.0, description="k set by hand (null: from the estimator's envelope and depth_sigmas): a "
-        "reading d stands for a surface no farther than d * k and no nearer than d / k, nor nearer than the inverse "
-        "of the estimator's near-field law (below) allows.")
-    depth_near_knee_m: Optional[float] = Field(
-        None, ge=0.0, le=100.0, description="Near-field law set by hand (null: the estimator's declared one): a "
-        "surface nearer than this knee reads too far, at knee (g / knee)^exponent, at most max_factor * g (the "
-        "oracle's zoedepth profile, fitted to ZoeD_N: 2.01 m, 0.353, 3.41); 0: none.")
-    depth_near_exponent: Optional[float] = Field(None, gt=0.0, le=1.0, description="Near-field law exponent (1: none; null: declared).")
-    depth_near_max_factor: Optional[float] = Field(None, ge=1.0, le=100.0, description="Near-field law: at most this many times too far (null: declared).")
-    depth_law_margin: float = Field(
-        1.0, ge=1.0, le=20.0, description="The near-field law is inverted for readings up to this factor too far "
-        "(1: the law's mean; each 0.1 costs a 0.28 factor of nearness below the knee).")
-    max_range_m: float = Field(4.0, gt=0, le=100.0, description="Readings beyond this are not used (the map covers that space).")
-    frames: int = Field(6, ge=1, le=32, description="How many of the newest depth frames are checked (their union: a frame that misses a near wall, as a network does when the wall fills the view, is covered by the others).")
-    max_frame_age_s: float = Field(1.5, gt=0, le=10.0, description="Older frames are dropped (the motion since them is not trusted).")
-    block_angle_rad: float = Field(
-        0.008, ge=0, le=0.1, description="Pixels are reduced to blocks of about this angular size (min / max depth per "
-        "block, the block's spread added to the distance bound); 0: every pixel.")
-    sample_spacing_m: float = Field(0.02, gt=0, le=0.5, description="Path samples this far apart (half of it is added to the margins).")
-    use_map: bool = Field(True, description="Also check map.clearance along the path (the second source).")
-    slow_unseen_turns: bool = Field(True, description="Slow a turning setpoint whose path leaves what the recent frames saw.")
-    odometry_check: bool = Field(
-        True, description="Also place the body by the odometry's relative motion since each frame, beside the commanded "
-        "arcs (these ignore the velocity lag); a second placement can only add conflicts, never remove one.")
-    hover_s: float = Field(0.5, gt=0, le=10.0, description="Hover this long after a stop, before the recoveries.")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _words(cls, value):
-        # `collision_monitor: off` (YAML reads it as False) / `on` / true / false / a mapping.
-        if isinstance(value, bool):
-            return {"enabled": value}
-        if isinstance(value, str) and value.strip().lower() in ("on", "off"):
-            return {"enabled": value.strip().lower() == "on"}
-        if value is None or isinstance(value, (str, int, float, list)):
-            raise ValueError("expected on, off or a mapping of settings")
-        return value
-
-    @model_validator(mode="after")
-    def _zones_nest(self):
-        if self.slowdown_margin_m < self.stop_margin_m:
-            raise ValueError(f"slowdown_margin_m ({self.slowdown_margin_m}) must be >= stop_margin_m ({self.stop_margin_m}): "
-                             "the slowdown zone contains the stop zone")
-        return self
-
-
-@dataclass(frozen=True)
-class MonitorDecision:
-    """What the monitor made of one setpoint: ``setpoint`` is what to fly (the input when
-    ``zone`` is None), ``zone`` None / "slowdown" / "stop", ``scale`` the applied factor,
-    ``source`` what limited it ("depth", "map", "unseen", "duration"), ``free_m`` the path
-    length (m) clear before the first conflict (None: the whole horizon was clear)."""
-
-    setpoint: Setpoint
-    zone: Optional[str] = None
-    scale: float = 1.0
-    source: str = ""
-    free_m: Optional[float] = None
-    reason: str = ""
-
-
-# -- geometry ------------------------------------------------------------------------------------
-def arc_poses(vx_m_s: float, vy_m_s: float, yaw_rate_rad_s: float, t_s: np.ndarray) -> np.ndarray:
-    """(N, 3) x, y, yaw after ``t_s`` under constant body velocity and yaw rate from the origin
-    heading +x (closed form of the arc ``fly_setpoints`` integrates)."""
-    t = np.asarray(t_s, dtype=np.float64)
-    r = float(yaw_rate_rad_s)
-    if abs(r) < 1e-9:
-        return np.stack([vx_m_s * t, vy_m_s * t, np.zeros_like(t)], axis=-1)
-    s, c = np.sin(r * t), np.cos(r * t)
-    x = (vx_m_s * s + vy_m_s * (c - 1.0)) / r
-    y = (vx_m_s * (1.0 - c) + vy_m_s * s) / r
-    return np.stack([x, y, r * t], axis=-1)
-
-
-def _wrap(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) pose ``a`` then ``b`` (b expressed in a's frame); poses are (x, y, yaw)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
-
-
-def segment_distances(points: np.ndarray, near: np.ndarray, far: np.ndarray, inflation: np.ndarray,
-                      half_height_m: float) -> np.ndarray:
-    """(M,) lower bounds of the horizontal distance from each of ``points`` (M, 3; level frame,
-    z up) to the parts of the segments ``near[k]`` -> ``far[k]`` (N, 3; where reading k allows a
-    surface) that lie within ``half_height_m`` of the points' heights (the band of heights
-    spanned by the points, widened by ``half_height_m`` and each segment's ``inflation``, the
-    bound on how far the block's pixels lie from its ray); the inflation is then subtracted.
-    ``inf`` where no segment reaches the band."""
-    out = np.full(len(points), np.inf)
-    if len(near) == 0 or len(points) == 0:
-        return out
-    lo = float(points[:, 2].min()) - half_height_m - inflation
-    hi = float(points[:, 2].max()) + half_height_m + inflation
-    dz = far[:, 2] - near[:, 2]
-    flat = np.abs(dz) < 1e-12
-    safe = np.where(flat, 1.0, dz)
-    ta, tb = (lo - near[:, 2]) / safe, (hi - near[:, 2]) / safe
-    t_min, t_max = np.minimum(ta, tb), np.maximum(ta, tb)
-    # A level segment is in the band or not at all; a sloped one over the part whose heights are in it.
-    keep = np.where(flat, (near[:, 2] >= lo) & (near[:, 2] <= hi), (t_max >= 0.0) & (t_min <= 1.0))
-    t0 = np.where(flat, 0.0, np.clip(t_min, 0.0, 1.0))
-    t1 = np.where(flat, 1.0, np.clip(t_max, 0.0, 1.0))
-    if not np.any(keep):
-        return out
-    a = near[keep, :2] + t0[keep, None] * (far[keep, :2] - near[keep, :2])
-    b = near[keep, :2] + t1[keep, None] * (far[keep, :2] - near[keep, :2])
-    ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    p = points[:, None, :2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(L2 > 0, np.einsum("mnk,nk->mn", p - a[None], ab) / L2, 0.0)
-    u = np.clip(np.nan_to_num(u), 0.0, 1.0)
-    diff = p - (a[None] + u[..., None] * ab[None])
-    d = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)) - inflation[keep]
-    return d.min(axis=1)
-
-
-@dataclass
-class FrameObstacles:
-    """One view of one depth frame, reduced for the check (all in that view's camera frame).
-
-    ``T_level_view``: 4x4, the view camera in the level body frame at capture (roll and pitch
-    from the frame's attitude, heading 0, origin the body). ``near`` / ``far`` (N, 3): the ends
-    of each block's admissible surface segment (depths z_lo, z_hi along its ray) in that level
-    frame, ``inflation`` the distance bound's allowance; ``seen`` the (bh, bw) blocks with a
-    valid reading in range (what the camera checked)."""
-
-    time_s: float
-    height_m: float
-    T_level_view: np.ndarray
-    camera: object
-    block_px: int
-    near: np.ndarray
-    far: np.ndarray
-    inflation: np.ndarray
-    seen: np.ndarray
-    frame_index: int = 0
-    pose_xyyaw: Optional[tuple] = None  # the estimated body pose at capture (world x, y, yaw), for odometry_check
-
-    def __post_init__(self):
-        # Bounds of each segment (widened by its inflation), for the cheap pre-selection of a check.
-        i = self.inflation[:, None]
-        self.box_lo = np.minimum(self.near, self.far) - i
-        self.box_hi = np.maximum(self.near, self.far) + i
-        self.T_view_level = np.linalg.inv(self.T_level_view)
-
-    def candidates(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Indices of the segments whose bounds meet the box ``lo`` .. ``hi`` (3,)."""
-        b0, b1 = self.box_lo, self.box_hi
-        keep = ((b1[:, 0] >= lo[0]) & (b0[:, 0] <= hi[0]) & (b1[:, 1] >= lo[1]) & (b0[:, 1] <= hi[1])
-                & (b1[:, 2] >= lo[2]) & (b0[:, 2] <= hi[2]))
-        return np.flatnonzero(keep)
-
-
-def _block_reduce(values: np.ndarray, block: int, how, pad: float) -> np.ndarray:
-    """``how`` (np.minimum, np.maximum, np.add) over block x block tiles; the last row and
-    column of tiles are padded with ``pad`` (a value that does not change the answer)."""
-    h, w = values.shape
-    if block == 1:
-        return values
-    H, W = -(-h // block) * block, -(-w // block) * block
-    padded = np.full((H, W), pad, dtype=values.dtype)
-    padded[:h, :w] = values
-    # One strided view per offset in the tile, combined elementwise (much faster than a
-    # reduction over two axes of a reshaped array).
-    out = padded[0::block, 0::block].copy()
-    for i in range(block):
-        for j in range(block):
-            if i or j:
-                how(out, padded[i::block, j::block], out=out)
-    return out
-
-
-def nearest_surface_m(reading_m, k: float, knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0):
-    """The nearest true depth a reading allows: the estimator reads a surface at g as
-    s * law(g) with law(g) = knee (g / knee)^exponent below the knee (at most max_factor * g) and g
-    beyond it, and a scale error s <= k; so g >= max(law^-1(d / k), d / (k max_factor))."""
-    q = np.asarray(reading_m, dtype=np.float64) / k
-    if knee_m <= 0 or exponent >= 1.0:
-        return q
-    with np.errstate(invalid="ignore"):
-        inverse = np.where(q < knee_m, knee_m * (np.minimum(q, knee_m) / knee_m) ** (1.0 / exponent), q)
-    return np.maximum(inverse, q / max_factor)
-
-
-def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block_angle_rad: float,
-                knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0, law_margin: float = 1.0):
-    """(block_px, rays, z_lo, z_hi, inflation, seen) of one depth image (see FrameObstacles)."""
-    d = np.asarray(depth_m, dtype=np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(d) & (d > 0)
-    block = max(1, int(block_angle_rad * min(camera.fx, camera.fy)))
-    dmin = _block_reduce(np.where(ok, d, np.inf), block, np.minimum, np.inf)
-    dmax = _block_reduce(np.where(ok, d, -np.inf), block, np.maximum, -np.inf)
-    # A block is seen when every pixel of it has a reading (a pixel without one could hide anything).
-    missing = _block_reduce((~ok).astype(np.int32), block, np.add, 0)
-    dmin[~np.isfinite(dmin)] = np.nan  # no reading in the block
-    h, w = d.shape
-    bh, bw = dmin.shape
-    # Block centre on the pixel grid (a partial last block: the centre of its real pixels).
-    u0 = np.arange(bw) * block
-    v0 = np.arange(bh) * block
-    uc = u0 + (np.minimum(block, w - u0) - 1) / 2.0
-    vc = v0 + (np.minimum(block, h - v0) - 1) / 2.0
-    seen = np.isfinite(dmin) & (missing == 0)
-    # Obstacles: every reading whose admissible surface can begin within max_range_m (a reading
-    # beyond it may stand for a surface nearer than it: it counts while d / k is in range).
-    lo_all = np.minimum(dmin / k, nearest_surface_m(dmin, law_margin, knee_m, exponent, max_factor))
-    vv, uu = np.nonzero(np.isfinite(dmin) & (lo_all <= max_range_m))
-    rays = np.stack([(uc[uu] - camera.cx) / camera.fx, (vc[vv] - camera.cy) / camera.fy, np.ones(len(uu))], axis=-1)
-    # Every pixel centre of a block lies within (block - 1) / 2 px of its centre in u and v:
-    # its ray at depth z is within z * beta of the block ray at z.
-    half = (block - 1) / 2.0
-    beta = math.hypot(half / camera.fx, half / camera.fy)
-    z_lo = lo_all[vv, uu]
-    z_hi = dmax[vv, uu] * k
-    return block, rays, z_lo, z_hi, z_hi * beta, seen
-
-
-@dataclass(frozen=True)
-class DepthLaw:
-    """The envelope the monitor applies: scale factor k and near-field law (knee 0: none)."""
-
-    k: float
-    knee_m: float
-    exponent: float
-    max_factor: float
-    from_estimator: bool
-
-    def describe(self) -> dict:
-        return {"k": round(self.k, 4), "near_knee_m": self.knee_m, "near_exponent": self.exponent,
-                "near_max_factor": self.max_factor, "from": "estimator" if self.from_estimator else "settings"}
-
-
-def resolve_law(settings: CollisionMonitorSettings, envelope: DepthErrorEnvelope) -> DepthLaw:
-    """Hand-set values win; the rest come from the estimator's declared envelope."""
-    s = settings
-    by_hand = (s.depth_near_factor, s.depth_near_knee_m, s.depth_near_exponent, s.depth_near_max_factor)
-    knee = envelope.near_knee_m if envelope.has_near_law else 0.0
-    return DepthLaw(
-        k=float(s.depth_near_factor if s.depth_near_factor is not None else envelope.scale_factor(s.depth_sigmas)),
-        knee_m=float(s.depth_near_knee_m if s.depth_near_knee_m is not None else knee),
-        exponent=float(s.depth_near_exponent if s.depth_near_exponent is not None else envelope.near_exponent),
-        max_factor=float(s.depth_near_max_factor if s.depth_near_max_factor is not None else envelope.near_max_factor),
-        from_estimator=all(v is None for v in by_hand))
-
-
-# -- the monitor ---------------------------------------------------------------------------------
 @dataclass
 class _Flown:
     start_s: float
@@ -438,7 +155,7 @@ class CollisionMonitor:
             a, b = max(item.start_s, t_frame_s), min(end, now_s)
             if b > a:
                 sp = item.setpoint
-                pose = _compose(pose, arc_poses(sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, np.array([b - a]))[0])
+                pose = compose_se2(pose, arc_poses(sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, np.array([b - a]))[0])
         return pose
 
     # -- the check -------------------------------------------------------------------------------
@@ -492,16 +209,16 @@ class CollisionMonitor:
         r_stop = s.body_radius_m + s.stop_margin_m + 0.5 * h
         r_slow = s.body_radius_m + s.slowdown_margin_m + 0.5 * h
         depth_d, seen = self._depth_distances(body_pts, state, now_s, r_slow)
-        free_stop = {"depth": _free_length(depth_d, lengths, r_stop)}
-        free_slow = {"depth": _free_length(depth_d, lengths, r_slow)}
+        free_stop = {"depth": free_length(depth_d, lengths, r_stop)}
+        free_slow = {"depth": free_length(depth_d, lengths, r_slow)}
         if s.use_map and map_clearance is not None:
             world = body_pts @ state.T_world_body[:3, :3].T + state.T_world_body[:3, 3]
             world[:, 2] = state.T_world_body[2, 3] + dz
             clearance = np.asarray(map_clearance(world), dtype=np.float64).reshape(-1)
             if clearance.shape != (len(world),):  # a map that answers the wrong number of values says nothing
                 clearance = np.full(len(world), np.nan)
-            free_stop["map"] = _free_length(clearance, lengths, r_stop)
-            free_slow["map"] = _free_length(clearance, lengths, r_slow)
+            free_stop["map"] = free_length(clearance, lengths, r_stop)
+            free_slow["map"] = free_length(clearance, lengths, r_slow)
 
         def affordable(free_m: float) -> float:
             # The largest scale s whose own arc plus reaction distance fits in free_m: own_m +
@@ -572,8 +289,8 @@ class CollisionMonitor:
             x0, y0, yaw0 = fo.pose_xyyaw
             c, si = math.cos(yaw0), math.sin(yaw0)
             dx, dy = float(T[0, 3]) - x0, float(T[1, 3]) - y0
-            odo = np.array([c * dx + si * dy, -si * dx + c * dy, _wrap(math.atan2(T[1, 0], T[0, 0]) - yaw0)])
-            if abs(odo[0] - out[0][0]) + abs(odo[1] - out[0][1]) > 1e-3 or abs(_wrap(odo[2] - out[0][2])) > 1e-3:
+            odo = np.array([c * dx + si * dy, -si * dx + c * dy, wrap_angle(math.atan2(T[1, 0], T[0, 0]) - yaw0)])
+            if abs(odo[0] - out[0][0]) + abs(odo[1] - out[0][1]) > 1e-3 or abs(wrap_angle(odo[2] - out[0][2])) > 1e-3:
                 out.append(odo)
         return out
 
@@ -605,7 +322,7 @@ class CollisionMonitor:
                         dist = np.minimum(dist, segment_distances(pts, fo.near[keep], fo.far[keep], fo.inflation[keep],
                                                                   s.body_half_height_m))
                     T = fo.T_view_level
-                    seen |= _in_view(pts @ T[:3, :3].T + T[:3, 3], fo, s.max_range_m)
+                    seen |= in_view(pts @ T[:3, :3].T + T[:3, 3], fo, s.max_range_m)
             seen_all = seen if seen_all is None else (seen_all & seen)
         return dist, seen_all
 
@@ -638,7 +355,6 @@ class CollisionMonitor:
 
     def report(self) -> dict:
         """The summary's ``collision_monitor`` section."""
-        s = self.settings
         if not self.active:
             return {"enabled": False, "why_off": self.off_reason}
         return {
@@ -655,52 +371,3 @@ class CollisionMonitor:
             "depth_envelope_source": self.depth_envelope.source,
             "log": list(self.log),
         }
-
-
-
-def describe_report(report: Optional[dict]) -> str:
-    """The run line's sentence for a summary's ``collision_monitor`` section."""
-    if not report:
-        return "collision monitor: not recorded"
-    if not report.get("enabled"):
-        return f"collision monitor: off ({report.get('why_off', '')})"
-    law = report.get("depth_law") or {}
-    envelope = ""
-    if law:
-        near = f", near-field knee {law['near_knee_m']:g} m" if law.get("near_knee_m") else ""
-        envelope = f"; depth envelope k {law['k']:.2f}{near} from the {law.get('from', 'settings')}"
-    return (f"collision monitor: on ({report['stops']} stops, {report['slowdowns']} slowed setpoints "
-            f"of {report['checked']} checked{envelope})")
-
-
-def _free_length(distances: np.ndarray, lengths: np.ndarray, radius_m: float) -> Optional[float]:
-    """Path length clear of ``radius_m`` before the first conflicting sample (None: all clear).
-    The start is where the body already is: a path that starts nearer than ``radius_m`` may go
-    on as long as it comes no nearer than it starts (the rule the loop holds recoveries to)."""
-    if not len(distances):
-        return None
-    if np.isnan(distances[0]):
-        return 0.0
-    need = min(radius_m, float(distances[0]))
-    bad = np.nonzero(~(distances[1:] >= need))[0]  # NaN (a source that cannot say) is a conflict
-    if not len(bad):
-        return None
-    return float(lengths[bad[0]])  # sample bad[0] + 1 conflicts: clear up to the one before it
-
-
-def _in_view(p: np.ndarray, fo: FrameObstacles, max_range_m: float) -> np.ndarray:
-    """(M,) True where a path sample (view camera frame) projects onto a block with a valid
-    reading in range, in front of the camera and within max_range_m."""
-    cam = fo.camera
-    z = p[:, 2]
-    out = np.zeros(len(p), dtype=bool)
-    front = (z > 1e-6) & (z <= max_range_m)
-    if not np.any(front):
-        return out
-    u = cam.fx * p[front, 0] / z[front] + cam.cx
-    v = cam.fy * p[front, 1] / z[front] + cam.cy
-    inside = (u >= -0.5) & (u < cam.width - 0.5) & (v >= -0.5) & (v < cam.height - 0.5)
-    bu = np.clip(np.floor((u + 0.5) / fo.block_px).astype(int), 0, fo.seen.shape[1] - 1)
-    bv = np.clip(np.floor((v + 0.5) / fo.block_px).astype(int), 0, fo.seen.shape[0] - 1)
-    out[np.nonzero(front)[0]] = inside & fo.seen[bv, bu]
-    return out
