@@ -9,6 +9,8 @@ import numpy as np
 
 from .camera_models import MODEL_CLASSES, CameraModel, FisheyeCamera, PinholeCamera, RadTanCamera
 from .camera_specs import camera_from_dict
+from .errors import InputError
+from .input_files import MAX_IMAGE_BYTES, MAX_JSON_BYTES, file_problem, read_regular_text
 
 __all__ = ["load_intrinsics_json", "save_intrinsics_json"]
 
@@ -26,8 +28,6 @@ def _image_size(image_dir: Path) -> tuple[int, int]:
     first = next((p for p in sorted(image_dir.iterdir()) if p.suffix.lower() in _IMAGE_SUFFIXES), None)
     if first is None:
         raise ValueError(f"no Width/Height keys and no images in {image_dir} to take the size from")
-    from .datasets.files import MAX_IMAGE_BYTES, file_problem
-
     problem = file_problem(first, MAX_IMAGE_BYTES)  # a FIFO would block the header read, a device never end
     if problem is not None:
         raise ValueError(f"no Width/Height keys, and the first image {first} (to take the size from) {problem}")
@@ -45,9 +45,6 @@ def load_intrinsics_json(path, width: int | None = None, height: int | None = No
     radtan or fisheye; without one, five coefficients are OpenCV radial-tangential and four
     OpenCV fisheye. Every error is a ValueError starting with the file name.
     """
-    from .datasets.files import MAX_JSON_BYTES, read_regular_text
-    from .errors import InputError
-
     path = Path(path)
     try:
         try:
