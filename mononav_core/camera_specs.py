@@ -1,5 +1,4 @@
-"""Cameras by name or mapping: the core's named cameras, those plugins add through the
-``mononav.cameras`` entry points, and the one parser of a camera given in a config."""
+"""Cameras by name or mapping: the named cameras (core and ``mononav.cameras`` plugins) and config specs."""
 
 from __future__ import annotations
 

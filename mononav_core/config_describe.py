@@ -1,5 +1,4 @@
-"""Describing a config (``mononav config describe`` / ``config show --describe``): every key with
-its value, unit, range and description, and those rows as text."""
+"""Describing a config (``mononav config describe``): every key's value, unit, range and description."""
 
 from __future__ import annotations
 

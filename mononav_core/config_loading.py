@@ -1,5 +1,4 @@
-"""Loading a config: the two-phase validation of each section (plugin name, then its ``Params``)
-into a :class:`RunConfig`, with one-line :class:`ConfigError` messages."""
+"""Loading a config: two-phase validation (plugin name, then its Params) into a RunConfig, one-line errors."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The config's shape: the core sections' pydantic models (``run``, ``retarget``, ``output``) and the
-validated :class:`RunConfig` with its plugin :class:`ComponentSpec` entries."""
+"""The config's shape: the core sections' models (run, retarget, output) and the validated RunConfig."""
 
 from __future__ import annotations
 

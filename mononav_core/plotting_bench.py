@@ -1,5 +1,4 @@
-"""A benchmark's ``report.png``: goal and collision rates per case and variant (Wilson 95 %
-intervals), the outcome mix and progress per variant, and the dead-end cases' correct stops."""
+"""A benchmark's ``report.png``: rates per case and variant (Wilson 95 %), outcome mix, progress."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The zoomed inset of a replan's candidate paths around the vehicle, drawn in a corner of a
-top-down picture (replay frames): at whole-map scale a planner's 1-2 m candidates are a few pixels."""
+"""The zoomed inset of a replan's candidate paths around the vehicle (replay frames)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,4 @@
-"""A run's ``top_down.png``: the top-down map of a finished run with its true walls and boxes, the
-estimated and true paths, where each recovery began (numbered, with the stop it answered), where
-the run ended and any collision, and the outcome with its stop code and reason in the title."""
+"""A run's ``top_down.png``: the map, paths, recoveries, end, collision and outcome of a finished run."""
 
 from __future__ import annotations
 

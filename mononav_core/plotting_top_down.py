@@ -1,5 +1,4 @@
-"""The map seen from above (headless, matplotlib Agg): occupied cells coloured by height, paths,
-start, goal and its tolerance circle, the true walls cut at flight height, fitted axes."""
+"""The map seen from above: cells by height, paths, start, goal and its circle, true walls, fitted axes."""
 
 from __future__ import annotations
 

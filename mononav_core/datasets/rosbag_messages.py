@@ -1,5 +1,4 @@
-"""ROS messages as our data: the message type names, a ``sensor_msgs/CameraInfo`` as a camera model,
-camera images as RGB and depth images as metres (facts from the ROS message definitions)."""
+"""ROS messages as our data: type names, CameraInfo as a camera model, images as RGB, depth as metres."""
 
 from __future__ import annotations
 

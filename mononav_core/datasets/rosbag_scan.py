@@ -1,5 +1,4 @@
-"""One pass over a bag's selected topics (image and depth stamps, the first CameraInfo, every pose
-sample and transform) and the checks on the camera's stamps (time order, clock jumps)."""
+"""One pass over a bag's selected topics (stamps, CameraInfo, poses, TF) and the camera stamp checks."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""A bag opened for reading: what counts as a bag, the checks before opening it (regular files only),
-the ``rosbags`` reader, and :class:`BagFrame`, a frame whose image and depth load lazily from it."""
+"""A bag opened for reading: what counts as one, checks before opening, and lazily loaded BagFrames."""
 
 from __future__ import annotations
 

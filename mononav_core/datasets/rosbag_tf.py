@@ -1,5 +1,4 @@
-"""Poses over time in a bag: the /tf and /tf_static transforms as a tree looked up at a stamp, and
-interpolation between pose samples (linear position, slerp rotation) within a tolerance."""
+"""Poses over time in a bag: the /tf and /tf_static tree looked up at a stamp, and pose interpolation."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""Which topics of a bag are read: :class:`RosbagOptions` (the ``dataset`` vehicle's ``ros`` section)
-and :func:`choose_topics`, which checks the chosen topics or detects them."""
+"""Which topics of a bag are read: RosbagOptions and choose_topics (chosen ones checked, or detected)."""
 
 from __future__ import annotations
 
