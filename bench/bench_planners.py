@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import functools
 import gc
 import time
 
@@ -49,10 +48,10 @@ from mononav_core.testing.planners import state_at
 from mononav_core.types import Plan
 from mononav_planners.primitive_selection import select_primitive
 from mononav_planners.primitives import MotionPrimitivePlanner, PrimitivesParams
-from mononav_planners import horizon as horizon_module
 from mononav_planners.horizon import HorizonParams, HorizonPlanner
 from mononav_planners.route import plan_route
 from mononav_planners.rrtstar import RRTStarParams, RRTStarPlanner
+from route_compare import full_scan_route, same_plan, same_route
 
 VOXEL = 3.0 / 64.0
 
@@ -99,30 +98,6 @@ def timed(fn, repeats: int, clock=time.perf_counter):
         result = fn()
         times.append(clock() - t0)
     return np.array(times), result
-
-
-@contextlib.contextmanager
-def full_scan_route():
-    """``horizon`` with the route as before its planar obstacle cache (for ratios in one process)."""
-    original = horizon_module.plan_route
-    horizon_module.plan_route = functools.partial(plan_route, full_scan=True)
-    try:
-        yield
-    finally:
-        horizon_module.plan_route = original
-
-
-def same_route(a, b) -> bool:
-    if a is None or b is None:
-        return a is None and b is None
-    return a.kind == b.kind and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in
-                                    ("lower_xy_m", "free", "known", "reached", "value_m", "route_xy_m", "target_xy_m"))
-
-
-def same_plan(a, b) -> bool:
-    if not (isinstance(a, Plan) and isinstance(b, Plan)):
-        return type(a) is type(b) and getattr(a, "reason", None) == getattr(b, "reason", None)
-    return a.setpoints == b.setpoints and np.array_equal(a.path_world_m, b.path_world_m)
 
 
 def route_replans(m, state, goal, repeats: int):

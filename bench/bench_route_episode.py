@@ -27,15 +27,7 @@ from mononav_core.plugins import PluginRegistry
 from mononav_core.runner import execute_run
 from mononav_planners import horizon as horizon_module
 from mononav_planners.route import plan_route
-
-FIELDS = ("lower_xy_m", "free", "known", "reached", "value_m", "route_xy_m", "target_xy_m")
-
-
-def same_route(a, b) -> bool:
-    if a is None or b is None:
-        return a is None and b is None
-    return a.kind == b.kind and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in FIELDS)
-
+from route_compare import same_route
 
 def main() -> None:
     if len(sys.argv) < 4:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import functools
 import time
 
 import numpy as np
@@ -38,9 +37,8 @@ from mononav_core.testing.planners import state_at
 from mononav_core.types import Plan
 from mononav_maps.occupancy import OccupancyMap
 from mononav_maps.synthetic import hallway_points
-from mononav_planners import horizon as horizon_module
 from mononav_planners.horizon import HorizonPlanner
-from mononav_planners.route import plan_route
+from route_compare import full_scan_route, same_plan
 
 VOXEL = 3.0 / 64.0
 HALF_WIDTH_M = 1.25
@@ -101,22 +99,6 @@ def hallway_slice(x0_m: float, x1_m: float) -> tuple[np.ndarray, np.ndarray]:
     x, y, z = np.meshgrid(xs, fy, fz, indexing="ij")
     free = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
     return occupied, free
-
-
-@contextlib.contextmanager
-def full_scan_route():
-    original = horizon_module.plan_route
-    horizon_module.plan_route = functools.partial(plan_route, full_scan=True)
-    try:
-        yield
-    finally:
-        horizon_module.plan_route = original
-
-
-def same_plan(a, b) -> bool:
-    if not (isinstance(a, Plan) and isinstance(b, Plan)):
-        return type(a) is type(b) and getattr(a, "reason", None) == getattr(b, "reason", None)
-    return a.setpoints == b.setpoints and np.array_equal(a.path_world_m, b.path_world_m)
 
 
 def main() -> None:
