@@ -6,6 +6,7 @@ planner, or the dataset vehicle playing the small synthetic recording; a few sim
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 import yaml
 
 from core_helpers import TOY_SITE
@@ -148,3 +150,49 @@ def check_safe_ending(out: Path, summary: dict | None = None, started: bool = Tr
             assert np.loadtxt(pose).shape == (4, 4)
     assert not list(out.rglob(".*.tmp*")), "temporary files left behind"
     return saved
+
+
+# -- a full disk ---------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def small_tmpfs(path: Path, size: str, skip: bool = True):
+    """A tmpfs of ``size`` (``"1m"``, ``"256k"``) mounted at ``path`` (made here) and unmounted after.
+    Mounting needs root in a container that allows it: where it cannot, the test is skipped saying
+    so, or with ``skip=False`` None is yielded (for a test that has another way to fill a disk)."""
+    path.mkdir()
+    try:
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+                              capture_output=True, text=True, timeout=30)
+        reason = (done.stderr.strip() or f"exit {done.returncode}") if done.returncode else None
+    except (OSError, subprocess.TimeoutExpired) as e:
+        reason = str(e)
+    if reason is not None:
+        if skip:
+            pytest.skip(f"cannot mount a small tmpfs here ({reason}): the disk-full test needs it")
+        yield None
+        return
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True, timeout=30)
+
+
+def fill_leaving(folder: Path, leave_bytes: int) -> None:
+    """Fill ``folder``'s file system with one file until ``leave_bytes`` are free."""
+    st = os.statvfs(folder)
+    free = st.f_bavail * st.f_frsize
+    with open(folder / "filler", "wb") as f:
+        f.write(b"\0" * max(0, free - leave_bytes))
+
+
+def fill_up(folder: Path) -> None:
+    """Fill ``folder``'s file system to the last byte: whole pages, then ever smaller files."""
+    n = 0
+    for size in (65536, 4096, 512, 64, 1):
+        while True:
+            try:
+                with open(folder / f"filler-{n}", "wb") as f:
+                    f.write(b"\0" * size)
+                n += 1
+            except OSError:
+                break

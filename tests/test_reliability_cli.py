@@ -7,7 +7,6 @@ import contextlib
 import errno
 import json
 import os
-import subprocess
 import types
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from mononav_core.cli import main
 from mononav_core.config import apply_overrides, load_config, resolve_config
 from mononav_core.errors import ConfigError, InputError, PluginError
 from mononav_core.plugins import PluginRegistry
+from reliability_helpers import fill_leaving, small_tmpfs
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "configs" / "default.yaml"
@@ -218,30 +218,6 @@ def test_reconstruct_overwrite_refuses_a_folder_it_did_not_write(tmp_path, capsy
 
 # -- N7: a full disk during reconstruct ----------------------------------------------------------------
 
-@contextlib.contextmanager
-def small_disk(path: Path, size: str = "256k"):
-    path.mkdir()
-    try:
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                              capture_output=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired):
-        done = None
-    if done is None or done.returncode != 0:
-        yield None
-        return
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], capture_output=True, timeout=30)
-
-
-def _fill(disk: Path, leave_bytes: int) -> None:
-    st = os.statvfs(disk)
-    free = st.f_bavail * st.f_frsize
-    with open(disk / "filler", "wb") as f:
-        f.write(b"\0" * max(0, free - leave_bytes))
-
-
 def _check_full_disk_reconstruct(capsys, rec, out):
     err = one_line_error(capsys, ["reconstruct", str(rec), "--use-recorded-depth", "--output", str(out), *FAST], status=1)
     assert "No space left on device" in err and f"{out}/" in err, err  # names the file being written
@@ -253,9 +229,9 @@ def _check_full_disk_reconstruct(capsys, rec, out):
 def test_a_full_disk_during_reconstruct_is_one_line(tmp_path, capsys, monkeypatch):
     rec = tmp_path / "rec"
     mononav_fixture.write_sample(rec, n=4)
-    with small_disk(tmp_path / "disk") as disk:
+    with small_tmpfs(tmp_path / "disk", "256k", skip=False) as disk:
         if disk is not None:  # a real full disk (tmpfs): room for the first few small files only
-            _fill(disk, 24 * 1024)
+            fill_leaving(disk, 24 * 1024)
             _check_full_disk_reconstruct(capsys, rec, disk / "out")
             return
     # No tmpfs here (not root): every write of the outputs' temporary files fails as a full disk would.

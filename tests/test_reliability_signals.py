@@ -14,7 +14,8 @@ import time
 
 import pytest
 
-from reliability_helpers import check_safe_ending, csv_rows, dataset_config, sim_config, start_cli, wait_for, write_config
+from reliability_helpers import (check_safe_ending, csv_rows, dataset_config, fill_up, sim_config, small_tmpfs, start_cli,
+                                 wait_for, write_config)
 
 STATUS = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}
 FIRST_FRAME = 4  # the simulator's first processed frame (earlier ones go by during the takeoff)
@@ -153,26 +154,11 @@ def test_three_concurrent_runs_never_share_a_folder(tmp_path):
 
 def test_full_disk_is_one_line_from_the_cli(tmp_path):
     """No room for the run summary: one line naming it, never a traceback or a torn file."""
-    import subprocess
-
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({res.stderr.strip() or res.returncode}): disk-full test needs it")
-    try:
-        with open(disk / "filler", "wb") as f:
-            try:
-                while True:
-                    f.write(b"\0" * 65536)
-                    f.flush()
-            except OSError:
-                pass
+    with small_tmpfs(tmp_path / "disk", "1m") as disk:
+        fill_up(disk)
         cfg = write_config(tmp_path, sim_config())
         rc, _, err = finish(start_cli("run", cfg, "--output", disk / "run"))
         assert rc in (1, 2) and "Traceback" not in err, (rc, err)
         assert err.strip().splitlines()[-1] == (f"mononav: error: {disk / 'run' / 'summary.json'}: cannot write the run "
                                                 "summary (No space left on device)"), err
         assert not (disk / "run" / "summary.json").exists()
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], check=False)
