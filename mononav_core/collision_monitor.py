@@ -59,12 +59,19 @@ import numpy as np
 
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from .monitor_depth import DepthLaw, FrameObstacles, in_view, nearest_surface_m, reduce_view, resolve_law
-from .monitor_geometry import arc_poses, compose_se2, free_length, segment_distances, wrap_angle
+from .monitor_crawl import CrawlWatch
+from .monitor_geometry import arc_poses, closing_free_length, compose_se2, free_length, segment_distances, wrap_angle
 from .monitor_settings import SLOWDOWN, STOP, CollisionMonitorSettings, MonitorDecision, describe_report
 from .types import Setpoint
 
 __all__ = ["CollisionMonitorSettings", "MonitorDecision", "CollisionMonitor", "arc_poses", "segment_distances",
            "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP", "DepthLaw", "resolve_law"]
+
+
+def _nearer(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    """The shorter of two free lengths (None: clear)."""
+    return b if a is None else a if b is None else min(a, b)
+
 
 _MOVING_M_S = 1e-6  # slower than this a setpoint does not move the body: nothing to sweep
 _TURNING_RAD_S = 1e-6
@@ -103,6 +110,7 @@ class CollisionMonitor:
 
     def __post_init__(self):
         self.law = resolve_law(self.settings, self.depth_envelope)
+        self.crawl = CrawlWatch(self.settings.crawl_s, self.settings.crawl_progress_m)
 
     # -- inputs ----------------------------------------------------------------------------------
     def add_frame(self, record, now_s: float) -> None:
@@ -178,18 +186,38 @@ class CollisionMonitor:
                 speed = max(speed, math.hypot(item.setpoint.vx_m_s, item.setpoint.vy_m_s))
         return speed
 
-    def check(self, setpoint: Setpoint, state, now_s: float, map_clearance=None) -> MonitorDecision:
+    def check(self, setpoint: Setpoint, state, now_s: float, map_clearance=None, goal_world_m=None,
+              who: str = "planner") -> MonitorDecision:
         """The decision for ``setpoint`` (already validated) flown from ``state`` (estimated: its
         height, its speed and, for the map and the odometry placement, its pose) at ``now_s``.
-        ``map_clearance``: the map's ``clearance`` function (None: depth only)."""
+        ``map_clearance``: the map's ``clearance`` function (None: depth only); ``goal_world_m``
+        (None: no goal) and ``who`` commanded it ("planner" / "recovery") for the crawl watch."""
         if not self.active:
             return MonitorDecision(setpoint)
-        s = self.settings
         self.counts["checked"] += 1
+        decision, own_m = self._zones(setpoint, state, now_s, map_clearance)
+        if who != "planner" or decision.zone == STOP:
+            self.crawl.reset()  # a recovery, or a stop (the recoveries follow): the next crawl is watched afresh
+        elif own_m > 0:
+            crawl_s = self.crawl.update(now_s, state.position_m, goal_world_m, decision.zone == SLOWDOWN)
+            if crawl_s is not None:
+                self.crawl.reset()
+                toward = "nearer the goal" if goal_world_m is not None else "from where the crawl began"
+                decision = self.stop_decision(
+                    setpoint, "crawl", decision.free_m,
+                    f"slowed for {crawl_s:.1f} s without getting {self.settings.crawl_progress_m:g} m {toward}")
+        if decision.zone is None:
+            self._end_spell()
+        else:
+            self._record(decision, now_s, own_m)
+        return decision
+
+    def _zones(self, setpoint: Setpoint, state, now_s: float, map_clearance) -> tuple[MonitorDecision, float]:
+        """(the zones' decision, the setpoint's own arc length) for a setpoint; nothing recorded."""
+        s = self.settings
         v = math.hypot(setpoint.vx_m_s, setpoint.vy_m_s)
         if v < _MOVING_M_S:
-            self._end_spell()
-            return MonitorDecision(setpoint)  # hover or yaw in place: the body does not move
+            return MonitorDecision(setpoint), 0.0  # hover or yaw in place: the body does not move
         T = float(setpoint.duration_s)
         R = self.reaction_s()
         own_m = v * T  # the setpoint's own arc
@@ -209,8 +237,12 @@ class CollisionMonitor:
         r_stop = s.body_radius_m + s.stop_margin_m + 0.5 * h
         r_slow = s.body_radius_m + s.slowdown_margin_m + 0.5 * h
         depth_d, seen = self._depth_distances(body_pts, state, now_s, r_slow)
+        # The slowdown zone: the stop zone's footprint over the longer reach (what the body would
+        # otherwise meet at speed) and, in its wider margin, only where the sweep closes on what it
+        # meets (a wall beside a parallel path does not slow it).
+        closing = s.slowdown_closing_rate
         free_stop = {"depth": free_length(depth_d, lengths, r_stop)}
-        free_slow = {"depth": free_length(depth_d, lengths, r_slow)}
+        free_slow = {"depth": _nearer(free_stop["depth"], closing_free_length(depth_d, lengths, r_slow, closing))}
         if s.use_map and map_clearance is not None:
             world = body_pts @ state.T_world_body[:3, :3].T + state.T_world_body[:3, 3]
             world[:, 2] = state.T_world_body[2, 3] + dz
@@ -218,7 +250,7 @@ class CollisionMonitor:
             if clearance.shape != (len(world),):  # a map that answers the wrong number of values says nothing
                 clearance = np.full(len(world), np.nan)
             free_stop["map"] = free_length(clearance, lengths, r_stop)
-            free_slow["map"] = free_length(clearance, lengths, r_slow)
+            free_slow["map"] = _nearer(free_stop["map"], closing_free_length(clearance, lengths, r_slow, closing))
 
         def affordable(free_m: float) -> float:
             # The largest scale s whose own arc plus reaction distance fits in free_m: own_m +
@@ -245,8 +277,7 @@ class CollisionMonitor:
                 else:
                     scales["unseen"] = max(s.min_scale, affordable(seen_m))
         if not scales or min(scales.values()) >= 1.0:
-            self._end_spell()
-            return MonitorDecision(setpoint)
+            return MonitorDecision(setpoint), own_m
         source = min(scales, key=scales.get)
         scale = min(1.0, scales[source])
         frees = [f for f in (*free_stop.values(), *free_slow.values(), seen_m) if f is not None]
@@ -262,8 +293,7 @@ class CollisionMonitor:
                 replace(setpoint, vx_m_s=setpoint.vx_m_s * scale, vy_m_s=setpoint.vy_m_s * scale,
                         yaw_rate_rad_s=setpoint.yaw_rate_rad_s * scale, duration_s=T / scale),
                 SLOWDOWN, float(scale), source, free_m, "collision monitor: slowdown zone")
-        self._record(decision, now_s, own_m)
-        return decision
+        return decision, own_m
 
     @staticmethod
     def stop_decision(setpoint: Setpoint, source: str, free_m: Optional[float], why: str) -> MonitorDecision:

@@ -286,7 +286,8 @@ class Run:
         self.setpoints_clamped += int(clamped)
         decision = noted
         if phase != "hold" and self.monitor.active:
-            slowed = monitored(self.monitor, setpoint, state, vehicle, self._map_clearance, self.timer)
+            slowed = monitored(self.monitor, setpoint, state, vehicle, self._map_clearance, self.timer,
+                               self.goal_world_m, who)
             if slowed is not None:
                 decision, setpoint = slowed, slowed.setpoint
         before = vehicle.clock_s()

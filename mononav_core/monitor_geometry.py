@@ -9,7 +9,10 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["arc_poses", "segment_distances", "free_length", "wrap_angle", "compose_se2"]
+__all__ = ["arc_poses", "segment_distances", "free_length", "closing_free_length", "wrap_angle", "compose_se2"]
+
+# The stretch of path over which closing is measured (closing_free_length): five 2 cm samples.
+CLOSING_WINDOW_M = 0.1
 
 
 def arc_poses(vx_m_s: float, vy_m_s: float, yaw_rate_rad_s: float, t_s: np.ndarray) -> np.ndarray:
@@ -87,3 +90,31 @@ def free_length(distances: np.ndarray, lengths: np.ndarray, radius_m: float) -> 
         return None
     return float(lengths[bad[0]])  # sample bad[0] + 1 conflicts: clear up to the one before it
 
+
+def closing_free_length(distances: np.ndarray, lengths: np.ndarray, radius_m: float, rate: float,
+                        window_m: float = CLOSING_WINDOW_M) -> Optional[float]:
+    """:func:`free_length` for the part of the sweep that closes on what it meets: a sample
+    nearer than the radius conflicts only where its distance is at least ``rate`` x ``window_m``
+    lower than the largest distance over the ``window_m`` of path before it (a path parallel to
+    a wall, whose distance stays the same up to the readings' scatter, never conflicts; a wall
+    ahead, or one the path turns toward at more than asin(rate), does; so does a surface that
+    comes into reach from nowhere). NaN is a conflict. ``rate`` 0: :func:`free_length`."""
+    if rate <= 0 or not len(distances):
+        return free_length(distances, lengths, radius_m)
+    if np.isnan(distances[0]):
+        return 0.0
+    d = np.asarray(distances, dtype=np.float64)
+    L = np.asarray(lengths, dtype=np.float64)
+    need = min(radius_m, float(d[0]))
+    spacing = float(L[1] - L[0]) if len(L) > 1 else window_m
+    m = max(1, int(round(window_m / max(spacing, 1e-9))))
+    before = np.full(len(d), -np.inf)  # the largest distance over the window before each sample
+    for k in range(1, m + 1):
+        before[k:] = np.fmax(before[k:], d[:-k])
+    with np.errstate(invalid="ignore"):
+        bad = np.isnan(d) | ((d < need) & (d <= before - rate * window_m))
+    bad[0] = False
+    idx = np.nonzero(bad)[0]
+    if not len(idx):
+        return None
+    return float(L[idx[0] - 1])  # clear up to the sample before the first conflict

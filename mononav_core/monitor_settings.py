@@ -33,6 +33,12 @@ class CollisionMonitorSettings(BaseModel):
                                      "plus slowdown_distance_m, this much wider (>= stop_margin_m).")
     slowdown_distance_m: float = Field(0.25, ge=0, le=5.0, description="How much farther than the stop horizon the slowdown zone reaches.")
     slowdown_scale: float = Field(0.5, gt=0, le=1.0, description="Setpoint scale in the slowdown zone.")
+    slowdown_closing_rate: float = Field(
+        0.35, ge=0, le=1.0, description="The slowdown zone's wider margin counts only the part of the sweep that "
+        "closes on what it meets: a path sample whose distance is at least this x 0.1 m lower than over the 0.1 m of path "
+        "before it (0.35: a wall approached at more than 20 degrees, or ahead; flight parallel to a wall is not slowed); "
+        "0: the whole footprint. The stop zone's footprint over the slowdown zone's reach, and the stop zone itself, "
+        "always count whole.")
     min_scale: float = Field(0.2, gt=0, le=1.0, description="A setpoint that would need a smaller scale is a stop.")
     stopping_time_s: float = Field(
         0.5, ge=0, le=10.0, description="Time to stop, as a distance: speed x this (the simulator's first-order "
@@ -72,6 +78,11 @@ class CollisionMonitorSettings(BaseModel):
         True, description="Also place the body by the odometry's relative motion since each frame, beside the commanded "
         "arcs (these ignore the velocity lag); a second placement can only add conflicts, never remove one.")
     hover_s: float = Field(0.5, gt=0, le=10.0, description="Hover this long after a stop, before the recoveries.")
+    crawl_s: Optional[float] = Field(
+        10.0, gt=0, le=600.0, description="A planner's flight the monitor keeps slowing that gets no crawl_progress_m "
+        "nearer the goal (without a goal: that far from where the crawl began) in this long is stopped (source "
+        "'crawl': hover, a fresh plan, then the recoveries) instead of crawling to the time limit; null: never.")
+    crawl_progress_m: float = Field(0.5, gt=0, le=10.0, description="The progress that keeps a crawl going (see crawl_s).")
 
     @model_validator(mode="before")
     @classmethod

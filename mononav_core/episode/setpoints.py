@@ -9,7 +9,7 @@ it goes through here (loop.py ``Run.fly``).
 from __future__ import annotations
 
 import time
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 from ..collision_monitor import STOP, CollisionMonitor, MonitorDecision
 from ..guards import SetpointRejected, validate_setpoint
@@ -33,11 +33,12 @@ def validated(setpoint: Setpoint, vehicle, mode: str, who: str, name: str) -> tu
 
 
 def monitored(monitor: CollisionMonitor, setpoint: Setpoint, state: VehicleState, vehicle,
-              clearance: Callable, timer: StageTimer) -> Optional[MonitorDecision]:
+              clearance: Callable[..., Any], timer: StageTimer, goal_world_m=None, who: str = "planner") -> Optional[MonitorDecision]:
     """The collision monitor's decision for ``setpoint`` (None: fly it as it is); raises
-    :class:`MonitorStop` when it stops it."""
+    :class:`MonitorStop` when it stops it. ``goal_world_m`` and ``who`` ("planner" / "recovery")
+    feed the monitor's crawl watch."""
     t0 = time.perf_counter()
-    checked = monitor.check(setpoint, state, vehicle.clock_s(), clearance)
+    checked = monitor.check(setpoint, state, vehicle.clock_s(), clearance, goal_world_m, who)
     if checked.zone is not None and checked.zone != STOP:
         # A slowed setpoint is slower and no longer than the limits allow (the monitor keeps
         # duration / scale <= max_duration_s): validated again all the same.
