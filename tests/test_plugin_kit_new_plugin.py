@@ -13,7 +13,7 @@ import pytest
 from core_helpers import REPO, TOY_SITE, write_toy_config
 from mononav_core.cli import main
 
-KINDS = ("planners", "depth", "hooks")
+KINDS = ("planners", "depth", "maps", "vehicles", "recoveries", "viewers", "hooks")
 
 
 @pytest.fixture(scope="module")
@@ -66,9 +66,31 @@ def test_generated_plugins_are_discovered_and_fly(generated, tmp_path):
     assert counts["plans"] + counts["stops"] == summary["replans"]
 
 
+@pytest.mark.slow
+def test_a_flight_of_template_components_only(generated, tmp_path):
+    """Vehicle, depth, map, planner, recovery and viewer all from `mononav new-plugin`: the
+    kinematic vehicle over its checkered floor, seen by the floor-depth estimator, flies to a
+    goal 3 m ahead; the viewer's files land in the run folder."""
+    _, env = generated
+    config = write_toy_config(tmp_path, vehicle={"type": "kit-vehicles"}, depth={"type": "kit-depth"},
+                              map={"type": "kit-maps"}, planner={"type": "kit-planners"},
+                              recoveries=[{"type": "kit-recoveries"}], viewer={"type": "kit-viewers"},
+                              run={"goal_m": [3.0, 0.0, 0.4], "max_time_s": 20, "warm_start_plans": 1},
+                              output={"dir": str(tmp_path / "runs")})
+    out = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "mononav_core.cli", "run", str(config), "--output", str(out)],
+                         env=env, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "goal_reached", summary["reason"]
+    assert summary["plugins"]["recoveries"] == ["kit-recoveries"]
+    assert summary["extras"]["viewer-kit-viewers"]["mononav_kit_viewers_rows"] == summary["steps"] + 2
+    assert (out / "kit-viewers-trace.csv").exists() and (out / "kit-viewers-top-down.svg").exists()
+
+
 def test_new_plugin_refuses_bad_input(tmp_path, capsys):
-    assert main(["new-plugin", "maps", "x", "--output", str(tmp_path / "a")]) == 2
-    assert "templates exist for depth, hooks, planners" in capsys.readouterr().err
+    assert main(["new-plugin", "map", "x", "--output", str(tmp_path / "a")]) == 2
+    assert "KIND 'map': expected one of depth, hooks, maps, planners, recoveries, vehicles, viewers" in capsys.readouterr().err
     assert main(["new-plugin", "planners", "Bad_Name", "--output", str(tmp_path / "b")]) == 2
     assert "NAME 'Bad_Name'" in capsys.readouterr().err
     (tmp_path / "c").mkdir()

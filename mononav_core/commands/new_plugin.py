@@ -1,8 +1,8 @@
 """``mononav new-plugin KIND NAME``: write a working plugin distribution with its contract tests.
 
 The distribution (``mononav-NAME``, package ``mononav_NAME``) registers the component through
-its entry point exactly as the first-party plugins do; see :mod:`mononav_core.plugin_templates`
-for what each kind's template does. Install it with ``pip install -e mononav-NAME`` and run
+its entry point exactly as the first-party plugins do; every component kind has a template (see
+:mod:`mononav_core.plugin_templates` for what each one does). Install it with ``pip install -e mononav-NAME`` and run
 ``python -m pytest mononav-NAME/tests``.
 """
 
@@ -68,8 +68,7 @@ def write_plugin(kind: str, name: str, folder: Path, registry=None) -> Path:
     from ..plugin_templates import COMMON, TEMPLATES
 
     if kind not in TEMPLATES:
-        raise InputError(f"KIND {kind!r}: templates exist for {', '.join(sorted(TEMPLATES))} "
-                         "(maps, vehicles, recoveries: subclass the interface and its contract suite, see docs/plugins.md)")
+        raise InputError(f"KIND {kind!r}: expected one of {', '.join(sorted(TEMPLATES))}")
     check_name(kind, name, registry)
     folder = Path(folder)
     if folder.exists():
@@ -104,10 +103,13 @@ def _run(args) -> int:
 
 
 def add_command(subparsers) -> None:
-    p = subparsers.add_parser("new-plugin", help="write a working plugin distribution (planners, depth, hooks) with its tests",
+    from ..plugin_templates import TEMPLATES
+
+    kinds = ", ".join(sorted(TEMPLATES))
+    p = subparsers.add_parser("new-plugin", help=f"write a working plugin distribution ({kinds}) with its tests",
                               description="Write mononav-NAME/: pyproject.toml with the entry point, the package, and tests "
                                           "that run the core's contract suite for the kind.")
-    p.add_argument("kind", metavar="KIND", help="planners, depth or hooks")
+    p.add_argument("kind", metavar="KIND", help=kinds)
     p.add_argument("name", metavar="NAME", help="plugin name (the entry-point name and the config's type)")
     p.add_argument("--output", type=Path, help="folder to create (default: ./mononav-NAME)")
     p.set_defaults(func=_run)
