@@ -83,7 +83,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args) -> int:
     from .config import load_config
     from .runner import execute_run, new_run_dir
-    from .progress import progress_enabled
+    from .progress import ProgressLines, progress_mode
     from .signals import RunInterrupted, SignalGuard, exit_status_for
 
     # SIGINT, SIGTERM and SIGHUP end the run the safe way (hover, land, save) from here on.
@@ -96,9 +96,10 @@ def _cmd_run(args) -> int:
                 overrides.append("viewer=" + json.dumps({"type": name, **({"mode": mode} if mode else {})}))
             config = load_config(args.config, registry, overrides)
             out = Path(args.output) if args.output else new_run_dir(config, overrides, args.name)
-            progress = progress_enabled(config.output.progress)
-            summary, run = execute_run(config, registry, out, progress=progress, signals=signals,
-                                       overwrite=args.overwrite)
+            # On a terminal the tqdm line; off one (a log file, CI) plain lines every few seconds and on each event.
+            mode = progress_mode(config.output.progress)
+            summary, run = execute_run(config, registry, out, progress=mode == "bar", signals=signals,
+                                       overwrite=args.overwrite, extra_plugins=[ProgressLines()] if mode == "lines" else ())
         except RunInterrupted as exc:  # before the vehicle started: nothing to land
             print(f"mononav: interrupted by {exc.signal_name} before the run started", file=sys.stderr)
             return exit_status_for(exc.signal_name)
@@ -113,6 +114,9 @@ def _cmd_run(args) -> int:
     if summary.get("reason"):
         print(f"reason: {summary['reason']}")
     print(f"outputs: {out}")
+    rrd = out / "flight.rrd"
+    if config.viewer is not None and rrd.is_file():
+        log.info("wrote %s (the viewer's recording, %.1f MB)", rrd, rrd.stat().st_size / 1e6)
     # A failed landing 3, an error 1, a signal (also one deferred while landing and saving: everything
     # is saved, and the status still tells the caller the process was asked to stop), a hook failing at run end 1.
     from .outcomes import run_exit_status
@@ -368,13 +372,45 @@ class _StderrHandler(logging.StreamHandler):
         return f"mononav: {record.levelname.lower()}: {record.getMessage()}"
 
 
+def _plugin_log_roots() -> list[str]:
+    """The top-level packages of the installed plugins (their ``logging.getLogger(__name__)``
+    loggers), read from the entry points' metadata: nothing is imported."""
+    from importlib import metadata as md
+
+    from .plugins import HOOK_GROUP, group_of
+
+    names = set()
+    for group in [*(group_of(k) for k in KINDS), HOOK_GROUP]:
+        try:
+            found = md.entry_points(group=group)
+        except Exception:  # broken metadata is reported by the registry, not here
+            continue
+        for ep in found:
+            top = ep.value.split(":", 1)[0].split(".", 1)[0].strip()
+            if top and top != "mononav_core":
+                names.add(top)
+    return sorted(names)
+
+
 def _configure_logging(level: str) -> None:
-    """``--log-level``: the core's diagnostics (logger ``mononav_core``) as ``mononav: LEVEL: ...``."""
-    root = logging.getLogger("mononav_core")
-    root.setLevel(getattr(logging, level.upper()))
-    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
-        # Records still propagate: an application's (or pytest's) own root handlers see them too.
-        root.addHandler(_StderrHandler())
+    """``--log-level``: the diagnostics of the core (logger ``mononav_core``, e.g. the run's story
+    at ``info``, mononav_core/episode/story.py) and of the installed plugins' packages, as
+    ``mononav: LEVEL: ...`` on stderr."""
+    roots = ["mononav_core"]
+    if level in ("debug", "info"):
+        roots += _plugin_log_roots()  # at warning and above Python's last-resort handler shows theirs already
+    for name in roots:
+        root = logging.getLogger(name)
+        root.setLevel(getattr(logging, level.upper()))
+        if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+            # Records still propagate: an application's (or pytest's) own root handlers see them too.
+            root.addHandler(_StderrHandler())
+    # A later, quieter call (tests run main() again) quiets the plugin loggers an earlier one raised.
+    for name, logger in list(logging.Logger.manager.loggerDict.items()):
+        if name not in roots and "." not in name and isinstance(logger, logging.Logger) and any(
+                isinstance(h, _StderrHandler) for h in logger.handlers):
+            logger.setLevel(getattr(logging, level.upper()))
+
 
 
 def main(argv=None) -> int:

@@ -36,6 +36,7 @@ from .episode.navigation import HOLD_STEP_S, LiveNavigation
 from .episode.provenance import provenance
 from .episode.records import EpisodeEnd, StepRecord
 from .episode.setpoints import monitored, validated
+from .episode.story import RunStory
 from .episode.recovery import RecoveryPolicy, path_keeps_clearance
 from .episode.run_end import call_run_end_hooks
 from .episode.summary_builder import EpisodeFigures, build_summary
@@ -121,6 +122,7 @@ class Run:
             self._blind.frame_source = "fresh fused depth"  # the watch then measures the fused depth's age
         self.fused_frame_index: Optional[int] = None  # the frame the newest fusion used (hooks may read it)
         self.monitor = self._make_monitor()
+        self.story = RunStory()  # the --log-level info / debug lines (episode/story.py)
 
     def _make_monitor(self) -> CollisionMonitor:
         settings, vehicle = self.config.run.collision_monitor, self.components.vehicle
@@ -213,13 +215,16 @@ class Run:
             raise PluginFailure(f"planner plugin {name!r} returned a Plan without setpoints")
         self.replans += 1
         self.last_result = result
+        self.story.plan(self, state, result)
         self._call_hook("mononav_plan_computed", run=self, state=state, result=result)
         return result
 
     def recover(self, stop: Stop, state: VehicleState) -> Plan:
         """A recovery's plan after ``stop`` (the recovery policy), or the end of the episode."""
         flown = np.array(self.path_estimated) if self.path_estimated else np.asarray(state.position_m)[None, :]
-        return self.recovery.recover(stop, state, self.goal_world_m, flown)
+        plan = self.recovery.recover(stop, state, self.goal_world_m, flown)
+        self.story.recovery_plan()
+        return plan
 
     def sense(self, fuse: bool = True):
         """Observe and (with ``fuse``) process the frame through the pipeline, firing the frame
@@ -243,6 +248,7 @@ class Run:
             record = self.pipeline.process(observation) if fuse else None
         if record is not None:
             self.timer.add(record.timings_ms)
+            self.story.depth_dropped(self, now, record.observation.frame.index, int(self.pipeline.out_of_range_pixels))
             self._blind.frame(depth_quality(record.depths), frame_s)
             self.monitor.add_frame(record, now)
             self.fused_frame_index = record.observation.frame.index
@@ -256,6 +262,7 @@ class Run:
         problem = self.estimate_watch.observe(state.position_m, state.yaw_rad, now)
         if problem is not None:
             code = StopCode.POSE_JUMP if problem.startswith("pose jump") else StopCode.FROZEN_ODOMETRY
+            self.story.watchdog(self, now, code.value.replace("_", " "), problem)
             raise EpisodeEnd(Outcome.STOPPED, problem, code)
 
     def observe(self) -> VehicleState:
@@ -269,6 +276,7 @@ class Run:
             raise EpisodeEnd(Outcome.STOPPED, "the vehicle has no more data (end of recording)", StopCode.END_OF_RECORDING)
         blind = self._blind.check(now)
         if blind is not None:
+            self.story.watchdog(self, now, "blind flight", blind)
             raise EpisodeEnd(Outcome.STOPPED, blind, StopCode.BLIND_FLIGHT)
         self.check_estimate(state, now)
         if now - self.start_time_s >= settings.max_time_s:
@@ -290,6 +298,7 @@ class Run:
                                self.goal_world_m, who)
             if slowed is not None:
                 decision, setpoint = slowed, slowed.setpoint
+            self.story.monitored(self, state.time_s, slowed)
         before = vehicle.clock_s()
         with plugin_call("vehicle", self._vehicle_name, self.current_frame_index):
             events = vehicle.apply(setpoint)
@@ -309,6 +318,7 @@ class Run:
             raise EpisodeEnd(Outcome.STOPPED, events.message or "the vehicle asked to land", StopCode.VEHICLE_LANDING)
         frozen = self._clock.step(before, after)
         if frozen is not None:
+            self.story.watchdog(self, after, "frozen clock", frozen)
             raise EpisodeEnd(Outcome.STOPPED, frozen, StopCode.FROZEN_CLOCK)
         self.check_stop_request()
 
@@ -351,6 +361,7 @@ class Run:
                                         provenance(self.config))
             if ended.outcome is not self.result.outcome:
                 self.result.episode_outcome = {"outcome": ended.outcome.value, "reason": ended.reason}
+            self.story.ended(self, self.result)
             call_run_end_hooks(self)
         return self.summary
 

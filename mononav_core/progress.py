@@ -1,19 +1,25 @@
 """Progress display: the one on/off switch, and the live run line (a hook plugin on tqdm).
 
 tqdm is the one progress library: ``reconstruct`` and ``replay`` show tqdm bars, and a live
-run shows one tqdm status line updated at each plan.
+run shows one tqdm status line updated at each plan. Off a terminal (a log file, CI) a live run
+with ``output.progress: auto`` prints the same line as plain text instead (:class:`ProgressLines`):
+every few seconds of wall time and on each event (a planner or monitor stop, a recovery, the end).
 """
 
 from __future__ import annotations
 
 import sys
-from typing import Optional, TextIO
+import time
+from typing import Callable, Optional, TextIO
 
 import numpy as np
 
 from .hooks import hookimpl
+from .types import Stop
 
-__all__ = ["progress_enabled", "ProgressDisplay"]
+__all__ = ["progress_enabled", "progress_mode", "ProgressDisplay", "ProgressLines", "LINE_PERIOD_S"]
+
+LINE_PERIOD_S = 5.0  # off a terminal: a progress line at least this often (wall time) while the run goes on
 
 
 def progress_enabled(setting: str, stream: Optional[TextIO] = None) -> bool:
@@ -27,6 +33,14 @@ def progress_enabled(setting: str, stream: Optional[TextIO] = None) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):  # a closed or replaced stream is not a terminal
         return False
+
+
+def progress_mode(setting: str, stream: Optional[TextIO] = None) -> str:
+    """What a live run shows for ``output.progress``: "bar" (the tqdm line: "on", or "auto" on a
+    terminal), "lines" ("auto" off a terminal: plain lines, :class:`ProgressLines`) or "off"."""
+    if setting == "off":
+        return "off"
+    return "bar" if setting == "on" or progress_enabled(setting, stream) else "lines"
 
 
 class ProgressDisplay:
@@ -60,3 +74,63 @@ class ProgressDisplay:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+
+class ProgressLines:
+    """The progress line as plain text, for a run off a terminal: printed (no carriage return)
+    at the first plan, every ``period_s`` of wall time, on each event (a planner stop, a
+    recovery's plan, a collision-monitor stop) and once at the end with the outcome."""
+
+    def __init__(self, stream: Optional[TextIO] = None, period_s: float = LINE_PERIOD_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._stream, self.period_s, self._clock = stream, float(period_s), clock
+        self._last_line_s: Optional[float] = None
+        self._result = None
+        self._state = None
+        self._recoveries = 0
+
+    @property
+    def stream(self) -> TextIO:
+        return self._stream if self._stream is not None else sys.stderr  # the current stderr (tests swap it)
+
+    def _print(self, run, state, event: str = "") -> None:
+        if state is None:
+            return
+        text = ProgressDisplay.describe(run, state, self._result)
+        try:
+            self.stream.write(text + (f" {event}" if event else "") + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):  # a closed log file must not end the flight
+            pass
+        self._last_line_s = self._clock()
+
+    def _due(self) -> bool:
+        return self._last_line_s is None or self._clock() - self._last_line_s >= self.period_s
+
+    @hookimpl
+    def mononav_plan_computed(self, run, state, result) -> None:
+        self._result, self._state = result, state
+        recoveries = len(getattr(getattr(run, "recovery", None), "log", ()) or ())
+        event = ""
+        if isinstance(result, Stop):
+            event = f"planner stop: {result.reason}"
+        elif recoveries != self._recoveries and run.recovery.log[-1].get("rejected") is None:
+            event = f"recovery {run.recovery.log[-1]['recovery']}"
+        self._recoveries = recoveries
+        if event or self._due():
+            self._print(run, state, event)
+
+    @hookimpl
+    def mononav_step(self, run, record) -> None:
+        self._state = record.state if record.state is not None else self._state
+        decision = record.monitor
+        if decision is not None and decision.zone == "stop" and record.phase == "monitor":
+            self._print(run, self._state, f"collision monitor stop: {str(decision.reason).removeprefix('collision monitor: ')}")
+        elif self._result is not None and self._due():
+            self._print(run, self._state, "")
+
+    @hookimpl
+    def mononav_run_end(self, run, summary) -> None:
+        outcome = summary.get("outcome") if isinstance(summary, dict) else None
+        if self._state is not None and self._result is not None:
+            self._print(run, self._state, f"ended: {outcome}")

@@ -33,6 +33,7 @@ from typing import Optional
 import numpy as np
 
 from .atomic import write_text_atomic, write_with_atomic
+from .episode.story import tell_files
 from .errors import InputError, MonoNavError
 from .hooks import hookimpl
 
@@ -253,6 +254,7 @@ class RunRecorder:
             result.artifacts, result.artifact_errors = artifacts, errors or None
             result.record_errors = dict(self.errors) or None
             self._write_summary(result.to_dict())
+        tell_files(self.folder, result, len(self._recorded))  # --log-level info: one line per file
 
     def _artifacts(self, run, result) -> tuple[dict, dict]:
         """The map (backend file, PLY, other formats) and top_down.png, as ``output`` asks."""

@@ -226,7 +226,7 @@ def _cmd_export(args) -> int:
 def _fly_and_export(args, config_path: Path) -> int:
     from ..cli import plugin_registry
     from ..config import load_config
-    from ..progress import progress_enabled
+    from ..progress import ProgressLines, progress_mode
     from ..runner import execute_run, new_run_dir
     from ..signals import RunInterrupted, SignalGuard, exit_status_for
 
@@ -242,8 +242,9 @@ def _fly_and_export(args, config_path: Path) -> int:
             config = load_config(config_path, registry, args.overrides)
             run_dir = Path(args.run_output) if args.run_output else new_run_dir(config, args.overrides)
             output = _output_for(run_dir, args.output, args.overwrite)
-            summary, _ = execute_run(config, registry, run_dir, extra_plugins=[capture],
-                                     progress=progress_enabled(config.output.progress), signals=signals)
+            mode = progress_mode(config.output.progress)  # as `mononav run`: plain lines off a terminal
+            summary, _ = execute_run(config, registry, run_dir, extra_plugins=[capture, *([ProgressLines()] if mode == "lines" else [])],
+                                     progress=mode == "bar", signals=signals)
         except RunInterrupted as exc:
             print(f"mononav: interrupted by {exc.signal_name} before the run started", file=sys.stderr)
             return exit_status_for(exc.signal_name)

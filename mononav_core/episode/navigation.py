@@ -85,6 +85,8 @@ class LiveNavigation:
         once planner plans have brought the vehicle ``recovery_reset_distance_m`` closer to the goal."""
         hover_s = min(run.config.run.collision_monitor.hover_s, float(run.components.vehicle.setpoint_limits.max_duration_s))
         hold = Setpoint(0.0, 0.0, 0.0, float(decision.setpoint.height_m), hover_s)
+        told = run.recovery.spell is not None and run.recovery.spell.monitor_replanned
+        run.story.monitor_stop(run, state.time_s, decision, "the recoveries" if told else "a fresh plan on the newest map")
         run.fly(hold, state, "monitor", noted=decision)
         spell = run.recovery.begin_spell(state, run.goal_world_m)
         if spell.monitor_replanned:

@@ -10,6 +10,7 @@ Assembly refuses recoveries whose ``requires`` no component provides (:func:`rec
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -25,6 +26,8 @@ from .records import EpisodeEnd
 from .timer import StageTimer
 
 __all__ = ["BlockedSpell", "RecoveryPolicy", "densified", "path_keeps_clearance", "recovery_problems"]
+
+log = logging.getLogger(__name__)  # the run's story at --log-level info (mononav_core/episode/story.py)
 
 # Who may provide what a recovery requires, in the order the refusal names them.
 _PROVIDERS = ("vehicle", "map", "planner", "depth")
@@ -126,6 +129,9 @@ class RecoveryPolicy:
         else:
             progressed = float(np.linalg.norm(state.position_m - spell.origin_world_m)) >= reset
         if progressed:
+            if spell.tried:
+                log.info("t=%.2f s recoveries worked: the planner got the vehicle moving again after %s", self.clock(),
+                         ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)))
             self.spell = None
 
     def recover(self, stop: Stop, state: VehicleState, goal_world_m, flown_path_world_m: np.ndarray) -> Plan:
@@ -144,6 +150,7 @@ class RecoveryPolicy:
         tried = ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)) or "none applied"
         limit = self.settings.max_recoveries
         capped = f" (limit of {limit} recoveries per run reached)" if total >= limit else ""
+        log.info("t=%.2f s no recovery helps after the %s [%s]; tried: %s%s", self.clock(), who, stop.code.value, tried, capped)
         raise EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}; recoveries tried: {tried}{capped}",
                          StopCode.RECOVERIES_EXHAUSTED)
 
@@ -161,6 +168,7 @@ class RecoveryPolicy:
             plan = recovery.attempt(request)
         self.timer.add({"recovery_ms": (time.perf_counter() - t0) * 1e3})
         if plan is None:
+            log.debug("t=%.2f s recovery %s does not apply (attempt %d)", self.clock(), name, request.attempt + 1)
             return None
         if not isinstance(plan, Plan) or not plan.setpoints:
             raise PluginFailure(f"recovery plugin {name!r} returned {type(plan).__name__}; expected a Plan with setpoints or None")
@@ -171,10 +179,15 @@ class RecoveryPolicy:
             self.log.append({"recovery": name, "stop_code": stop.code.value, "rejected":
                              f"its path comes closer than {floor:.3f} m to an occupied cell",
                              "time_s": rounded(self.clock())})
+            log.info("t=%.2f s recovery %s refused: %s", self.clock(), name, self.log[-1]["rejected"])
             return None
         spell.attempts[name] = spell.attempts.get(name, 0) + 1
         spell.tried.append(name)
         self.counts[name] = self.counts.get(name, 0) + 1
         self.log.append({"recovery": name, "stop_code": stop.code.value, "time_s": rounded(self.clock())})
+        log.info("t=%.2f s recovery %s (attempt %d, %d of at most %d this run) after the %s [%s]: %d setpoints over %.2f s",
+                 self.clock(), name, spell.attempts[name], sum(self.counts.values()), self.settings.max_recoveries,
+                 "monitor stop" if stop.code is StopCode.COLLISION_MONITOR else "planner stop", stop.code.value,
+                 len(plan.setpoints), plan.duration_s)
         self.announce(state, plan)
         return plan

@@ -94,21 +94,37 @@ def _run(args) -> int:
     if not source.is_dir():
         raise InputError(f"{source}: not found (expected a run folder, a MonoNav / TUM dataset folder or an .rrd file)")
     run = is_run_folder(source)
-    out = args.output
+    out, folder = args.output, None
+    if out is None and run and (source / "flight.rrd").exists() and not args.rebuild:
+        # The live run's own recording has everything (candidates too): open that one (only read).
+        own = source / "flight.rrd"
+        check_recording(own, "; pass --rebuild to rebuild it from the run folder")
+        print(f"{own}: the run's own recording (pass --rebuild to rebuild it from the run folder)")
+        if mode in ("spawn", "serve"):
+            return open_with_rerun(own, mode, params.address)
+        if mode == "save":
+            return 0
+        # connect: stream a rebuilt copy, written (as every built recording) outside the input
     if out is None:
-        out = source / "flight.rrd" if run else Path.cwd() / f"{source.resolve().name}.rrd"
-        if run and out.exists() and not args.rebuild:
-            # The live run's own recording has everything (candidates too): open that one.
-            check_recording(out, "; pass --rebuild to rebuild it from the run folder")
-            print(f"{out}: the run's own recording (pass --rebuild to rebuild it from the run folder)")
-            if mode in ("spawn", "serve"):
-                return open_with_rerun(out, mode, params.address)
-            if mode == "save":
-                return 0
-            out = source / "flight-view.rrd"  # connect: stream a rebuilt copy
+        # Inputs are read-only (issue 26 item 3): a new runs/<time>-view-<name>/flight.rrd.
+        from mononav_core.output_folders import default_output_folder
+
+        folder = default_output_folder(Path.cwd() / "runs", "view", source.resolve().name or "source", [source])
+        out = folder / "flight.rrd"
     out = Path(out)
-    check_output(out, args.overwrite or (run and args.rebuild and out == source / "flight.rrd"))
-    counts = build_recording(source, out, params, mode, stride=args.stride, map_ply=args.map)
+    if folder is None:
+        from mononav_core.output_folders import refuse_inside_inputs
+
+        refuse_inside_inputs(out, [source])
+    check_output(out, args.overwrite)
+    try:
+        counts = build_recording(source, out, params, mode, stride=args.stride, map_ply=args.map)
+    except BaseException:
+        if folder is not None:  # leave no empty output folder behind
+            from mononav_core.output_folders import remove_own_outputs
+
+            remove_own_outputs(folder, [out.name], created=True)
+        raise
     try:
         print(f"{out}: {counts['frames']} frames, {counts['steps']} steps, {counts['map_points']} map points (mode {mode})")
         if counts.get("served"):
@@ -159,7 +175,8 @@ def add_view_command(subparsers) -> None:
     p = subparsers.add_parser("view", help="build a Rerun recording (.rrd) from a run folder or a MonoNav / TUM dataset, "
                                            "or check an .rrd, and open it")
     p.add_argument("source", type=Path, metavar="RUN_OR_DATASET_OR_RRD")
-    p.add_argument("--output", type=Path, help="the .rrd to write (default: RUN/flight.rrd, or ./DATASET.rrd)")
+    p.add_argument("--output", type=Path, help="the .rrd to write (default: runs/<time>-view-<name>/flight.rrd; "
+                                               "never inside the run folder or dataset it reads)")
     p.add_argument("--mode", choices=MODES, default="auto",
                    help="save only, or also spawn / serve / connect a viewer (auto: spawn when there is a display)")
     p.add_argument("--address", help="connect: the viewer's gRPC URL; spawn: its port; serve: the web viewer's "
@@ -168,6 +185,7 @@ def add_view_command(subparsers) -> None:
     p.add_argument("--image-scale", dest="image_scale", type=float, default=0.5, help="scale of the logged images (0, 1]")
     p.add_argument("--max-map-points", dest="max_map_points", type=int, default=30000, help="map points logged at most (0: none)")
     p.add_argument("--map", type=Path, metavar="FILE.ply", help="map points to show (default: RUN/map_occupied.ply)")
-    p.add_argument("--rebuild", action="store_true", help="rebuild RUN/flight.rrd even if the run wrote one")
+    p.add_argument("--rebuild", action="store_true", help="build a new recording from the run folder's files even if "
+                                                          "the run wrote its own flight.rrd (which stays as it is)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --output")
     p.set_defaults(func=_run)
