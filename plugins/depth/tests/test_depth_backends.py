@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 import sys
 from pathlib import Path
 
@@ -81,6 +82,22 @@ def rel_diff(a, b):
     return float(r.max()), float(r.mean())
 
 
+@pytest.fixture(scope="module")
+def da_onnx_cache(folders, tmp_path_factory):
+    """An export cache holding the tiny depth-anything's fp32 onnxruntime export, made once (an
+    export is a child process with torch imported, ~9 CPU s): the tests that need a good export
+    to start from copy it (warm()) instead of exporting their own."""
+    cache = tmp_path_factory.mktemp("da-onnx-cache")
+    assert build("depth-anything", folders["depth-anything"], cache, backend="onnxruntime").exported_now
+    return cache
+
+
+def warm(cache: Path, tmp_path: Path) -> Path:
+    """``tmp_path`` holding a copy of ``cache`` (a found export, as on a second start)."""
+    shutil.copytree(cache, tmp_path, dirs_exist_ok=True)
+    return tmp_path
+
+
 @pytest.mark.parametrize("backend", EXPORT_BACKENDS)
 @pytest.mark.parametrize("family", list(FAMILIES))
 def test_export_load_infer_matches_torch_fp32(family, backend, folders, view, tmp_path):
@@ -102,8 +119,8 @@ def test_export_load_infer_matches_torch_fp32(family, backend, folders, view, tm
 
 
 @pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
-def test_int8_is_opt_in_and_changes_the_output_a_little(folders, view, tmp_path):
-    fp32 = build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime")
+def test_int8_is_opt_in_and_changes_the_output_a_little(folders, view, tmp_path, da_onnx_cache):
+    fp32 = build("depth-anything", folders["depth-anything"], warm(da_onnx_cache, tmp_path), backend="onnxruntime")
     int8 = build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime", precision="int8")
     assert int8.export_path != fp32.export_path, "int8 and fp32 exports are different files"
     a, b = int8.estimate(view).depth_m, fp32.estimate(view).depth_m
@@ -143,8 +160,9 @@ def test_input_size_off_the_patch_grid_is_one_line(folders, tmp_path):
 
 # -- the export cache ---------------------------------------------------------------------------
 @pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
-def test_corrupt_export_is_rebuilt_with_one_notice(folders, view, tmp_path, caplog):
-    est = build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime")
+def test_corrupt_export_is_rebuilt_with_one_notice(folders, view, tmp_path, caplog, da_onnx_cache):
+    est = build("depth-anything", folders["depth-anything"], warm(da_onnx_cache, tmp_path), backend="onnxruntime")
+    assert not est.exported_now
     good = est.estimate(view).depth_m
     est.export_path.write_bytes(est.export_path.read_bytes()[:1000])  # a truncated file
     with caplog.at_level(logging.WARNING, logger="mononav_core.depth.export"):
@@ -176,8 +194,8 @@ def test_changed_weights_make_the_export_stale(view, tmp_path, caplog):
 
 
 @pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
-def test_backend_version_is_part_of_the_key(folders, tmp_path, monkeypatch, caplog):
-    build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime")
+def test_backend_version_is_part_of_the_key(folders, tmp_path, monkeypatch, caplog, da_onnx_cache):
+    assert not build("depth-anything", folders["depth-anything"], warm(da_onnx_cache, tmp_path), backend="onnxruntime").exported_now
     import onnxruntime
 
     monkeypatch.setattr(onnxruntime, "__version__", "0.0.1-test")
@@ -189,8 +207,8 @@ def test_backend_version_is_part_of_the_key(folders, tmp_path, monkeypatch, capl
 
 
 @pytest.mark.skipif(not _have("onnxruntime"), reason="onnxruntime is not installed")
-def test_other_input_size_is_another_export(folders, tmp_path):
-    a = build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime")
+def test_other_input_size_is_another_export(folders, tmp_path, da_onnx_cache):
+    a = build("depth-anything", folders["depth-anything"], warm(da_onnx_cache, tmp_path), backend="onnxruntime")
     b = build("depth-anything", folders["depth-anything"], tmp_path, backend="onnxruntime", input_size=(56, 84))
     assert a.export_path != b.export_path and b.exported_now
 
