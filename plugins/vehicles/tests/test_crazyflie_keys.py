@@ -35,12 +35,6 @@ def terminal():
     os.close(slave)
 
 
-@pytest.fixture
-def firmware(request):
-    fw = fake.FakeFirmware(name=request.node.name)
-    fake.register(fw)
-    yield fw
-    fake.unregister(fw)
 
 
 def _keyboard_vehicle(tmp_path, firmware, device, **overrides):

@@ -20,12 +20,6 @@ from mononav_core.types import Setpoint  # noqa: E402
 from mononav_vehicles.crazyflie.safety import BatteryMonitor, Geofence, staleness  # noqa: E402
 
 
-@pytest.fixture
-def firmware(request):
-    fw = fake.FakeFirmware(name=request.node.name)
-    fake.register(fw)
-    yield fw
-    fake.unregister(fw)
 
 
 def _fly_until_must_land(vehicle, setpoint, limit_s=30.0):

@@ -22,13 +22,6 @@ from mononav_core.types import Setpoint  # noqa: E402
 from mononav_vehicles.crazyflie.errors import CrazyflieError  # noqa: E402
 
 
-@pytest.fixture
-def firmware(request):
-    protocol = getattr(request, "param", 10)
-    fw = fake.FakeFirmware(name=f"{request.node.name}-{protocol}", protocol_version=protocol)
-    fake.register(fw)
-    yield fw
-    fake.unregister(fw)
 
 
 def _gaps(packets):
