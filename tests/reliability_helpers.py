@@ -82,6 +82,34 @@ def fly(tmp_path: Path, registry, data: dict, name: str = "run"):
     return summary, out
 
 
+# A short default-stack flight: the simulator's left turn, the oracle (so replaying it needs the
+# recorded depth), an occupancy map, primitives; 1.2 simulated s, about 8 frames.
+ORACLE_RUN = {
+    "seed": 3,
+    "vehicle": {"type": "sim", "world": {"family": "left-turn"},
+                "camera": {"frame_rate_hz": 10.0, "latency_s": 0.0, "render_scale": 0.25}},
+    "depth": {"type": "oracle", "noise": "none"},
+    "map": {"type": "occupancy"},
+    "planner": {"type": "primitives", "min_clearance_m": 0.3, "duration_s": 0.5},
+    "run": {"warm_start_plans": 0, "max_time_s": 1.2},
+    "output": {"plot": False},
+}
+
+
+def fly_oracle_run(out: Path, **output) -> dict:
+    """Fly ORACLE_RUN (with ``output`` keys added, e.g. ``record_views=True``) into ``out``, in this
+    process, the installed hooks left out; returns its summary."""
+    from mononav_core.config import resolve_config
+    from mononav_core.plugins import PluginRegistry
+    from mononav_core.runner import execute_run
+
+    registry = PluginRegistry()
+    data = {**ORACLE_RUN, "output": {**ORACLE_RUN["output"], **output}}
+    config = resolve_config(data, registry, source="<sim>", config_dir=out.parent)
+    summary, _ = execute_run(config, registry, out, load_installed_hooks=False)
+    return summary
+
+
 def cli_env() -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TOY_SITE), env.get("PYTHONPATH")]))

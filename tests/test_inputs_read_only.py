@@ -19,20 +19,11 @@ import pytest
 
 import mononav_fixture
 from mononav_core.cli import main
+from reliability_helpers import fly_oracle_run
 
 pytest.importorskip("mononav_vehicles.dataset", reason="mononav-vehicles is not installed")
 
 FAST = ["--set", "map.type=occupancy", "--set", "retarget.camera=auto"]
-RUN_CONFIG = {
-    "seed": 3,
-    "vehicle": {"type": "sim", "world": {"family": "left-turn"},
-                "camera": {"frame_rate_hz": 10.0, "latency_s": 0.0, "render_scale": 0.25}},
-    "depth": {"type": "oracle", "noise": "none"},
-    "map": {"type": "occupancy"},
-    "planner": {"type": "primitives", "min_clearance_m": 0.3, "duration_s": 0.5},
-    "run": {"warm_start_plans": 0, "max_time_s": 1.2},
-    "output": {"record_views": True, "plot": False},
-}
 
 
 def snapshot(root: Path) -> dict:
@@ -71,14 +62,8 @@ def dataset(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """A finished simulator run folder (recorded views), read-only for the module."""
-    from mononav_core.config import resolve_config
-    from mononav_core.plugins import PluginRegistry
-    from mononav_core.runner import execute_run
-
     root = tmp_path_factory.mktemp("runs")
-    registry = PluginRegistry()
-    config = resolve_config(RUN_CONFIG, registry, source="<sim>", config_dir=root)
-    summary, _ = execute_run(config, registry, root / "run", load_installed_hooks=False)
+    summary = fly_oracle_run(root / "run", record_views=True)
     assert summary["frames"] >= 4, summary
     _chmod_tree(root / "run", True)
     yield root / "run"

@@ -17,7 +17,7 @@ from mononav_core.cli import main
 from mononav_core.config import apply_overrides, load_config, resolve_config
 from mononav_core.errors import ConfigError, InputError, PluginError
 from mononav_core.plugins import PluginRegistry
-from reliability_helpers import fill_leaving, small_tmpfs
+from reliability_helpers import ORACLE_RUN as RUN_CONFIG, fill_leaving, fly_oracle_run, small_tmpfs
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "configs" / "default.yaml"
@@ -252,26 +252,10 @@ def test_a_full_disk_during_reconstruct_is_one_line(tmp_path, capsys, monkeypatc
 
 # -- issue 26 item 4 + N31: replay of a default-config (oracle) run --------------------------------------
 
-RUN_CONFIG = {
-    "seed": 3,
-    "vehicle": {"type": "sim", "world": {"family": "left-turn"},
-                "camera": {"frame_rate_hz": 10.0, "latency_s": 0.0, "render_scale": 0.25}},
-    "depth": {"type": "oracle", "noise": "none"},
-    "map": {"type": "occupancy"},
-    "planner": {"type": "primitives", "min_clearance_m": 0.3, "duration_s": 0.5},
-    "run": {"warm_start_plans": 0, "max_time_s": 1.2},
-    "output": {"plot": False},
-}
-
-
 @pytest.fixture(scope="module")
 def oracle_run(tmp_path_factory):
-    from mononav_core.runner import execute_run
-
     root = tmp_path_factory.mktemp("oracle")
-    registry = PluginRegistry()
-    config = resolve_config(RUN_CONFIG, registry, source="<sim>", config_dir=root)
-    summary, _ = execute_run(config, registry, root / "run", load_installed_hooks=False)
+    summary = fly_oracle_run(root / "run")
     assert summary["frames"] >= 4 and summary["artifacts"].get("map"), summary
     return root / "run"
 
