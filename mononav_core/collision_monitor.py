@@ -60,17 +60,13 @@ import numpy as np
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from .monitor_depth import DepthLaw, FrameObstacles, in_view, nearest_surface_m, reduce_view, resolve_law
 from .monitor_crawl import CrawlWatch
-from .monitor_geometry import arc_poses, closing_free_length, compose_se2, free_length, segment_distances, wrap_angle
+from .monitor_geometry import (arc_poses, closing_free_length, compose_se2, free_length, segment_distances, shorter_free,
+                               wrap_angle)
 from .monitor_settings import SLOWDOWN, STOP, CollisionMonitorSettings, MonitorDecision, describe_report
 from .types import Setpoint
 
 __all__ = ["CollisionMonitorSettings", "MonitorDecision", "CollisionMonitor", "arc_poses", "segment_distances",
            "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP", "DepthLaw", "resolve_law"]
-
-
-def _nearer(a: Optional[float], b: Optional[float]) -> Optional[float]:
-    """The shorter of two free lengths (None: clear)."""
-    return b if a is None else a if b is None else min(a, b)
 
 
 _MOVING_M_S = 1e-6  # slower than this a setpoint does not move the body: nothing to sweep
@@ -186,8 +182,8 @@ class CollisionMonitor:
                 speed = max(speed, math.hypot(item.setpoint.vx_m_s, item.setpoint.vy_m_s))
         return speed
 
-    def check(self, setpoint: Setpoint, state, now_s: float, map_clearance=None, goal_world_m=None,
-              who: str = "planner") -> MonitorDecision:
+    def check(self, setpoint: Setpoint, state, now_s: float, map_clearance=None,
+              goal_world_m: Optional[np.ndarray] = None, who: str = "planner") -> MonitorDecision:
         """The decision for ``setpoint`` (already validated) flown from ``state`` (estimated: its
         height, its speed and, for the map and the odometry placement, its pose) at ``now_s``.
         ``map_clearance``: the map's ``clearance`` function (None: depth only); ``goal_world_m``
@@ -242,7 +238,7 @@ class CollisionMonitor:
         # meets (a wall beside a parallel path does not slow it).
         closing = s.slowdown_closing_rate
         free_stop = {"depth": free_length(depth_d, lengths, r_stop)}
-        free_slow = {"depth": _nearer(free_stop["depth"], closing_free_length(depth_d, lengths, r_slow, closing))}
+        free_slow = {"depth": shorter_free(free_stop["depth"], closing_free_length(depth_d, lengths, r_slow, closing))}
         if s.use_map and map_clearance is not None:
             world = body_pts @ state.T_world_body[:3, :3].T + state.T_world_body[:3, 3]
             world[:, 2] = state.T_world_body[2, 3] + dz
@@ -250,7 +246,7 @@ class CollisionMonitor:
             if clearance.shape != (len(world),):  # a map that answers the wrong number of values says nothing
                 clearance = np.full(len(world), np.nan)
             free_stop["map"] = free_length(clearance, lengths, r_stop)
-            free_slow["map"] = _nearer(free_stop["map"], closing_free_length(clearance, lengths, r_slow, closing))
+            free_slow["map"] = shorter_free(free_stop["map"], closing_free_length(clearance, lengths, r_slow, closing))
 
         def affordable(free_m: float) -> float:
             # The largest scale s whose own arc plus reaction distance fits in free_m: own_m +

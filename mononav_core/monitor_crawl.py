@@ -36,12 +36,14 @@ class CrawlWatch:
     origin_m: Optional[np.ndarray] = None
     last_slowed_s: float = -math.inf
 
-    def _measure(self, position_m: np.ndarray, goal_world_m) -> float:
+    def _measure(self, position_m: np.ndarray, goal_world_m: Optional[np.ndarray]) -> float:
         if goal_world_m is not None:
             return float(np.linalg.norm(position_m[:2] - np.asarray(goal_world_m, dtype=float)[:2]))
-        return -float(np.linalg.norm(position_m[:2] - self.origin_m[:2]))
+        origin = position_m if self.origin_m is None else self.origin_m
+        return -float(np.linalg.norm(position_m[:2] - origin[:2]))
 
-    def update(self, now_s: float, position_m, goal_world_m, slowed: bool) -> Optional[float]:
+    def update(self, now_s: float, position_m: np.ndarray, goal_world_m: Optional[np.ndarray],
+               slowed: bool) -> Optional[float]:
         """The crawl's length in seconds when this setpoint (``slowed`` or not) is to be stopped,
         else None."""
         if self.crawl_s is None:

@@ -9,7 +9,7 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["arc_poses", "segment_distances", "free_length", "closing_free_length", "wrap_angle", "compose_se2"]
+__all__ = ["arc_poses", "segment_distances", "free_length", "closing_free_length", "shorter_free", "wrap_angle", "compose_se2"]
 
 # The stretch of path over which closing is measured (closing_free_length): five 2 cm samples.
 CLOSING_WINDOW_M = 0.1
@@ -118,3 +118,8 @@ def closing_free_length(distances: np.ndarray, lengths: np.ndarray, radius_m: fl
     if not len(idx):
         return None
     return float(L[idx[0] - 1])  # clear up to the sample before the first conflict
+
+
+def shorter_free(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    """The shorter of two free lengths (None: clear)."""
+    return b if a is None else a if b is None else min(a, b)
