@@ -16,7 +16,9 @@ keeps it only if every test passes (mvs_validity), otherwise it is NaN:
   its own, put their match within ``agreement_px`` of the chosen depth's projection, and no
   source objects: none has a good match of its own elsewhere, and none that sees the point at
   the chosen depth with parallax fails to confirm it. A frame with fewer usable sources than
-  that gets no depth: one source cannot tell a wrong pose from a wrong depth.
+  that gets no depth: one source cannot tell a wrong pose from a wrong depth;
+- region size: what passes is kept only in connected regions of at least ``min_region_px``
+  pixels (a speckle filter: wrong matches that pass every test are small islands).
 
 Poses are the odometry estimates carried by the views; they are used as given, and errors in
 them show up as failed tests (fewer valid pixels), not as guessed depth.
@@ -47,6 +49,7 @@ from .mvs_cost import (
 from .mvs_sources import SourceChoice, choose_sources
 from .mvs_validity import (
     parallax_gain_and_visibility,
+    remove_small_regions,
     source_pixel_distance,
     source_projection_terms,
     StreamingWinner,
@@ -107,6 +110,15 @@ class MultiViewParams(Params):
     agreement_px: float = Field(
         1.0, gt=0, description="Agreement test: largest distance (pixels in the source) between a source's own match and the chosen depth's."
     )
+    min_region_px: int = Field(
+        200,
+        ge=0,
+        description="Connected regions of kept depth smaller than this (pixels at the stereo resolution) are "
+        "dropped as wrong matches (speckle filter); 0 = keep every region.",
+    )
+    region_step_inv_m: float = Field(
+        0.15, gt=0, description="Neighbours whose inverse depths differ by at most this (1/m) are one region."
+    )
     min_confirming_sources: int = Field(
         2,
         ge=1,
@@ -142,7 +154,9 @@ class MultiViewParams(Params):
         return v
 
 
-# Normal-equivalent log-depth sigma at the 99th percentile of |log(d / g)| of kept pixels.
+# Normal-equivalent log-depth sigma at the 99th percentile of |log(d / g)| of kept pixels,
+# measured before the region-size test existed: that test removes mostly gross outliers
+# (docs/multiview.md), so the declared spread is, if anything, wider than today's output has.
 MEASURED_LOG_SIGMA = 0.147
 MEASURED_SOURCE = ("measured on held-out worlds 1000-1002 (straight, curved, T; 14.5 M kept pixels, truth < 10 m): "
                    "normal-equivalent sigma at the 99th percentile of |log(d / g)| (p95: 0.113, median bias +0.019): "
@@ -150,7 +164,7 @@ MEASURED_SOURCE = ("measured on held-out worlds 1000-1002 (straight, curved, T; 
                    "--families straight-hallway curved-hallway t-intersection")
 
 
-class MultiViewStereoDepth(DepthEstimator):
+class MultiViewStereoDepth(DepthEstimator[MultiViewParams]):
     """Plane-sweep multi-view stereo from the view history and its (estimated) poses."""
 
     Params = MultiViewParams
@@ -307,6 +321,8 @@ class MultiViewStereoDepth(DepthEstimator):
         agreement = ((confirmations >= p.min_confirming_sources) & ~objected) if check else np.ones((h, w), dtype=bool)
 
         valid = textured & matched & unique & in_range & parallax & agreement & np.isfinite(depth)
+        kept = remove_small_regions(np.where(valid, depth, np.nan), p.min_region_px, p.region_step_inv_m)
+        island = valid & ~np.isfinite(kept)
         total_px = float(h * w)
         self.last_diagnostics.update(
             {
@@ -316,6 +332,7 @@ class MultiViewStereoDepth(DepthEstimator):
                 "fail_range": round(float((~in_range).sum()) / total_px, 4),
                 "fail_parallax": round(float((~parallax).sum()) / total_px, 4),
                 "fail_agreement": round(float((~agreement).sum()) / total_px, 4),
+                "dropped_small_regions": round(float(island.sum()) / total_px, 4),
             }
         )
-        return np.where(valid, depth, np.nan).astype(np.float32)
+        return kept.astype(np.float32)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from mononav_core.camera import PinholeCamera
@@ -214,3 +215,30 @@ def source_pixel_distance(a: np.ndarray, b: np.ndarray, depth_a_m: np.ndarray, d
     du = pa[..., 0] / pa[..., 2] - pb[..., 0] / pb[..., 2]
     dv = pa[..., 1] / pa[..., 2] - pb[..., 1] / pb[..., 2]
     return np.where(np.isfinite(du) & np.isfinite(dv), np.hypot(du, dv), np.inf)
+
+
+# Inverse depth is quantised to this many steps per 1/m for OpenCV's region grower (int16).
+_SPECKLE_STEPS_PER_INV_M = 1000.0
+
+
+def remove_small_regions(depth_m: np.ndarray, max_region_px: int, max_step_inv_m: float) -> np.ndarray:
+    """``depth_m`` with every connected region of fewer than ``max_region_px`` pixels set to NaN.
+
+    Neighbouring pixels belong to one region when their inverse depths differ by at most
+    ``max_step_inv_m``. A wrong match that passes every per-pixel test tends to be a small island
+    (a repeated texture, a specular patch) while a real surface is a large connected one: this is
+    the speckle filter of semi-global matching pipelines (Hirschmueller 2008, sec. 4.4; OpenCV's
+    ``filterSpeckles``, used here, over an int16 quantised inverse depth)."""
+    if max_region_px <= 0:
+        return depth_m
+    valid = np.isfinite(depth_m) & (depth_m > 0)
+    if not valid.any():
+        return depth_m
+    scaled = np.zeros(depth_m.shape, dtype=np.int16)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = np.where(valid, 1.0 / np.where(valid, depth_m, 1.0), 0.0)
+    # Quantised to at least 1 so that no valid pixel takes the 'invalid' value 0.
+    scaled[valid] = np.clip(np.round(inverse[valid] * _SPECKLE_STEPS_PER_INV_M), 1, np.iinfo(np.int16).max)
+    max_diff = max(1, int(round(max_step_inv_m * _SPECKLE_STEPS_PER_INV_M)))
+    cv2.filterSpeckles(scaled, 0, int(max_region_px), max_diff)
+    return np.where(scaled > 0, depth_m, np.nan).astype(depth_m.dtype, copy=False)

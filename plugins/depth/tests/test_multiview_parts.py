@@ -111,3 +111,22 @@ def test_sources_with_broken_poses_are_skipped():
     broken = View(bad.image, CAM, T, 0.0, frame_index=0)
     chosen = choose_sources(ref, [broken, _view(0.7, index=1)], 2, 0.05, 1.0, 0.3, 25.0)
     assert [c.view.frame_index for c in chosen] == [1]
+
+
+def test_small_regions_of_kept_depth_are_dropped_and_large_surfaces_kept():
+    from mononav_depth.mvs_validity import remove_small_regions
+
+    depth = np.full((60, 80), 3.0, dtype=np.float32)  # a wall at 3 m ...
+    depth[:, :10] = np.nan  # ... with a hole
+    depth[20:25, 30:35] = 0.4  # a 25-pixel island of a wrong near match on it
+    depth[40:50, 50:70] = np.linspace(2.0, 2.2, 20, dtype=np.float32)  # a 200-pixel box face, smoothly varying
+    kept = remove_small_regions(depth, max_region_px=100, max_step_inv_m=0.15)
+    assert np.isnan(kept[20:25, 30:35]).all()  # the island is gone
+    assert np.array_equal(kept[40:50, 50:70], depth[40:50, 50:70])  # the face is kept as it was
+    wall = np.ones(depth.shape, dtype=bool)
+    wall[:, :10] = False
+    wall[20:25, 30:35] = wall[40:50, 50:70] = False
+    assert np.array_equal(kept[wall], depth[wall]) and np.isnan(kept[:, :10]).all()
+    assert np.array_equal(remove_small_regions(depth, 0, 0.15), depth, equal_nan=True)  # 0: off
+    # The island survives once it is larger than the bound.
+    assert np.isfinite(remove_small_regions(depth, 20, 0.15)[20:25, 30:35]).all()
