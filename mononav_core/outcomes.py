@@ -32,7 +32,8 @@ def run_exit_status(summary: dict, first_signal: Optional[str] = None) -> tuple[
     """(exit status, one line for stderr or None) of a run that ended with ``summary``.
 
     Most serious first: a failed landing (3), an error outcome (1), a signal (130 / 143 / 129,
-    also one deferred while landing and saving), a hook that failed at run end (1), else 0."""
+    also one deferred while landing and saving), a hook that failed at run end (1), an output not written
+    (``record_errors`` / ``artifact_errors``: a full disk; 1), else 0."""
     from .signals import exit_status_for
 
     landing = summary.get("landing") or {}
@@ -50,4 +51,10 @@ def run_exit_status(summary: dict, first_signal: Optional[str] = None) -> tuple[
     if hook_errors:
         more = f" (and {len(hook_errors) - 1} more, in summary.json hook_errors)" if len(hook_errors) > 1 else ""
         return EXIT_RUN_ERROR, f"mononav: error: {hook_errors[0]}{more}"
+    # A file the run could not write (a full disk, 24 N5): the flight is saved as far as it
+    # could be, but the run's outputs are not whole, so the status says so.
+    unsaved = [f"{k}: {v}" for key in ("record_errors", "artifact_errors") for k, v in (summary.get(key) or {}).items()]
+    if unsaved:
+        more = f" (and {len(unsaved) - 1} more, in summary.json)" if len(unsaved) > 1 else ""
+        return EXIT_RUN_ERROR, f"mononav: error: not every output was written: {unsaved[0]}{more}"
     return 0, None

@@ -425,11 +425,6 @@ def test_sigterm_with_workers_0_lands_the_episode_in_flight(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known defect, issue 24 N20 on Ray (open): under load a signal to a bench on local Ray sometimes "
-    "still exits 1 with Ray's native stack dump instead of 143/129, or the cancelled episode's "
-    "recording and frames.csv disagree; 2 of 4 runs failed on 2026-12-22. --workers 0 is tested apart "
-    "and holds (test_sigterm_with_workers_0_lands_the_episode_in_flight)"))
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, sig):
     out = tmp_path / "out"
@@ -450,6 +445,40 @@ def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, 
     saved = check_safe_ending(run_dir, frame_in_flight=True)  # the worker's loop landed and saved on the cancel
     assert saved["outcome"] == "interrupted"
     assert [r["case"] for r in jsonl_is_whole_rows(out / "episodes.jsonl")] == ["quick"]
+
+
+CANCEL_AT_SAFE_POINT = """
+import os, signal, sys, time
+from mononav_core.bench.execute import CancelGuard, SafePoints
+from mononav_core.signals import RunInterrupted
+done = []
+with CancelGuard(safe_point_s=float(sys.argv[1])) as guard:
+    points = SafePoints(guard)
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # what ray.cancel delivers to the worker's main thread
+        for i in range(40):
+            time.sleep(0.05)  # work between safe points: never cut by the cancel
+            done.append(i)
+            if sys.argv[2] == "steps":
+                points.mononav_step(None, None)  # a step's hooks have run: the cancel lands here
+        print("not interrupted", len(done))
+    except RunInterrupted as exc:
+        print("interrupted", exc.signal_name, len(done))
+"""
+
+
+@pytest.mark.parametrize("steps, expected", [("steps", "interrupted SIGINT 1"), ("blocked", "interrupted SIGINT")])
+def test_a_ray_cancel_ends_the_episode_at_its_next_safe_point(steps, expected):
+    """24 N20: on Ray a cancel reaches the worker at any Python instruction; the episode's guard
+    notes it and ends the flight after the next step's or frame's hooks (its files consistent),
+    or, when none comes in time (a plugin blocked in one call), where it is. In a child process:
+    it signals itself."""
+    done = subprocess.run([sys.executable, "-c", CANCEL_AT_SAFE_POINT, "0.5", steps], capture_output=True, text=True,
+                          timeout=120, env=cli_env())
+    out = done.stdout.strip()
+    assert done.returncode == 0 and (out == expected if steps == "steps" else out.startswith(expected)), (out, done.stderr)
+    if steps == "blocked":
+        assert 0 < int(out.split()[-1]) < 40, out  # interrupted by the time limit, mid-work
 
 
 ROW_UNDER_SIGNAL = """

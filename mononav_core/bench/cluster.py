@@ -209,6 +209,12 @@ def one_line(exc: BaseException) -> str:
 def init(target: Target):
     """``ray.init`` for the target; returns the ``ray`` module. A cluster that does not answer in
     time ends the command with one line (nothing has flown yet)."""
+    # Ray's native failure handler (absl's, installed in the driver and in every Ray process)
+    # prints a stack dump on SIGTERM before Ray's own handler exits 1: a bench ended by a signal
+    # must land its episodes and exit 143 / 129 quietly (24 N20). Crashes (SIGSEGV) still end
+    # the process; they lose only the native trace. Set before `import ray` (read there) and
+    # inherited by the processes Ray starts; an explicit setting is kept.
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
     try:
         import ray
     except ImportError:

@@ -28,12 +28,15 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Optional
 
 from ..atomic import write_text_atomic
 from ..errors import ConfigError, InputError, MonoNavError
+from ..hooks import hookimpl
+from ..signals import RunInterrupted, SignalGuard
 from .suite import Episode, Suite, is_safe_name
 
 EPISODES_FILE = "episodes.jsonl"
@@ -131,7 +134,8 @@ def run_episode(task: dict) -> dict:
         data = apply_layers(task["base"], task.get("layers") or [task["overrides"]], where)
         config = resolve_config(data, registry, source=where, config_dir=Path(task["base_dir"]))
         run_dir = Path(task["run_dir"]) if task.get("run_dir") else None
-        summary, _ = execute_run(config, registry, run_dir, progress=False, signals=_local_signals)
+        extra = [SafePoints(_local_signals)] if isinstance(_local_signals, CancelGuard) else []
+        summary, _ = execute_run(config, registry, run_dir, extra_plugins=extra, progress=False, signals=_local_signals)
         summary = json.loads(json.dumps(summary, default=str))  # plain JSON types, as written
         if summary.get("outcome") == "error":
             failure = summary.get("error") or "error"
@@ -145,15 +149,88 @@ def run_episode(task: dict) -> dict:
     return row
 
 
+# How long a cancelled episode on Ray may take to reach its next safe point (the end of a step's
+# or a frame's hooks) before the cancel interrupts it wherever it is (a plugin blocked in one call).
+RAY_CANCEL_SAFE_POINT_S = 5.0
+
+
+class CancelGuard(SignalGuard):
+    """The signal guard of an episode in a Ray worker (24 N20). ``ray.cancel`` without force
+    reaches the worker as SIGINT at whatever Python instruction runs; raised there it could
+    cut a frame between its counters, frames.csv and its recording files, which then
+    disagree. So the first cancel (or signal) is only noted, and the episode ends at its next
+    safe point (:class:`SafePoints`: after a step's or a frame's hooks, every file written)
+    the way any signal ends it: hover, land, save. If no safe point comes within
+    ``safe_point_s`` (a plugin blocked in one call), or a second signal comes, it is raised
+    where the episode is, as a plain guard does. While the ending runs, signals are deferred
+    as by any guard."""
+
+    def __init__(self, grace_s: float = 10.0, safe_point_s: float = RAY_CANCEL_SAFE_POINT_S):
+        super().__init__(grace_s)
+        self.safe_point_s = float(safe_point_s)
+        self.pending: Optional[str] = None
+        self._force = False
+        self._safe_timer: Optional[threading.Timer] = None
+
+    def _handler(self, signum, frame):
+        if self._shield_depth > 0 or self._force or self._kick or self.pending is not None:
+            return super()._handler(signum, frame)
+        self.pending = signal.Signals(signum).name
+        main = threading.main_thread().ident
+
+        def force():
+            if self.pending is None:
+                return  # a safe point came first
+            self._force = True
+            try:
+                signal.pthread_kill(main, signum)
+            except (OSError, ValueError):
+                pass
+
+        self._safe_timer = threading.Timer(self.safe_point_s, force)
+        self._safe_timer.daemon = True
+        self._safe_timer.start()
+
+    def at_safe_point(self) -> None:
+        if self.pending is None or self._shield_depth > 0:
+            return
+        name, self.pending = self.pending, None
+        if self._safe_timer is not None:
+            self._safe_timer.cancel()
+        self.received.append(name)
+        raise RunInterrupted(name)
+
+    def __exit__(self, *exc) -> None:
+        if self._safe_timer is not None:
+            self._safe_timer.cancel()
+        self.pending = None
+        super().__exit__(*exc)
+
+
+class SafePoints:
+    """Hook plugin of an episode on Ray: where a noted cancel ends the flight (``trylast``: after
+    the recorder has written the step's row, or the frame's row and recording files)."""
+
+    def __init__(self, guard):
+        self.guard = guard
+
+    @hookimpl(trylast=True)
+    def mononav_step(self, run, record):
+        self.guard.at_safe_point()
+
+    @hookimpl(trylast=True)
+    def mononav_frame_processed(self, run, record):
+        self.guard.at_safe_point()
+
+
 def _ray_episode(task: dict) -> dict:
     """One episode in a Ray worker, under a signal guard as ``mononav run``: a cancel or a signal
-    (SIGINT / SIGTERM) ends its flight the safe way, and the landing is shielded from the next one."""
+    (SIGINT / SIGTERM) ends its flight the safe way at its next step or frame (``CancelGuard``),
+    and the landing is shielded from the next one."""
     import ray
 
-    from ..signals import SignalGuard
-
     global _local_signals
-    with SignalGuard() as guard:
+    with CancelGuard() as guard:
         _local_signals = guard
         try:
             row = run_episode(task)

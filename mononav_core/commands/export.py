@@ -181,12 +181,18 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
         raise InputError(f"{run_dir}: nothing to export (no steps, no recorded frames, no map)")
     events.sort(key=lambda e: (e[0], e[1]))
     output.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(output) as tmp:
-        with open(tmp, "wb") as stream:
-            writer = McapWriter(stream)
-            for _, _, write in events:
-                write(writer)
-            writer.close()
+    try:
+        with atomic_path(output) as tmp:
+            with open(tmp, "wb") as stream:
+                writer = McapWriter(stream)
+                for _, _, write in events:
+                    write(writer)
+                writer.close()
+    except OSError as exc:  # a full disk (24 N5): one line, exit 1; the temporary file is gone
+        from .reconstruct import OutputWriteError
+
+        raise OutputWriteError(f"{output}: cannot write the export ({exc.strerror or exc}); nothing is kept "
+                               "under its name") from None
     return {"output": str(output), "messages": dict(sorted(writer.counts.items())),
             "frames": len(recording) if recording is not None else 0, "steps": len(steps),
             "skipped": list(recording.skipped) if recording is not None else []}

@@ -248,7 +248,14 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
 
 def _write_error_line(output: Path, exc: OSError) -> str:
     name = exc.filename if exc.filename else output
-    return f"{name}: cannot write the output ({exc.strerror or type(exc).__name__}); nothing was kept in {output}"
+    why = exc.strerror
+    if not why:  # an OSError made from a message (a video encoder's broken pipe): the disk may say why
+        try:
+            st = os.statvfs(output)
+            why = "No space left on device" if st.f_bavail * st.f_frsize < 1024 * 1024 else None
+        except OSError:
+            pass
+    return f"{name}: cannot write the output ({why or type(exc).__name__}); nothing was kept in {output}"
 
 
 def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stream) -> dict:

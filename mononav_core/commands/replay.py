@@ -21,6 +21,7 @@ the live run used (from its summary.json); for a plain dataset, the recording's 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import sys
 import textwrap
@@ -156,14 +157,20 @@ class ReplayLog:
         self.choices: dict[int, Optional[int]] = {}
         self.path: list[np.ndarray] = []
         self.drawer = self.writer = None
+        self._video = None
+        self.write_error: Optional[OSError] = None
         if draw:
             self.drawer = ReplayDrawer(_extent(recording.positions_world_m(), goal_world_m))
             (output / "frames").mkdir(exist_ok=True)
             if video:
                 import imageio.v2 as imageio
 
-                self.writer = imageio.get_writer(str(output / "replay.mp4"), fps=fps, codec="libx264", quality=7,
-                                                 macro_block_size=16)
+                from ..atomic import AtomicFile
+
+                # The encoder writes a hidden temporary file, named replay.mp4 only once whole (24 N5).
+                self._video = AtomicFile(output / "replay.mp4")
+                self.writer = imageio.get_writer(str(self._video.tmp), fps=fps, codec="libx264", quality=7,
+                                                 macro_block_size=16, ffmpeg_log_level="quiet")
         self._csv_file = open(output / "replay.csv", "w", newline="")
         self._csv = csv.writer(self._csv_file)
         self._csv.writerow(CSV_COLUMNS)
@@ -171,6 +178,13 @@ class ReplayLog:
 
     @hookimpl
     def mononav_plan_computed(self, run, state, result):
+        try:
+            self._log_plan(run, state, result)
+        except OSError as exc:  # an output could not be written (a full disk): the replay's failure, said as such
+            self.write_error = exc
+            raise
+
+    def _log_plan(self, run, state, result) -> None:
         frame = run.current_frame_index
         step = len(self.rows)
         self.path.append(np.array(state.position_m, dtype=float))
@@ -192,18 +206,62 @@ class ReplayLog:
                                      f"frame {frame}  t={state.time_s:.1f}s  {self.planner_name}: {what}{n_ok}")
             import imageio.v2 as imageio
 
-            imageio.imwrite(self.output / "frames" / f"replay-{frame:06d}.png", image)
+            from ..atomic import write_with_atomic
+
+            # Complete or absent (24 N5); one of many a replay: not fsynced one by one.
+            write_with_atomic(self.output / "frames" / f"replay-{frame:06d}.png",
+                              lambda tmp: imageio.imwrite(tmp, image), durable=False)
             if self.writer is not None:
                 self.writer.append_data(image)
         self._bar.update(1)
 
-    def close(self) -> None:
+    def close(self, keep: bool = False) -> None:
+        """End the CSV, the video and the drawer; the video is named ``replay.mp4`` only with
+        ``keep`` (a replay that ended as it should) and when it is whole, else it is removed."""
         self._csv_file.close()
         self._bar.close()
-        if self.writer is not None:
-            self.writer.close()
-        if self.drawer is not None:
-            self.drawer.close()
+        try:
+            if self.writer is not None:
+                writer, self.writer = self.writer, None
+                try:
+                    writer.close()
+                except Exception as exc:  # the encoder failed (ffmpeg on a full disk): a short OSError
+                    raise OSError(errno.EIO, f"the video encoder failed ({_first_line(exc)})", str(self._video.path)) from None
+                if keep:
+                    self._video.commit(check=mp4_incomplete)
+        finally:
+            if self._video is not None and not self._video.done:
+                self._video.discard()
+            if self.drawer is not None:
+                self.drawer.close()
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [ln for ln in str(exc).splitlines() if ln.strip()]
+    return f"{type(exc).__name__}: {lines[0][:200]}" if lines else type(exc).__name__
+
+
+def mp4_incomplete(path: Path) -> Optional[str]:
+    """Why an MP4 file is not whole (None when it is): its top-level boxes must tile the file
+    exactly and include ``moov`` (the index ffmpeg writes last); ISO/IEC 14496-12 box layout."""
+    size = Path(path).stat().st_size
+    seen, at = set(), 0
+    with open(path, "rb") as f:
+        while at < size:
+            f.seek(at)
+            head = f.read(16)
+            if len(head) < 8:
+                return f"a box header cut short at byte {at}"
+            length, kind = int.from_bytes(head[:4], "big"), head[4:8]
+            if length == 1 and len(head) == 16:
+                length = int.from_bytes(head[8:16], "big")
+            elif length == 0:
+                length = size - at
+            if length < 8 or at + length > size:
+                return f"box {kind!r} at byte {at} runs past the end ({size} bytes)"
+            seen.add(kind)
+            at += length
+    return None if b"moov" in seen else f"no moov box in {size} bytes"
 
 
 class _FrameCounter:
@@ -267,9 +325,10 @@ def replay(
     except BaseException as exc:
         if isinstance(exc, RunInterrupted) and (output / "replay.json").exists():
             raise  # interrupted mid-replay: what was replayed is saved (replay.json says "interrupted")
-        if isinstance(exc, OSError):  # a full disk: nothing it wrote can be trusted
+        written = exc if isinstance(exc, OSError) else logged.get("write_error")
+        if isinstance(written, OSError):  # a full disk (also inside the replay's own hook): nothing it wrote is kept
             remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
-            raise OutputWriteError(_write_error_line(output, exc)) from None
+            raise OutputWriteError(_write_error_line(output, written)) from None
         if logged["steps"] and isinstance(exc, PluginFailure):
             # A plugin failed mid-replay: the steps before it stay in replay.csv (no replay.json,
             # so nothing reads as a finished replay), and the line says where.
@@ -349,7 +408,7 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
             },
         }
         if log is not None:
-            log.close()  # the video and the CSV complete before the report that lists them
+            log.close(keep=True)  # the video and the CSV complete before the report that lists them
             log = None
         write_text_atomic(output / "config.yaml", config.to_yaml())
         write_text_atomic(output / "replay.json", json.dumps(summary, indent=2, default=_json_default))
@@ -358,8 +417,11 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
         return summary
     finally:
         if log is not None:
-            logged["steps"] = len(log.rows)
-            log.close()
+            logged["steps"], logged["write_error"] = len(log.rows), log.write_error
+            try:
+                log.close()
+            except OSError as exc:
+                logged["write_error"] = logged["write_error"] or exc
         components.close()
 
 

@@ -74,7 +74,7 @@ def _write_jpeg(path: Path, image_rgb: np.ndarray, quality: int) -> None:
     ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise InputError(f"{path}: could not encode image")
-    write_bytes_atomic(path, encoded.tobytes())  # complete or absent, even on a full disk
+    write_bytes_atomic(path, encoded.tobytes(), durable=False)  # complete or absent; per frame: not fsynced
 
 
 def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
@@ -110,7 +110,7 @@ class MonoNavWriter:
         pose = T_world_camera_to_mononav_pose(T)
         _write_jpeg(image_path, image_rgb, self.jpeg_quality)
         try:
-            write_with_atomic(pose_path, lambda tmp: np.savetxt(tmp, pose, fmt="%.18e"))
+            write_with_atomic(pose_path, lambda tmp: np.savetxt(tmp, pose, fmt="%.18e"), durable=False)
             if timestamp_s is not None:
                 self._append_line(self.folder / TIMESTAMPS, f"{int(index):06d} {float(timestamp_s):.6f}\n")
         except BaseException:
@@ -147,7 +147,7 @@ class MonoNavWriter:
         if depth_m is not None:
             mm = depth_to_millimetres(depth_m)
             write_with_atomic(self._dir(KINECT_DEPTH_DIR) / f"{frame_stem('kinect', index)}.depth.npy",
-                              lambda tmp: np.save(tmp, mm))
+                              lambda tmp: np.save(tmp, mm), durable=False)
         if camera is not None and camera.pinhole() != KINECT and not (self.folder / KINECT_INTRINSICS).exists():
             write_with_atomic(self.folder / KINECT_INTRINSICS, lambda tmp: save_intrinsics_json(camera.pinhole(), tmp))
 

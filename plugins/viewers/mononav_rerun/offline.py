@@ -202,9 +202,12 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
         lg.outcome(summary)
     else:
         lg.paths()  # the whole track at the end (outcome() does this for a run)
-    from .stream import finish_stream
+    from .stream import end_stream, finish_stream
 
-    finish_stream(stream, mode)
+    if mode == "serve":
+        finish_stream(stream, mode)  # served until Ctrl-C: the file is ended by close_stream
+    else:
+        end_stream(live)  # the file named only if whole (RecordingNotWritten otherwise)
     counts["served"] = live.served
     counts["stream"] = live  # the caller ends it (stream.close_stream), after serving
     return counts

@@ -12,6 +12,14 @@ warning line; the stream then goes on with the file only (the run is not stopped
   another) hosts the web page and the gRPC server the page's viewer reads; the SDK's own web
   server binds every interface and cannot be told otherwise. The child's process group is ended
   with the stream (:func:`close_stream`).
+
+The file (issue 24 N5): Rerun's file sink writes a hidden temporary name beside the ``.rrd``
+(:class:`mononav_core.atomic.AtomicFile`); once the stream has ended, the file is renamed to its
+name only when it ends in Rerun's footer, else it is removed and :class:`RecordingNotWritten`
+says why in one line (a full disk). Ending a stream is bounded in time: on a full disk Rerun's
+``disconnect()`` never returns (rerun-sdk 0.46; its flush times out), and its exit handler would
+then hang the process, so a stream that does not end within ``FLUSH_TIMEOUT_S`` is left to a
+daemon thread and Rerun's exit handler is unregistered.
 """
 
 from __future__ import annotations
@@ -33,6 +41,19 @@ SERVE_WAIT_S = 30.0  # the serve child: both its ports listening
 CONNECT_CHECK_S = 2.0  # connect: the TCP check of the viewer's address
 
 
+RRD_FOOTER = b"RRF2FOOT"  # how a complete .rrd ends (rerun-sdk 0.46: b"RRF2FOOT" + a 4-byte version)
+
+
+from mononav_core.errors import MonoNavError  # noqa: E402
+
+
+class RecordingNotWritten(MonoNavError):
+    """The ``.rrd`` could not be written whole (nothing is left under its name); the message is
+    one line naming the file and why; exit status 1."""
+
+    exit_code = 1
+
+
 class ViewerUnavailable(Exception):
     """The mode's live viewer cannot be started or reached (the message is the one line)."""
 
@@ -47,6 +68,8 @@ class Stream:
     server: Optional[object] = None  # serve: the rerun child (a Popen)
     live: bool = False  # a live sink is attached
     problem: Optional[str] = None  # why the mode's live view is missing
+    file: Optional[object] = None  # the .rrd being written (mononav_core.atomic.AtomicFile)
+    ended: bool = False  # flushed and disconnected (the file closed)
 
 
 def _spawn(rec, port: int, who: str):
@@ -124,9 +147,15 @@ def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recordi
 
     from .blueprint import flight_blueprint
 
+    from mononav_core.atomic import AtomicFile
+
     rec = rr.RecordingStream("mononav", recording_id=recording_id, send_properties=False)
-    sinks = [rr.FileSink(str(rrd_path))] if rrd_path is not None else []
-    stream = Stream(rec, mode)
+    file = AtomicFile(rrd_path) if rrd_path is not None else None
+    if file is not None:
+        file.discard()  # a temporary file left by an earlier process of this pid
+        file.done = False
+    sinks = [rr.FileSink(str(file.tmp))] if file is not None else []
+    stream = Stream(rec, mode, file=file)
     try:
         if mode == "spawn":
             sinks.append(_spawn(rec, int(params.address or DEFAULT_VIEWER_PORT), who))
@@ -142,6 +171,7 @@ def open_stream(params, mode: str, rrd_path: Optional[Path], views: int, recordi
         log.warning(stream.problem)
     if not sinks:
         stream.rec = None
+        stream.ended = True
         return stream
     rec.set_sinks(*sinks, default_blueprint=flight_blueprint(views, eye))
     return stream
@@ -164,15 +194,102 @@ def finish_stream(rec, mode: str, disconnect: bool = True) -> Optional[str]:
     return problem
 
 
+def _rrd_incomplete(path: Path) -> Optional[str]:
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        f.seek(max(0, size - 12))
+        tail = f.read()
+    return None if RRD_FOOTER in tail else f"no Rerun footer after {size} bytes"
+
+
+def _ended_in_time(rec, timeout_s: float) -> tuple[bool, Optional[str]]:
+    """Flush and disconnect ``rec`` within ``timeout_s``: (ended, the flush's error or None)."""
+    import threading
+
+    result: dict = {}
+
+    def end():
+        try:
+            rec.flush(timeout_sec=timeout_s)
+        except RuntimeError as exc:
+            result["flush"] = str(exc)
+        try:
+            rec.disconnect()
+        except RuntimeError as exc:
+            result.setdefault("flush", str(exc))
+
+    thread = threading.Thread(target=end, name="rerun-end", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 2.0)
+    if thread.is_alive():
+        import rerun as rr
+
+        rr.unregister_shutdown()  # it would wait for the same stuck writer at exit
+        return False, result.get("flush") or "the file writer did not answer"
+    return True, result.get("flush")
+
+
+def end_stream(stream: Optional[Stream]) -> Optional[str]:
+    """End the stream's sinks (bounded) and give its ``.rrd`` its name if it is whole.
+    Returns a problem of the live sink only (one line, logged); raises
+    :class:`RecordingNotWritten` when the file is not whole (it is removed)."""
+    from .settings import FLUSH_TIMEOUT_S
+
+    if stream is None or stream.ended:
+        return None
+    stream.ended = True
+    ended, why = (True, None) if stream.rec is None else _ended_in_time(stream.rec, FLUSH_TIMEOUT_S)
+    file = stream.file
+    if file is None or file.done:
+        if why:
+            problem = f"viewer (rerun): the live {stream.mode} stream failed ({why})"
+            log.warning(problem)
+            return problem
+        return None
+    reason = None
+    if not ended:
+        reason = f"Rerun's writer did not finish within {FLUSH_TIMEOUT_S:g} s: {why}"
+    else:
+        try:
+            reason = _rrd_incomplete(file.tmp) if file.tmp.exists() else "Rerun wrote no file"
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+    if reason is None:
+        try:
+            file.commit()
+        except OSError as exc:
+            raise RecordingNotWritten(f"{file.path}: cannot write the recording "
+                                                 f"({exc.strerror or exc}); nothing is kept under its name") from None
+    else:
+        if _disk_full(file.path.parent):  # asked before the temporary file goes and frees its room
+            reason = f"No space left on device; {reason}"
+        file.discard()
+        raise RecordingNotWritten(f"{file.path}: the recording could not be written whole ({reason}); "
+                                        "nothing is kept under its name")
+    if why and stream.live:
+        problem = f"viewer (rerun): the live {stream.mode} stream failed ({why}); the file is still written"
+        log.warning(problem)
+        return problem
+    return None
+
+
+def _disk_full(folder: Path) -> bool:
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 1024 * 1024
+
+
 def close_stream(stream: Optional[Stream]) -> None:
-    """The end of a stream: the file's footer, the live sink closed, a serve child ended."""
+    """The end of a stream: the file's footer (and its name, :func:`end_stream`), the live sink
+    closed, a serve child ended. Raises :class:`RecordingNotWritten` as ``end_stream`` does."""
     if stream is None:
         return
     from .processes import stop
 
     try:
-        if stream.rec is not None:
-            stream.rec.disconnect()
+        end_stream(stream)
     finally:
         stop(stream.server)
         stream.server = None

@@ -172,24 +172,42 @@ class RerunViewer(Viewer):
             except Exception as exc:  # a map that fails here must not cost the recording
                 lg.event(f"final map snapshot failed: {type(exc).__name__}: {exc}", "WARN")
         lg.outcome(summary)
-        from .stream import finish_stream
+        from .stream import end_stream, finish_stream
 
-        finish_stream(self.rec, self.mode, disconnect=False)
-        self._flushed = True  # close() need not flush (and warn) again
+        if self.mode == "serve":  # the web viewer may still be served after the run: ended in close()
+            finish_stream(self.rec, self.mode, disconnect=False)
+            self._flushed = True  # close() need not flush (and warn) again
+            return
+        # The file is ended and named here, before the run's summary is written: a recording
+        # that could not be written whole (a full disk) is this hook's failure (24 N5), in
+        # hook_errors and the exit status, and nothing torn is left under its name.
+        self._flushed = True
+        self.logger = None
+        from mononav_core.errors import PluginFailure
+
+        from .stream import RecordingNotWritten
+
+        try:
+            end_stream(self.stream)
+        except RecordingNotWritten as exc:
+            raise PluginFailure(f"viewer (rerun): {exc}", kind="hook", name="viewer-rerun") from None
 
     def close(self) -> None:
         """Ends the file (its footer), the live stream and a ``serve`` child; with
         ``keep_serving`` the web viewer stays up until Ctrl-C first."""
-        from .stream import close_stream, finish_stream, wait_for_ctrl_c
+        from .stream import RecordingNotWritten, close_stream, finish_stream, wait_for_ctrl_c
 
         stream, self.logger = self.stream, None
         if stream is None:
             return
         self.stream = self.rec = None
         try:
-            if stream.rec is not None and not self._flushed:
+            if stream.rec is not None and not self._flushed and not stream.ended:
                 finish_stream(stream.rec, self.mode, disconnect=False)
             if stream.served and self.params.keep_serving:
                 wait_for_ctrl_c(f"mononav: the run has ended; web viewer still at {stream.served} (Ctrl-C to stop)")
         finally:
-            close_stream(stream)
+            try:
+                close_stream(stream)  # the file named only if whole
+            except RecordingNotWritten as exc:
+                log.warning("viewer (rerun): %s", exc)
