@@ -8,11 +8,17 @@ or a conftest.py beside it) flies an episode or starts a process: the loop entry
 reconstructs, replays, benchmarks, views, exports or trains (``main(["run", ...])``), a suite or
 a training run, or ``subprocess``. Those are what takes the suite's minutes; the rest are unit
 and contract tests. The rule reads the source (no import), once per file.
+
+Under xdist (``-n N`` with no ``--dist`` given) whole files go to a worker (``loadfile``: a file's
+module fixtures, such as the docs-commands test's scratch repository and its run, are made once)
+and the files that cost most start first (costliest-first keeps the two workers finishing
+together; a file's cost here is 10 per slow test and 0.3 per other test, a rank, not a time).
 """
 
 from __future__ import annotations
 
 import ast
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -135,3 +141,48 @@ def pytest_collection_modifyitems(config, items):
     stale = [p for p in SLOW_TESTS if p not in used and p.split("::")[0] in files]
     if stale:
         raise pytest.UsageError(f"conftest.py SLOW_TESTS: no collected test starts with {stale}; update the list")
+    if getattr(config, "workerinput", {}).get("mononav_costliest_files_first"):
+        items[:] = costliest_files_first(items)
+
+
+# -- xdist: whole files to a worker, the costliest first -----------------------------------------
+
+SLOW_COST, FAST_COST = 10.0, 0.3
+
+
+def _dist_given(config) -> bool:
+    words = [*map(str, config.invocation_params.args), *os.environ.get("PYTEST_ADDOPTS", "").split(),
+             *config.getini("addopts")]
+    return any(w == "-d" or w.startswith("--dist") for w in words)
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput") or getattr(config.option, "dist", "no") != "load" or _dist_given(config):
+        return
+    config.option.dist = "loadfile"
+    config.option.loadscopereorder = False  # our order, not xdist's count of tests per file
+    config.stash[_BY_FILE] = True
+
+
+_BY_FILE = pytest.StashKey[bool]()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    node.workerinput["mononav_costliest_files_first"] = node.config.stash.get(_BY_FILE, False)
+
+
+def pytest_report_header(config):
+    if config.stash.get(_BY_FILE, False):
+        return "xdist: whole files per worker, the costliest files first (conftest.py)"
+    return None
+
+
+def costliest_files_first(items: list) -> list:
+    """``items`` with each file's tests together, in their own order, the files by falling cost."""
+    files: dict[str, list] = {}
+    for item in items:
+        files.setdefault(item.nodeid.split("::")[0], []).append(item)
+    cost = {f: sum(SLOW_COST if i.get_closest_marker("slow") else FAST_COST for i in its) for f, its in files.items()}
+    order = sorted(files, key=lambda f: -cost[f])  # stable: equal costs keep the collection order
+    return [item for f in order for item in files[f]]

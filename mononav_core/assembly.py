@@ -10,7 +10,7 @@ import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 from .config import RunConfig
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
@@ -23,12 +23,12 @@ __all__ = ["Components", "build_components", "check_compatibility", "declared_en
 
 @dataclass
 class Components:
-    vehicle: Vehicle
-    depth: DepthEstimator
-    map: MapBackend
-    planner: Planner
-    names: dict
-    recoveries: tuple = ()  # (name, Recovery) in the configured order
+    vehicle: Vehicle[Any]
+    depth: DepthEstimator[Any]
+    map: MapBackend[Any]
+    planner: Planner[Any]
+    names: dict[str, Any]
+    recoveries: tuple[Any, ...] = ()  # (name, Recovery) in the configured order
     depth_envelope: DepthErrorEnvelope = UNDECLARED_ENVELOPE  # the estimator's declared error (checked)
 
     def close(self) -> None:
@@ -38,7 +38,7 @@ class Components:
             _close_reporting(getattr(self, section), self.names.get(section, section))
 
 
-def _close_reporting(component, name: str) -> None:
+def _close_reporting(component: Any, name: str) -> None:
     """Close a component; a failure is reported as a warning (cleanup must go on for the rest)."""
     try:
         component.close()
@@ -46,7 +46,7 @@ def _close_reporting(component, name: str) -> None:
         warnings.warn(f"closing {name!r} failed: {type(exc).__name__}: {exc}", RuntimeWarning, stacklevel=2)
 
 
-def check_compatibility(specs: dict) -> list[str]:
+def check_compatibility(specs: dict[str, Any]) -> list[str]:
     """Reasons why the selected components (classes or built instances) cannot work together."""
     provided = set(getattr(specs["vehicle"], "provides", frozenset()))
     problems = []
@@ -59,7 +59,7 @@ def check_compatibility(specs: dict) -> list[str]:
     return problems
 
 
-def declared_envelope(depth, name: str, source) -> DepthErrorEnvelope:
+def declared_envelope(depth: DepthEstimator[Any], name: str, source: str) -> DepthErrorEnvelope:
     """The estimator's ``error_envelope``, checked (a third party's may be anything)."""
     try:
         envelope = depth.error_envelope

@@ -11,7 +11,7 @@ import signal as _signal
 import sys as _sys
 
 
-def _quit_while_starting(signum, frame):  # runs only in the short window before main()
+def _quit_while_starting(signum: int, frame: object) -> None:  # runs only in the short window before main()
     """A signal while Python still imports the CLI: nothing has started, so leave at once with
     one line and the signal's status instead of an import traceback."""
     _sys.stderr.write(f"mononav: interrupted by {_signal.Signals(signum).name} while starting\n")
@@ -44,12 +44,15 @@ import os
 import pkgutil
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Optional, TextIO
 
 from . import __version__
-from typing import Optional
 
 from .errors import MonoNavError, PluginError
 from .plugins import DISABLE_ENV, KINDS
+
+if TYPE_CHECKING:
+    from .plugins import PluginRegistry
 
 __all__ = ["main", "build_parser", "add_config_arguments", "plugin_registry", "CommandSet", "add_plugin_commands", "EXIT_RUN_ERROR", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE"]
 
@@ -60,7 +63,7 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a killed write
 log = logging.getLogger(__name__)
 
 
-def plugin_registry(args=None):
+def plugin_registry(args: Optional[argparse.Namespace] = None) -> PluginRegistry:
     """The registry of installed plugins, less those switched off by ``MONONAV_DISABLE_PLUGINS``
     and the global ``--disable-plugin`` flags of ``args`` (the parsed command line a command's
     function receives). Public: what every command, built in or from a plugin, should use."""
@@ -80,7 +83,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a config value, e.g. planner.min_clearance_m=0.3 (repeatable)")
 
 
-def _cmd_run(args) -> int:
+def _cmd_run(args: argparse.Namespace) -> int:
     from .config import load_config
     from .runner import execute_run, new_run_dir
     from .progress import ProgressLines, progress_mode
@@ -127,7 +130,7 @@ def _cmd_run(args) -> int:
     return status
 
 
-def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
+def _plugin_rows(registry: PluginRegistry, kind: Optional[str] = None, check: bool = False) -> list[dict[str, Any]]:
     from .hooks import declared_hooks, implemented_hooks
 
     rows = []
@@ -160,7 +163,7 @@ def _plugin_rows(registry, kind=None, check: bool = False) -> list[dict]:
     return rows
 
 
-def _cmd_plugins(args) -> int:
+def _cmd_plugins(args: argparse.Namespace) -> int:
     rows = _plugin_rows(plugin_registry(args), args.kind, args.check)
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -177,7 +180,7 @@ def _cmd_plugins(args) -> int:
     return 0
 
 
-def _cmd_config_check(args) -> int:
+def _cmd_config_check(args: argparse.Namespace) -> int:
     from .config import load_config
 
     config = load_config(args.config, plugin_registry(args), args.overrides)
@@ -185,7 +188,7 @@ def _cmd_config_check(args) -> int:
     return 0
 
 
-def _cmd_config_show(args) -> int:
+def _cmd_config_show(args: argparse.Namespace) -> int:
     from .config import describe_config, format_description, load_config
 
     config = load_config(args.config, plugin_registry(args), args.overrides)
@@ -217,12 +220,13 @@ class CommandSet:
     ``set_defaults(func=...)``) is kept for plugins written before ``add``. A name that is
     already a command is refused with one line naming both owners."""
 
-    def __init__(self, subparsers, owner: str = "mononav", _owners: Optional[dict] = None):
+    def __init__(self, subparsers: argparse._SubParsersAction[argparse.ArgumentParser], owner: str = "mononav",
+                 _owners: Optional[dict[str, str]] = None) -> None:
         self._sub = subparsers
         self.owner = owner
-        self._owners: dict = {} if _owners is None else _owners
+        self._owners: dict[str, str] = {} if _owners is None else _owners
 
-    def names(self) -> list:
+    def names(self) -> list[str]:
         """Every command added so far (built-in and from plugins)."""
         return sorted(self._owners)
 
@@ -233,21 +237,21 @@ class CommandSet:
         """The same set, adding on behalf of ``owner`` (named when a command clashes)."""
         return CommandSet(self._sub, owner, self._owners)
 
-    def _claim(self, name: str, aliases=()) -> None:
+    def _claim(self, name: str, aliases: tuple[str, ...] | list[str] = ()) -> None:
         for word in (name, *aliases):
             if not isinstance(word, str) or not word or word.startswith("-") or any(c.isspace() for c in word):
                 raise PluginError(f"{self.owner}: command name {word!r}: expected one word")
             if word in self._owners:
                 raise PluginError(f"{self.owner}: command {word!r} already belongs to {self._owners[word]}")
 
-    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
         self._claim(name, kwargs.get("aliases", ()))
-        parser = self._sub.add_parser(name, **kwargs)
+        parser: argparse.ArgumentParser = self._sub.add_parser(name, **kwargs)
         for word in (name, *kwargs.get("aliases", ())):
             self._owners[word] = self.owner
         return parser
 
-    def add(self, name: str, *, help: str, run, description: Optional[str] = None,
+    def add(self, name: str, *, help: str, run: Callable[[argparse.Namespace], int], description: Optional[str] = None,
             config_arguments: bool = False) -> argparse.ArgumentParser:
         if not callable(run):
             raise PluginError(f"{self.owner}: command {name!r}: run must be a function of the parsed arguments")
@@ -258,7 +262,8 @@ class CommandSet:
         return parser
 
 
-def _build(registry=None, with_plugin_commands: bool = False):
+def _build(registry: Optional[PluginRegistry] = None,
+           with_plugin_commands: bool = False) -> tuple[argparse.ArgumentParser, CommandSet]:
     """(parser, its CommandSet): the built-in commands, and the plugins' when asked."""
     parser = argparse.ArgumentParser(prog="mononav", description="MonoNav: monocular navigation for small robots")
     parser.add_argument("--version", action="version", version=f"mononav {__version__}")
@@ -296,7 +301,13 @@ def _build(registry=None, with_plugin_commands: bool = False):
     c = csub.add_parser("describe", help="each key of the resolved config with its value, unit, range and description")
     add_config_arguments(c)
     c.set_defaults(func=_cmd_config_show, describe=True)
-    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+    config_parser = p
+
+    def _config_help(args: argparse.Namespace) -> int:
+        config_parser.print_help()
+        return 2
+
+    p.set_defaults(func=_config_help)
 
     # Built-in commands: every module of mononav_core.commands with add_command().
     from . import commands as builtin
@@ -311,12 +322,12 @@ def _build(registry=None, with_plugin_commands: bool = False):
     return parser, commands
 
 
-def build_parser(with_plugin_commands: bool = True, registry=None) -> argparse.ArgumentParser:
+def build_parser(with_plugin_commands: bool = True, registry: Optional[PluginRegistry] = None) -> argparse.ArgumentParser:
     """The parser; ``with_plugin_commands`` imports hook plugins to add their subcommands."""
     return _build(registry, with_plugin_commands)[0]
 
 
-def add_plugin_commands(commands: CommandSet, registry) -> None:
+def add_plugin_commands(commands: CommandSet, registry: PluginRegistry) -> None:
     """Commands from the enabled hook plugins of ``registry``, each plugin on its own (so a clash
     or a failure names that plugin); a broken hook plugin is reported (one line) and skipped so
     that the other commands stay usable (``mononav run`` still refuses to run with it). Every
@@ -357,15 +368,15 @@ def _split_global_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[s
     return known, rest + argv[cut:]
 
 
-class _StderrHandler(logging.StreamHandler):
+class _StderrHandler(logging.StreamHandler[TextIO]):
     """Writes to the current ``sys.stderr`` (not the one at creation: tests swap it)."""
 
     @property
-    def stream(self):
+    def stream(self) -> TextIO:
         return sys.stderr
 
     @stream.setter
-    def stream(self, value):
+    def stream(self, value: TextIO) -> None:
         pass
 
     def format(self, record: logging.LogRecord) -> str:
@@ -412,8 +423,7 @@ def _configure_logging(level: str) -> None:
             logger.setLevel(getattr(logging, level.upper()))
 
 
-
-def main(argv=None) -> int:
+def main(argv: Optional[list[str]] = None) -> int:
     _end_starting_window()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

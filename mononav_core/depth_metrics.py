@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -59,7 +59,7 @@ class DepthMetrics:
     coverage: float
     pixels: int
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
@@ -166,7 +166,7 @@ class DepthMetricsAccumulator:
     """Mean of per-image metrics over a sequence (images with no comparable pixel are counted
     in ``images_without_overlap`` and left out of the means)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._rows: list[DepthMetrics] = []
         self.images_without_overlap = 0
 
@@ -183,7 +183,7 @@ class DepthMetricsAccumulator:
         if not self._rows:
             nan = math.nan
             return DepthMetrics(nan, nan, nan, nan, nan, nan, nan, nan, 0)
-        values = {}
+        values: dict[str, Any] = {}  # pixels: int, the rest float
         for name in DepthMetrics.names():
             column = np.array([getattr(r, name) for r in self._rows], dtype=np.float64)
             if name == "pixels":

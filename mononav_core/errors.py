@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import Optional
+from typing import Iterator, Optional
 
 __all__ = ["MonoNavError", "ConfigError", "PluginError", "InputError", "PluginFailure", "plugin_call"]
 
@@ -38,13 +38,13 @@ class PluginFailure(MonoNavError):
     ``kind`` / ``name``: the plugin (e.g. "depth", "oracle"); ``frame``: the frame index, if any.
     The loop turns it into outcome ``error`` after hovering, landing and saving."""
 
-    def __init__(self, message: str, kind: str = "", name: str = "", frame=None):
+    def __init__(self, message: str, kind: str = "", name: str = "", frame: Optional[int] = None) -> None:
         super().__init__(message)
         self.kind, self.name, self.frame = kind, name, frame
 
 
 @contextmanager
-def plugin_call(kind: str, name: str, frame: Optional[int] = None, what: str = ""):
+def plugin_call(kind: str, name: str, frame: Optional[int] = None, what: str = "") -> Iterator[None]:
     """Run a plugin call; any failure becomes ONE :class:`PluginFailure` naming the plugin.
 
     ``kind``: depth | map | planner | vehicle | recovery | hook; ``what``: the call, for hooks

@@ -35,7 +35,7 @@ import builtins
 import dataclasses
 import functools
 import time
-from typing import Callable, Literal, Optional
+from typing import Any, Callable, Literal, Optional, Sequence, TypeVar, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -43,14 +43,22 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 __all__ = ["FAULT_TARGETS", "DEFAULT_METHOD", "ANY_TARGET_KINDS", "DEPTH_KINDS", "PLAN_KINDS", "FAULT_KINDS",
            "EXCEPTIONS", "InjectedFault", "FaultSpec", "parse_faults", "apply_faults", "unwrap"]
 
-FAULT_TARGETS = ("depth", "map", "planner", "vehicle")
+FaultTarget = Literal["depth", "map", "planner", "vehicle"]
+FAULT_TARGETS: tuple[str, ...] = get_args(FaultTarget)
 # The call each target's faults act on unless ``method`` names another.
 DEFAULT_METHOD = {"depth": "estimate", "map": "integrate", "planner": "plan", "vehicle": "observe"}
-ANY_TARGET_KINDS = ("raise", "hang", "slow")
-DEPTH_KINDS = ("nan_depth", "inf_depth", "negative_depth", "invalid_depth", "wrong_shape")
-PLAN_KINDS = ("nan_setpoint", "zero_duration_setpoint")
+_AnyTargetKind = Literal["raise", "hang", "slow"]
+_DepthKind = Literal["nan_depth", "inf_depth", "negative_depth", "invalid_depth", "wrong_shape"]
+_PlanKind = Literal["nan_setpoint", "zero_duration_setpoint"]
+FaultKind = Literal[_AnyTargetKind, _DepthKind, _PlanKind]
+ExceptionName = Literal["RuntimeError", "OSError", "MemoryError", "SystemExit", "KeyboardInterrupt"]
+ANY_TARGET_KINDS: tuple[str, ...] = get_args(_AnyTargetKind)
+DEPTH_KINDS: tuple[str, ...] = get_args(_DepthKind)
+PLAN_KINDS: tuple[str, ...] = get_args(_PlanKind)
 FAULT_KINDS = ANY_TARGET_KINDS + DEPTH_KINDS + PLAN_KINDS
-EXCEPTIONS = ("RuntimeError", "OSError", "MemoryError", "SystemExit", "KeyboardInterrupt")
+EXCEPTIONS: tuple[str, ...] = get_args(ExceptionName)
+
+_C = TypeVar("_C")
 
 
 class InjectedFault(RuntimeError):
@@ -62,17 +70,17 @@ class FaultSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    target: Literal[FAULT_TARGETS]
-    kind: Literal[FAULT_KINDS]
+    target: FaultTarget
+    kind: FaultKind
     at_frame: int = Field(0, ge=0, description="First frame the fault acts on.")
     frames: Optional[int] = Field(None, ge=1, description="How many frames it lasts (null: to the end).")
     method: Optional[str] = Field(None, description="The call it acts on (default: estimate / integrate / plan / observe).")
-    exception: Literal[EXCEPTIONS] = Field("RuntimeError", description="raise: what is raised.")
+    exception: ExceptionName = Field("RuntimeError", description="raise: what is raised.")
     duration_s: float = Field(3600.0, gt=0, le=86400, description="hang: how long the call blocks.")
     factor: float = Field(5.0, ge=1, le=1000, description="slow: the call takes this many times as long.")
 
     @model_validator(mode="after")
-    def _fits_target(self):
+    def _fits_target(self) -> FaultSpec:
         if self.kind in DEPTH_KINDS and self.target != "depth":
             raise ValueError(f"kind {self.kind} returns a depth image: target must be depth, got {self.target}")
         if self.kind in PLAN_KINDS and self.target != "planner":
@@ -97,7 +105,7 @@ class FaultSpec(BaseModel):
         return f"injected fault {self.kind} ({self.target}.{self.call}) at frame {frame}"
 
 
-def parse_faults(body) -> tuple[FaultSpec, ...]:
+def parse_faults(body: object) -> tuple[FaultSpec, ...]:
     """The ``faults:`` section (a list of entries; absent or [] = none) as validated specs.
     Raises ValueError / pydantic ValidationError; config.py turns them into one-line errors."""
     if body is None:
@@ -110,19 +118,20 @@ def parse_faults(body) -> tuple[FaultSpec, ...]:
 class _NewestFrame:
     """The index of the newest frame ``vehicle.observe()`` delivered (the frame the loop is on)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.index = 0
 
     def __call__(self) -> int:
         return self.index
 
-    def seen(self, observation) -> None:
+    def seen(self, observation: object) -> None:
         frame = getattr(observation, "frame", None)
         if frame is not None:
             self.index = int(frame.index)
 
 
-def apply_faults(components: dict, faults, context=None, *, frame_index: Optional[Callable[[], int]] = None) -> dict:
+def apply_faults(components: dict[str, Any], faults: Sequence[FaultSpec], context: object = None, *,
+                 frame_index: Optional[Callable[[], int]] = None) -> dict[str, Any]:
     """``components`` (section -> component) with every component a fault targets wrapped.
 
     Components no fault targets are returned as they are (the vehicle is also wrapped, without
@@ -132,7 +141,7 @@ def apply_faults(components: dict, faults, context=None, *, frame_index: Optiona
     random."""
     faults = tuple(faults)
     out = dict(components)
-    tracker = None
+    tracker: Optional[_NewestFrame] = None
     if frame_index is None and "vehicle" in out and any(f.target != "depth" for f in faults):
         tracker = _NewestFrame()
         frame_index = tracker
@@ -144,37 +153,39 @@ def apply_faults(components: dict, faults, context=None, *, frame_index: Optiona
     return out
 
 
-def unwrap(component):
+def unwrap(component: _C) -> _C:
     """The original of a wrapped component (itself when not wrapped)."""
-    return getattr(component, "_faults_original", component)
+    original: _C = getattr(component, "_faults_original", component)
+    return original
 
 
-def _wrap(component, faults: list[FaultSpec], frame_index, tracker: Optional[_NewestFrame] = None):
+def _wrap(component: _C, faults: list[FaultSpec], frame_index: Optional[Callable[[], int]],
+          tracker: Optional[_NewestFrame] = None) -> _C:
     base = type(unwrap(component))
     for f in faults:
         if not callable(getattr(base, f.call, None)):
             raise ValueError(f"faults: {f.target} plugin {base.__name__} has no method {f.call!r}")
     counters: dict[str, int] = {}
-    methods = {}
+    methods: dict[str, Callable[..., Any]] = {}
     names = {f.call for f in faults} | ({"observe"} if tracker is not None else set())
     for name in sorted(names):
         methods[name] = _faulty_method(getattr(base, name), name, [f for f in faults if f.call == name],
                                        frame_index, counters, tracker if name == "observe" else None)
     cls = type(f"Faulty{base.__name__}", (base,), {**methods, "__module__": base.__module__,
                                                     "__qualname__": f"Faulty{base.__qualname__}"})
-    wrapped = object.__new__(cls)
+    wrapped: _C = object.__new__(cls)
     original = unwrap(component)
     # Share the original's state: attributes read or written through either are the same.
     object.__setattr__(wrapped, "__dict__", original.__dict__)
-    cls._faults_original = original
-    cls._faults = tuple(faults)
+    setattr(cls, "_faults_original", original)
+    setattr(cls, "_faults", tuple(faults))
     return wrapped
 
 
-def _faulty_method(method, name: str, faults: list[FaultSpec], frame_index, counters: dict,
-                   tracker: Optional[_NewestFrame] = None):
+def _faulty_method(method: Callable[..., Any], name: str, faults: list[FaultSpec], frame_index: Optional[Callable[[], int]],
+                   counters: dict[str, Any], tracker: Optional[_NewestFrame] = None) -> Callable[..., Any]:
     @functools.wraps(method)
-    def call(self, *args, **kwargs):
+    def call(self: object, *args: Any, **kwargs: Any) -> Any:
         frame = _frame_of(args, kwargs, frame_index, counters, name) if faults else 0
         active = [f for f in faults if f.active(frame)]
         for f in active:
@@ -199,10 +210,11 @@ def _faulty_method(method, name: str, faults: list[FaultSpec], frame_index, coun
     return call
 
 
-def _frame_of(args, kwargs, frame_index, counters: dict, name: str) -> int:
+def _frame_of(args: tuple[Any, ...], kwargs: dict[str, Any], frame_index: Optional[Callable[[], int]],
+              counters: dict[str, int], name: str) -> int:
     view = kwargs.get("view", args[0] if args else None)
     if name == "estimate" and hasattr(view, "frame_index"):
-        return int(view.frame_index)
+        return int(getattr(view, "frame_index"))
     if frame_index is not None:
         return int(frame_index())
     n = counters.get(name, 0)
@@ -216,10 +228,11 @@ def _exception(f: FaultSpec, frame: int) -> BaseException:
         return InjectedFault(message)
     if f.exception == "SystemExit":
         return SystemExit(3)  # what a plugin calling sys.exit(3) raises
-    return getattr(builtins, f.exception)(message)
+    exc: BaseException = getattr(builtins, f.exception)(message)
+    return exc
 
 
-def _bad_depth(depth, kind: str):
+def _bad_depth(depth: object, kind: str) -> object:
     from .types import DepthImage
 
     if not isinstance(depth, DepthImage):
@@ -241,7 +254,7 @@ def _bad_depth(depth, kind: str):
     return DepthImage(values, depth.camera)
 
 
-def _bad_plan(result, kind: str):
+def _bad_plan(result: object, kind: str) -> object:
     from .types import Plan
 
     if not isinstance(result, Plan) or not result.setpoints:

@@ -15,6 +15,8 @@ Foreign frames handled here (a robot's own conventions live in its plugin, e.g.
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
 from .geometry import invert, make_transform
@@ -34,7 +36,7 @@ T_BODY_CAMERA_FORWARD = make_transform(R_BODY_CAMERA_FORWARD)
 T_WORLD_MONONAV_WORLD = make_transform(M_RDF_FROM_FLU.T)
 
 
-def camera_mount(pitch_down_rad: float = 0.0, translation_body_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+def camera_mount(pitch_down_rad: float = 0.0, translation_body_m: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
     """T_body_camera of a forward camera tilted down by ``pitch_down_rad``."""
     # Pitching the nose down is a positive rotation about body y (FLU).
     from .geometry import rotation_y

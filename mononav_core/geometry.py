@@ -7,6 +7,7 @@ Convention: ``T_a_b`` takes points expressed in frame b into frame a
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["RIGID_TOLERANCE", "make_transform", "invert", "transform_points", "rotation_x", "rotation_y",
            "rotation_z", "pose_2d", "yaw_of", "is_rigid", "check_rigid"]
@@ -14,7 +15,7 @@ __all__ = ["RIGID_TOLERANCE", "make_transform", "invert", "transform_points", "r
 RIGID_TOLERANCE = 1e-5
 
 
-def make_transform(rotation: np.ndarray | None = None, translation=None) -> np.ndarray:
+def make_transform(rotation: np.ndarray | None = None, translation: ArrayLike | None = None) -> np.ndarray:
     """4x4 transform from a 3x3 rotation and a 3-vector translation (both optional)."""
     T = np.eye(4)
     if rotation is not None:
@@ -65,7 +66,7 @@ def yaw_of(T: np.ndarray) -> float:
     return float(np.arctan2(T[1, 0], T[0, 0]))
 
 
-def is_rigid(T, tolerance: float = RIGID_TOLERANCE) -> bool:
+def is_rigid(T: ArrayLike, tolerance: float = RIGID_TOLERANCE) -> bool:
     """True when T is a finite 4x4 proper rigid transform."""
     T = np.asarray(T)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -76,7 +77,7 @@ def is_rigid(T, tolerance: float = RIGID_TOLERANCE) -> bool:
     return bool(np.allclose(R.T @ R, np.eye(3), atol=tolerance) and abs(np.linalg.det(R) - 1.0) < tolerance)
 
 
-def check_rigid(T, name: str = "transform") -> np.ndarray:
+def check_rigid(T: ArrayLike, name: str = "transform") -> np.ndarray:
     """Return T as float64 or raise ValueError saying why it is not a rigid transform."""
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):

@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .types import DepthImage, Setpoint
+
+if TYPE_CHECKING:
+    from .interfaces import SetpointLimits
 
 __all__ = ["SetpointRejected", "validate_setpoint", "depth_quality", "BlindFlightWatch", "FrozenClockWatch",
            "EstimateWatch"]
@@ -27,7 +31,7 @@ class SetpointRejected(Exception):
     """A setpoint that must not be flown; the message says which field and why."""
 
 
-def validate_setpoint(setpoint: Setpoint, limits, clamp: bool = False, check_limits: bool = True) -> tuple[Setpoint, bool]:
+def validate_setpoint(setpoint: Setpoint, limits: Optional[SetpointLimits], clamp: bool = False, check_limits: bool = True) -> tuple[Setpoint, bool]:
     """(the setpoint to fly, whether it was clamped). Non-finite values and durations <= 0 are
     always rejected; values outside ``limits`` are clamped when ``clamp`` else rejected.
     ``check_limits`` False (playback vehicles, whose motion ignores commands) checks only finiteness."""
@@ -44,7 +48,8 @@ def validate_setpoint(setpoint: Setpoint, limits, clamp: bool = False, check_lim
         raise SetpointRejected(f"duration_s must be > 0, got {setpoint.duration_s}")
     if not check_limits or limits is None:
         return setpoint, False
-    problems, fixed = [], {}
+    problems: list[str] = []
+    fixed: dict[str, float] = {}
     speed = math.hypot(setpoint.vx_m_s, setpoint.vy_m_s)
     if speed > limits.max_speed_m_s:
         problems.append(f"speed {speed:.3f} m/s > {limits.max_speed_m_s} m/s")
@@ -66,7 +71,7 @@ def validate_setpoint(setpoint: Setpoint, limits, clamp: bool = False, check_lim
     return replace(setpoint, **fixed), True
 
 
-def depth_quality(depths: tuple[DepthImage, ...]) -> dict:
+def depth_quality(depths: tuple[DepthImage, ...]) -> dict[str, Any]:
     """Per-frame figures: best valid-pixel share over the views, and pixels that were neither a
     depth nor NaN ("no estimate"): +-inf and negative values, which the map ignores."""
     if not depths:
@@ -99,7 +104,7 @@ class BlindFlightWatch:
     def start(self, now_s: float) -> None:
         self.last_frame_s = now_s
 
-    def frame(self, quality: dict, now_s: float) -> None:
+    def frame(self, quality: dict[str, Any], now_s: float) -> None:
         self.frames += 1
         self.last_frame_s = now_s
         blind = quality["valid_fraction"] < self.min_valid_fraction
@@ -117,7 +122,7 @@ class BlindFlightWatch:
             return f"blind flight: no {self.frame_source} for {now_s - self.last_frame_s:.2f} s (limit {self.frame_timeout_s} s)"
         return None
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {"frames": self.frames, "blind_frames": self.blind_frames, "frames_with_inf_or_negative": self.flagged_frames,
                 "inf_pixels": self.inf_pixels, "negative_pixels": self.negative_pixels}
 
@@ -164,12 +169,13 @@ class EstimateWatch:
         if moving != self._moving:
             self._moving, self._still_since_s = moving, None
 
-    def observe(self, position_m, yaw_rad: float, now_s: float) -> Optional[str]:
+    def observe(self, position_m: ArrayLike, yaw_rad: float, now_s: float) -> Optional[str]:
         pose = np.array([*np.asarray(position_m, dtype=float).reshape(3), float(yaw_rad)])
         last, last_s = self._last_pose, self._last_s
         self._last_pose, self._last_s = pose, now_s
         if last is None or not np.all(np.isfinite(pose)):
             return None
+        assert last_s is not None  # set with the pose
         moved = float(np.linalg.norm(pose[:3] - last[:3]))
         dt = max(0.0, now_s - last_s)
         if self.jump_m is not None and moved > self.jump_m + 2.0 * self.max_speed_m_s * dt:
@@ -190,6 +196,6 @@ class EstimateWatch:
                     f"was commanded (limit {self.frozen_s:g} s)")
         return None
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {"frozen_odometry_stops": self.frozen_stops, "pose_jumps": self.pose_jumps,
                 "longest_frozen_s": round(self.longest_frozen_s, 3), "largest_jump_m": round(self.largest_jump_m, 4)}

@@ -15,7 +15,8 @@ None of the hooks returns a value the core uses, so none is ``firstresult``; non
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Iterable, Optional, Union
+import os
+from typing import Any, Iterable, Optional, TYPE_CHECKING, Union
 
 import pluggy
 
@@ -23,6 +24,8 @@ from .errors import PluginError
 from .suggest import did_you_mean
 
 if TYPE_CHECKING:  # annotations only: the loop imports this module
+    import ast
+
     from .cli import CommandSet
     from .loop import Run, StepRecord
     from .pipeline import FrameRecord
@@ -55,7 +58,7 @@ class MonoNavHookSpec:
         """One setpoint was flown. ``record``: :class:`mononav_core.loop.StepRecord`."""
 
     @hookspec
-    def mononav_run_end(self, run: "Run", summary: dict) -> None:
+    def mononav_run_end(self, run: "Run", summary: dict[str, Any]) -> None:
         """The run ended; ``summary``: the summary so far (:class:`mononav_core.summary.RunSummary` as a
         dict). Keys a hook adds are kept under ``extras[<its plugin name>]``; the recorder writes it last."""
 
@@ -135,7 +138,7 @@ def make_plugin_manager(registry: "Optional[PluginRegistry]" = None, load_instal
     return pm
 
 
-def declared_hooks(source_file, attr: Optional[str] = None) -> Optional[list[str]]:
+def declared_hooks(source_file: str | os.PathLike[str], attr: Optional[str] = None) -> Optional[list[str]]:
     """Hook names a plugin module declares, read from its source without importing it (so
     ``mononav plugins`` stays import-free): functions named ``mononav_*`` carrying a
     ``hookimpl`` decorator, inside class ``attr`` when the entry point names a class of that
@@ -152,7 +155,7 @@ def declared_hooks(source_file, attr: Optional[str] = None) -> Optional[list[str
         top = attr.split(".")[0]
         scope = next((n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == top), tree)
 
-    def marked(fn) -> bool:
+    def marked(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
         return any("hookimpl" in ast.unparse(d) for d in fn.decorator_list)
 
     return sorted({n.name for n in ast.walk(scope) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))

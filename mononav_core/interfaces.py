@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import abc
 import hashlib
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, Generic, Optional, Sequence, TypeVar
+from typing import Any, ClassVar, Generic, Optional, Sequence, TYPE_CHECKING, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -75,7 +76,7 @@ class Context:
     output_dir: Optional[Path] = None
     depth_envelope: Optional[DepthErrorEnvelope] = None
 
-    def resolve_path(self, path) -> Path:
+    def resolve_path(self, path: str | os.PathLike[str]) -> Path:
         p = Path(path).expanduser()
         return p if p.is_absolute() else (self.config_dir / p)
 
@@ -105,7 +106,7 @@ class Component(abc.ABC, Generic[P]):
     requires: ClassVar[frozenset[str]] = frozenset()
     provides: ClassVar[frozenset[str]] = frozenset()
 
-    def __init__(self, params: Optional[P] = None, context: Optional[Context] = None):
+    def __init__(self, params: Optional[P] = None, context: Optional[Context] = None) -> None:
         self.params = params if params is not None else self.Params()  # type: ignore[assignment]
         self.context = context if context is not None else Context()
 
@@ -113,7 +114,7 @@ class Component(abc.ABC, Generic[P]):
         """Release resources (devices, threads, files). Safe to call twice."""
 
     @classmethod
-    def combination_test_params(cls) -> "dict | str":
+    def combination_test_params(cls) -> "dict[str, Any] | str":
         """Params for a short, hardware-free episode in the cross-plugin combination tests, or a
         string saying why this plugin cannot take part (needs a robot, downloaded weights, ...).
         The default, ``{}``, means the defaults work."""
@@ -197,7 +198,7 @@ class MapBackend(Component[P]):
 
     @classmethod
     @abc.abstractmethod
-    def load(cls, path: Path, context: Optional[Context] = None) -> "MapBackend":
+    def load(cls, path: Path, context: Optional[Context] = None) -> "MapBackend[Any]":
         """Read a file written by ``save``; queries on the result equal the saved map's."""
 
     @abc.abstractmethod
@@ -210,7 +211,7 @@ class MapBackend(Component[P]):
         return []
 
     @abc.abstractmethod
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Statistics for the run summary: at least ``occupied_cells`` and ``bytes``."""
 
 
@@ -222,7 +223,7 @@ class Planner(Component[P]):
     """
 
     @abc.abstractmethod
-    def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend,
+    def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend[Any],
              deadline: Optional[Deadline] = None) -> Plan | Stop:
         """The next plan from ``state`` (estimated) using ``map``; answer before ``deadline``
         when one is given (the loop passes ``run.plan_deadline_s``; a planner whose signature has
@@ -255,7 +256,7 @@ class RecoveryRequest:
 
     state: VehicleState
     goal_world_m: Optional[np.ndarray]
-    map: "MapBackend"
+    map: "MapBackend[Any]"
     stop: Stop
     flown_path_world_m: np.ndarray
     attempt: int = 0
@@ -382,7 +383,7 @@ class Vehicle(Component[P]):
         """Ground-truth state (simulator only); None when the vehicle does not know it."""
         return None
 
-    def ground_truth_summary(self) -> dict:
+    def ground_truth_summary(self) -> dict[str, Any]:
         """Evaluation figures only a vehicle with ground truth knows.
 
         Keys (all optional): ``min_clearance_m`` (true clearance of the body centre to the world
@@ -401,7 +402,7 @@ class Vehicle(Component[P]):
 
     # -- playback (vehicles that provide PLAYBACK) ---------------------------------------------
     @classmethod
-    def playback_params(cls, request: PlaybackRequest) -> dict:
+    def playback_params(cls, request: PlaybackRequest) -> dict[str, Any]:
         """Params (a config section body, without ``type``) that make this vehicle play
         ``request.path``. Only vehicles whose ``provides`` has :data:`PLAYBACK` implement it."""
         from .errors import PluginError

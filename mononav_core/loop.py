@@ -24,7 +24,7 @@ from __future__ import annotations
 import inspect
 import time
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from .assembly import Components, build_components, check_compatibility
 from .collision_monitor import CollisionMonitor, MonitorDecision
 from .config import RunConfig
 from .episode.ending import CallLog, Ended, after_landing, end_flight, ending_for
-from .episode.navigation import HOLD_STEP_S, LiveNavigation
+from .episode.navigation import HOLD_STEP_S, LiveNavigation, Navigation
 from .episode.provenance import provenance
 from .episode.records import EpisodeEnd, StepRecord
 from .episode.setpoints import monitored, validated
@@ -48,7 +48,12 @@ from .pipeline import FramePipeline
 from .pipelined_perception import DepthWorker
 from .signals import NO_GUARD, EndingEscalated
 from .summary import Landing, RunSummary
-from .types import Deadline, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState
+from .types import Deadline, Frame, Plan, Setpoint, StepEvents, Stop, StopCode, VehicleState
+
+if TYPE_CHECKING:
+    import pluggy
+
+    from .signals import SignalGuard, _NoGuard
 
 __all__ = ["Run", "StepRecord", "StageTimer", "OUTCOMES", "HOLD_STEP_S", "Components", "build_components",
            "check_compatibility"]
@@ -67,13 +72,15 @@ class Run:
     ``goal_world_m``: a goal that replaces the config's.
     """
 
-    def __init__(self, config: RunConfig, components: Components, plugin_manager, output_dir: Optional[Path] = None,
-                 ground_truth_views: bool = False, signals=None, *, navigation=None, goal_world_m=None):
+    def __init__(self, config: RunConfig, components: Components, plugin_manager: pluggy.PluginManager,
+                 output_dir: Optional[Path] = None, ground_truth_views: bool = False,
+                 signals: Optional[SignalGuard] = None, *, navigation: Optional[Navigation] = None,
+                 goal_world_m: Optional[np.ndarray] = None) -> None:
         self.config, self.components, self.plugin_manager = config, components, plugin_manager
         self.hook = plugin_manager.hook
         self.output_dir = output_dir
-        self.signals = signals if signals is not None else NO_GUARD
-        self.navigation = navigation if navigation is not None else LiveNavigation()
+        self.signals: SignalGuard | _NoGuard = signals if signals is not None else NO_GUARD
+        self.navigation: Navigation = navigation if navigation is not None else LiveNavigation()
         try:
             self.pipeline = FramePipeline(
                 components.vehicle.camera, components.depth, components.map, config.retarget,
@@ -88,9 +95,9 @@ class Run:
         self.path_true: list[np.ndarray] = []
         self.timer = StageTimer()
         self.replans = self.steps = self.setpoints_clamped = 0
-        self.summary: dict = {}
+        self.summary: dict[str, Any] = {}
         self.result: Optional[RunSummary] = None
-        self.last_result = None
+        self.last_result: Optional[Plan | Stop] = None
         self.warm_start_cut_at: Optional[int] = None  # the replan whose straight warm-start plan was not clear
         self.hook_errors: list[str] = []
         self.start_time_s: Optional[float] = None
@@ -149,7 +156,7 @@ class Run:
             raise EpisodeEnd(Outcome.STOPPED, f"stop requested: {self._stop_request}", StopCode.REQUESTED)
 
     # -- hooks -------------------------------------------------------------------------------
-    def _call_hook(self, name: str, frame: Optional[int] = None, collect: bool = False, **kwargs) -> None:
+    def _call_hook(self, name: str, frame: Optional[int] = None, collect: bool = False, **kwargs: Any) -> None:
         """Call every implementation of hook ``name`` one by one, so that a failure names its
         plugin; with ``collect`` a failure is recorded and the others still run (run end)."""
         caller = getattr(self.hook, name)
@@ -188,7 +195,7 @@ class Run:
     def _vehicle_name(self) -> str:
         return self.components.names.get("vehicle", "vehicle")
 
-    def plan(self, state: VehicleState, warm_left: int = 0):
+    def plan(self, state: VehicleState, warm_left: int = 0) -> Plan | Stop:
         """The planner's answer (a clear straight warm-start plan while ``warm_left``), checked, counted, announced."""
         planner, name = self.components.planner, self.components.names["planner"]
         t0 = time.perf_counter()
@@ -199,6 +206,7 @@ class Run:
             # the first frames already mapped, else the warm start ends and the planner decides.
             self.warm_start_cut_at = self.replans
             warm = None
+        result: Plan | Stop
         if warm is not None:
             result = warm
         else:
@@ -226,7 +234,7 @@ class Run:
         self.story.recovery_plan()
         return plan
 
-    def sense(self, fuse: bool = True):
+    def sense(self, fuse: bool = True) -> tuple[VehicleState, float, Optional[Frame]]:
         """Observe and (with ``fuse``) process the frame through the pipeline, firing the frame
         hook; returns (state, vehicle time, the observation's frame or None)."""
         vehicle = self.components.vehicle
@@ -247,6 +255,7 @@ class Run:
         else:
             record = self.pipeline.process(observation) if fuse else None
         if record is not None:
+            assert record.observation.frame is not None  # a fused observation has its frame
             self.timer.add(record.timings_ms)
             self.story.depth_dropped(self, now, record.observation.frame.index, int(self.pipeline.out_of_range_pixels))
             self._blind.frame(depth_quality(record.depths), frame_s)
@@ -279,6 +288,7 @@ class Run:
             self.story.watchdog(self, now, "blind flight", blind)
             raise EpisodeEnd(Outcome.STOPPED, blind, StopCode.BLIND_FLIGHT)
         self.check_estimate(state, now)
+        assert self.start_time_s is not None  # set by _start
         if now - self.start_time_s >= settings.max_time_s:
             raise EpisodeEnd(Outcome.TIMEOUT, f"time limit of {settings.max_time_s} s reached", StopCode.TIMEOUT)
         return state
@@ -336,7 +346,7 @@ class Run:
         if true0 is not None:
             self.path_true.append(np.array(true0.position_m, dtype=float))
 
-    def execute(self) -> dict:
+    def execute(self) -> dict[str, Any]:
         """Fly the episode; always lands, closes and returns the summary dict (never raises for
         plugin failures: they become outcome 'error'; a signal becomes 'interrupted')."""
         wall_start = time.perf_counter()
@@ -383,6 +393,7 @@ class Run:
         (a daemon thread) and said so in ``pipelined_depth.worker_ended``, never an error."""
         try:
             with self.signals.abandonable():
+                assert self.depth_worker is not None  # called only when there is one
                 self.depth_worker.close(self.config.run.ending.call_timeout_s)
         except EndingEscalated:
             pass
@@ -396,6 +407,7 @@ class Run:
             self.path_true.append(np.array(true.position_m, dtype=float))
         return landing
 
-    def _record_ending(self, phase: str, setpoint: Setpoint, time_s: float, true) -> None:
+    def _record_ending(self, phase: str, setpoint: Setpoint, time_s: float, true: Optional[VehicleState]) -> None:
+        assert self._last_state is not None  # set with _started, and the ending lands only after a start
         rec = StepRecord(self.steps, time_s, self._last_state, true, setpoint, self.replans, StepEvents(message=phase), phase)
         self._call_hook("mononav_step", collect=True, run=self, record=rec)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+from typing import Any
 
 __all__ = ["import_open3d"]
 
@@ -31,7 +32,7 @@ def _preload_libusb() -> None:
         ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
 
 
-def import_open3d():
+def import_open3d() -> Any:
     """Return the ``open3d`` module, preloading libusb when the system lacks it."""
     global _LOADED
     if _LOADED is None:

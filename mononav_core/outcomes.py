@@ -7,7 +7,7 @@ JSON holds the plain value. The finer cause of a stop is a :class:`mononav_core.
 from __future__ import annotations
 
 from enum import Enum
-from typing import Optional
+from typing import Any, Optional
 
 __all__ = ["Outcome", "EXIT_RUN_ERROR", "EXIT_LANDING_FAILED", "run_exit_status"]
 
@@ -28,7 +28,7 @@ EXIT_RUN_ERROR = 1  # the run ended in error (after landing and saving), or a ho
 EXIT_LANDING_FAILED = 3  # the landing itself failed: the vehicle may not have landed
 
 
-def run_exit_status(summary: dict, first_signal: Optional[str] = None) -> tuple[int, Optional[str]]:
+def run_exit_status(summary: dict[str, Any], first_signal: Optional[str] = None) -> tuple[int, Optional[str]]:
     """(exit status, one line for stderr or None) of a run that ended with ``summary``.
 
     Most serious first: a failed landing (3), an error outcome (1), a signal (130 / 143 / 129,

@@ -17,7 +17,7 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+from typing import Any, Iterable, Optional, Sequence
 
 from .atomic import write_text_atomic
 from .errors import InputError
@@ -41,7 +41,7 @@ def safe_component(text: str, limit: int = 80) -> str:
 NAME_LIMIT = 80  # characters of a run folder's "what ran" part (the time stamp comes before it)
 
 
-def _shown_value(value) -> str:
+def _shown_value(value: object) -> str:
     """An override's value, short: a section swap by its type, lists joined, numbers as given."""
     if isinstance(value, dict):
         if "type" in value:
@@ -92,7 +92,7 @@ def run_folder_name(source: Optional[str], overrides: Iterable[str] = (), name: 
     return safe_component(text[: NAME_LIMIT - 7], NAME_LIMIT - 7) + "-" + digest
 
 
-def is_inside(path, folder) -> bool:
+def is_inside(path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> bool:
     """``path`` is ``folder`` or lies inside it (both resolved; symlinks followed)."""
     try:
         p, f = Path(path).resolve(), Path(folder).resolve()
@@ -101,7 +101,7 @@ def is_inside(path, folder) -> bool:
     return p == f or f in p.parents
 
 
-def refuse_inside_inputs(output, inputs: Iterable, what: str = "--output") -> None:
+def refuse_inside_inputs(output: str | os.PathLike[str], inputs: Iterable[Any], what: str = "--output") -> None:
     """One line when ``output`` is (or lies inside) one of the ``inputs``: inputs are read-only."""
     for source in inputs:
         if source is not None and is_inside(output, source):
@@ -109,7 +109,7 @@ def refuse_inside_inputs(output, inputs: Iterable, what: str = "--output") -> No
                              f"choose an output folder outside it (default: runs/)")
 
 
-def default_output_folder(parent, command: str, name: str, inputs: Iterable = ()) -> Path:
+def default_output_folder(parent: str | os.PathLike[str], command: str, name: str, inputs: Iterable[Any] = ()) -> Path:
     """A new, empty ``parent/<time>-<command>-<name>[-N]`` (claimed with an atomic mkdir). A
     ``parent`` inside an input falls back to ``./runs``; one line when that is inside too."""
     from .recorder import unique_run_folder
@@ -125,7 +125,7 @@ def default_output_folder(parent, command: str, name: str, inputs: Iterable = ()
     return unique_run_folder(parent / f"{stamp}-{command}-{safe_component(name, 60)}")
 
 
-def write_manifest(folder, command: str) -> Path:
+def write_manifest(folder: str | os.PathLike[str], command: str) -> Path:
     """Mark ``folder`` as holding ``command``'s outputs (what ``--overwrite`` checks)."""
     from . import __version__
 
@@ -134,7 +134,7 @@ def write_manifest(folder, command: str) -> Path:
     return path
 
 
-def _json_object(path: Path) -> Optional[dict]:
+def _json_object(path: Path) -> Optional[dict[str, Any]]:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -142,7 +142,7 @@ def _json_object(path: Path) -> Optional[dict]:
     return data if isinstance(data, dict) else None
 
 
-def owned_by(folder, command: str, report: Optional[str] = None) -> bool:
+def owned_by(folder: str | os.PathLike[str], command: str, report: Optional[str] = None) -> bool:
     """``folder`` holds outputs of ``command``: its manifest says so, or (folders written before
     the manifest existed) its ``report`` file is a JSON object."""
     folder = Path(folder)
@@ -152,7 +152,7 @@ def owned_by(folder, command: str, report: Optional[str] = None) -> bool:
     return report is not None and _json_object(folder / report) is not None
 
 
-def clear_previous_outputs(folder, command: str, names: Sequence[str], report: Optional[str] = None) -> list[str]:
+def clear_previous_outputs(folder: str | os.PathLike[str], command: str, names: Sequence[str], report: Optional[str] = None) -> list[str]:
     """Remove the earlier outputs of ``command`` in ``folder``: only the names in ``names``, and
     only when the folder is ours (:func:`owned_by`); anything else stays. One line when the
     folder holds some of ``names`` but is not ours. Returns the removed names."""
@@ -179,14 +179,14 @@ def clear_previous_outputs(folder, command: str, names: Sequence[str], report: O
 RUN_MAP_FILE = re.compile(r"^map(_[a-z0-9]+)?(\.[a-z0-9]+)?$")
 
 
-def is_previous_run(folder) -> bool:
+def is_previous_run(folder: str | os.PathLike[str]) -> bool:
     """``folder`` holds a MonoNav run: its summary.json (written from a run's first moment,
     outcome ``running``) is a JSON object with an ``outcome``."""
     summary = _json_object(Path(folder) / "summary.json")
     return summary is not None and "outcome" in summary
 
 
-def clear_previous_run(folder, names: Sequence[str], map_file=RUN_MAP_FILE) -> list[str]:
+def clear_previous_run(folder: str | os.PathLike[str], names: Sequence[str], map_file: re.Pattern[str] = RUN_MAP_FILE) -> list[str]:
     """``--overwrite`` of a run folder (issue 24 N4): remove the previous run's artefacts, the
     known ``names`` and the map files, only when the folder holds a run (:func:`is_previous_run`);
     a user's notes, ``maps.txt`` or anything else stay. One line when the folder holds some of
@@ -211,7 +211,7 @@ def clear_previous_run(folder, names: Sequence[str], map_file=RUN_MAP_FILE) -> l
     return present
 
 
-def remove_own_outputs(folder, names: Sequence[str], created: bool) -> None:
+def remove_own_outputs(folder: str | os.PathLike[str], names: Sequence[str], created: bool) -> None:
     """After a failed command: remove what it wrote (``names`` and the manifest) and, when the
     command created ``folder``, the folder itself if nothing else is left in it."""
     folder = Path(folder)
@@ -237,6 +237,6 @@ def remove_own_outputs(folder, names: Sequence[str], created: bool) -> None:
             pass
 
 
-def error_line(path, exc: OSError, what: str = "write") -> str:
+def error_line(path: str | os.PathLike[str], exc: OSError, what: str = "write") -> str:
     """``PATH: cannot write (No space left on device)``: one line for a failed write."""
     return f"{path}: cannot {what} ({exc.strerror or type(exc).__name__})"

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -32,7 +32,7 @@ class FrameRecord:
     observation: Observation
     views: tuple[View, ...]
     depths: tuple[DepthImage, ...]
-    timings_ms: dict = field(default_factory=dict)
+    timings_ms: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -43,10 +43,10 @@ class DepthEstimate:
     observation: Observation
     views: tuple[View, ...]
     depths: tuple[DepthImage, ...]
-    timings_ms: dict = field(default_factory=dict)
+    timings_ms: dict[str, Any] = field(default_factory=dict)
 
 
-def resolve_view_camera(settings: RetargetSettings, depth: DepthEstimator, vehicle_camera: CameraModel) -> PinholeCamera:
+def resolve_view_camera(settings: RetargetSettings, depth: DepthEstimator[Any], vehicle_camera: CameraModel) -> PinholeCamera:
     """The pinhole camera views are rendered in: the config's, else the estimator's, else the
     vehicle camera without distortion."""
     cam = settings.camera
@@ -65,12 +65,12 @@ class FramePipeline:
     def __init__(
         self,
         vehicle_camera: CameraModel,
-        depth: DepthEstimator,
-        map: Optional[MapBackend],
+        depth: DepthEstimator[Any],
+        map: Optional[MapBackend[Any]],
         settings: RetargetSettings,
         ground_truth_views: bool = False,
-        names: Optional[dict] = None,
-    ):
+        names: Optional[dict[str, Any]] = None,
+    ) -> None:
         self.depth = depth
         self.map = map
         self.names = names or {}
@@ -85,7 +85,7 @@ class FramePipeline:
         self.envelope = envelope if isinstance(envelope, DepthErrorEnvelope) else UNDECLARED_ENVELOPE
         self.out_of_range_pixels = 0
         slots = len(self.retargeter.tables)
-        self._history = [deque(maxlen=max(0, depth.history_frames)) for _ in range(slots)]
+        self._history: list[deque[View]] = [deque(maxlen=max(0, depth.history_frames)) for _ in range(slots)]
         self.frames = 0
         self._refuse_blind_views(settings)
 
@@ -175,6 +175,7 @@ class FramePipeline:
             map_name = self.names.get("map", type(self.map).__name__)
             for view, depth in zip(estimate.views, estimate.depths):
                 if np.any(depth.valid):
+                    assert frame is not None  # an estimated observation has its frame
                     with plugin_call("map", map_name, frame.index):
                         self.map.integrate(depth, view.T_world_camera, view.image)
         timings = dict(estimate.timings_ms, integrate_ms=(time.perf_counter() - t0) * 1e3)

@@ -23,14 +23,14 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Callable, Generic, Optional, TypeVar
+from typing import Any, Callable, Generic, Optional, TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from .types import Observation
 
 if TYPE_CHECKING:
-    from .pipeline import FramePipeline, FrameRecord
+    from .pipeline import DepthEstimate, FramePipeline, FrameRecord
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -56,7 +56,7 @@ class PipelineStats:
 class _Slot(Generic[J]):
     """A one-item mailbox where a put replaces what is there."""
 
-    def __init__(self, cond: threading.Condition):
+    def __init__(self, cond: threading.Condition) -> None:
         self._cond = cond
         self._item: Optional[J] = None
         self._full = False
@@ -80,7 +80,7 @@ class _Slot(Generic[J]):
 class PipelinedPerception(Generic[J, R]):
     """Runs ``process(job) -> output`` on one worker thread, newest job first, one at a time."""
 
-    def __init__(self, process: Callable[[J], R], name: str = "perception"):
+    def __init__(self, process: Callable[[J], R], name: str = "perception") -> None:
         self._process = process
         self._cond = threading.Condition()
         self._inbox: _Slot[J] = _Slot(self._cond)
@@ -163,10 +163,10 @@ class PipelinedPerception(Generic[J, R]):
         self._thread.join(timeout_s)
         return not self._thread.is_alive()
 
-    def __enter__(self):
+    def __enter__(self) -> PipelinedPerception[J, R]:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- worker side ------------------------------------------------------------------------------
@@ -178,6 +178,7 @@ class PipelinedPerception(Generic[J, R]):
                 if self._closed and not self._inbox.full:
                     return
                 job = self._inbox.take()
+                assert job is not None  # the inbox is full here
                 self._busy = True
             started = time.monotonic()
             try:
@@ -216,6 +217,7 @@ class DepthJob:
     @classmethod
     def of(cls, observation: Observation, observed_s: float) -> "DepthJob":
         frame = observation.frame
+        assert frame is not None  # the loop submits only observations with a frame
         pose = np.array(frame.T_world_camera, dtype=np.float64)
         image = np.array(frame.image)
         pose.flags.writeable = image.flags.writeable = False
@@ -242,10 +244,10 @@ class DepthWorker:
     the run. A worker failure is raised by ``step`` in the loop's thread.
     """
 
-    def __init__(self, pipeline: "FramePipeline", warm_wait_s: Optional[float]):
+    def __init__(self, pipeline: "FramePipeline", warm_wait_s: Optional[float]) -> None:
         self._pipeline = pipeline
         self._warm_wait_s = WARM_START_WAIT_S if warm_wait_s is None else float(warm_wait_s)
-        self._perception: Optional[PipelinedPerception[DepthJob, object]] = None
+        self._perception: Optional[PipelinedPerception[DepthJob, DepthEstimate]] = None
         self.fusions = 0
         self.warm_wait_s = 0.0  # wall time spent waiting for the first depth
         self.ended: Optional[bool] = None  # after close: whether the thread ended
@@ -274,8 +276,10 @@ class DepthWorker:
         newest = frame.index if frame is not None else None
         return Fusion(record, result.job, newest, clock() - result.job.observed_s)
 
-    def _estimate(self, job: DepthJob):
-        return self._pipeline.estimate(job.observation)
+    def _estimate(self, job: DepthJob) -> DepthEstimate:
+        estimate = self._pipeline.estimate(job.observation)
+        assert estimate is not None  # None only for an observation without a frame, which DepthJob.of refuses
+        return estimate
 
     @property
     def alive(self) -> bool:
@@ -289,7 +293,7 @@ class DepthWorker:
         self.ended = self._perception.close(timeout_s)
         return self.ended
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         """For the run summary: frames submitted, estimated, fused, dropped, and the warm-start wait."""
         if self._perception is None:
             return {"submitted": 0, "estimated": 0, "fused": 0, "dropped_frames": 0, "warm_start_wait_s": 0.0,

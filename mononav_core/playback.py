@@ -11,13 +11,22 @@ given), records a Stop as an answer rather than an ending, and ends with the rec
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
 
 from .episode.records import EpisodeEnd
 from .interfaces import MapBackend
 from .loop import Run
 from .outcomes import Outcome
 from .types import Setpoint, StopCode
+
+if TYPE_CHECKING:
+    import pluggy
+
+    from .assembly import Components
+    from .config import RunConfig
+    from .signals import SignalGuard
 
 
 __all__ = ["PlaybackRun", "PlaybackNavigation", "IGNORED_SETPOINT"]
@@ -31,7 +40,7 @@ class PlaybackNavigation:
     """The step cycle of a playback: sense (fusing with ``fuse``), plan at every recorded frame
     (with ``plan_every_frame``; ``plans`` / ``stops`` count the answers), step to the next frame."""
 
-    def __init__(self, plan_every_frame: bool = True, fuse: bool = True):
+    def __init__(self, plan_every_frame: bool = True, fuse: bool = True) -> None:
         self.plan_every_frame, self.fuse = plan_every_frame, fuse
         self.plans = self.stops = 0
 
@@ -61,9 +70,12 @@ class PlaybackRun(Run):
     ``goal_world_m``: the goal to plan toward, instead of the config's.
     """
 
-    def __init__(self, config, components, plugin_manager, output_dir: Optional[Path] = None, *,
-                 plan_every_frame: bool = True, fuse: bool = True, plan_map: Optional[MapBackend] = None,
-                 goal_world_m=None, signals=None):
+    navigation: PlaybackNavigation  # what __init__ composes the run with
+
+    def __init__(self, config: RunConfig, components: Components, plugin_manager: pluggy.PluginManager,
+                 output_dir: Optional[Path] = None, *,
+                 plan_every_frame: bool = True, fuse: bool = True, plan_map: Optional[MapBackend[Any]] = None,
+                 goal_world_m: Optional[np.ndarray] = None, signals: Optional[SignalGuard] = None) -> None:
         if not components.vehicle.commands_ignored:
             raise ValueError(f"vehicle {components.names.get('vehicle')!r} is not a playback vehicle")
         if plan_map is not None:

@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 from dataclasses import dataclass
-from typing import Iterable, Mapping, Optional
+from typing import Any, Iterable, Mapping, Optional
 
 from .errors import PluginError
 from .suggest import did_you_mean
@@ -25,7 +25,7 @@ from .interfaces import Component, DepthEstimator, MapBackend, Planner, Recovery
 __all__ = ["KINDS", "SECTION_KIND", "HOOK_GROUP", "group_of", "PluginInfo", "DISABLE_ENV", "parse_disabled",
            "PluginRegistry", "unknown_name_message"]
 
-KINDS: dict[str, type[Component]] = {
+KINDS: dict[str, type[Component[Any]]] = {
     "depth": DepthEstimator,
     "maps": MapBackend,
     "planners": Planner,
@@ -105,7 +105,7 @@ class PluginInfo:
     def describe(self) -> str:
         return f"entry point {self.name!r} = {self.value!r} of distribution {self.distribution} {self.version}"
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
             "name": self.name,
@@ -135,7 +135,7 @@ class PluginRegistry:
     """
 
     def __init__(self, entry_points: Optional[Iterable[md.EntryPoint]] = None,
-                 disabled: Optional[Iterable[str]] = None, environ: Optional[Mapping[str, str]] = None):
+                 disabled: Optional[Iterable[str]] = None, environ: Optional[Mapping[str, str]] = None) -> None:
         self._infos: dict[tuple[str, str], PluginInfo] = {}
         self._classes: dict[tuple[str, str], object] = {}
         # Names claimed by two or more enabled distributions (issue 24 N15): refused on use.
@@ -186,7 +186,7 @@ class PluginRegistry:
                 f"--disable-plugin DISTRIBUTION (one of {dists}) or {DISABLE_ENV}")
 
     # -- registration for tests and embedding ------------------------------------------------
-    def register(self, kind: str, name: str, obj, distribution: str = "(registered in process)") -> None:
+    def register(self, kind: str, name: str, obj: Any, distribution: str = "(registered in process)") -> None:
         if kind not in KINDS and kind != "hooks":
             raise ValueError(f"unknown plugin kind {kind!r}")
         value = f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', getattr(obj, '__name__', '?'))}"
@@ -217,7 +217,7 @@ class PluginRegistry:
             raise PluginError(clash)
         return found
 
-    def load(self, kind: str, name: str):
+    def load(self, kind: str, name: str) -> Any:
         """Import and return the component class (or hook object) named ``name``.
 
         Raises PluginError naming the distribution and entry point when it fails to import
@@ -227,6 +227,7 @@ class PluginRegistry:
         info = self.info(kind, name)  # unknown or disabled: one line
         if key in self._classes:
             return self._classes[key]
+        assert info.entry_point is not None  # registered in process: returned from _classes above
         try:
             obj = info.entry_point.load()
         except Exception as exc:  # any import-time failure of a third-party module
@@ -236,7 +237,7 @@ class PluginRegistry:
         return obj
 
 
-def _check_kind(kind: str, obj, info: PluginInfo) -> None:
+def _check_kind(kind: str, obj: Any, info: PluginInfo) -> None:
     """A component must subclass its kind's interface (hook plugins are checked by pluggy)."""
     base = KINDS.get(kind)
     if base is not None and not (isinstance(obj, type) and issubclass(obj, base)):

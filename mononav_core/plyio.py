@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+import os
 from typing import Optional
 
 import numpy as np
@@ -10,7 +11,7 @@ import numpy as np
 __all__ = ["write_ply_points"]
 
 
-def write_ply_points(path, points: np.ndarray, colors: Optional[np.ndarray] = None) -> Path:
+def write_ply_points(path: str | os.PathLike[str], points: np.ndarray, colors: Optional[np.ndarray] = None) -> Path:
     """Write (N, 3) float points and optional (N, 3) uint8 colours as binary little-endian PLY."""
     path = Path(path)
     points = np.asarray(points, dtype=np.float32).reshape(-1, 3)

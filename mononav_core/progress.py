@@ -10,12 +10,17 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Callable, Optional, TextIO
+from typing import TYPE_CHECKING, Any, Callable, Optional, TextIO
 
 import numpy as np
 
 from .hooks import hookimpl
-from .types import Stop
+from .types import Plan, Stop, VehicleState
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from .loop import Run, StepRecord
 
 __all__ = ["progress_enabled", "progress_mode", "ProgressDisplay", "ProgressLines", "LINE_PERIOD_S"]
 
@@ -46,11 +51,11 @@ def progress_mode(setting: str, stream: Optional[TextIO] = None) -> str:
 class ProgressDisplay:
     """One status line (time, frames, replans, position, distance to the goal, last answer)."""
 
-    def __init__(self, stream: Optional[TextIO] = None):
+    def __init__(self, stream: Optional[TextIO] = None) -> None:
         self.stream = stream or sys.stderr
-        self._bar = None
+        self._bar: Optional[tqdm[Any]] = None
 
-    def _line(self):
+    def _line(self) -> tqdm[Any]:
         if self._bar is None:
             from tqdm import tqdm
 
@@ -58,7 +63,7 @@ class ProgressDisplay:
         return self._bar
 
     @staticmethod
-    def describe(run, state, result) -> str:
+    def describe(run: Run, state: VehicleState, result: Optional[Plan | Stop]) -> str:
         goal = run.goal_world_m
         dist = f" goal {np.linalg.norm(state.position_m - goal):5.2f} m" if goal is not None else ""
         p = state.position_m
@@ -66,11 +71,11 @@ class ProgressDisplay:
                 f" pos=({p[0]:5.2f},{p[1]:5.2f},{p[2]:4.2f}){dist} [{type(result).__name__.lower()}]")
 
     @hookimpl
-    def mononav_plan_computed(self, run, state, result):
+    def mononav_plan_computed(self, run: Run, state: VehicleState, result: Plan | Stop) -> None:
         self._line().set_description_str(self.describe(run, state, result))
 
     @hookimpl
-    def mononav_run_end(self, run, summary):
+    def mononav_run_end(self, run: Run, summary: dict[str, Any]) -> None:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
@@ -85,15 +90,15 @@ class ProgressLines:
                  clock: Callable[[], float] = time.monotonic) -> None:
         self._stream, self.period_s, self._clock = stream, float(period_s), clock
         self._last_line_s: Optional[float] = None
-        self._result = None
-        self._state = None
+        self._result: Optional[Plan | Stop] = None
+        self._state: Optional[VehicleState] = None
         self._recoveries = 0
 
     @property
     def stream(self) -> TextIO:
         return self._stream if self._stream is not None else sys.stderr  # the current stderr (tests swap it)
 
-    def _print(self, run, state, event: str = "") -> None:
+    def _print(self, run: Run, state: Optional[VehicleState], event: str = "") -> None:
         if state is None:
             return
         text = ProgressDisplay.describe(run, state, self._result)
@@ -108,7 +113,7 @@ class ProgressLines:
         return self._last_line_s is None or self._clock() - self._last_line_s >= self.period_s
 
     @hookimpl
-    def mononav_plan_computed(self, run, state, result) -> None:
+    def mononav_plan_computed(self, run: Run, state: VehicleState, result: Plan | Stop) -> None:
         self._result, self._state = result, state
         recoveries = len(getattr(getattr(run, "recovery", None), "log", ()) or ())
         event = ""
@@ -121,7 +126,7 @@ class ProgressLines:
             self._print(run, state, event)
 
     @hookimpl
-    def mononav_step(self, run, record) -> None:
+    def mononav_step(self, run: Run, record: StepRecord) -> None:
         self._state = record.state if record.state is not None else self._state
         decision = record.monitor
         if decision is not None and decision.zone == "stop" and record.phase == "monitor":
@@ -130,7 +135,7 @@ class ProgressLines:
             self._print(run, self._state, "")
 
     @hookimpl
-    def mononav_run_end(self, run, summary) -> None:
+    def mononav_run_end(self, run: Run, summary: dict[str, Any]) -> None:
         outcome = summary.get("outcome") if isinstance(summary, dict) else None
         if self._state is not None and self._result is not None:
             self._print(run, self._state, f"ended: {outcome}")

@@ -28,7 +28,7 @@ import json
 import os
 import shutil
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
 import numpy as np
 
@@ -36,6 +36,13 @@ from .atomic import write_text_atomic, write_with_atomic
 from .episode.story import tell_files
 from .errors import InputError, MonoNavError
 from .hooks import hookimpl
+
+if TYPE_CHECKING:  # annotations only: the loop imports this module
+    from .collision_monitor import MonitorDecision
+    from .datasets.mononav import MonoNavWriter
+    from .loop import Run, StepRecord
+    from .summary import RunSummary
+    from .pipeline import FrameRecord
 
 __all__ = ["STEP_COLUMNS", "FRAME_COLUMNS", "SUMMARY", "SUMMARY_RESERVED_BYTES", "RUN_ARTIFACTS",
            "RUN_ARTIFACT_GLOBS", "RecorderError", "claim_run_folder", "unique_run_folder", "CsvLog",
@@ -64,7 +71,7 @@ def _why(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
-def claim_run_folder(folder, overwrite: bool = False) -> Path:
+def claim_run_folder(folder: str | os.PathLike[str], overwrite: bool = False) -> Path:
     """Create ``folder`` for a run (parents too). An existing empty folder is taken; a non-empty
     one is refused unless ``overwrite`` (then the previous run's artifacts are removed)."""
     folder = Path(folder)
@@ -85,7 +92,7 @@ def claim_run_folder(folder, overwrite: bool = False) -> Path:
     return folder
 
 
-def unique_run_folder(base) -> Path:
+def unique_run_folder(base: str | os.PathLike[str]) -> Path:
     """Create and return ``base`` or, if taken, ``base-2``, ``base-3``...: the mkdir is the claim,
     so concurrent runs of one config never share a folder (no check-then-create race)."""
     base = Path(base)
@@ -113,7 +120,7 @@ class CsvLog:
     """A CSV file written one complete row at a time, unbuffered. After a failed write the file
     is cut back to its last complete row and further rows are dropped (``error`` says why)."""
 
-    def __init__(self, path: Path, columns: list[str]):
+    def __init__(self, path: Path, columns: list[str]) -> None:
         self.path = Path(path)
         self.error: Optional[str] = None
         self.rows = 0
@@ -121,7 +128,7 @@ class CsvLog:
         self._good = 0
         self.write(columns, header=True)
 
-    def write(self, row, header: bool = False) -> bool:
+    def write(self, row: list[Any], header: bool = False) -> bool:
         if self._fd is None:
             return False
         buf = io.StringIO()
@@ -153,7 +160,7 @@ class CsvLog:
                 pass
 
 
-def _monitor_cells(decision) -> list:
+def _monitor_cells(decision: "Optional[MonitorDecision]") -> list[Any]:
     if decision is None or decision.zone is None:
         return ["", "", "", ""]
     free = "" if decision.free_m is None else f"{decision.free_m:.4f}"
@@ -164,18 +171,18 @@ class RunRecorder:
     """Claims its folder when made (before any component is built, so a bad folder is one line
     and nothing has flown); writes it through the run's hooks."""
 
-    def __init__(self, folder: Path, overwrite: bool = False):
+    def __init__(self, folder: Path, overwrite: bool = False) -> None:
         self.folder = claim_run_folder(folder, overwrite)
         self._steps: Optional[CsvLog] = None
         self._frames: Optional[CsvLog] = None
-        self._writer = None
+        self._writer: Optional[MonoNavWriter] = None
         self.record_frames = True
         self.record_views = False
         self.errors: dict[str, str] = {}
         self._recorded: set[int] = set()  # frame indices in the recording
 
     @hookimpl
-    def mononav_run_start(self, run):
+    def mononav_run_start(self, run: Run) -> None:
         try:
             self._reserve_summary()
             write_text_atomic(self.folder / "config.yaml", run.config.to_yaml())
@@ -196,8 +203,9 @@ class RunRecorder:
                 self._stop_frames(f"recording/intrinsics.json: {_why(exc)}")
 
     @hookimpl
-    def mononav_frame_processed(self, run, record):
+    def mononav_frame_processed(self, run: Run, record: FrameRecord) -> None:
         frame = record.observation.frame
+        assert frame is not None and self._frames is not None  # a processed frame has one; run_start opened the log
         p = frame.T_world_camera[:3, 3]
         valid = float(np.mean([d.valid.mean() for d in record.depths])) if record.depths else 0.0
         t = record.timings_ms
@@ -215,9 +223,10 @@ class RunRecorder:
                 self._stop_frames(f"frame {frame.index}: {_why(exc) if isinstance(exc, OSError) else exc}")
 
     @hookimpl
-    def mononav_step(self, run, record):
+    def mononav_step(self, run: Run, record: StepRecord) -> None:
         s, t, sp = record.state, record.true_state, record.setpoint
         true = [f"{v:.4f}" for v in (*t.position_m, t.yaw_rad)] if t is not None else ["", "", "", ""]
+        assert self._steps is not None  # opened by mononav_run_start
         self._steps.write([
             record.step, f"{record.time_s:.4f}", record.replan, *(f"{v:.4f}" for v in (*s.position_m, s.yaw_rad)), *true,
             f"{sp.vx_m_s:.4f}", f"{sp.vy_m_s:.4f}", f"{sp.yaw_rate_rad_s:.4f}", f"{sp.height_m:.4f}", f"{sp.duration_s:.4f}",
@@ -230,11 +239,12 @@ class RunRecorder:
         self._writer = None
 
     @hookimpl(trylast=True)
-    def mononav_run_end(self, run, summary):
+    def mononav_run_end(self, run: Run, summary: dict[str, Any]) -> None:
         """Last of the run-end hooks: the typed summary (``run.result``) is written once the flight
         is over, then the map and the picture (each abandoned after a deferred signal's grace
         period), then the summary again with them; ``output.keep`` then removes what is not kept."""
         result = run.result
+        assert result is not None  # the loop sets it before the run-end hooks
         with run.signals.critical():
             for log in (self._steps, self._frames):
                 if log is not None:
@@ -256,13 +266,14 @@ class RunRecorder:
             self._write_summary(result.to_dict())
         tell_files(self.folder, result, len(self._recorded))  # --log-level info: one line per file
 
-    def _artifacts(self, run, result) -> tuple[dict, dict]:
+    def _artifacts(self, run: Run, result: RunSummary) -> tuple[dict[str, Any], dict[str, str]]:
         """The map (backend file, PLY, other formats) and top_down.png, as ``output`` asks."""
         from .signals import EndingEscalated
 
-        artifacts, errors = {}, {}
+        artifacts: dict[str, Any] = {}
+        errors: dict[str, str] = {}
         out, map_ = run.config.output, run.components.map
-        jobs = []
+        jobs: list[tuple[str, Callable[[], Any]]] = []
         if out.save_map and out.keep != "summary":
             jobs += [("map", lambda: str(map_.save(self.folder / "map"))),
                      ("ply", lambda: [str(p) for p in map_.export_ply(self.folder, "map")]),
@@ -281,7 +292,7 @@ class RunRecorder:
                 errors[name] = f"{type(exc).__name__}: {exc}"
         return artifacts, errors
 
-    def _plot(self, run, result) -> str:
+    def _plot(self, run: Run, result: RunSummary) -> str:
         from .plotting import plot_run_top_down
 
         write_with_atomic(self.folder / "top_down.png",
@@ -313,11 +324,11 @@ class RunRecorder:
         placeholder = json.dumps({"outcome": "running", "run_dir": str(self.folder)})
         write_text_atomic(self.folder / SUMMARY, placeholder.ljust(SUMMARY_RESERVED_BYTES - 1) + "\n")
 
-    def _write_summary(self, summary: dict) -> None:
+    def _write_summary(self, summary: dict[str, Any]) -> None:
         write_summary(self.folder, summary)
 
 
-def write_summary(folder, summary: dict) -> Path:
+def write_summary(folder: str | os.PathLike[str], summary: dict[str, Any]) -> Path:
     """Write ``folder/summary.json`` so it is always valid JSON: temp-then-rename, padded to
     SUMMARY_RESERVED_BYTES; on a full disk it is rewritten in place within the blocks it
     already holds. RecorderError (one line) when neither is possible."""
@@ -341,7 +352,7 @@ def write_summary(folder, summary: dict) -> Path:
     return path
 
 
-def _finite(value):
+def _finite(value: Any) -> Any:
     """NaN / inf (strict JSON has neither) become null, at any depth."""
     if isinstance(value, float) and not np.isfinite(value):
         return None
@@ -352,7 +363,7 @@ def _finite(value):
     return value
 
 
-def _jsonable(value):
+def _jsonable(value: Any) -> Any:
     """numpy scalars and arrays in a summary (a plugin's stats) as plain JSON values."""
     if isinstance(value, np.generic):
         return _finite(value.item())

@@ -13,12 +13,12 @@ focal length would not do: the model's internal resize changes the apparent foca
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import cv2
 import numpy as np
 
-from .camera import CameraModel, PinholeCamera
+from .camera import CameraModel, FisheyeCamera, PinholeCamera
 from .geometry import make_transform, rotation_x, rotation_y
 from .types import DepthImage, Frame, View
 
@@ -58,6 +58,7 @@ def _imageable(source: CameraModel, rays_camera: np.ndarray) -> np.ndarray:
     and inside the radius where the distortion stays one-to-one."""
     x, y, z = rays_camera[:, 0], rays_camera[:, 1], rays_camera[:, 2]
     if source.model == "fisheye":
+        assert isinstance(source, FisheyeCamera)  # the model names its class (camera.MODEL_CLASSES)
         theta = np.arctan2(np.hypot(x, y), z)
         return theta < min(source._theta_limit, np.pi / 2 + 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -81,6 +82,7 @@ def build_remap(source: CameraModel, target: PinholeCamera, R_camera_view: np.nd
     R = np.ascontiguousarray(R_camera_view.T, dtype=np.float64)
     K_new = target.K.astype(np.float64)
     if source.model == "fisheye":
+        assert isinstance(source, FisheyeCamera)  # the model names its class (camera.MODEL_CLASSES)
         mx, my = cv2.fisheye.initUndistortRectifyMap(source.K, source.distortion, R, K_new, size, cv2.CV_32FC1)
     else:
         dist = getattr(source, "distortion", np.zeros(5))
@@ -132,7 +134,7 @@ class Retargeter:
         views_yaw_deg: Sequence[float] = (0.0,),
         pitch_deg: float = 0.0,
         interpolation: str = "linear",
-    ):
+    ) -> None:
         if type(target) is not PinholeCamera:
             target = target.pinhole()
         if interpolation not in _INTERPOLATION:
@@ -225,7 +227,7 @@ class Retargeter:
             )
         return out
 
-    def field_of_view_report(self) -> dict:
+    def field_of_view_report(self) -> dict[str, Any]:
         """Field of view kept by this setting, against the source camera's own.
 
         Angles are measured on the horizon (the view's centre row) and the centre column, in

@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 from pathlib import Path
-from typing import Iterable, Optional
+from typing import Any, Iterable, Optional
 
 from .config import RunConfig
 from .errors import ConfigError
@@ -16,6 +16,7 @@ from .loop import Run
 from .plugins import PluginRegistry
 from .progress import ProgressDisplay
 from .recorder import RunRecorder, unique_run_folder
+from .signals import SignalGuard
 
 __all__ = ["execute_run", "new_run_dir"]
 
@@ -38,13 +39,13 @@ def execute_run(
     config: RunConfig,
     registry: PluginRegistry,
     output_dir: Optional[Path] = None,
-    extra_plugins: Iterable = (),
+    extra_plugins: Iterable[Any] = (),
     progress: bool = False,
     ground_truth_views: bool = False,
     load_installed_hooks: bool = True,
-    signals=None,
+    signals: Optional[SignalGuard] = None,
     overwrite: bool = False,
-) -> tuple[dict, Run]:
+) -> tuple[dict[str, Any], Run]:
     """Fly one episode. ``output_dir`` None runs without writing anything; an existing non-empty
     ``output_dir`` is refused unless ``overwrite`` (the previous run's files are then removed).
     ``signals``: the CLI's :class:`~mononav_core.signals.SignalGuard`, so the safe ending is
@@ -63,6 +64,7 @@ def execute_run(
         register_checked(pm, plugin, f"extra-{i}")
     viewer = _build_viewer(config, output_dir)
     if viewer is not None:
+        assert config.viewer is not None  # the viewer was built from this section
         try:
             register_checked(pm, viewer, f"viewer-{config.viewer.name}", f"viewer plugin {config.viewer.name!r}")
         except BaseException:
@@ -89,7 +91,7 @@ def execute_run(
             try:
                 viewer.close()
             except Exception as exc:  # the run is saved; a viewer that fails to close is reported
-                logging.getLogger(__name__).warning("closing viewer %r failed: %s: %s", config.viewer.name,
+                logging.getLogger(__name__).warning("closing viewer %r failed: %s: %s", getattr(config.viewer, "name", None),
                                                     type(exc).__name__, exc)
     return summary, run
 
@@ -103,7 +105,7 @@ def _remove_if_empty(folder: Optional[Path]) -> None:
         pass
 
 
-def _build_viewer(config: RunConfig, output_dir: Optional[Path]):
+def _build_viewer(config: RunConfig, output_dir: Optional[Path]) -> Any:
     """The config's viewer (a hook plugin with params), or None when the run has none."""
     spec = config.viewer
     if spec is None:

@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 from contextlib import contextmanager
-from typing import Optional
+from typing import Any, Iterator, Optional
 
 __all__ = ["RunInterrupted", "EndingEscalated", "SignalGuard", "exit_status_for", "guard_active", "NO_GUARD"]
 
@@ -28,7 +28,7 @@ _ACTIVE: list["SignalGuard"] = []  # the installed guards (at most one in practi
 class RunInterrupted(KeyboardInterrupt):
     """Ctrl-C or a termination signal; ``signal_name`` says which ("SIGINT", "SIGTERM", ...)."""
 
-    def __init__(self, signal_name: str = "SIGINT"):
+    def __init__(self, signal_name: str = "SIGINT") -> None:
         super().__init__(signal_name)
         self.signal_name = signal_name
 
@@ -37,7 +37,7 @@ class EndingEscalated(RunInterrupted):
     """A signal deferred during the safe ending outlasted its grace period (or came again): the
     call in progress is abandoned, the ending goes on with its next step."""
 
-    def __init__(self, signal_name: str = "SIGINT", grace_s: float = 0.0):
+    def __init__(self, signal_name: str = "SIGINT", grace_s: float = 0.0) -> None:
         super().__init__(signal_name)
         self.grace_s = grace_s
 
@@ -59,13 +59,13 @@ def guard_active() -> bool:
 class SignalGuard:
     """Installs the handlers (main thread only; elsewhere it does nothing) and restores them."""
 
-    def __init__(self, grace_s: float = 10.0):
+    def __init__(self, grace_s: float = 10.0) -> None:
         self.received: list[str] = []
         self.grace_s = float(grace_s)
         self.escalations = 0
         self._shield_depth = 0
         self._modes: list[str] = []  # innermost last: "abandonable" or "critical"
-        self._previous: dict = {}
+        self._previous: dict[signal.Signals, Any] = {}
         self._timer: Optional[threading.Timer] = None
         self._timer_lock = threading.Lock()  # no kick is sent once the timer is disarmed
         self._kick = False  # the grace timer re-delivered the first signal (not the user's)
@@ -76,7 +76,7 @@ class SignalGuard:
     def first_signal(self) -> Optional[str]:
         return self.received[0] if self.received else None
 
-    def _handler(self, signum, frame):
+    def _handler(self, signum: int, frame: object) -> None:
         name = signal.Signals(signum).name
         if self._kick:
             self._kick, self._due = False, True
@@ -99,9 +99,10 @@ class SignalGuard:
 
     def _arm(self) -> None:
         main = threading.main_thread().ident
+        assert main is not None  # the main thread is running
         number = getattr(signal, self.first_signal or "SIGINT")
 
-        def kick():
+        def kick() -> None:
             with self._timer_lock:
                 if self._timer is not timer:
                     return
@@ -141,7 +142,7 @@ class SignalGuard:
             _ACTIVE.append(self)
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self._disarm()
         for s, previous in self._previous.items():
             try:
@@ -154,7 +155,7 @@ class SignalGuard:
             _ACTIVE.remove(self)
 
     @contextmanager
-    def shielded(self, grace_s: Optional[float] = None):
+    def shielded(self, grace_s: Optional[float] = None) -> Iterator[None]:
         """Defer signals for the duration (the safe ending), each for at most ``grace_s``."""
         if grace_s is not None:
             self.grace_s = float(grace_s)
@@ -168,7 +169,7 @@ class SignalGuard:
                 self._due = self._kick = False
 
     @contextmanager
-    def abandonable(self):
+    def abandonable(self) -> Iterator[None]:
         """A part of the ending that a deferred signal may abandon after its grace period
         (raises :class:`EndingEscalated` inside it)."""
         self._modes.append("abandonable")
@@ -180,7 +181,7 @@ class SignalGuard:
             self._modes.pop()
 
     @contextmanager
-    def critical(self):
+    def critical(self) -> Iterator[None]:
         """A part of the ending that is never abandoned (writing the summary), even inside an
         abandonable one; a grace period that runs out meanwhile applies to the next abandonable call."""
         self._modes.append("critical")
@@ -193,21 +194,21 @@ class SignalGuard:
 class _NoGuard:
     """Used when nobody installed a SignalGuard (library use, worker threads)."""
 
-    received: list = []
+    received: list[Any] = []
     first_signal = None
     active = False
     escalations = 0
 
     @contextmanager
-    def shielded(self, grace_s: Optional[float] = None):
+    def shielded(self, grace_s: Optional[float] = None) -> Iterator[None]:
         yield
 
     @contextmanager
-    def abandonable(self):
+    def abandonable(self) -> Iterator[None]:
         yield
 
     @contextmanager
-    def critical(self):
+    def critical(self) -> Iterator[None]:
         yield
 
 

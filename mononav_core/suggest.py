@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import difflib
-from typing import Iterable
+from typing import Optional, Iterable
 
 __all__ = ["did_you_mean", "closest"]
 
 
-def closest(word: object, options: Iterable[str], cutoff: float = 0.5):
+def closest(word: object, options: Iterable[str], cutoff: float = 0.5) -> Optional[str]:
     """The option closest to ``word`` (difflib ratio >= ``cutoff``), or None."""
     close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=cutoff)
     return close[0] if close else None

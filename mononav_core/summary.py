@@ -13,9 +13,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 from enum import Enum
-from typing import Any, Optional
+from typing import Any, Optional, SupportsFloat
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .outcomes import Outcome
 from .types import StopCode
@@ -41,11 +42,11 @@ class RunSummary:
     reason: str
     error: Optional[str] = None
     stop_code: Optional[StopCode] = None  # why a 'stopped' (or planner-related 'error') episode ended
-    failure: Optional[dict] = None  # {kind, name, frame} of the plugin that failed (outcome 'error')
+    failure: Optional[dict[str, Any]] = None  # {kind, name, frame} of the plugin that failed (outcome 'error')
     progress_to_goal: Optional[float] = None  # the paper's 1 - |x_T - x_g| / |x_0 - x_g| (true path when known)
     progress_to_goal_estimated: Optional[float] = None
     collisions: int = 0
-    collision_point_world_m: Optional[list] = None
+    collision_point_world_m: Optional[list[Any]] = None
     # The measured true clearance (simulator ground truth: smallest distance of the body centre to the
     # world along the flown path); older summaries call it min_clearance_m (read_summary_key reads both).
     min_true_clearance_m: Optional[float] = None
@@ -55,40 +56,40 @@ class RunSummary:
     views_per_frame: int = 0
     replans: int = 0
     steps: int = 0
-    recoveries: dict = field(default_factory=dict)  # recovery name -> times flown
-    recovery_log: list = field(default_factory=list)  # [{recovery, stop_code, time_s}] in order
-    setpoints: dict = field(default_factory=dict)  # {flown, clamped}: core setpoint validation
-    depth_quality: dict = field(default_factory=dict)  # blind frames, non-finite / negative pixels
+    recoveries: dict[str, Any] = field(default_factory=dict)  # recovery name -> times flown
+    recovery_log: list[Any] = field(default_factory=list)  # [{recovery, stop_code, time_s}] in order
+    setpoints: dict[str, Any] = field(default_factory=dict)  # {flown, clamped}: core setpoint validation
+    depth_quality: dict[str, Any] = field(default_factory=dict)  # blind frames, non-finite / negative pixels
     plan_time_median_ms: Optional[float] = None
     sim_time_s: Optional[float] = None
     flight_time_s: Optional[float] = None
     wall_time_s: Optional[float] = None
-    timings_ms: dict = field(default_factory=dict)
-    goal_world_m: Optional[list] = None
-    start_world_m: Optional[list] = None
-    final_world_m: Optional[list] = None
-    final_estimated_world_m: Optional[list] = None
+    timings_ms: dict[str, Any] = field(default_factory=dict)
+    goal_world_m: Optional[list[Any]] = None
+    start_world_m: Optional[list[Any]] = None
+    final_world_m: Optional[list[Any]] = None
+    final_estimated_world_m: Optional[list[Any]] = None
     odometry_error_m: Optional[float] = None
-    plugins: dict = field(default_factory=dict)
+    plugins: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
-    field_of_view: dict = field(default_factory=dict)
+    field_of_view: dict[str, Any] = field(default_factory=dict)
     landing: Landing = field(default_factory=Landing)
-    map: dict = field(default_factory=dict)
-    collision_monitor: dict = field(default_factory=dict)  # on/off, interventions by zone and source (collision_monitor.py)
-    ending: dict = field(default_factory=dict)  # the ending's vehicle calls [{call, ok, wall_s, error?}], motors_off
-    estimate_watch: dict = field(default_factory=dict)  # frozen-odometry and pose-jump watchdogs (guards.py)
-    provenance: dict = field(default_factory=dict)  # version, commit, date, command line, config hash
+    map: dict[str, Any] = field(default_factory=dict)
+    collision_monitor: dict[str, Any] = field(default_factory=dict)  # on/off, interventions by zone and source (collision_monitor.py)
+    ending: dict[str, Any] = field(default_factory=dict)  # the ending's vehicle calls [{call, ok, wall_s, error?}], motors_off
+    estimate_watch: dict[str, Any] = field(default_factory=dict)  # frozen-odometry and pose-jump watchdogs (guards.py)
+    provenance: dict[str, Any] = field(default_factory=dict)  # version, commit, date, command line, config hash
     extras: dict[str, JSON] = field(default_factory=dict)  # hook plugins' additions, keyed by plugin name
     # Optional (absent from the mapping while None):
-    episode_outcome: Optional[dict] = None  # {outcome, reason} before a failed landing turned it into an error
+    episode_outcome: Optional[dict[str, Any]] = None  # {outcome, reason} before a failed landing turned it into an error
     warm_start_cut_at_replan: Optional[int] = None
     ground_truth_error: Optional[str] = None
-    pipelined_depth: Optional[dict] = None  # the depth worker's report (run.pipelined_depth)
-    hook_errors: Optional[list] = None  # hooks that failed (or were abandoned) at run end
+    pipelined_depth: Optional[dict[str, Any]] = None  # the depth worker's report (run.pipelined_depth)
+    hook_errors: Optional[list[Any]] = None  # hooks that failed (or were abandoned) at run end
     run_dir: Optional[str] = None  # the recorder's: its folder, what it could not record, what it wrote
-    record_errors: Optional[dict] = None
-    artifacts: Optional[dict] = None
-    artifact_errors: Optional[dict] = None
+    record_errors: Optional[dict[str, Any]] = None
+    artifacts: Optional[dict[str, Any]] = None
+    artifact_errors: Optional[dict[str, Any]] = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``summary.json`` mapping: enums as their values, optional fields only when set."""
@@ -100,7 +101,7 @@ class RunSummary:
         return out
 
     @classmethod
-    def field_names(cls) -> frozenset:
+    def field_names(cls) -> frozenset[str]:
         return frozenset(f.name for f in fields(cls))
 
 
@@ -108,7 +109,7 @@ OPTIONAL = frozenset({"episode_outcome", "warm_start_cut_at_replan", "ground_tru
                       "hook_errors", "run_dir", "record_errors", "artifacts", "artifact_errors"})
 
 
-def rounded(v, nd: int = 4) -> Optional[float]:
+def rounded(v: Optional[SupportsFloat], nd: int = 4) -> Optional[float]:
     """A float for JSON: rounded, None for None / NaN / inf."""
     if v is None:
         return None
@@ -116,7 +117,7 @@ def rounded(v, nd: int = 4) -> Optional[float]:
     return round(v, nd) if math.isfinite(v) else None
 
 
-def vector(v) -> Optional[list]:
+def vector(v: Optional[ArrayLike]) -> Optional[list[Any]]:
     return None if v is None else [round(float(x), 4) for x in np.asarray(v).reshape(-1)]
 
 
@@ -124,7 +125,7 @@ def vector(v) -> Optional[list]:
 RENAMED_KEYS = {"min_true_clearance_m": ("min_clearance_m",)}
 
 
-def read_summary_key(summary: dict, key: str, default=None):
+def read_summary_key(summary: dict[str, Any], key: str, default: Any = None) -> Any:
     """``summary[key]``, or the value under the key's older name in an older summary.json."""
     if key in summary:
         return summary[key]

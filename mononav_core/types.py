@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class DepthImage:
     depth_m: np.ndarray
     camera: PinholeCamera
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         d = self.depth_m
         if not isinstance(d, np.ndarray) or d.dtype != np.float32 or d.ndim != 2:
             raise ValueError(
@@ -165,7 +165,7 @@ class Plan:
     candidates: Optional[np.ndarray] = None
     feasible: Optional[np.ndarray] = None
     chosen_index: Optional[int] = None
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -209,7 +209,7 @@ class Stop:
     code: StopCode = StopCode.UNKNOWN
     candidates: Optional[np.ndarray] = None
     feasible: Optional[np.ndarray] = None
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 DOC_FILES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 SHELL_TAGS = {"bash", "sh", "shell", "console"}
+INDENTED = "<indented>"  # the tag blocks() gives an indented code block
+INDENTED_COMMAND = re.compile(r"^((\S+=\S+ )*(mononav|python3?|pip|ray|\S+\.py)( |$)|[A-Z_][A-Z0-9_]*=)")
 SHARED_DATASET = REPO.parent / "shared" / "datasets" / "mononav-demo-hallway"
 COMMAND_TIMEOUT_S = 1200
 
@@ -82,6 +84,129 @@ NOT_RUN = {
         "a recorded ROS bag named flight (tests/test_datasets_rosbag.py writes bags and reconstructs them)",
 }
 
+# Reasons shared by many lines of docs/results.md, docs/perception.md and the bench/ scripts.
+SUITE_RUN = ("many minutes: a benchmark suite of 60-300 episodes (the record of how a table in the docs was made; "
+             "tests/test_bench_run.py flies small suites through the same command, and the docs-commands synopsis "
+             "line flies benchmarks/smoke.yaml)")
+BENCH_SCRIPT = ("a benchmark: minutes of timing on an otherwise idle machine (bench/ is not a test; its ratios are "
+                "against a baseline in the same process)")
+NOT_RUN.update({
+    # docs/benchmarks.md
+    "mononav bench benchmarks/standard.yaml --out runs/bench-standard": SUITE_RUN,
+    "mononav bench benchmarks/standard.yaml --out runs/bench-standard --resume":
+        "many minutes: resumes the standard suite above after a Ctrl-C (tests/test_bench_run.py interrupts and "
+        "resumes a small suite)",
+    "ray start --head --num-cpus 8": "a Ray cluster of several machines (network)",
+    "ray start --address HEAD_IP:6379 --num-cpus 8": "a Ray cluster of several machines (network; HEAD_IP is the head's address)",
+    "mononav bench benchmarks/standard.yaml --address auto --out runs/bench-standard":
+        "a Ray cluster of several machines, and many minutes (tests/test_bench_run.py joins a local cluster)",
+    "OMP_NUM_THREADS=1 python bench/bench_bench.py --episodes 8 --max-time-s 15": BENCH_SCRIPT,
+    # docs/mavlink.md
+    "mononav run configs/mavlink.yaml":
+        "real time for minutes: the stand-in flies on the wall clock (28-109 s of flight as the doc says, and "
+        "under a test suite's load it ends `stopped` on the blind-flight watchdog, the doc's safe ending); "
+        "plugins/vehicles/tests/test_mavlink_run.py flies configs/mavlink.yaml against the stand-in to the goal",
+    "mononav run configs/mavlink.yaml --set vehicle.standin.flavour=px4":
+        "real time, as the line above (plugins/vehicles/tests/test_mavlink_run.py flies this PX4 flavour)",
+    "python -m mononav_vehicles.mavlink.camera_check 0 --seconds 10 --out latency-check":
+        "hardware: a camera at device index 0 pointed at the terminal",
+    "Tools/autotest/sim_vehicle.py -v ArduCopter -w --out udp:127.0.0.1:14551":
+        "ArduPilot's SITL, another project's simulator (not installed here)",
+    "mononav run configs/mavlink.yaml --set vehicle.standin=null --set vehicle.connection=udpin:127.0.0.1:14551 "
+    "--set vehicle.autopilot=ardupilot --set vehicle.height_m=1.0":
+        "ArduPilot's SITL running (the line above)",
+    "python -m mononav_vehicles.mavlink.standin --flavour px4 --listen 127.0.0.1:14560":
+        "a second terminal: the stand-in serves until Ctrl-C while the next line flies against it "
+        "(plugins/vehicles/tests/test_mavlink_*.py start a stand-in and connect the vehicle to it)",
+    "mononav run configs/mavlink.yaml --set vehicle.standin=null --set vehicle.connection=udpout:127.0.0.1:14560":
+        "the stand-in of the line above running in another terminal; real time",
+    "python -m pytest plugins/vehicles/tests/test_mavlink_*.py -q": "a part of this test suite (the full run covers it)",
+    # docs/multiview.md
+    "python -m pytest plugins/depth/tests/test_multiview_parts.py plugins/depth/tests/test_multiview_estimator.py "
+    "plugins/depth/tests/test_multiview_contract.py -q": "a part of this test suite (the full run covers it)",
+    "python bench/bench_multiview.py": BENCH_SCRIPT,
+    "python bench/bench_multiview.py --pose-errors": BENCH_SCRIPT,
+    "mononav reconstruct ../shared/datasets/mononav-demo-hallway --output /tmp/demo_mv2 --no-derived --set retarget.camera=auto":
+        "minutes: reconstructs all 91 frames of the demo flight with multiview (the README's reconstruct line runs "
+        "the same estimator on a run's first frames here)",
+    "python bench/bench_multiview.py --map-slice /tmp/demo_mv2 --dataset ../shared/datasets/mononav-demo-hallway":
+        "needs the 91-frame reconstruction of the line above; a benchmark figure",
+    # docs/perception.md, docs/training.md
+    "python bench/fit_depth_envelope.py configs/sim-compact.yaml --seeds 1000 1001":
+        "minutes: flies two held-out worlds and fits the error envelope (a measurement, bench/)",
+    "python bench/bench_depth.py --backends --family depth-anything --frames 1 --repeats 5 "
+    "--skip compile,int8,channels,autocast --small-input 294x392": BENCH_SCRIPT,
+    "python bench/bench_depth.py --backends --family depth-anything --frames 1 --repeats 5 "
+    '--skip "compile,int8,channels,autocast,onnxruntime,openvino fp32,again" --small-input 364x490': BENCH_SCRIPT,
+    "python bench/bench_depth.py --backends --family depth-anything --frames 1 --repeats 5 "
+    '--skip "compile,int8,channels,autocast,onnxruntime,again" --small-input 364x490': BENCH_SCRIPT,
+    "python bench/eval_depth_heldout.py configs/sim-compact.yaml --seeds 1000-1001 --frames 25 --set run.collision_monitor=off":
+        "minutes: flies held-out worlds with several estimators (a measurement, bench/)",
+    "mononav reconstruct ../shared/datasets/mononav-demo-hallway --set 'depth={type: compact}' --set retarget.camera=auto "
+    "--output runs/demo-compact":
+        "minutes: reconstructs all 91 frames of the demo flight with the compact network",
+    "python bench/real_hallway_walls.py runs/demo-compact ../shared/datasets/mononav-demo-hallway":
+        "needs the 91-frame reconstruction of the line above; a measurement (bench/)",
+    "mononav record-training-data configs/training-data.yaml --out runs/training-data/sim-s0-199 --seeds 0-199 "
+    "--families all --frames-per-world 100 --artifacts mixed --workers 2 --view-camera "
+    """'{"width": 160, "height": 120, "fx": 131.25, "fy": 131.25, "cx": 79.5, "cy": 59.5}'""":
+        "hours: 200 worlds x 100 frames (README's record-training-data line records 3 worlds x 10 frames)",
+    "mononav record-training-data configs/training-data.yaml --out runs/training-data --seeds 200-359 "
+    '--frames-per-world 15 --view-camera "$CAM" --workers 2':
+        "hours: 160 worlds (the record of how the shipped model's data was made)",
+    "mononav record-training-data configs/training-data.yaml --out runs/training-data-standard --seeds 400-479 "
+    '--frames-per-world 15 --view-camera "$CAM" --set vehicle.world.appearance.randomize=false '
+    "--set vehicle.world.random_obstacles=2 --workers 2":
+        "hours: 80 worlds (the record of how the shipped model's data was made)",
+    "mononav train-depth configs/train-depth.yaml [--set KEY=VALUE ...] [--out DIR] [--resume] [--teacher DEPTH_PLUGIN]":
+        "the synopsis of train-depth: many minutes (plugins/depth/tests/test_compact_training.py trains a small "
+        "network end to end through the same code)",
+    # docs/planners.md
+    "OMP_NUM_THREADS=1 python bench/bench_planners.py --route-only --route-repeats 40": BENCH_SCRIPT,
+    "python bench/bench_route_growth.py": BENCH_SCRIPT,
+    "python bench/bench_route_episode.py configs/default.yaml open-hall-columns 0": BENCH_SCRIPT,
+    "python bench/bench_route_episode.py configs/default.yaml open-hall-columns 0 "
+    '"vehicle.world.hall_size_m=[40,20]" "run.goal_m=[34,4,0.4]" run.max_time_s=240': BENCH_SCRIPT,
+    # docs/results.md
+    "python bench/plan_time_split.py configs/default.yaml t-intersection 0 run.max_time_s=20": BENCH_SCRIPT,
+    "python bench/plan_time_split.py configs/paper.yaml t-intersection 0 run.max_time_s=20": BENCH_SCRIPT,
+})
+# Every `mononav bench` suite line of docs/results.md: the record of how each table was made.
+NOT_RUN.update({command: SUITE_RUN for command in (
+    'mononav bench benchmarks/standard.yaml --out runs/bench-compact --workers 2 --variant "compact:depth={type: compact}"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-compact-off --workers 2 "
+    '--variant "compact-monitor-off:depth={type: compact};run.collision_monitor=off"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-compact-env --workers 2 "
+    '--variant "compact-envelope:depth={type: compact};run.collision_monitor.depth_near_knee_m=0;'
+    'run.collision_monitor.depth_near_factor=1.6"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-compact-declared --workers 2 "
+    '--variant "compact-declared:depth={type: compact}"',
+    "mononav bench benchmarks/standard-3.yaml --out runs/bench-s3-slowdown --workers 2 --variant default "
+    '--variant "default-slow-narrow:run.collision_monitor.slowdown_margin_m=0.05" '
+    '--variant "compact-slow-narrow:depth={type: compact};run.collision_monitor.slowdown_margin_m=0.05"',
+    "mononav bench benchmarks/dead-end.yaml --workers 0 --out runs/bench-monitor-dead-end-horizon "
+    "--variant horizon --variant horizon-monitor-off",
+    "mononav bench benchmarks/dead-end.yaml --workers 0 --out runs/bench-monitor-dead-end-primitives "
+    "--variant primitives --variant primitives-monitor-off",
+    "mononav bench benchmarks/dead-end.yaml --workers 0 --out runs/bench-monitor-dead-end-rrtstar "
+    "--variant rrtstar --variant rrtstar-monitor-off",
+    "mononav bench benchmarks/standard-3.yaml --workers 0 --out runs/bench-standard-3-monitor "
+    '--variant default --variant "monitor-off:run.collision_monitor=off"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-1220-cone --workers 2 "
+    '--variant "cone20:map.recent_obstacles_path_m=2.0;map.recent_obstacles_cone_deg=20;map.recent_obstacles_min_z_m=0.25"',
+    'mononav bench benchmarks/standard.yaml --out runs/bench-1220b --workers 2 --variant default '
+    '--variant "rrtstar:planner={type: rrtstar}"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-1220 --workers 2 --variant default "
+    '--variant "paper:planner={type: primitives, preset: paper-hardware};recoveries=[];map.recent_obstacles_path_m=0" '
+    '--variant "rrtstar:planner={type: rrtstar}"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-goalradius-paired --workers 2 "
+    '--variant "radius-off:planner.route_goal_radius_m=0" --variant default',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-carve2 --workers 2 --resume "
+    '--variant default --variant "carve:map.carve_contradicted=true"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-standard --workers 2 "
+    '--variant default --variant "paper:planner={type: primitives, preset: paper-hardware};recoveries=[]"',
+)})
+
 CONCRETE = {
     "mononav plugins [--json] [--check]":
         ["mononav plugins", "mononav plugins --json", "mononav plugins --check"],
@@ -103,6 +228,37 @@ CONCRETE = {
         ["mononav view {run} --rebuild"],
     "mononav view DATASET --output demo.rrd":
         ["mononav view {dataset} --output demo.rrd"],
+    # docs/multiview.md's accuracy measurement flies the whole episode (115 / 93 frames, 57-72 CPU s each):
+    # the same commands on their first 20 frames (README's `mononav run configs/sim-multiview.yaml`
+    # flies the whole episode with the same estimator)
+    "mononav eval-depth configs/sim-multiview.yaml":
+        ["mononav eval-depth configs/sim-multiview.yaml --frames 20"],
+    "mononav eval-depth configs/sim-multiview.yaml --set vehicle.world.texture=white-walls":
+        ["mononav eval-depth configs/sim-multiview.yaml --set vehicle.world.texture=white-walls --frames 20"],
+    # docs/perception.md's int8 measurement, its export cache in the scratch folder instead of /tmp/h8
+    "MONONAV_CACHE_DIR=/tmp/h8/cache mononav eval-depth configs/sim-compact.yaml --frames 25 --json "
+    "--set seed=0 --set depth.backend=openvino --set depth.precision=int8":
+        ["MONONAV_CACHE_DIR=runs/h8-cache mononav eval-depth configs/sim-compact.yaml --frames 25 --json "
+         "--set seed=0 --set depth.backend=openvino --set depth.precision=int8"],
+    # synopses of docs/benchmarks.md and docs/datasets.md: the concrete lines above where they are the same
+    # command (run once, shared), else the smallest suite
+    "mononav bench SUITE.yaml [--workers N] [--address ADDR] [--out DIR] [--resume] [--variant NAME[:KEY=VALUE;...]]... "
+    "[--keep-runs] [--no-progress] [--no-png]":
+        ["mononav bench benchmarks/smoke.yaml --workers 0 --out runs/bench-smoke --variant default --no-progress --no-png"],
+    "mononav reconstruct DATASET [--config FILE] [--set KEY=VALUE] [--output DIR] [--use-recorded-depth] "
+    "[--format auto|mononav|tum] [--lenient] [--stride N] [--max-frames N] [--no-derived]":
+        ["mononav reconstruct {run} --set 'depth={type: multiview}' --max-frames 8 --output runs/reconstructed"],
+    "mononav replay RUN_OR_DATASET [--config FILE] [--set KEY=VALUE] [--output DIR] [--use-recorded-depth] [--final-map] "
+    "[--map FILE] [--use-run-map] [--every N] [--fps F] [--no-video] [--no-draw] [dataset options as above]":
+        ["mononav replay {dataset} --max-frames 8 --output runs/replayed"],
+    "mononav export RUN [--format mcap] [--output FILE.mcap] [--overwrite]":
+        ["mononav export {run} --format mcap"],
+    "mononav export CONFIG --fly [--set KEY=VALUE] [--run-output DIR] [--output FILE.mcap] [--map-period-s S]":
+        ["mononav export configs/default.yaml --fly --set run.max_time_s=10 --set output.record_views=true "
+         "--run-output runs/flight1"],
+    "mononav calibrate IMAGES... --board chessboard --cols N --rows M --square-mm S [--model radtan|fisheye] "
+    "[--output intrinsics.json] [--check] [--target kinect|FILE.json]":
+        ["mononav calibrate {images} --board chessboard --cols 9 --rows 6 --square-mm 25 --output runs/intrinsics.json"],
 }
 
 # Documented sequences: a command that reads what an earlier documented command wrote. The earlier
@@ -121,7 +277,7 @@ EXPECT = {
 # Commands (after CONCRETE) that need the {run} fixture or fly, reconstruct or replay: slow.
 SLOW_PATTERN = re.compile(
     r"\{run\}|\{dataset\}|^(\S+=\S+ )*mononav (run|eval-depth|reconstruct|replay|record-training-data|train-depth"
-    r"|export \S+ --fly)\b")
+    r"|export \S+ --fly|bench (?!report))\b")
 
 
 # -- extraction ------------------------------------------------------------------------------------
@@ -148,25 +304,61 @@ def strip_comment(line: str) -> str:
 
 def fenced_blocks(path: Path):
     """(tag, [(line number, text)]) for every fenced block of a Markdown file."""
-    fence = None
+    for tag, body in blocks(path):
+        if tag != INDENTED:
+            yield tag, body
+
+
+def blocks(path: Path):
+    """(tag, [(line number, text)]) for every code block of a Markdown file: the fenced ones with
+    their language tag, and the indented ones (4 spaces after a blank line, outside a fence) as
+    ``INDENTED``, their lines with those 4 spaces removed."""
+    fence, body, indented, blank_before = None, [], [], True
     for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
         stripped = line.strip()
+        if fence is None and indented:
+            if line.startswith("    ") or not stripped:
+                indented.append((number, line[4:]))
+                continue
+            while indented and not indented[-1][1].strip():
+                indented.pop()
+            yield INDENTED, indented
+            indented = []
         if fence is None:
             m = re.match(r"^(```+|~~~+)\s*([\w+-]*)", stripped)
             if m:
                 fence, tag, body = m.group(1), m.group(2).lower(), []
+            elif line.startswith("    ") and stripped and blank_before:
+                indented = [(number, line[4:])]
         elif stripped.startswith(fence) and not stripped[len(fence):].strip():
             yield tag, body
             fence = None
         else:
             body.append((number, line))
+        blank_before = not stripped
+    if indented:
+        yield INDENTED, indented
+
+
+def is_shell_block(body) -> bool:
+    """An indented block is shell when its first line other than a ``#`` comment starts with a command."""
+    first = next((t.strip() for _, t in body if t.strip() and not t.strip().startswith("#")), "")
+    return bool(INDENTED_COMMAND.match(first))
 
 
 def commands_in(path: Path):
-    """(line number, command) for each shell command in ``path``'s shell blocks."""
-    for tag, body in fenced_blocks(path):
-        if tag not in SHELL_TAGS:
+    """(line number, command) for each shell command in ``path``: the lines of its shell-tagged
+    fences, and of its indented blocks whose first line starts with a command (``mononav``,
+    ``python``, ``pip``, ``ray``, a ``*.py`` script, after any ``VAR=value``). In an indented
+    block a line indented deeper than the one above it, which does not end in a backslash, wraps
+    that line (a synopsis such as ``mononav bench SUITE.yaml [--workers N]`` over two lines)."""
+    for tag, body in blocks(path):
+        if tag == INDENTED:
+            if not is_shell_block(body):
+                continue
+        elif tag not in SHELL_TAGS:
             continue
+        found: list[list] = []
         pending, start = "", None
         for number, line in body:
             text = line.strip()
@@ -179,6 +371,9 @@ def commands_in(path: Path):
                     continue
             if not pending and (not text or text.startswith("#")):
                 continue
+            if tag == INDENTED and not pending and found and line[:1].isspace():
+                found[-1][1] = strip_comment(found[-1][1] + " " + text)  # a wrapped synopsis line
+                continue
             start = start or number
             if text.endswith("\\"):
                 pending += text[:-1].rstrip() + " "
@@ -186,8 +381,9 @@ def commands_in(path: Path):
             command = strip_comment(pending + text)
             pending = ""
             if command:
-                yield start, command
+                found.append([start, command])
             start = None
+        yield from (tuple(item) for item in found)
 
 
 def documented_commands() -> dict[str, DocCommand]:
@@ -274,10 +470,15 @@ def dataset(s: Scratch) -> str:
     return str(path)
 
 
+# The documented command whose run folder stands for RUN / RUN_FOLDER / RUN_OR_DATASET ({run}): a
+# 12 s default-config flight that also saved its flight.rrd (docs/viewer.md), run once for both uses.
+RUN_SOURCE = "mononav run configs/default.yaml --set run.max_time_s=12 --viewer rerun:save"
+
+
 def a_run(s: Scratch) -> str:
-    """A finished default-config run folder (a short flight, made once per module)."""
+    """A finished default-config run folder (RUN_SOURCE's, made once per module)."""
     if "run" not in s.cache:
-        out = s.run("mononav run configs/default.yaml --set run.max_time_s=8")
+        out = run_line(RUN_SOURCE, s)
         folders = re.findall(r"^outputs: (\S+)$", out, flags=re.M)
         assert folders, out
         s.cache["run"] = str((s.root / folders[-1]).resolve())
@@ -298,13 +499,21 @@ def chessboard_images(s: Scratch) -> str:
     return s.cache["images"]
 
 
-def bench_episodes(s: Scratch):
-    """An episodes.jsonl for ``mononav bench report runs/bench`` (the rows tests/test_bench_report.py uses)."""
+def calib_images(s: Scratch):
+    """docs/mavlink.md's ``calib/*.png``: "your images", here the rendered boards of ``{images}``."""
+    chessboard_images(s)
+    (s.root / "calib").mkdir(exist_ok=True)
+    for image in (s.root / "runs" / "board").glob("*.png"):
+        shutil.copy(image, s.root / "calib" / image.name)
+
+
+def bench_episodes(s: Scratch, out: str = "runs/bench"):
+    """An episodes.jsonl for ``mononav bench report OUT`` (the rows tests/test_bench_report.py uses)."""
     import json
 
     from test_bench_report import synthetic_rows
 
-    folder = s.root / "runs" / "bench"
+    folder = s.root / out
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "episodes.jsonl").write_text("".join(json.dumps(row) + "\n" for row in synthetic_rows()))
 
@@ -317,10 +526,14 @@ def readme_example_output() -> list[str]:
     return m.group(1).splitlines()
 
 
+PROGRESS_LINE = re.compile(r"^t=\s*-?[\d.]+s frames=")
+
+
 def check_default_run(output: str):
     """The quick start's run reaches the goal, and prints what the README's example shows: the same
     keys on the results line, then the same kinds of lines."""
-    lines = [line for line in output.splitlines() if line.strip()]
+    # the progress line off a terminal (stderr, "t=  3.50s frames= ... [plan]") is not part of the example
+    lines = [line for line in output.splitlines() if line.strip() and not PROGRESS_LINE.match(line)]
     results = next((line for line in lines if line.startswith("outcome=")), None)
     assert results is not None, output
     assert results.startswith("outcome=goal_reached "), results
@@ -368,6 +581,8 @@ def hover_installed(s: Scratch) -> dict:
 # environment variables for the command.
 SETUP = {
     "mononav bench report runs/bench": bench_episodes,
+    "mononav bench report runs/bench-standard": lambda s: bench_episodes(s, "runs/bench-standard"),
+    "mononav calibrate calib/*.png --board chessboard --cols 9 --rows 6 --square-mm 25 --output intrinsics.json": calib_images,
     "mononav plugins --kind planners": hover_installed,
     "mononav run configs/default.yaml --set 'planner={type: creep, speed_m_s: 0.3}'": hover_installed,
 }
@@ -403,12 +618,14 @@ def test_every_table_key_is_a_documented_command():
 
 
 def test_no_command_hides_in_an_untagged_block():
-    """A fenced block without a language that shows ``mononav``/``python`` command lines must be tagged
-    ``bash`` so this test runs it (output listings and YAML are fine untagged)."""
+    """A fenced block without a language, or an indented block that does not start with a command,
+    that shows ``mononav``/``python`` command lines must be tagged ``bash`` (or start with its command)
+    so this test runs it. Output listings and YAML are fine untagged; a block tagged ``text`` says
+    "a record, not a command" (docs/results.md keeps one for a script that is gone)."""
     hidden = []
     for path in DOC_FILES:
-        for tag, body in fenced_blocks(path):
-            if tag:
+        for tag, body in blocks(path):
+            if tag and not (tag == INDENTED and not is_shell_block(body)):
                 continue
             for number, line in body:
                 if re.match(r"^ {0,3}(\S+=\S+ )*(mononav|python|pip) ", line):
@@ -424,6 +641,11 @@ def test_comment_stripping_and_continuations(tmp_path):
     doc.write_text("```bash\n# only a comment\nmononav a \\\n  --b   # c\n```\n```console\n$ mononav x\noutput\n```\n"
                    "```\nmononav hidden\n```\n")
     assert list(commands_in(doc)) == [(3, "mononav a --b"), (7, "mononav x")]
+    # indented blocks: a command block (a wrapped synopsis joined, a backslash continued), a YAML one skipped
+    doc.write_text("text\n\n    mononav s A [--b B]\n               [--c]\n    X=1 python t.py \\\n        --d   # e\n\n"
+                   "then\n\n    name: standard\n    mononav: not a command\n\n- a list\n    mononav in a list item\n")
+    assert list(commands_in(doc)) == [(3, "mononav s A [--b B] [--c]"), (5, "X=1 python t.py --d")]
+    assert [tag for tag, _ in blocks(doc)] == [INDENTED, INDENTED]
 
 
 @pytest.mark.parametrize("command", list(params()))
@@ -441,6 +663,14 @@ def run_documented(command: str, s: Scratch):
     if command in DEPENDS:
         run_documented(DEPENDS[command], s)
     for line in concrete(command):
+        run_line(line, s)
+    s.cache[key] = True
+
+
+def run_line(line: str, s: Scratch) -> str:
+    """Run one concrete line, once per module (two documented commands may share it): its output."""
+    key = ("line", line)
+    if key not in s.cache:
         status, text = EXPECT.get(line, (0, None))
         env = SETUP[line](s) if line in SETUP else None
         if "shared/datasets/" + SHARED_DATASET.name in line:
@@ -448,4 +678,5 @@ def run_documented(command: str, s: Scratch):
         output = s.run(fill(line, s), status, text, env)
         if line in CHECK:
             CHECK[line](output)
-    s.cache[key] = True
+        s.cache[key] = output
+    return s.cache[key]

@@ -16,11 +16,17 @@ import logging
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, TypeVar
 
 import numpy as np
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..camera import CameraModel, FisheyeCamera, PinholeCamera, RadTanCamera
+    from ..cli import CommandSet
+
+_T = TypeVar("_T", int, float)
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +36,7 @@ _SUBPIX_CRITERIA = (3, 100, 1e-4)  # cv2.TERM_CRITERIA_EPS | MAX_ITER, 100 itera
 
 @dataclass(frozen=True)
 class CalibrationResult:
-    camera: object  # CameraModel
+    camera: RadTanCamera | FisheyeCamera
     rms_px: float
     used: tuple[str, ...]  # images where the board was found
     rejected: tuple[str, ...]  # images without a detected board
@@ -94,7 +100,7 @@ def calibrate_images(
     if model == "radtan":
         rms, K, dist, _, _ = cv2.calibrateCamera(object_points, image_points, (width, height), None, None)
         d = np.ravel(dist)
-        camera = RadTanCamera(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], k1=d[0], k2=d[1], p1=d[2], p2=d[3], k3=d[4])
+        camera: RadTanCamera | FisheyeCamera = RadTanCamera(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], k1=d[0], k2=d[1], p1=d[2], p2=d[3], k3=d[4])
     else:
         flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-9)
@@ -109,7 +115,7 @@ def calibrate_images(
     return CalibrationResult(camera, float(rms), tuple(used), tuple(rejected))
 
 
-def new_camera_matrix(camera, alpha: float = 1.0):
+def new_camera_matrix(camera: RadTanCamera | FisheyeCamera, alpha: float = 1.0) -> tuple[np.ndarray, list[int]]:
     """The MonoNav file's NewCameraMatrix and ROI (cv2.getOptimalNewCameraMatrix, all pixels kept)."""
     import cv2
 
@@ -122,8 +128,8 @@ def new_camera_matrix(camera, alpha: float = 1.0):
 
 
 def check_against_target(
-    images: Sequence[np.ndarray], names: Sequence[str], camera, target, cols: int, rows: int, square_m: float
-) -> dict:
+    images: Sequence[np.ndarray], names: Sequence[str], camera: CameraModel, target: PinholeCamera, cols: int, rows: int, square_m: float
+) -> dict[str, Any]:
     """Retarget the images to ``target`` and calibrate them again (radtan): how close they come."""
     from ..retarget import Retargeter
 
@@ -161,7 +167,7 @@ def _expand(patterns: Sequence[str]) -> list[Path]:
     return files
 
 
-def _target_camera(name: str):
+def _target_camera(name: str) -> PinholeCamera:
     from ..camera import camera_from_spec, camera_names, load_intrinsics_json
 
     path = Path(name)
@@ -176,8 +182,8 @@ def _target_camera(name: str):
         raise InputError(f"{exc} or an intrinsics .json file (named: {', '.join(camera_names())})") from None
 
 
-def _positive(kind):
-    def parse(text):
+def _positive(kind: type[_T]) -> Callable[[str], _T]:
+    def parse(text: str) -> _T:
         try:
             value = kind(text)
         except ValueError:
@@ -189,7 +195,7 @@ def _positive(kind):
     return parse
 
 
-def run_calibrate(args) -> int:
+def run_calibrate(args: argparse.Namespace) -> int:
     from ..camera import save_intrinsics_json
     from ..datasets.recording import read_rgb
 
@@ -208,7 +214,7 @@ def run_calibrate(args) -> int:
     K_new, roi = new_camera_matrix(cam)
     output = Path(args.output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    extra = {"NewCameraMatrix": K_new.tolist(), "ROI": roi, "Images": len(result.used)}
+    extra: dict[str, Any] = {"NewCameraMatrix": K_new.tolist(), "ROI": roi, "Images": len(result.used)}
     report = None
     if args.check:
         report = check_against_target(images, names, cam, _target_camera(args.target), args.cols, args.rows, square_m)
@@ -231,7 +237,7 @@ def run_calibrate(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     p = subparsers.add_parser(
         "calibrate",
         help="calibrate a camera from chessboard images and write intrinsics.json",

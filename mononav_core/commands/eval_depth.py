@@ -10,9 +10,11 @@ MonoNav paper's Table 1 figures for ZoeDepth on the MAV camera. Pixels a view di
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
@@ -20,6 +22,11 @@ from ..depth_metrics import PAPER_ZOEDEPTH_MAV, DepthMetricsAccumulator, compute
 from ..errors import ConfigError, InputError
 from ..hooks import hookimpl
 from ..interfaces import GROUND_TRUTH
+
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+    from ..loop import Run
+    from ..pipeline import FrameRecord
 
 
 # ZoeDepth's NYU evaluation ignores ground truth beyond 10 m (max_depth_eval in its config), the
@@ -32,7 +39,7 @@ NEAR_M = 2.0
 class DepthEvaluation:
     """Hook plugin: metrics of each view's estimate against its ground truth."""
 
-    def __init__(self, max_frames: int | None = None, min_depth_m: float = 1e-3, max_depth_m: float = math.inf):
+    def __init__(self, max_frames: int | None = None, min_depth_m: float = 1e-3, max_depth_m: float = math.inf) -> None:
         self.max_frames = max_frames
         self.min_depth_m = min_depth_m
         self.max_depth_m = max_depth_m
@@ -44,7 +51,7 @@ class DepthEvaluation:
         self.views_without_ground_truth = 0
 
     @hookimpl
-    def mononav_frame_processed(self, run, record):
+    def mononav_frame_processed(self, run: Run, record: FrameRecord) -> None:
         retargeter = run.pipeline.retargeter
         for view, depth in zip(record.views, record.depths):
             gt = view.ground_truth_depth_m
@@ -66,7 +73,7 @@ class DepthEvaluation:
         if self.max_frames is not None and self.frames >= self.max_frames:
             run.request_stop(f"evaluated {self.frames} frames")
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {
             "frames": self.frames,
             "views_evaluated": len(self.overall),
@@ -80,7 +87,7 @@ class DepthEvaluation:
         }
 
 
-def _json_safe(value):
+def _json_safe(value: Any) -> Any:
     """NaN is not JSON: write null."""
     if isinstance(value, dict):
         return {k: _json_safe(v) for k, v in value.items()}
@@ -91,11 +98,11 @@ def _json_safe(value):
     return value
 
 
-def _fmt(value) -> str:
+def _fmt(value: Optional[float]) -> str:
     return "nan" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3f}"
 
 
-def _cmd(args) -> int:
+def _cmd(args: argparse.Namespace) -> int:
     from ..cli import plugin_registry
     from ..config import load_config
     from ..runner import execute_run
@@ -146,7 +153,7 @@ def _cmd(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     from ..cli import add_config_arguments
 
     p = subparsers.add_parser(

@@ -25,16 +25,23 @@ a growing ``/map``. The run folder is never changed by an export (``--output`` d
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
+import os
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 
 import numpy as np
 
 from ..errors import InputError
 from ..hooks import hookimpl
+
+if TYPE_CHECKING:
+    from ..types import Plan, Stop, VehicleState
+    from ..cli import CommandSet
+    from ..loop import Run
 
 __all__ = ["export_run_mcap", "PlanRecorder", "add_command"]
 
@@ -46,7 +53,7 @@ def _is_run_folder(folder: Path) -> bool:
         (folder / "steps.csv").is_file() or (folder / "recording").is_dir())
 
 
-def _read_steps(path: Path) -> list[dict]:
+def _read_steps(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     try:
@@ -57,7 +64,7 @@ def _read_steps(path: Path) -> list[dict]:
     out = []
     for n, row in enumerate(rows, start=2):
         try:
-            step = {"time_s": float(row["time_s"]),
+            step: dict[str, Any] = {"time_s": float(row["time_s"]),
                     "pose": tuple(float(row[k]) for k in ("x_m", "y_m", "z_m", "yaw_rad"))}
             true = [row.get(k, "") for k in ("true_x_m", "true_y_m", "true_z_m", "true_yaw_rad")]
             step["true"] = tuple(float(v) for v in true) if all(true) else None
@@ -70,7 +77,7 @@ def _read_steps(path: Path) -> list[dict]:
     return out
 
 
-def _view_transform(config: dict) -> np.ndarray:
+def _view_transform(config: dict[str, Any]) -> np.ndarray:
     """T_camera_view of the recorded view (the first of ``retarget.views_yaw_deg``)."""
     from ..geometry import make_transform
     from ..retarget import view_rotation
@@ -83,14 +90,14 @@ def _view_transform(config: dict) -> np.ndarray:
 class PlanRecorder:
     """In-process hook plugin (``--fly``): each plan's path and a map snapshot every ``map_period_s``."""
 
-    def __init__(self, map_period_s: float = 2.0):
+    def __init__(self, map_period_s: float = 2.0) -> None:
         self.map_period_s = map_period_s
         self.plans: list[tuple[float, np.ndarray]] = []
         self.maps: list[tuple[float, np.ndarray]] = []
         self._last_map_s = -np.inf
 
     @hookimpl
-    def mononav_plan_computed(self, run, state, result):
+    def mononav_plan_computed(self, run: Run, state: VehicleState, result: Plan | Stop) -> None:
         path = getattr(result, "path_world_m", None)
         if path is not None and len(path):
             self.plans.append((float(state.time_s), np.array(path, dtype=float).reshape(-1, 3)))
@@ -99,7 +106,9 @@ class PlanRecorder:
             self.maps.append((float(state.time_s), np.asarray(run.components.map.occupied_points(), dtype=np.float32).copy()))
 
 
-def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
+def export_run_mcap(run_dir: str | os.PathLike[str], output: str | os.PathLike[str],
+                    plans: Sequence[tuple[float, np.ndarray]] = (),
+                    maps: Sequence[tuple[float, np.ndarray]] = ()) -> dict[str, Any]:
     """Write ``run_dir`` as MCAP to ``output`` (atomically); returns message counts per topic."""
     from ..atomic import atomic_path
     from ..config import load_yaml
@@ -112,7 +121,7 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
         raise InputError(f"{run_dir}: not a run folder (expected config.yaml with steps.csv or recording/, "
                          "as `mononav run` writes)")
     config = load_yaml(run_dir / "config.yaml")
-    summary = {}
+    summary: dict[str, Any] = {}
     if (run_dir / "summary.json").is_file():
         try:
             summary = json.loads((run_dir / "summary.json").read_text())
@@ -123,9 +132,9 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
     if (run_dir / "recording" / "crazyflie-rgb-images").is_dir():
         recording = read_mononav(run_dir / "recording", lenient=True)  # a run cut short may lack its last files
 
-    events: list[tuple[float, int, object]] = []  # (time, order, write) sorted before writing
+    events: list[tuple[float, int, Callable[..., Any]]] = []  # (time, order, write) sorted before writing
 
-    def at(time_s: float, write) -> None:
+    def at(time_s: float, write: Callable[..., Any]) -> None:
         events.append((float(time_s), len(events), write))
 
     times = [s["time_s"] for s in steps] + ([f.timestamp_s for f in recording] if recording is not None else [])
@@ -133,14 +142,14 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
     t_end = max(times) if times else 0.0
     goal = summary.get("goal_world_m")
     if goal is not None:
-        at(t0, lambda w: w.pose_in_frame("/goal", t0, pose_2d(*goal, 0.0)))
+        at(t0, lambda w: w.pose_in_frame("/goal", t0, pose_2d(*goal, 0.0)))  # type: ignore[call-arg]  # mypy cannot count a starred list (x, y, z)
     if recording is not None:
         camera, view_camera = recording.camera, recording.depth_camera
         T_camera_view = _view_transform(config)
         if view_camera is not None:
             at(t0, lambda w: w.transform("/tf", t0, "camera", "view", T_camera_view))
         for f in recording:
-            def frame(w, f=f):
+            def frame(w: Any, f: Any = f) -> None:
                 t = f.timestamp_s
                 w.transform("/tf", t, WORLD_FRAME, "camera", f.T_world_camera)
                 w.compressed_image("/camera/image", t, "camera", Path(f.image_path).read_bytes(), "jpeg")
@@ -158,7 +167,8 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
         if s["true"] is not None:
             true_path.append(pose_2d(*s["true"]))
 
-        def step(w, s=s, T=T, T_true=true_path[-1] if s["true"] is not None else None):
+        def step(w: Any, s: dict[str, Any] = s, T: np.ndarray = T,
+                 T_true: Optional[np.ndarray] = true_path[-1] if s["true"] is not None else None) -> None:
             w.transform("/tf", s["time_s"], WORLD_FRAME, "body", T)
             w.pose_in_frame("/pose/estimated", s["time_s"], T)
             if T_true is not None:
@@ -170,7 +180,7 @@ def export_run_mcap(run_dir, output, plans=(), maps=()) -> dict:
             at(s["time_s"], lambda w, t=s["time_s"], a=list(flown), b=list(true_path): (
                 w.path("/path/flown", t, a), b and w.path("/path/true", t, b)))
     for t, path in plans:
-        poses = [pose_2d(*p, 0.0) for p in path]
+        poses = [pose_2d(*p, 0.0) for p in path]  # type: ignore[call-arg]  # mypy cannot count a starred row (x, y, z)
         at(t, lambda w, t=t, poses=poses: w.path("/plan/path", t, poses))
     for t, points in maps:
         at(t, lambda w, t=t, points=points: w.point_cloud("/map", t, points))
@@ -210,14 +220,14 @@ def _output_for(run_dir: Path, given: Optional[Path], overwrite: bool) -> Path:
     return output
 
 
-def _print(report: dict) -> None:
+def _print(report: dict[str, Any]) -> None:
     counts = report["messages"]
     print(f"frames={report['frames']} steps={report['steps']} messages={sum(counts.values())} "
           f"topics={','.join(counts)}")
     print(f"outputs: {report['output']}")
 
 
-def _cmd_export(args) -> int:
+def _cmd_export(args: argparse.Namespace) -> int:
     if args.format != "mcap":  # argparse's choices already refuse others; kept for callers of _cmd_export
         raise InputError(f"--format: expected mcap, got {args.format!r}")
     source = Path(args.source)
@@ -229,7 +239,7 @@ def _cmd_export(args) -> int:
     return _fly_and_export(args, source)
 
 
-def _fly_and_export(args, config_path: Path) -> int:
+def _fly_and_export(args: argparse.Namespace, config_path: Path) -> int:
     from ..cli import plugin_registry
     from ..config import load_config
     from ..progress import ProgressLines, progress_mode
@@ -265,7 +275,7 @@ def _fly_and_export(args, config_path: Path) -> int:
     return status
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     p = subparsers.add_parser(
         "export",
         help="write a run folder as MCAP (Foxglove schemas) with frames, depth, poses, map and paths",

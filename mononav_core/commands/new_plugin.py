@@ -8,13 +8,19 @@ its entry point exactly as the first-party plugins do; every component kind has 
 
 from __future__ import annotations
 
+import argparse
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING, Optional
 from string import Template
 
 from .. import __version__
 from ..errors import InputError
 from ..plugins import group_of, HOOK_GROUP
+
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+    from ..plugins import PluginRegistry
 
 __all__ = ["write_plugin", "add_command"]
 
@@ -23,7 +29,7 @@ NAME_MAX = 40  # the package, the distribution and the entry point all carry the
 RESERVED = frozenset({"core", "testing", "plugin", "plugins"})  # mononav_core and friends, whether installed or not
 
 
-def check_name(kind: str, name: str, registry=None) -> None:
+def check_name(kind: str, name: str, registry: Optional[PluginRegistry] = None) -> None:
     """One line when ``name`` cannot be a plugin's name: not lowercase words joined by '-',
     too long, or its package ``mononav_NAME`` / distribution ``mononav-NAME`` / entry point
     would shadow what is installed (``core``, ``depth``, ``maps``...: a package of that name
@@ -62,7 +68,7 @@ def check_name(kind: str, name: str, registry=None) -> None:
                              f"(distribution {info.distribution}); choose another name")
 
 
-def write_plugin(kind: str, name: str, folder: Path, registry=None) -> Path:
+def write_plugin(kind: str, name: str, folder: Path, registry: Optional[PluginRegistry] = None) -> Path:
     """Write the distribution into ``folder`` (which must not exist yet); returns it.
     ``registry``: installed plugins, whose names are refused (:func:`check_name`)."""
     from ..plugin_templates import COMMON, TEMPLATES
@@ -93,7 +99,7 @@ def write_plugin(kind: str, name: str, folder: Path, registry=None) -> Path:
     return folder
 
 
-def _run(args) -> int:
+def _run(args: argparse.Namespace) -> int:
     folder = Path(args.output) if args.output else Path(f"mononav-{args.name}")
     from ..cli import plugin_registry
 
@@ -102,7 +108,7 @@ def _run(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     from ..plugin_templates import TEMPLATES
 
     kinds = ", ".join(sorted(TEMPLATES))

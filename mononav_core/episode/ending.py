@@ -14,14 +14,21 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
 from ..errors import MonoNavError, PluginFailure
 from ..outcomes import Outcome
 from ..signals import NO_GUARD, EndingEscalated, RunInterrupted
 from ..summary import Landing
-from ..types import Setpoint, StopCode
+from ..types import Setpoint, StopCode, VehicleState
 from .records import EpisodeEnd
+
+if TYPE_CHECKING:
+    from ..config import RunSettings
+    from ..interfaces import Vehicle
+    from ..signals import SignalGuard, _NoGuard
+
+    Guard = SignalGuard | _NoGuard
 
 __all__ = ["Ended", "ending_for", "after_landing", "end_flight", "CallLog", "bounded_call", "land", "MOTORS_OFF"]
 
@@ -36,7 +43,7 @@ class Ended:
     reason: str
     error: Optional[str] = None
     code: Optional[StopCode] = None
-    failure: Optional[dict] = None
+    failure: Optional[dict[str, Any]] = None
     collision_point: Any = None
 
 
@@ -71,26 +78,26 @@ def ending_for(exc: BaseException, guarded: bool = False) -> Ended:
 class CallLog:
     """Every vehicle call of the ending: ``[{call, ok, wall_s, error?}]`` (summary ``ending.calls``)."""
 
-    calls: list = field(default_factory=list)
+    calls: list[Any] = field(default_factory=list)
     motors_off: Optional[bool] = None  # None: not needed or the vehicle has none; else whether it returned
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {"calls": list(self.calls), "motors_off": self.motors_off}
 
     def failures(self) -> list[str]:
         return [f"{c['call']}: {c['error']}" for c in self.calls if not c["ok"]]
 
 
-def bounded_call(log: CallLog, name: str, fn: Callable[[], Any], timeout_s: float, guard=NO_GUARD,
+def bounded_call(log: CallLog, name: str, fn: Callable[[], Any], timeout_s: float, guard: Guard = NO_GUARD,
                  record_ok: bool = True) -> tuple[bool, Any]:
     """Run ``fn`` on a helper thread and wait at most ``timeout_s``: (returned in time without
     raising, its value). Every outcome is appended to ``log`` and nothing is raised: a deferred
     signal past its grace period (``guard``) abandons the wait, and a KeyboardInterrupt without a
     signal guard is ignored while the wait goes on (the landing first). ``record_ok`` False: log
     the call only when it fails (the clock and ground-truth reads)."""
-    box: dict = {}
+    box: dict[str, Any] = {}
 
-    def target():
+    def target() -> None:
         try:
             box["value"] = fn()
         except BaseException as exc:  # noqa: BLE001 - recorded: the ending goes on
@@ -113,14 +120,14 @@ def bounded_call(log: CallLog, name: str, fn: Callable[[], Any], timeout_s: floa
         except KeyboardInterrupt:
             continue
     wall = round(time.monotonic() - t0, 3)
-    entry: dict = {"call": name, "ok": False, "wall_s": wall}
+    entry: dict[str, Any] = {"call": name, "ok": False, "wall_s": wall}
     if abandoned is not None:
         entry["error"] = abandoned
     elif thread.is_alive():
         entry["error"] = f"did not return within {timeout_s:g} s"
     elif "error" in box:
-        exc = box["error"]
-        entry["error"] = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        error = box["error"]
+        entry["error"] = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
     else:
         entry["ok"] = True
     if record_ok or not entry["ok"]:
@@ -128,7 +135,8 @@ def bounded_call(log: CallLog, name: str, fn: Callable[[], Any], timeout_s: floa
     return entry["ok"], box.get("value")
 
 
-def land(vehicle, settings, hover: bool, log: CallLog, record: Callable[[str, float], None], guard=NO_GUARD) -> Landing:
+def land(vehicle: Vehicle[Any], settings: RunSettings, hover: bool, log: CallLog, record: Callable[[str, float], None],
+         guard: Guard = NO_GUARD) -> Landing:
     """Hover (unless ``hover`` is False: after a collision), then land; each bounded and recorded
     (``record(phase, seconds)`` writes the hover / land step). ``land`` is tried whatever the hover
     did; when it fails, ``motors_off`` where the vehicle has it."""
@@ -161,7 +169,8 @@ def after_landing(ended: Ended, landing: Landing, started: bool, vehicle_name: s
                  {"kind": "vehicle", "name": vehicle_name, "frame": None, "stage": "landing"}, ended.collision_point)
 
 
-def end_flight(vehicle, settings, outcome: Outcome, hover_height_m: float, log: CallLog, guard, record_step) -> tuple:
+def end_flight(vehicle: Vehicle[Any], settings: RunSettings, outcome: Outcome, hover_height_m: float, log: CallLog,
+               guard: Guard, record_step: Callable[[str, Setpoint, float, Optional[VehicleState]], None]) -> tuple[Any, ...]:
     """(landing, the vehicle clock at the end or None, the true state or None): read the clock and
     the truth, then :func:`land` (no hover after a collision). ``record_step(phase, setpoint,
     time_s, true_state)`` records the hover (a hold at ``hover_height_m``) and the land (their own

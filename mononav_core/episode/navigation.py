@@ -8,7 +8,7 @@ its own cycle (:class:`mononav_core.playback.PlaybackNavigation`) over the same 
 from __future__ import annotations
 
 from collections import deque
-from typing import TYPE_CHECKING, Optional
+from typing import Any, Optional, Protocol, TYPE_CHECKING
 
 
 from ..collision_monitor import MonitorDecision
@@ -19,23 +19,30 @@ from .records import EpisodeEnd, MonitorStop
 if TYPE_CHECKING:
     from ..loop import Run
 
-__all__ = ["LiveNavigation", "HOLD_STEP_S"]
+__all__ = ["Navigation", "LiveNavigation", "HOLD_STEP_S"]
 
 HOLD_STEP_S = 0.1  # how long one hold setpoint lasts while the vehicle is not autonomous
+
+
+class Navigation(Protocol):
+    """What a run's step cycle offers (:class:`LiveNavigation`, ``playback.PlaybackNavigation``)."""
+
+    def navigate(self, run: "Run") -> None: ...
 
 
 class LiveNavigation:
     """The loop of a live (or simulated) episode; ends by raising EpisodeEnd (or a failure)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._monitor_stop: Optional[Stop] = None  # a monitor stop waiting for the recoveries
 
     def navigate(self, run: "Run") -> None:
         settings, vehicle = run.config.run, run.components.vehicle
-        pending: deque = deque()
+        pending: deque[Any] = deque()
         phase = "flight"
         warm_left = settings.warm_start_plans
         plan_started_s = run.start_time_s
+        assert plan_started_s is not None  # Run.execute sets it before navigating
         while True:
             state = run.observe()
             now = vehicle.clock_s()
@@ -64,7 +71,7 @@ class LiveNavigation:
                 phase = "flight"
 
     @staticmethod
-    def _replan(run: "Run", state: VehicleState, phase: str, warm_left: int):
+    def _replan(run: "Run", state: VehicleState, phase: str, warm_left: int) -> tuple[deque[Setpoint], str, int]:
         """(setpoints to fly, their phase, warm-start plans left) from the planner or, after its Stop, a recovery."""
         limit = run.config.run.max_replans
         if phase == "flight":

@@ -10,12 +10,15 @@ import shlex
 import subprocess
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
+
+if TYPE_CHECKING:
+    from ..config import RunConfig
 
 __all__ = ["provenance", "config_hash", "git_commit"]
 
 
-def config_hash(config) -> str:
+def config_hash(config: RunConfig) -> str:
     """sha256 of the resolved config as the run folder's config.yaml holds it."""
     return "sha256:" + hashlib.sha256(config.to_yaml().encode("utf-8")).hexdigest()
 
@@ -38,7 +41,7 @@ def git_commit() -> Optional[str]:
     return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
 
 
-def provenance(config, argv: Optional[list] = None) -> dict:
+def provenance(config: RunConfig, argv: Optional[list[str]] = None) -> dict[str, Any]:
     from .. import __version__
 
     argv = sys.argv if argv is None else argv

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
+
 from ..collision_monitor import MonitorDecision
 from ..outcomes import Outcome
 from ..types import Setpoint, StepEvents, StopCode, VehicleState
@@ -32,7 +34,8 @@ class StepRecord:
 class EpisodeEnd(Exception):
     """Raised inside the step cycle to end the episode with an outcome (not an error)."""
 
-    def __init__(self, outcome: Outcome, reason: str, code: Optional[StopCode] = None, collision_point=None):
+    def __init__(self, outcome: Outcome, reason: str, code: Optional[StopCode] = None,
+                 collision_point: Optional[np.ndarray] = None) -> None:
         super().__init__(reason)
         self.outcome, self.reason, self.code, self.collision_point = outcome, reason, code, collision_point
 
@@ -40,6 +43,6 @@ class EpisodeEnd(Exception):
 class MonitorStop(Exception):
     """The collision monitor stopped a setpoint: the loop hovers, then replans or asks the recoveries."""
 
-    def __init__(self, decision: MonitorDecision):
+    def __init__(self, decision: MonitorDecision) -> None:
         super().__init__(decision.reason)
         self.decision = decision

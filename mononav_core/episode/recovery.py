@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 
 import numpy as np
 
@@ -25,6 +25,11 @@ from ..types import Plan, Stop, StopCode, VehicleState
 from .records import EpisodeEnd
 from .timer import StageTimer
 
+if TYPE_CHECKING:
+    from ..assembly import Components
+    from ..config import RunSettings
+    from ..interfaces import Recovery
+
 __all__ = ["BlockedSpell", "RecoveryPolicy", "densified", "path_keeps_clearance", "recovery_problems"]
 
 log = logging.getLogger(__name__)  # the run's story at --log-level info (mononav_core/episode/story.py)
@@ -33,7 +38,8 @@ log = logging.getLogger(__name__)  # the run's story at --log-level info (monona
 _PROVIDERS = ("vehicle", "map", "planner", "depth")
 
 
-def recovery_problems(recoveries, components: dict, names: Optional[dict] = None) -> list[str]:
+def recovery_problems(recoveries: Sequence[tuple[str, str, Any]], components: dict[str, Any],
+                      names: Optional[dict[str, str]] = None) -> list[str]:
     """Reasons why configured recoveries cannot run with the selected components: each
     recovery's ``requires`` must be provided by the vehicle, the map, the planner or the depth
     estimator (their ``provides``; classes or built instances). ``recoveries``: (label, name,
@@ -67,7 +73,7 @@ def densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def path_keeps_clearance(components, plan, floor_m: Optional[float] = None) -> bool:
+def path_keeps_clearance(components: Components, plan: Plan | Stop, floor_m: Optional[float] = None) -> bool:
     """Whether every point of ``plan.path_world_m`` keeps ``floor_m`` (default: the planner's
     required clearance) from the map's occupied cells (a Stop, or a plan without a path: True)."""
     if not isinstance(plan, Plan):
@@ -88,34 +94,34 @@ class BlockedSpell:
 
     origin_world_m: np.ndarray
     goal_distance_m: Optional[float] = None  # distance to the goal where the spell began
-    attempts: dict = field(default_factory=dict)
-    tried: list = field(default_factory=list)
+    attempts: dict[str, Any] = field(default_factory=dict)
+    tried: list[Any] = field(default_factory=list)
     monitor_replanned: bool = False  # a collision-monitor stop of this spell already got a fresh plan
 
 
 class RecoveryPolicy:
     """Blocked spells and the recoveries flown in them (``counts``, ``log`` go to the summary)."""
 
-    def __init__(self, settings, components, timer: StageTimer, clock: Callable[[], float],
-                 announce: Callable[[VehicleState, Plan], None]):
+    def __init__(self, settings: RunSettings, components: Components, timer: StageTimer, clock: Callable[[], float],
+                 announce: Callable[[VehicleState, Plan], None]) -> None:
         self.settings, self.components, self.timer = settings, components, timer
         self.clock, self.announce = clock, announce
         self.spell: Optional[BlockedSpell] = None
         self.counts: dict[str, int] = {}
-        self.log: list[dict] = []
+        self.log: list[dict[str, Any]] = []
 
     @property
     def last_tried(self) -> str:
         """The recovery flown last in this spell ("?" when none)."""
         return self.spell.tried[-1] if self.spell is not None and self.spell.tried else "?"
 
-    def begin_spell(self, state: VehicleState, goal_world_m) -> BlockedSpell:
+    def begin_spell(self, state: VehicleState, goal_world_m: Optional[np.ndarray]) -> BlockedSpell:
         if self.spell is None:
             goal_distance = None if goal_world_m is None else float(np.linalg.norm(state.position_m - goal_world_m))
             self.spell = BlockedSpell(np.array(state.position_m, dtype=float), goal_distance)
         return self.spell
 
-    def end_spell_if_moved(self, state: VehicleState, goal_world_m) -> None:
+    def end_spell_if_moved(self, state: VehicleState, goal_world_m: Optional[np.ndarray]) -> None:
         """A blocked spell ends once planner plans have made progress: with a goal, the vehicle is
         ``recovery_reset_distance_m`` closer to it than where the spell began (wandering toward
         frontiers and back, as in a dead end, does not reset the recoveries' attempts); without
@@ -134,7 +140,7 @@ class RecoveryPolicy:
                          ", ".join(f"{n} x{spell.tried.count(n)}" for n in dict.fromkeys(spell.tried)))
             self.spell = None
 
-    def recover(self, stop: Stop, state: VehicleState, goal_world_m, flown_path_world_m: np.ndarray) -> Plan:
+    def recover(self, stop: Stop, state: VehicleState, goal_world_m: Optional[np.ndarray], flown_path_world_m: np.ndarray) -> Plan:
         """A recovery's plan after ``stop``, or :class:`EpisodeEnd` (none configured, none helps,
         or the run's limit of recoveries reached)."""
         who = "monitor stop" if stop.code is StopCode.COLLISION_MONITOR else "planner stop"
@@ -154,7 +160,8 @@ class RecoveryPolicy:
         raise EpisodeEnd(Outcome.STOPPED, f"{who}: {stop.reason}; recoveries tried: {tried}{capped}",
                          StopCode.RECOVERIES_EXHAUSTED)
 
-    def _attempt(self, name, recovery, stop, state, goal_world_m, flown, spell) -> Optional[Plan]:
+    def _attempt(self, name: str, recovery: Recovery[Any], stop: Stop, state: VehicleState,
+                 goal_world_m: Optional[np.ndarray], flown: np.ndarray, spell: BlockedSpell) -> Optional[Plan]:
         """One recovery's answer, held to the path rule; None when it does not apply or is refused."""
         components = self.components
         request = RecoveryRequest(

@@ -10,17 +10,25 @@ failure, or a hook abandoned after a deferred signal's grace period, goes to ``h
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Optional
+
 from ..errors import PluginFailure, plugin_call
 from ..signals import EndingEscalated
 from ..summary import RunSummary
+
+if TYPE_CHECKING:
+    from pluggy import HookImpl
+
+    from ..loop import Run
 
 __all__ = ["call_run_end_hooks"]
 
 _FIELDS = RunSummary.field_names()
 
 
-def call_run_end_hooks(run) -> None:
-    impls = run.hook.mononav_run_end.get_hookimpls()
+def call_run_end_hooks(run: Run) -> None:
+    assert run.result is not None  # the loop builds the summary before the run-end hooks
+    impls: list[Optional[HookImpl]] = list(run.hook.mononav_run_end.get_hookimpls())
     if any(getattr(i, "hookwrapper", False) or getattr(i, "wrapper", False) for i in impls):
         impls = [None]  # hook wrappers: one call through pluggy
     for impl in reversed(impls):
@@ -42,7 +50,7 @@ def call_run_end_hooks(run) -> None:
     run.summary = run.result.to_dict()
 
 
-def _absorb_extras(result: RunSummary, plugin: str, mapping: dict) -> None:
+def _absorb_extras(result: RunSummary, plugin: str, mapping: dict[str, Any]) -> None:
     extras = mapping.get("extras")
     if isinstance(extras, dict):
         for key, value in extras.items():

@@ -11,8 +11,11 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Optional
 
+import numpy as np
+
 from ..collision_monitor import STOP, CollisionMonitor, MonitorDecision
 from ..guards import SetpointRejected, validate_setpoint
+from ..interfaces import Vehicle
 from ..outcomes import Outcome
 from ..types import Setpoint, StopCode, VehicleState
 from .records import EpisodeEnd, MonitorStop
@@ -21,7 +24,7 @@ from .timer import StageTimer
 __all__ = ["validated", "monitored"]
 
 
-def validated(setpoint: Setpoint, vehicle, mode: str, who: str, name: str) -> tuple[Setpoint, bool]:
+def validated(setpoint: Setpoint, vehicle: Vehicle[Any], mode: str, who: str, name: str) -> tuple[Setpoint, bool]:
     """(the setpoint to fly, whether it was clamped); an unflyable one ends the episode as an
     error naming ``who`` ("planner" / "recovery") plugin ``name``."""
     try:
@@ -32,8 +35,8 @@ def validated(setpoint: Setpoint, vehicle, mode: str, who: str, name: str) -> tu
                          StopCode.INVALID_SETPOINT) from None
 
 
-def monitored(monitor: CollisionMonitor, setpoint: Setpoint, state: VehicleState, vehicle,
-              clearance: Callable[..., Any], timer: StageTimer, goal_world_m=None, who: str = "planner") -> Optional[MonitorDecision]:
+def monitored(monitor: CollisionMonitor, setpoint: Setpoint, state: VehicleState, vehicle: Vehicle[Any],
+              clearance: Callable[..., Any], timer: StageTimer, goal_world_m: Optional[np.ndarray] = None, who: str = "planner") -> Optional[MonitorDecision]:
     """The collision monitor's decision for ``setpoint`` (None: fly it as it is); raises
     :class:`MonitorStop` when it stops it. ``goal_world_m`` and ``who`` ("planner" / "recovery")
     feed the monitor's crawl watch."""

@@ -13,19 +13,25 @@ prints none of these lines.
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
-from ..types import Plan, Stop
+from ..types import Plan, Stop, VehicleState
+
+if TYPE_CHECKING:
+    from ..loop import Run
+    from ..monitor_settings import MonitorDecision
+    from ..summary import RunSummary
 
 __all__ = ["RunStory", "describe_choice", "tell_files"]
 
 log = logging.getLogger(__name__)
 
 
-def _code(stop) -> str:
+def _code(stop: object) -> str:
     code = getattr(stop, "code", None)
     return getattr(code, "value", str(code)) if code is not None else "unknown"
 
@@ -60,11 +66,11 @@ class RunStory:
         self._dropped = 0  # readings dropped outside the estimator's range, so far
 
     @staticmethod
-    def _t(run, time_s: Optional[float]) -> str:
+    def _t(run: Run, time_s: Optional[float]) -> str:
         """The vehicle clock, as in steps.csv and the summary's recovery_log."""
         return f"t={time_s:.2f} s" if time_s is not None else "t=?"
 
-    def plan(self, run, state, result) -> None:
+    def plan(self, run: Run, state: VehicleState, result: Plan | Stop) -> None:
         t = self._t(run, getattr(state, "time_s", None))
         if isinstance(result, Stop):
             log.info("%s planner stop [%s]: %s", t, _code(result), result.reason)
@@ -88,7 +94,7 @@ class RunStory:
         """A recovery flew: the next planner plan is told whatever it chooses."""
         self._choice, self._held = None, 0
 
-    def monitored(self, run, time_s: float, decision) -> None:
+    def monitored(self, run: Run, time_s: float, decision: Optional[MonitorDecision]) -> None:
         """One setpoint the collision monitor checked: ``decision`` None (flown as commanded) or a slowdown."""
         if decision is None:
             if self._slowed:
@@ -104,17 +110,17 @@ class RunStory:
             log.debug("%s", line)
         self._slowed += 1
 
-    def monitor_stop(self, run, time_s: float, decision, then: str) -> None:
+    def monitor_stop(self, run: Run, time_s: float, decision: MonitorDecision, then: str) -> None:
         self._slowed = 0
         self._choice, self._held = None, 0
         reason = str(decision.reason).removeprefix("collision monitor: ")
         log.info("%s collision monitor stop (limited by %s): %s; hovering, then %s", self._t(run, time_s),
                  decision.source or "?", reason, then)
 
-    def watchdog(self, run, time_s: Optional[float], what: str, problem: str) -> None:
+    def watchdog(self, run: Run, time_s: Optional[float], what: str, problem: str) -> None:
         log.info("%s watchdog %s: %s; ending the flight", self._t(run, time_s), what, problem)
 
-    def depth_dropped(self, run, time_s: float, frame: Optional[int], total: int) -> None:
+    def depth_dropped(self, run: Run, time_s: float, frame: Optional[int], total: int) -> None:
         """The pipeline's running count of readings dropped outside the estimator's range."""
         new, self._dropped = total - self._dropped, total
         if new <= 0:
@@ -123,7 +129,7 @@ class RunStory:
         log.log(level, "%s depth out of range: %d readings of frame %s outside the estimator's declared range "
                 "were dropped before the map (%d so far)", self._t(run, time_s), new, frame, total)
 
-    def ended(self, run, result) -> None:
+    def ended(self, run: Run, result: RunSummary) -> None:
         """The episode's end, after the landing (``result``: the typed summary)."""
         code = getattr(result, "stop_code", None)
         code = f" [{getattr(code, 'value', code)}]" if code is not None else ""
@@ -143,7 +149,7 @@ def _size(path: Path) -> str:
     return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
 
 
-def tell_files(folder, result, recorded_frames: int) -> None:
+def tell_files(folder: str | os.PathLike[str], result: RunSummary, recorded_frames: int) -> None:
     """The run recorder's files, one line each (after summary.json was written the last time)."""
     if not log.isEnabledFor(logging.INFO):
         return

@@ -9,7 +9,7 @@ ground truth, map for its stats), the flown paths, the counters, and the reports
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
@@ -18,6 +18,12 @@ from ..outcomes import Outcome
 from ..summary import Landing, RunSummary, rounded, vector
 from .ending import Ended
 
+if TYPE_CHECKING:
+    from ..assembly import Components
+    from ..config import RunConfig
+    from ..pipeline import FramePipeline
+    from .timer import StageTimer
+
 __all__ = ["EpisodeFigures", "build_summary"]
 
 
@@ -25,8 +31,8 @@ __all__ = ["EpisodeFigures", "build_summary"]
 class EpisodeFigures:
     """What the loop counted during the episode."""
 
-    path_estimated: list
-    path_true: list
+    path_estimated: list[Any]
+    path_true: list[Any]
     goal_world_m: Optional[np.ndarray]
     t_start: Optional[float]
     t_end: Optional[float]
@@ -35,22 +41,23 @@ class EpisodeFigures:
     steps: int
     setpoints_clamped: int
     warm_start_cut_at: Optional[int] = None
-    reports: dict = field(default_factory=dict)  # depth_quality, collision_monitor, ending, estimate_watch, recoveries
+    reports: dict[str, Any] = field(default_factory=dict)  # depth_quality, collision_monitor, ending, estimate_watch, recoveries
 
 
-def _path_length(p) -> float:
+def _path_length(p: Optional[np.ndarray]) -> float:
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if p is not None and len(p) > 1 else 0.0
 
 
-def _ends(path: list):
+def _ends(path: list[Any]) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[np.ndarray]]:
     arr = np.array(path) if path else None
     return (arr[0], arr[-1], arr) if arr is not None and len(arr) else (None, None, arr)
 
 
-def build_summary(ended: Ended, landing: Landing, figures: EpisodeFigures, config, components, pipeline,
-                  timer, provenance: Optional[dict] = None) -> RunSummary:
+def build_summary(ended: Ended, landing: Landing, figures: EpisodeFigures, config: RunConfig, components: Components,
+                  pipeline: FramePipeline, timer: StageTimer, provenance: Optional[dict[str, Any]] = None) -> RunSummary:
     vehicle, f = components.vehicle, figures
-    gt, ground_truth_error = {}, None
+    gt: dict[str, Any] = {}
+    ground_truth_error: Optional[str] = None
     try:
         gt = vehicle.ground_truth_summary() or {}
     except Exception as exc:
@@ -70,9 +77,10 @@ def build_summary(ended: Ended, landing: Landing, figures: EpisodeFigures, confi
     recoveries = f.reports.get("recoveries")
     return RunSummary(
         outcome=ended.outcome, reason=ended.reason, error=ended.error, stop_code=ended.code, failure=ended.failure,
-        progress_to_goal=rounded(progress_to_goal(start, end, goal) if goal is not None and start is not None else None),
+        progress_to_goal=rounded(progress_to_goal(start, end, goal)
+                                 if goal is not None and start is not None and end is not None else None),
         progress_to_goal_estimated=rounded(progress_to_goal(start_est, end_est, goal)
-                                           if goal is not None and start_est is not None else None),
+                                           if goal is not None and start_est is not None and end_est is not None else None),
         collisions=1 if ended.outcome is Outcome.COLLISION else 0,
         collision_point_world_m=vector(coll_point),
         min_true_clearance_m=rounded(gt.get("min_true_clearance_m", gt.get("min_clearance_m"))),  # the vehicle's key

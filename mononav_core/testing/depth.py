@@ -22,7 +22,7 @@ Estimators that require ``ground_truth`` get views carrying analytic corridor de
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import pytest
@@ -107,7 +107,7 @@ def hallway_depth_set(camera: PinholeCamera = KINECT) -> list[np.ndarray]:
     pillar = ((4.0, 0.4, 0.0), (4.4, 1.25, 2.6))
     box = ((6.0, -1.25, 0.0), (6.6, -0.4, 0.8))
     column = ((3.0, -0.2, 0.0), (3.3, 0.1, 2.6))
-    settings = [
+    settings: list[dict[str, Any]] = [
         dict(x_m=0.0),
         dict(x_m=2.0, yaw_rad=0.25),
         dict(x_m=1.0, yaw_rad=-0.3, obstacles=(pillar,)),
@@ -151,37 +151,37 @@ class DepthEstimatorContract:
     """Subclass and provide an ``estimator`` fixture (see the module docstring)."""
 
     @pytest.fixture
-    def estimator(self) -> DepthEstimator:  # pragma: no cover - subclasses provide it
+    def estimator(self) -> DepthEstimator[Any]:  # pragma: no cover - subclasses provide it
         raise NotImplementedError("provide an `estimator` fixture building your DepthEstimator")
 
     @pytest.fixture
-    def view_camera(self, estimator) -> PinholeCamera:
+    def view_camera(self, estimator: DepthEstimator[Any]) -> PinholeCamera:
         cam = estimator.input_camera
         return cam if cam is not None else KINECT
 
     @pytest.fixture
-    def make_estimator(self):
+    def make_estimator(self) -> Optional[Callable[[], DepthEstimator[Any]]]:
         """A callable building a second estimator identical to ``estimator`` (None: skip that check)."""
         return None
 
     @pytest.fixture
-    def view(self, estimator, view_camera) -> View:
+    def view(self, estimator: DepthEstimator[Any], view_camera: PinholeCamera) -> View:
         return make_view(view_camera, with_ground_truth=GROUND_TRUTH in estimator.requires, seed=3, frame_index=2)
 
     # -- the contract ---------------------------------------------------------------------------
-    def test_declares_input_camera_and_history(self, estimator):
+    def test_declares_input_camera_and_history(self, estimator: DepthEstimator[Any]) -> None:
         cam = estimator.input_camera
         assert cam is None or type(cam) is PinholeCamera, f"input_camera must be a PinholeCamera or None, got {cam!r}"
         assert isinstance(estimator.history_frames, int) and estimator.history_frames >= 0
 
-    def test_estimate_is_float32_depth_in_the_view_camera(self, estimator, view):
+    def test_estimate_is_float32_depth_in_the_view_camera(self, estimator: DepthEstimator[Any], view: View) -> None:
         depth = estimator.estimate(view, ())
         assert isinstance(depth, DepthImage)
         assert depth.camera == view.camera
         assert depth.depth_m.shape == view.camera.shape
         assert depth.depth_m.dtype == np.float32
 
-    def test_values_are_nan_or_positive_finite_metres(self, estimator, view):
+    def test_values_are_nan_or_positive_finite_metres(self, estimator: DepthEstimator[Any], view: View) -> None:
         d = estimator.estimate(view, ()).depth_m
         known = ~np.isnan(d)
         assert np.all(np.isfinite(d[known])), "depth must be NaN or finite (no inf)"
@@ -189,32 +189,32 @@ class DepthEstimatorContract:
         assert known.any(), "the estimator returned no depth at all on a textured view"
         assert np.nanmedian(d) < 1000.0, "depth is in metres; a median above 1 km looks like millimetres"
 
-    def test_rejects_image_of_wrong_shape(self, estimator, view):
+    def test_rejects_image_of_wrong_shape(self, estimator: DepthEstimator[Any], view: View) -> None:
         h, w = view.camera.shape
         bad = View(np.zeros((h // 2, w, 3), np.uint8), view.camera, view.T_world_camera, view.timestamp_s,
                    ground_truth_depth_m=view.ground_truth_depth_m)
         with pytest.raises((ValueError, MonoNavError), match="shape"):
             estimator.estimate(bad, ())
 
-    def test_rejects_image_without_three_channels(self, estimator, view):
+    def test_rejects_image_without_three_channels(self, estimator: DepthEstimator[Any], view: View) -> None:
         h, w = view.camera.shape
         bad = View(np.zeros((h, w), np.uint8), view.camera, view.T_world_camera, view.timestamp_s,
                    ground_truth_depth_m=view.ground_truth_depth_m)
         with pytest.raises((ValueError, MonoNavError), match="shape"):
             estimator.estimate(bad, ())
 
-    def test_rejects_image_of_wrong_dtype(self, estimator, view):
+    def test_rejects_image_of_wrong_dtype(self, estimator: DepthEstimator[Any], view: View) -> None:
         bad = View(view.image.astype(np.float32) / 255.0, view.camera, view.T_world_camera, view.timestamp_s,
                    ground_truth_depth_m=view.ground_truth_depth_m)
         with pytest.raises((ValueError, MonoNavError), match="dtype|uint8"):
             estimator.estimate(bad, ())
 
-    def test_is_deterministic(self, estimator, view, make_estimator):
+    def test_is_deterministic(self, estimator: DepthEstimator[Any], view: View, make_estimator: Optional[Callable[[], DepthEstimator[Any]]]) -> None:
         a = estimator.estimate(view, ()).depth_m
         b = estimator.estimate(view, ()).depth_m
         assert _same_depth(a, b), "the same view gave different depth"
         if make_estimator is not None:
-            other: Optional[DepthEstimator] = make_estimator()
+            other: DepthEstimator[Any] = make_estimator()
             try:
                 c = other.estimate(view, ()).depth_m
             finally:

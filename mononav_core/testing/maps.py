@@ -16,18 +16,24 @@ with a small camera, so the suite stays fast.
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any, Callable, Optional
+
 import numpy as np
 import pytest
 
 from ..camera import PinholeCamera, RadTanCamera
 from ..frames import T_BODY_CAMERA_FORWARD
 from ..geometry import make_transform, pose_2d
+from ..interfaces import MapBackend
 from ..types import DepthImage
 
 __all__ = ["CAMERA", "ROOM_LO", "ROOM_HI", "EYE_Z", "camera_pose", "box_room_depth", "wall_depth",
            "room_views", "wall_distance_inside", "snapshot", "assert_same", "MapBackendContract"]
 
 CAMERA = PinholeCamera(width=96, height=72, fx=48.0, fy=48.0, cx=47.5, cy=35.5)  # 90 x 74 deg
+# What the ``map_factory`` fixture returns: ``factory(**params) -> MapBackend``.
+MapFactory = Callable[..., MapBackend[Any]]
 ROOM_LO = np.array([-2.03, -1.98, 0.0])
 ROOM_HI = np.array([2.97, 2.01, 2.6])
 EYE_Z = 1.0
@@ -38,7 +44,7 @@ def camera_pose(x: float, y: float, z: float, yaw_rad: float) -> np.ndarray:
     return pose_2d(x, y, z, yaw_rad) @ T_BODY_CAMERA_FORWARD
 
 
-def box_room_depth(camera: PinholeCamera, T_world_camera: np.ndarray, lo=ROOM_LO, hi=ROOM_HI) -> np.ndarray:
+def box_room_depth(camera: PinholeCamera, T_world_camera: np.ndarray, lo: np.ndarray = ROOM_LO, hi: np.ndarray = ROOM_HI) -> np.ndarray:
     """Exact z-depth from inside the box [lo, hi] (walls, floor and ceiling)."""
     rays = camera.ray_directions()
     dirs = rays @ T_world_camera[:3, :3].T
@@ -58,7 +64,7 @@ def wall_depth(camera: PinholeCamera, T_world_camera: np.ndarray, wall_x_m: floa
     return np.where(t > 0, depth, np.nan).astype(np.float32)
 
 
-def room_views():
+def room_views() -> list[np.ndarray]:
     """Eight yaws from two spots inside the room: every wall is seen head on."""
     out = []
     for x, y in ((0.1, 0.05), (0.9, -0.2)):
@@ -72,7 +78,7 @@ def wall_distance_inside(points: np.ndarray) -> np.ndarray:
     return np.minimum(points[:, :2] - ROOM_LO[:2], ROOM_HI[:2] - points[:, :2]).min(axis=1)
 
 
-def snapshot(map_, probes: np.ndarray) -> dict:
+def snapshot(map_: MapBackend[Any], probes: np.ndarray) -> dict[str, Any]:
     occ = map_.occupied_points()
     return {
         "stats": map_.stats(),
@@ -82,9 +88,9 @@ def snapshot(map_, probes: np.ndarray) -> dict:
     }
 
 
-def assert_same(a: dict, b: dict, compare_bytes: bool = True) -> None:
+def assert_same(a: dict[str, Any], b: dict[str, Any], compare_bytes: bool = True) -> None:
     """Equal snapshots; ``compare_bytes=False`` ignores memory figures (allocation may differ after a load)."""
-    keep = (lambda k: True) if compare_bytes else (lambda k: not k.endswith("bytes"))
+    keep: Callable[[str], bool] = (lambda k: True) if compare_bytes else (lambda k: not k.endswith("bytes"))
     assert {k: v for k, v in a["stats"].items() if keep(k)} == {k: v for k, v in b["stats"].items() if keep(k)}
     np.testing.assert_array_equal(a["occupied"], b["occupied"])
     np.testing.assert_array_equal(a["clearance"], b["clearance"])
@@ -99,18 +105,18 @@ class MapBackendContract:
     supports_unknown_occupied: bool = True
 
     @pytest.fixture
-    def map_factory(self):
+    def map_factory(self) -> MapFactory:
         raise NotImplementedError("subclasses provide map_factory(**params) -> MapBackend")
 
     # -- helpers ---------------------------------------------------------------------------------
-    def fuse_room(self, map_):
+    def fuse_room(self, map_: MapBackend[Any]) -> MapBackend[Any]:
         for T in room_views():
             depth = DepthImage(box_room_depth(self.camera, T), self.camera)
             for _ in range(self.frames_for_confidence):
                 map_.integrate(depth, T)
         return map_
 
-    def fuse_wall(self, map_, wall_x_m: float, times: int | None = None, T=None):
+    def fuse_wall(self, map_: MapBackend[Any], wall_x_m: float, times: int | None = None, T: Optional[np.ndarray] = None) -> MapBackend[Any]:
         T = camera_pose(0.0, 0.0, EYE_Z, 0.0) if T is None else T
         depth = DepthImage(wall_depth(CAMERA, T, wall_x_m), CAMERA)
         for _ in range(self.frames_for_confidence if times is None else times):
@@ -123,7 +129,7 @@ class MapBackendContract:
         return rng.uniform(ROOM_LO - 0.5, ROOM_HI + 0.5, size=(n, 3))
 
     # -- geometry --------------------------------------------------------------------------------
-    def test_box_room_walls_within_one_voxel(self, map_factory):
+    def test_box_room_walls_within_one_voxel(self, map_factory: MapFactory) -> None:
         m = self.fuse_room(map_factory())
         v = m.voxel_size_m
         occ = m.occupied_points()
@@ -146,7 +152,7 @@ class MapBackendContract:
         ])
         assert np.mean(m.clearance(walls) <= v + 1e-9) >= 0.9
 
-    def test_clearance_matches_analytic_distance(self, map_factory):
+    def test_clearance_matches_analytic_distance(self, map_factory: MapFactory) -> None:
         m = self.fuse_room(map_factory())
         v = m.voxel_size_m
         rng = np.random.default_rng(1)
@@ -159,7 +165,7 @@ class MapBackendContract:
         centre = np.array([[0.47, 0.015, 1.2]])  # 2 m from every wall: capped
         assert m.clearance(centre)[0] == pytest.approx(m.max_clearance_m)
 
-    def test_empty_map_is_clear(self, map_factory):
+    def test_empty_map_is_clear(self, map_factory: MapFactory) -> None:
         m = map_factory()
         pts = self.probes(50)
         np.testing.assert_array_equal(m.clearance(pts), np.full(50, m.max_clearance_m))
@@ -167,7 +173,7 @@ class MapBackendContract:
         assert m.occupied_points().shape == (0, 3)
         assert m.max_clearance_m >= 1.0
 
-    def test_wall_seen_from_one_side(self, map_factory):
+    def test_wall_seen_from_one_side(self, map_factory: MapFactory) -> None:
         m = self.fuse_wall(map_factory(), 2.0)
         behind, front = np.array([[3.0, 0.0, EYE_Z]]), np.array([[1.0, 0.0, EYE_Z]])
         assert not m.known(behind)[0]
@@ -175,7 +181,7 @@ class MapBackendContract:
         if self.carves_free_space:
             assert m.known(front)[0]
 
-    def test_unknown_occupied_blocks_unseen_space(self, map_factory):
+    def test_unknown_occupied_blocks_unseen_space(self, map_factory: MapFactory) -> None:
         if not self.supports_unknown_occupied:
             with pytest.raises(ValueError, match="unknown"):
                 map_factory(unknown="occupied")
@@ -189,7 +195,7 @@ class MapBackendContract:
         seen = np.array([[1.0, 0.0, EYE_Z]])
         assert m.clearance(seen)[0] > 0.3  # the frustum and the wall are more than 0.3 m away
 
-    def test_sliding_window_forgets(self, map_factory):
+    def test_sliding_window_forgets(self, map_factory: MapFactory) -> None:
         n = self.frames_for_confidence
         m = map_factory(window_frames=n + 1)
         self.fuse_wall(m, 1.5, times=n)
@@ -201,7 +207,7 @@ class MapBackendContract:
         assert len(occ) and occ[:, 0].min() > 2.5
 
     # -- files -------------------------------------------------------------------------------------
-    def test_save_load_round_trip(self, map_factory, tmp_path):
+    def test_save_load_round_trip(self, map_factory: MapFactory, tmp_path: Path) -> None:
         m = self.fuse_room(map_factory())
         path = m.save(tmp_path / "map.bin")
         assert path.exists()
@@ -213,13 +219,13 @@ class MapBackendContract:
             self.fuse_wall(target, 1.2)
         assert_same(snapshot(m, probes), snapshot(loaded, probes), compare_bytes=False)
 
-    def test_load_rejects_other_files(self, map_factory, tmp_path):
+    def test_load_rejects_other_files(self, map_factory: MapFactory, tmp_path: Path) -> None:
         bad = tmp_path / "bad.bin"
         bad.write_bytes(b"not a map")
         with pytest.raises(ValueError, match="bad.bin"):
             type(map_factory()).load(bad)
 
-    def test_stats_and_export(self, map_factory, tmp_path):
+    def test_stats_and_export(self, map_factory: MapFactory, tmp_path: Path) -> None:
         m = self.fuse_room(map_factory())
         stats = m.stats()
         assert stats["occupied_cells"] == len(m.occupied_points()) > 0
@@ -230,7 +236,7 @@ class MapBackendContract:
             assert f.exists() and f.suffix == ".ply" and f.read_bytes()[:3] == b"ply"
 
     # -- bad input -----------------------------------------------------------------------------------
-    def test_bad_pixels_are_ignored(self, map_factory):
+    def test_bad_pixels_are_ignored(self, map_factory: MapFactory) -> None:
         T = camera_pose(0.0, 0.0, EYE_Z, 0.0)
         clean = wall_depth(CAMERA, T, 2.0)
         dirty = clean.copy()
@@ -265,7 +271,7 @@ class MapBackendContract:
         if c.unknown_policy == "free":
             np.testing.assert_array_equal(sc["clearance"], sd["clearance"])
 
-    def test_all_invalid_frame_changes_nothing(self, map_factory):
+    def test_all_invalid_frame_changes_nothing(self, map_factory: MapFactory) -> None:
         m = map_factory()
         m.integrate(DepthImage.invalid(CAMERA), camera_pose(0, 0, EYE_Z, 0))
         assert m.stats()["occupied_cells"] == 0
@@ -275,12 +281,12 @@ class MapBackendContract:
         "nan_pose", "inf_pose", "scaled_pose", "mirrored_pose", "shape_pose", "bottom_row_pose",
         "not_depth_image", "size_mismatch", "distorted_camera", "color_shape", "color_dtype",
     ])
-    def test_bad_input_rejected_and_map_unchanged(self, map_factory, case):
+    def test_bad_input_rejected_and_map_unchanged(self, map_factory: MapFactory, case: str) -> None:
         m = self.fuse_wall(map_factory(), 2.0)
         probes = self.probes(300)
         before = snapshot(m, probes)
         T = camera_pose(0.5, 0.2, EYE_Z, 0.3)
-        depth = DepthImage(wall_depth(CAMERA, T, 1.5), CAMERA)
+        depth: Any = DepthImage(wall_depth(CAMERA, T, 1.5), CAMERA)  # some cases replace it with a wrong input
         color = None
         if case == "nan_pose":
             T = T.copy(); T[0, 3] = np.nan
@@ -309,7 +315,7 @@ class MapBackendContract:
             m.integrate(depth, T, color)
         assert_same(before, snapshot(m, probes))
 
-    def test_bad_query_points_rejected(self, map_factory):
+    def test_bad_query_points_rejected(self, map_factory: MapFactory) -> None:
         m = map_factory()
         with pytest.raises(ValueError):
             m.clearance(np.zeros((4, 2)))

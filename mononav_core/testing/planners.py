@@ -17,21 +17,24 @@ assume (MonoNav's primitives see about 1.5 m) can override them.
 
 from __future__ import annotations
 
+from typing import Any, Callable, Optional, Sequence
+
 import numpy as np
 import pytest
 
 from ..geometry import pose_2d, transform_points
+from ..interfaces import MapBackend, Planner
 from ..types import Plan, Setpoint, Stop, VehicleState
 from .fakes import PointSetMap, wall_points
 
 __all__ = ["state_at", "empty_map", "flown_end_body", "fly_setpoints", "PlannerContract"]
 
 
-def state_at(x_m=0.0, y_m=0.0, z_m=0.4, yaw_rad=0.0) -> VehicleState:
+def state_at(x_m: float = 0.0, y_m: float = 0.0, z_m: float = 0.4, yaw_rad: float = 0.0) -> VehicleState:
     return VehicleState(0.0, pose_2d(x_m, y_m, z_m, yaw_rad))
 
 
-def empty_map(**kwargs) -> PointSetMap:
+def empty_map(**kwargs: Any) -> PointSetMap:
     return PointSetMap(np.zeros((0, 3)), **kwargs)
 
 
@@ -44,7 +47,7 @@ def flown_end_body(plan: Plan, state: VehicleState) -> np.ndarray:
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 
 
-def fly_setpoints(setpoints, yaw0_rad: float = 0.0, substeps: int = 200) -> tuple[np.ndarray, float]:
+def fly_setpoints(setpoints: Sequence[Setpoint], yaw0_rad: float = 0.0, substeps: int = 200) -> tuple[np.ndarray, float]:
     """Integrate hover setpoints (constant body velocity and yaw rate each) from the origin.
 
     Returns the (len(setpoints) + 1, 2) x, y after each setpoint and the final yaw; the midpoint
@@ -81,7 +84,7 @@ class PlannerContract:
     straight_tolerance_m = 0.1
 
     @pytest.fixture
-    def make_planner(self):
+    def make_planner(self) -> Callable[..., Planner[Any]]:
         raise NotImplementedError("a PlannerContract subclass must provide the make_planner fixture")
 
     # -- scenes -------------------------------------------------------------------------------
@@ -106,7 +109,7 @@ class PlannerContract:
         return np.array([x_m, y_m, self.height_m])
 
     # -- checks -------------------------------------------------------------------------------
-    def assert_well_formed(self, plan: Plan, state: VehicleState) -> None:
+    def assert_well_formed(self, plan: Optional[Plan | Stop], state: VehicleState) -> None:
         assert isinstance(plan, Plan), f"expected a Plan, got {plan!r}"
         assert len(plan.setpoints) > 0
         for sp in plan.setpoints:
@@ -121,38 +124,40 @@ class PlannerContract:
         np.testing.assert_allclose(path[0], state.position_m, atol=1e-9, err_msg="the path must start at the state")
         assert plan.flown_points == -1 or 1 <= plan.flown_points <= len(path)
 
-    def assert_clear(self, plan: Plan, map_backend, planner) -> None:
+    def assert_clear(self, plan: Plan, map_backend: MapBackend[Any], planner: Planner[Any]) -> None:
         clearance = map_backend.clearance(np.asarray(plan.path_world_m))
         need = planner.required_clearance_m - self.clearance_tolerance_m
         assert clearance.min() >= need - 1e-9, f"path comes within {clearance.min():.3f} m of an obstacle"
 
     # -- the contract ---------------------------------------------------------------------------
-    def test_required_clearance_is_non_negative(self, make_planner):
+    def test_required_clearance_is_non_negative(self, make_planner: Callable[..., Planner[Any]]) -> None:
         assert make_planner(0).required_clearance_m >= 0
 
-    def test_open_corridor_goes_toward_the_goal(self, make_planner):
+    def test_open_corridor_goes_toward_the_goal(self, make_planner: Callable[..., Planner[Any]]) -> None:
         planner = make_planner(0)
         state = state_at(z_m=self.height_m)
         m = self.corridor(planner.required_clearance_m)
         plan = planner.plan(state, self.goal(10.0, 0.0), m)
         self.assert_well_formed(plan, state)
+        assert isinstance(plan, Plan)  # checked above; tells the type checker
         self.assert_clear(plan, m, planner)
         end = flown_end_body(plan, state)
         assert end[0] > 0.1, f"no progress toward the goal: flown end {end}"
         assert abs(end[1]) <= self.straight_tolerance_m, f"open corridor should go straight, flown end {end}"
 
     @pytest.mark.parametrize("open_side", [1, -1], ids=["left-open", "right-open"])
-    def test_wall_ahead_turns_to_the_open_side(self, make_planner, open_side):
+    def test_wall_ahead_turns_to_the_open_side(self, make_planner: Callable[..., Planner[Any]], open_side: int) -> None:
         planner = make_planner(0)
         state = state_at(z_m=self.height_m)
         m = PointSetMap(self.wall_ahead(open_side))
         plan = planner.plan(state, self.goal(10.0, 0.0), m)
         self.assert_well_formed(plan, state)
+        assert isinstance(plan, Plan)  # checked above; tells the type checker
         self.assert_clear(plan, m, planner)
         end = flown_end_body(plan, state)
         assert open_side * end[1] > 0.02, f"expected a turn to the {'left' if open_side > 0 else 'right'}, flown end {end}"
 
-    def test_plan_follows_the_state_pose(self, make_planner):
+    def test_plan_follows_the_state_pose(self, make_planner: Callable[..., Planner[Any]]) -> None:
         """The wall-ahead scene moved and rotated with the vehicle gives the same body-frame turn."""
         planner = make_planner(0)
         state = state_at(2.0, -1.0, self.height_m, 0.5 * np.pi + 0.3)
@@ -162,50 +167,53 @@ class PlannerContract:
         goal = transform_points(T, self.goal(10.0, 0.0)[None])[0]
         plan = planner.plan(state, goal, m)
         self.assert_well_formed(plan, state)
+        assert isinstance(plan, Plan)  # checked above; tells the type checker
         self.assert_clear(plan, m, planner)
         assert flown_end_body(plan, state)[1] > 0.02
 
-    def test_enclosed_stops_with_a_reason(self, make_planner):
+    def test_enclosed_stops_with_a_reason(self, make_planner: Callable[..., Planner[Any]]) -> None:
         planner = make_planner(0)
         state = state_at(z_m=self.height_m)
         result = planner.plan(state, self.goal(10.0, 0.0), self.enclosure())
         assert isinstance(result, Stop), f"expected Stop in an enclosure, got {type(result).__name__}"
         assert isinstance(result.reason, str) and result.reason.strip()
 
-    def test_goal_to_the_left_goes_left(self, make_planner):
+    def test_goal_to_the_left_goes_left(self, make_planner: Callable[..., Planner[Any]]) -> None:
         planner = make_planner(0)
         state = state_at(z_m=self.height_m)
         plan = planner.plan(state, self.goal(1.0, 8.0), empty_map())
         self.assert_well_formed(plan, state)
+        assert isinstance(plan, Plan)  # checked above; tells the type checker
         end = flown_end_body(plan, state)
         assert end[1] > 0.05 and end[1] > -end[1], f"expected a leftward plan, flown end {end}"
 
-    def test_no_goal_gives_a_plan_in_open_space(self, make_planner):
+    def test_no_goal_gives_a_plan_in_open_space(self, make_planner: Callable[..., Planner[Any]]) -> None:
         planner = make_planner(0)
         state = state_at(z_m=self.height_m)
         plan = planner.plan(state, None, self.corridor(planner.required_clearance_m))
         self.assert_well_formed(plan, state)
 
-    def test_deterministic_for_a_seed(self, make_planner):
+    def test_deterministic_for_a_seed(self, make_planner: Callable[..., Planner[Any]]) -> None:
         state = state_at(z_m=self.height_m)
         m = PointSetMap(self.wall_ahead(1))
         a = make_planner(7).plan(state, self.goal(10.0, 0.0), m)
         b = make_planner(7).plan(state, self.goal(10.0, 0.0), m)
         assert type(a) is type(b)
-        if isinstance(a, Plan):
+        if isinstance(a, Plan) and isinstance(b, Plan):  # (the same type, asserted above)
             assert a.setpoints == b.setpoints
             np.testing.assert_array_equal(a.path_world_m, b.path_world_m)
 
-    def test_straight_plan_flies_straight_ahead(self, make_planner):
+    def test_straight_plan_flies_straight_ahead(self, make_planner: Callable[..., Planner[Any]]) -> None:
         planner = make_planner(0)
         state = state_at(1.0, 2.0, self.height_m, 0.7)
         plan = planner.straight_plan(state)
         self.assert_well_formed(plan, state)
+        assert isinstance(plan, Plan)  # checked above; tells the type checker
         assert all(abs(sp.yaw_rate_rad_s) < 1e-9 and abs(sp.vy_m_s) < 1e-9 for sp in plan.setpoints)
         end = flown_end_body(plan, state)
         assert end[0] > 0.1 and abs(end[1]) < 1e-6
 
     @pytest.mark.parametrize("bad", [[np.nan, 0.0, 0.4], [np.inf, 1.0, 0.4], [1.0, 2.0]], ids=["nan", "inf", "short"])
-    def test_bad_goal_is_a_value_error(self, make_planner, bad):
+    def test_bad_goal_is_a_value_error(self, make_planner: Callable[..., Planner[Any]], bad: Any) -> None:
         with pytest.raises(ValueError, match="goal"):
             make_planner(0).plan(state_at(z_m=self.height_m), np.array(bad), empty_map())

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import pytest
@@ -41,8 +41,8 @@ from pydantic import ValidationError
 from scipy.spatial import cKDTree
 
 from ..guards import SetpointRejected, validate_setpoint
-from ..interfaces import RecoveryRequest, SetpointLimits
-from ..types import Plan, Stop, StopCode, VehicleState
+from ..interfaces import Recovery, RecoveryRequest, SetpointLimits
+from ..types import Plan, Setpoint, Stop, StopCode, VehicleState
 from .fakes import PointSetMap, wall_points
 from .planners import state_at
 
@@ -65,7 +65,7 @@ class Scene:
     goal_world_m: Optional[np.ndarray] = None
 
 
-def flown_positions(state: VehicleState, setpoints, spacing_m: float = 0.005) -> tuple[np.ndarray, float]:
+def flown_positions(state: VehicleState, setpoints: Sequence[Setpoint], spacing_m: float = 0.005) -> tuple[np.ndarray, float]:
     """Positions the setpoints fly from ``state`` (constant body velocity and yaw rate each; the
     height moves linearly to each setpoint's height over its duration), sampled at most
     ``spacing_m`` apart and at least 16 times per setpoint (midpoint heading: O(h^2)); the final yaw."""
@@ -113,11 +113,11 @@ class RecoveryContract:
     max_plan_duration_s = 60.0
 
     @pytest.fixture
-    def make_recovery(self):
+    def make_recovery(self) -> Callable[..., Recovery[Any]]:
         raise NotImplementedError("a RecoveryContract subclass must provide the make_recovery fixture")
 
     # -- scenes -------------------------------------------------------------------------------
-    def hallway_flown(self, end_xy=(0.0, 0.0), length_m: float = 2.0) -> np.ndarray:
+    def hallway_flown(self, end_xy: tuple[float, float] = (0.0, 0.0), length_m: float = 2.0) -> np.ndarray:
         """A straight flown path along +x ending at ``end_xy``."""
         x = np.linspace(end_xy[0] - length_m, end_xy[0], 41)
         return np.stack([x, np.full_like(x, end_xy[1]), np.full_like(x, self.height_m)], axis=1)
@@ -144,7 +144,7 @@ class RecoveryContract:
                   Stop("no feasible candidate", StopCode.NO_VALID_PATH), None),
         ]
 
-    def request(self, scene: Scene, attempt: int = 0, tried: tuple = (), limits: Optional[SetpointLimits] = None,
+    def request(self, scene: Scene, attempt: int = 0, tried: tuple[Any, ...] = (), limits: Optional[SetpointLimits] = None,
                 state: Optional[VehicleState] = None, flown: Optional[np.ndarray] = None) -> RecoveryRequest:
         return RecoveryRequest(state=scene.state if state is None else state, goal_world_m=scene.goal_world_m,
                                map=scene.map, stop=scene.stop,
@@ -152,9 +152,10 @@ class RecoveryContract:
                                attempt=attempt, tried=tried, min_clearance_m=self.required_clearance_m,
                                setpoint_limits=SetpointLimits() if limits is None else limits)
 
-    def answers(self, make_recovery, limits: Optional[SetpointLimits] = None):
+    def answers(self, make_recovery: Callable[..., Recovery[Any]], limits: Optional[SetpointLimits] = None
+                ) -> list[tuple[Scene, RecoveryRequest, Optional[Plan]]]:
         """(scene, request, answer) for every scene and every stop code, first attempts."""
-        out = []
+        out: list[tuple[Scene, RecoveryRequest, Optional[Plan]]] = []
         for scene in self.scenes():
             for code in dict.fromkeys((scene.stop.code, *PLANNER_STOPS)):
                 s = scene if code is scene.stop.code else replace(scene, stop=Stop(f"stopped: {code.value}", code))
@@ -163,7 +164,7 @@ class RecoveryContract:
         return out
 
     # -- checks -------------------------------------------------------------------------------
-    def assert_keeps_the_promises(self, plan, request: RecoveryRequest, where: str) -> None:
+    def assert_keeps_the_promises(self, plan: Optional[Plan], request: RecoveryRequest, where: str) -> None:
         """None, or a plan within the limits that keeps the path rule (see the module docstring)."""
         if plan is None:
             return
@@ -200,11 +201,11 @@ class RecoveryContract:
         assert low >= floor - 1e-9, f"{where}: the path comes within {low:.3f} m of an obstacle (floor {floor:.3f} m)"
 
     # -- the contract ---------------------------------------------------------------------------
-    def test_params_refuse_unknown_keys(self, make_recovery):
+    def test_params_refuse_unknown_keys(self, make_recovery: Callable[..., Recovery[Any]]) -> None:
         with pytest.raises(ValidationError):
             type(make_recovery(0)).Params(not_a_key_of_any_recovery=1)
 
-    def test_requires_is_a_set_of_names_checked_at_assembly(self, make_recovery):
+    def test_requires_is_a_set_of_names_checked_at_assembly(self, make_recovery: Callable[..., Recovery[Any]]) -> None:
         from ..episode.recovery import recovery_problems
 
         recovery = make_recovery(0)
@@ -212,7 +213,7 @@ class RecoveryContract:
         assert isinstance(requires, frozenset) and all(isinstance(r, str) and r for r in requires), requires
 
         class Bare:
-            provides = frozenset()
+            provides: frozenset[str] = frozenset()
 
         class Providing:
             provides = frozenset(requires)
@@ -223,22 +224,23 @@ class RecoveryContract:
             assert len(problems) == 1 and all(repr(r) in problems[0] for r in requires), problems
         assert recovery_problems([("recoveries[0]", "it", recovery)], {"vehicle": Bare, "map": Providing}) == []
 
-    def test_it_applies_somewhere(self, make_recovery):
+    def test_it_applies_somewhere(self, make_recovery: Callable[..., Recovery[Any]]) -> None:
         answered = [(s.name, s.stop.code.value) for s, _, plan in self.answers(make_recovery) if plan is not None]
         assert answered, "no scene and no stop code got a plan: the recovery never applies"
 
     @pytest.mark.parametrize("limits", ["vehicle-defaults", "tight"])
-    def test_answers_keep_the_limits_and_the_path_rule(self, make_recovery, limits):
+    def test_answers_keep_the_limits_and_the_path_rule(self, make_recovery: Callable[..., Recovery[Any]], limits: str) -> None:
         chosen = SetpointLimits() if limits == "vehicle-defaults" else self.tight_limits
         for scene, req, plan in self.answers(make_recovery, chosen):
             self.assert_keeps_the_promises(plan, req, f"{scene.name} [{scene.stop.code.value}]")
 
     @pytest.mark.parametrize("limits", ["vehicle-defaults", "tight"])
-    def test_gives_up_within_a_blocked_spell(self, make_recovery, limits):
+    def test_gives_up_within_a_blocked_spell(self, make_recovery: Callable[..., Recovery[Any]], limits: str) -> None:
         """Attempt after attempt, flying each plan to its end, the answer becomes None."""
         chosen = SetpointLimits() if limits == "vehicle-defaults" else self.tight_limits
         for scene in self.scenes():
             recovery = make_recovery(0)
+            tried: tuple[str, ...]
             state, flown, tried = scene.state, np.asarray(scene.flown_world_m, dtype=np.float64), ()
             for attempt in range(self.max_attempts_per_spell + 1):
                 req = self.request(scene, attempt=attempt, tried=tried, limits=chosen, state=state, flown=flown)
@@ -248,17 +250,17 @@ class RecoveryContract:
                     break
                 self.assert_keeps_the_promises(plan, req, where)
                 flight, yaw = flown_positions(state, plan.setpoints, spacing_m=0.05)
-                state = state_at(*flight[-1], yaw)
+                state = state_at(*flight[-1], yaw)  # type: ignore[call-arg]  # mypy cannot count a starred array (3 items)
                 flown = np.concatenate([flown, flight[1:]])
                 tried = (*tried, "it")
             else:
                 pytest.fail(f"{scene.name}: still answering after {self.max_attempts_per_spell} plans in one spell")
 
-    def test_same_request_same_answer(self, make_recovery):
+    def test_same_request_same_answer(self, make_recovery: Callable[..., Recovery[Any]]) -> None:
         for scene in self.scenes():
             a = make_recovery(3).attempt(self.request(scene))
             b = make_recovery(3).attempt(self.request(scene))
             assert type(a) is type(b), scene.name
-            if isinstance(a, Plan):
+            if isinstance(a, Plan) and isinstance(b, Plan):  # (the same type, asserted above)
                 assert a.setpoints == b.setpoints, scene.name
                 np.testing.assert_array_equal(a.path_world_m, b.path_world_m)

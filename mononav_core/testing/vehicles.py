@@ -19,6 +19,7 @@ flights; a vehicle that needs gentler or longer ones can override them.
 from __future__ import annotations
 
 import math
+from typing import Any, Callable, Iterator, Optional
 
 import numpy as np
 import pytest
@@ -45,17 +46,17 @@ class VehicleContract:
     clock_tolerance_s = 1e-6
 
     @pytest.fixture
-    def make_vehicle(self):
+    def make_vehicle(self) -> Callable[[], Vehicle[Any]]:
         raise NotImplementedError("a VehicleContract subclass must provide the make_vehicle fixture")
 
     @pytest.fixture
-    def vehicle(self, make_vehicle):
+    def vehicle(self, make_vehicle: Callable[[], Vehicle[Any]]) -> Iterator[Vehicle[Any]]:
         v = make_vehicle()
         yield v
         v.close()
 
     # -- helpers ------------------------------------------------------------------------------
-    def fly_until_frames(self, vehicle: Vehicle, wanted: int) -> tuple[list[Observation], list[StepEvents]]:
+    def fly_until_frames(self, vehicle: Vehicle[Any], wanted: int) -> tuple[list[Observation], list[StepEvents]]:
         """Fly ``setpoint`` until ``wanted`` frames arrived (or ``max_steps``); observations and events."""
         observations, events = [vehicle.observe()], []
         for _ in range(self.max_steps):
@@ -69,7 +70,7 @@ class VehicleContract:
         return observations, events
 
     @staticmethod
-    def assert_state(state, where: str):
+    def assert_state(state: Optional[VehicleState], where: str) -> None:
         assert isinstance(state, VehicleState), f"{where}: expected a VehicleState, got {type(state).__name__}"
         assert math.isfinite(state.time_s), f"{where}: time_s is not finite"
         assert is_rigid(state.T_world_body), f"{where}: T_world_body is not a rigid 4x4 transform"
@@ -77,31 +78,31 @@ class VehicleContract:
         assert v.shape == (3,) and np.all(np.isfinite(v)), f"{where}: velocity_body_m_s must be 3 finite numbers"
 
     # -- the contract -------------------------------------------------------------------------
-    def test_is_a_vehicle_with_params(self, vehicle):
+    def test_is_a_vehicle_with_params(self, vehicle: Vehicle[Any]) -> None:
         assert isinstance(vehicle, Vehicle)
         assert issubclass(type(vehicle).Params, BaseModel)
         assert isinstance(vehicle.is_simulated, bool) and isinstance(vehicle.commands_ignored, bool)
         assert isinstance(vehicle.finished(), bool)
 
-    def test_camera_and_mount(self, vehicle):
+    def test_camera_and_mount(self, vehicle: Vehicle[Any]) -> None:
         cam = vehicle.camera
         assert cam.width > 0 and cam.height > 0
         centre = cam.unproject(np.array([[cam.cx, cam.cy]]))
         assert np.all(np.isfinite(centre)) and centre[0, 2] > 0, "the principal point must look forward"
         assert is_rigid(vehicle.T_body_camera)
 
-    def test_default_goal_is_none_or_a_point(self, vehicle):
+    def test_default_goal_is_none_or_a_point(self, vehicle: Vehicle[Any]) -> None:
         goal = vehicle.default_goal_world_m
         if goal is not None:
             goal = np.asarray(goal)
             assert goal.shape == (3,) and np.all(np.isfinite(goal))
 
-    def test_start_returns_a_rigid_state(self, vehicle):
+    def test_start_returns_a_rigid_state(self, vehicle: Vehicle[Any]) -> None:
         state = vehicle.start()
         self.assert_state(state, "start()")
         self.assert_state(vehicle.observe().state, "observe().state after start()")
 
-    def test_clock_is_monotonic(self, vehicle):
+    def test_clock_is_monotonic(self, vehicle: Vehicle[Any]) -> None:
         times = [vehicle.clock_s()]
         vehicle.start()
         times.append(vehicle.clock_s())
@@ -121,7 +122,7 @@ class VehicleContract:
         assert all(math.isfinite(t) for t in times)
         assert all(b >= a for a, b in zip(times, times[1:])), f"clock went backwards: {times}"
 
-    def test_frames_match_the_camera(self, vehicle):
+    def test_frames_match_the_camera(self, vehicle: Vehicle[Any]) -> None:
         vehicle.start()
         observations, events = self.fly_until_frames(vehicle, self.frames_wanted)
         assert all(isinstance(ev, StepEvents) for ev in events)
@@ -142,7 +143,7 @@ class VehicleContract:
         for o in observations:
             self.assert_state(o.state, "observe().state")
 
-    def test_ground_truth_when_provided(self, vehicle):
+    def test_ground_truth_when_provided(self, vehicle: Vehicle[Any]) -> None:
         vehicle.start()
         observations, _ = self.fly_until_frames(vehicle, 1)
         with_frame = [o for o in observations if o.frame is not None]
@@ -172,7 +173,7 @@ class VehicleContract:
         point = summary.get("collision_point_world_m")
         assert point is None or len(point) == 3
 
-    def test_setpoints_keep_it_working(self, vehicle):
+    def test_setpoints_keep_it_working(self, vehicle: Vehicle[Any]) -> None:
         """Any setpoint (zero, turning, sideways; wild ones for playback vehicles) keeps the
         vehicle answering with events and observations."""
         vehicle.start()
@@ -190,7 +191,7 @@ class VehicleContract:
             if ev.collision or ev.must_land or vehicle.finished():
                 break
 
-    def test_hover_land_and_close_twice(self, make_vehicle):
+    def test_hover_land_and_close_twice(self, make_vehicle: Callable[[], Vehicle[Any]]) -> None:
         v = make_vehicle()
         v.start()
         v.apply(self.setpoint)
@@ -199,7 +200,7 @@ class VehicleContract:
         v.close()
         v.close()
 
-    def test_close_without_start_is_safe(self, make_vehicle):
+    def test_close_without_start_is_safe(self, make_vehicle: Callable[[], Vehicle[Any]]) -> None:
         v = make_vehicle()
         v.close()
         v.close()
