@@ -17,6 +17,10 @@ frame is estimated and fused before the next plan and before any watchdog can en
 so the invariants ``run_combination`` asserts (frames, a replan, a non-empty map, the hover and
 land ending) hold however loaded the machine is. The pipelined path on MAVLink is flown by
 plugins/vehicles/tests/test_mavlink_run.py.
+
+Recoveries: each installed one with every installed planner and map (the helper's
+``recovery_combination_params``), flown by the simulator with exact depth in a 5 m dead end where
+every planner stops, so the recovery is asked; the invariants are the same plus that it was.
 """
 
 from __future__ import annotations
@@ -26,10 +30,11 @@ import time
 import numpy as np
 import pytest
 
-from mononav_core.interfaces import DepthEstimator, Vehicle
+from mononav_core.interfaces import DepthEstimator, Recovery, Vehicle
 from mononav_core.plugins import PluginRegistry
 from mononav_core.types import DepthImage
-from mononav_core.testing.combinations import EPISODE, combination_params, run_combination
+from mononav_core.testing.combinations import (EPISODE, RECOVERY_EPISODE, combination_params,
+                                                recovery_combination_params, run_combination)
 
 #: The run section of a wall-clock vehicle's episode (see the module docstring).
 WALL_CLOCK_EPISODE = {**EPISODE, "pipelined_depth": "off"}
@@ -129,3 +134,38 @@ def test_wall_clock_episode_keeps_the_invariants_when_depth_is_slower_than_the_w
     assert summary["frames"] >= 2, summary["frames"]
     assert not summary["reason"].startswith("blind flight"), summary["reason"]
     assert "camera" not in summary["reason"], summary["reason"]
+
+
+# -- recoveries ------------------------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("combo", recovery_combination_params())
+def test_recovery_combination_episode(combo, tmp_path):
+    """Each installed recovery with every planner and map, in a dead end where every planner
+    stops: the run invariants hold and the recovery was asked (flown, or exhausted)."""
+    run_combination(combo, tmp_path, episode=RECOVERY_EPISODE)
+
+
+def test_every_recovery_meets_every_planner_and_map():
+    """The selection: the full product of installed recoveries, planners and maps; a recovery
+    whose ``requires`` nothing provides is skipped with the assembly's reason, not dropped."""
+    registry = PluginRegistry()
+    params = recovery_combination_params(registry)
+    got = {(p.values[0].recoveries, p.values[0].names["planner"], p.values[0].names["map"]) for p in params}
+    want = {((r,), pl, m) for r in registry.names("recoveries") for pl in registry.names("planners")
+            for m in registry.names("maps")}
+    assert got == want and len(params) == len(want)
+    assert {"back-off", "escape-margin", "yaw-scan"} <= {p.values[0].recoveries[0] for p in params}
+    assert not [p.id for p in params if _skipped(p)]
+
+    class NeedsLabels(Recovery):
+        requires = frozenset({"semantic_labels"})
+
+        def attempt(self, request):
+            return None
+
+    registry.register("recoveries", "needs-labels", NeedsLabels)
+    (param,) = recovery_combination_params(registry, fixed={"recovery": "needs-labels", "planner": "primitives",
+                                                            "map": "tsdf"})
+    assert param.id == "sim-oracle-tsdf-primitives+needs-labels"
+    (reason,) = [m.kwargs["reason"] for m in param.marks if m.name == "skip"]
+    assert reason.startswith("recoveries[0] (needs-labels): recovery requires 'semantic_labels'"), reason

@@ -96,3 +96,32 @@ def test_the_quoted_requires_refusal_is_the_cores():
                                 {"vehicle": "sim", "map": "tsdf", "planner": "primitives", "depth": "oracle"})
     flat = " ".join(doc_text().split())
     assert f"`config.yaml: {line}`" in flat, line
+
+
+def planners_doc_recoveries() -> list[dict]:
+    """The ``recoveries:`` YAML example of docs/planners.md's "Recoveries" section."""
+    import yaml
+
+    text = (REPO / "docs" / "planners.md").read_text(encoding="utf-8")
+    section = text[text.index("\n## Recoveries\n"):]
+    m = re.search(r"```yaml\n(recoveries:\n.*?)\n```", section, flags=re.S)
+    assert m, "docs/planners.md: the recoveries example of 'Recoveries' is gone"
+    return yaml.safe_load(m.group(1))["recoveries"]
+
+
+def test_the_planners_doc_recoveries_example_is_a_valid_config_that_keeps_the_contract(tmp_path, registry):
+    import yaml
+
+    body = planners_doc_recoveries()
+    data = yaml.safe_load((REPO / "configs" / "default.yaml").read_text())
+    data["recoveries"] = body
+    path = tmp_path / "with-recoveries.yaml"
+    path.write_text(yaml.safe_dump(data))
+    config = load_config(path, registry)
+    assert [spec.name for spec in config.recoveries] == ["escape-margin", "yaw-scan", "back-off"]
+    suite = RecoveryContract()
+    for spec in config.recoveries:
+        make = lambda seed=0, spec=spec: spec.cls(spec.params, Context(seed=seed))  # noqa: E731
+        for limits in ("vehicle-defaults", "tight"):
+            suite.test_answers_keep_the_limits_and_the_path_rule(make, limits)
+        suite.test_it_applies_somewhere(make)
