@@ -71,20 +71,21 @@ def flown_positions(state: VehicleState, setpoints: Sequence[Setpoint], spacing_
     ``spacing_m`` apart and at least 16 times per setpoint (midpoint heading: O(h^2)); the final yaw."""
     p = np.array(state.position_m, dtype=np.float64)
     psi = float(state.yaw_rad)
-    out = [p.copy()]
+    out = [p[None].copy()]
     for sp in setpoints:
         length = math.hypot(sp.vx_m_s, sp.vy_m_s) * sp.duration_s + abs(sp.height_m - p[2])
         n = max(16, int(math.ceil(length / spacing_m)))
         h = sp.duration_s / n
-        z0 = p[2]
-        for k in range(1, n + 1):
-            mid = psi + 0.5 * sp.yaw_rate_rad_s * h
-            p[0] += h * (sp.vx_m_s * math.cos(mid) - sp.vy_m_s * math.sin(mid))
-            p[1] += h * (sp.vx_m_s * math.sin(mid) + sp.vy_m_s * math.cos(mid))
-            p[2] = z0 + (sp.height_m - z0) * k / n
-            psi += sp.yaw_rate_rad_s * h
-            out.append(p.copy())
-    return np.array(out), psi
+        k = np.arange(1, n + 1)
+        mid = psi + sp.yaw_rate_rad_s * h * (k - 0.5)  # the heading at the middle of each substep
+        step = np.empty((n, 3))
+        step[:, 0] = np.cumsum(h * (sp.vx_m_s * np.cos(mid) - sp.vy_m_s * np.sin(mid)))
+        step[:, 1] = np.cumsum(h * (sp.vx_m_s * np.sin(mid) + sp.vy_m_s * np.cos(mid)))
+        step[:, 2] = (sp.height_m - p[2]) * k / n
+        out.append(p + step)
+        p = out[-1][-1].copy()
+        psi += sp.yaw_rate_rad_s * sp.duration_s
+    return np.concatenate(out), psi
 
 
 def _densified(points: np.ndarray, spacing_m: float) -> np.ndarray:
