@@ -38,7 +38,7 @@ from mononav_core.atomic import write_with_atomic
 from mononav_core.geometry import invert
 from mononav_core.interfaces import Context
 from mononav_core.open3d_loader import import_open3d
-from mononav_core.plyio import write_ply_points
+from mononav_core.plyio import ply_incomplete, write_ply_points
 
 from .base import VoxelMap, VoxelMapParams
 from .blockstore import BlockStore, pack, unpack
@@ -107,6 +107,9 @@ def _write_open3d(path: Path, write) -> Path:
     def checked(tmp: Path) -> None:
         if not write(tmp) or not tmp.is_file() or tmp.stat().st_size == 0:
             raise OSError(errno.EIO, "Open3D could not write the file (is the disk full?)", str(path))
+        torn = ply_incomplete(tmp) if tmp.suffix == ".ply" else None  # Open3D may say True after RPly failed
+        if torn:
+            raise OSError(errno.EIO, f"Open3D wrote a torn file ({torn}; is the disk full?)", str(path))
 
     return write_with_atomic(path, checked)
 
