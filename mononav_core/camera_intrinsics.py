@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,8 +37,8 @@ def _image_size(image_dir: Path) -> tuple[int, int]:
         return int(im.size[0]), int(im.size[1])
 
 
-def load_intrinsics_json(path, width: int | None = None, height: int | None = None, model: str | None = None,
-                         image_dir=None) -> CameraModel:
+def load_intrinsics_json(path: str | os.PathLike[str], width: int | None = None, height: int | None = None, model: str | None = None,
+                         image_dir: str | os.PathLike[str] | None = None) -> CameraModel:
     """Read a MonoNav ``intrinsics.json`` (CameraMatrix, DistortionCoefficients, ...).
 
     The image size comes from the file's ``Width``/``Height`` keys, else ``width``/``height``,
@@ -89,7 +91,7 @@ def load_intrinsics_json(path, width: int | None = None, height: int | None = No
         raise ValueError(f"{path}: not a MonoNav intrinsics.json ({what})") from None
 
 
-def save_intrinsics_json(camera: CameraModel, path, rms: float | None = None, extra: dict | None = None) -> None:
+def save_intrinsics_json(camera: CameraModel, path: str | os.PathLike[str], rms: float | None = None, extra: dict[str, Any] | None = None) -> None:
     """Write a camera in the MonoNav ``intrinsics.json`` format (plus Width/Height/Model keys)."""
     dist = getattr(camera, "distortion", np.zeros(0))
     data = {

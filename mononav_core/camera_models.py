@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
-from typing import ClassVar, Union
+from typing import Any, ClassVar, Union
 
 import numpy as np
 
@@ -32,9 +32,10 @@ MAX_PRINCIPAL_POINT_PX = 1.0e6  # |cx|, |cy| (a calibration loaded at another si
 MAX_DISTORTION = 1.0e4  # |coefficient|; calibrations give |k| < 10, a bad one hundreds
 
 
-def _check_plausible(camera) -> None:
+def _check_plausible(camera: Any) -> None:
     """ValueError naming the field and the bound when a camera is beyond any real one."""
     w, h = int(camera.width), int(camera.height)
+    value: float
     for key, value in (("width", w), ("height", h)):
         if value > MAX_CAMERA_SIDE_PX:
             raise ValueError(f"{key} {value} px is beyond the bound of {MAX_CAMERA_SIDE_PX} px per side")
@@ -68,7 +69,7 @@ class PinholeCamera:
     cy: float
     model: ClassVar[str] = "pinhole"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"camera size must be positive, got {self.width}x{self.height}")
         if not (self.fx > 0 and self.fy > 0):
@@ -113,10 +114,10 @@ class PinholeCamera:
         return float(h), float(v)
 
     # -- distortion (identity for pinhole) ----------------------------------------------------
-    def _distort(self, x: np.ndarray, y: np.ndarray):
+    def _distort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return x, y
 
-    def _undistort(self, xd: np.ndarray, yd: np.ndarray):
+    def _undistort(self, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return xd, yd
 
     def _normalized_limit(self) -> float:
@@ -158,7 +159,7 @@ class PinholeCamera:
         return self._rays
 
     # -- serialisation --------------------------------------------------------------------------
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         out = {"model": self.model}
         out.update({f.name: getattr(self, f.name) for f in fields(self)})
         return out
@@ -180,7 +181,7 @@ class RadTanCamera(PinholeCamera):
         """OpenCV's coefficient vector (k1, k2, p1, p2, k3)."""
         return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
 
-    def _distort(self, x, y):
+    def _distort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r2 = x * x + y * y
         radial = 1 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
         xd = x * radial + 2 * self.p1 * x * y + self.p2 * (r2 + 2 * x * x)
@@ -199,7 +200,7 @@ class RadTanCamera(PinholeCamera):
     def _normalized_limit(self) -> float:
         return self._limit
 
-    def _undistort(self, xd, yd):
+    def _undistort(self, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # Gauss-Newton on the 2x2 distortion map, starting from the distorted point.
         x, y = xd.copy(), yd.copy()
         k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
@@ -233,7 +234,7 @@ class FisheyeCamera(PinholeCamera):
     def distortion(self) -> np.ndarray:
         return np.array([self.k1, self.k2, self.k3, self.k4])
 
-    def _theta_d(self, theta):
+    def _theta_d(self, theta: np.ndarray) -> np.ndarray:
         t2 = theta * theta
         return theta * (1 + t2 * (self.k1 + t2 * (self.k2 + t2 * (self.k3 + t2 * self.k4))))
 
@@ -245,7 +246,7 @@ class FisheyeCamera(PinholeCamera):
         bad = np.nonzero(slope <= 0.05)[0]
         return float(theta[bad[0]]) if len(bad) else np.pi
 
-    def project(self, points_camera):
+    def project(self, points_camera: np.ndarray) -> np.ndarray:
         p = np.asarray(points_camera, dtype=np.float64).reshape(-1, 3)
         rho = np.hypot(p[:, 0], p[:, 1])
         theta = np.arctan2(rho, p[:, 2])
@@ -255,7 +256,7 @@ class FisheyeCamera(PinholeCamera):
         uv[bad] = np.nan
         return uv
 
-    def unproject(self, pixels):
+    def unproject(self, pixels: np.ndarray) -> np.ndarray:
         uv = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
         xd = (uv[:, 0] - self.cx) / self.fx
         yd = (uv[:, 1] - self.cy) / self.fy
@@ -270,7 +271,7 @@ class FisheyeCamera(PinholeCamera):
         rays = np.stack([xd * s, yd * s, np.cos(theta)], axis=1)
         return rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
-    def field_of_view_deg(self):
+    def field_of_view_deg(self) -> tuple[float, float]:
         return PinholeCamera.field_of_view_deg(self)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -19,10 +19,10 @@ NAMED_CAMERAS: dict[str, CameraModel] = {"kinect": KINECT, "kinect-320x240": KIN
 CAMERA_GROUP = "mononav.cameras"
 
 # A camera named in a config (one of camera_names()) or given as a mapping (camera_from_dict).
-CameraSpec = Union[str, dict]
+CameraSpec = Union[str, dict[str, Any]]
 
 
-def _camera_entry_points() -> dict:
+def _camera_entry_points() -> dict[str, Any]:
     import importlib.metadata as md
 
     return {ep.name: ep for ep in md.entry_points(group=CAMERA_GROUP)}
@@ -75,7 +75,7 @@ def camera_from_spec(spec: CameraSpec, key: str = "camera") -> CameraModel:
     raise ValueError(f"{where}expected a camera name or mapping, got {type(spec).__name__}")
 
 
-def camera_from_dict(data: dict) -> CameraModel:
+def camera_from_dict(data: dict[str, Any]) -> CameraModel:
     """Inverse of ``to_dict``: ``{"model": "radtan", "width": ..., ...}``."""
     data = dict(data)
     model = data.pop("model", "pinhole")

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal, TypeGuard
 
 from pydantic import BaseModel
+from pydantic.fields import FieldInfo
 
 from .config_schema import PLUGIN_SECTIONS, OutputSettings, RetargetSettings, RunConfig, RunSettings
 
@@ -17,7 +18,7 @@ _UNIT_SUFFIXES = (("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_d
                   ("_mb", "MB"), ("_gb", "GB"), ("_fraction", "fraction 0-1"))
 
 
-def _unit_of(key: str, field_info) -> str:
+def _unit_of(key: str, field_info: FieldInfo) -> str:
     extra = field_info.json_schema_extra if isinstance(field_info.json_schema_extra, dict) else {}
     if "unit" in extra:
         return str(extra["unit"])
@@ -27,11 +28,11 @@ def _unit_of(key: str, field_info) -> str:
     return ""
 
 
-def _range_of(field_info) -> str:
+def _range_of(field_info: FieldInfo) -> str:
     """``> 0``, ``1 .. 60``, ``one of stop|clamp``: the field's constraints, in words."""
     import typing
 
-    bounds = {}
+    bounds: dict[str, Any] = {}
     for meta in field_info.metadata:
         for name in ("gt", "ge", "lt", "le", "min_length", "max_length"):
             value = getattr(meta, name, None)
@@ -42,9 +43,9 @@ def _range_of(field_info) -> str:
     words = [w for w in (lo, hi) if w]
     if "min_length" in bounds:
         words.append(f"at least {bounds['min_length']} item(s)")
-    literals = []
+    literals: list[str] = []
 
-    def walk(annotation):
+    def walk(annotation: Any) -> None:
         if typing.get_origin(annotation) is Literal:
             literals.extend(str(a) for a in typing.get_args(annotation))
         for arg in typing.get_args(annotation) if typing.get_origin(annotation) is not Literal else ():
@@ -56,14 +57,14 @@ def _range_of(field_info) -> str:
     return ", ".join(words)
 
 
-def _is_model(annotation) -> bool:
+def _is_model(annotation: object) -> TypeGuard[type[BaseModel]]:
     return isinstance(annotation, type) and issubclass(annotation, BaseModel)
 
 
-def describe_model(model: type[BaseModel], values: dict, prefix: str) -> list[dict]:
+def describe_model(model: type[BaseModel], values: dict[str, Any], prefix: str) -> list[dict[str, Any]]:
     """One row per key of ``model`` (nested models flattened to dotted keys): key, value,
     unit, range and the field's description."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for key, info in model.model_fields.items():
         dotted = f"{prefix}.{key}" if prefix else key
         value = values.get(key) if isinstance(values, dict) else None
@@ -78,7 +79,7 @@ def describe_model(model: type[BaseModel], values: dict, prefix: str) -> list[di
     return rows
 
 
-def describe_config(config: RunConfig) -> list[dict]:
+def describe_config(config: RunConfig) -> list[dict[str, Any]]:
     """Every key of a resolved config with its value, unit, range and description (from the
     pydantic fields of the core sections and of each selected plugin's ``Params``)."""
     dumped = config.dump()
@@ -98,7 +99,7 @@ def describe_config(config: RunConfig) -> list[dict]:
     return rows
 
 
-def format_description(rows: list[dict]) -> str:
+def format_description(rows: list[dict[str, Any]]) -> str:
     """The rows as text: ``key = value  [unit; range]`` then the description, indented."""
     import json as _json
 

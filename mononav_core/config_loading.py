@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
-from typing import Optional
+from typing import Any, Iterable, Mapping, Optional, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
@@ -16,14 +17,16 @@ from .plugins import SECTION_KIND, PluginRegistry, unknown_name_message
 
 __all__ = ["validate_model", "resolve_config", "load_config", "load_section"]
 
+_M = TypeVar("_M", bound=BaseModel)
 
-def _suggest(word: str, options) -> str:
+
+def _suggest(word: str, options: Iterable[str]) -> str:
     from .suggest import did_you_mean
 
     return did_you_mean(word, options)
 
 
-def _describe_error(err: dict, model: type[BaseModel]) -> tuple[str, str]:
+def _describe_error(err: Mapping[str, Any], model: type[BaseModel]) -> tuple[str, str]:
     """(dotted location inside the model, what was expected) for one pydantic error."""
     loc = [str(p) for p in err.get("loc", ())]
     etype = err.get("type", "")
@@ -54,7 +57,7 @@ def _fields_at(model: type[BaseModel], loc: list[str]) -> list[str]:
     return list(getattr(current, "model_fields", {}))
 
 
-def validate_model(model: type[BaseModel], data: dict, where: str, config_dir: Path) -> BaseModel:
+def validate_model(model: type[_M], data: dict[str, Any], where: str, config_dir: Path) -> _M:
     """Validate ``data`` against ``model``; raise a one-line ConfigError at ``where``."""
     try:
         return model.model_validate(data, context={"config_dir": config_dir})
@@ -69,7 +72,7 @@ def validate_model(model: type[BaseModel], data: dict, where: str, config_dir: P
 
 
 def resolve_config(
-    data: dict,
+    data: dict[str, Any],
     registry: PluginRegistry,
     source: str = "<config>",
     config_dir: Optional[Path] = None,
@@ -100,7 +103,7 @@ def resolve_config(
                      viewer=viewer, faults=faults)
 
 
-def _resolve_faults(body, config_dir: Path) -> tuple:
+def _resolve_faults(body: object, config_dir: Path) -> tuple[Any, ...]:
     """``faults:``: a list of ``{target, kind, at_frame, ...}`` entries (see mononav_core.faults)."""
     from .faults import FaultSpec
 
@@ -113,7 +116,7 @@ def _resolve_faults(body, config_dir: Path) -> tuple:
                  for i, item in enumerate(body))
 
 
-def _check_fault_methods(faults, components: dict) -> None:
+def _check_fault_methods(faults: Iterable[Any], components: dict[str, Any]) -> None:
     """Every ``faults:`` entry acts on a method its target plugin has (issue 24 N23): found at
     ``config check``, not as an error mid-flight."""
     section_of = {"depth": "depth", "map": "map", "planner": "planner", "vehicle": "vehicle"}
@@ -129,7 +132,7 @@ def _check_fault_methods(faults, components: dict) -> None:
                               f"{_suggest(method, public)} (methods: {', '.join(public)})")
 
 
-def _resolve_recoveries(body, registry: PluginRegistry, config_dir: Path) -> tuple[ComponentSpec, ...]:
+def _resolve_recoveries(body: object, registry: PluginRegistry, config_dir: Path) -> tuple[ComponentSpec, ...]:
     """``recoveries:``: an ordered list of ``{type: NAME, ...}`` (or bare names); absent or [] = none."""
     if body is None:
         return ()
@@ -139,7 +142,7 @@ def _resolve_recoveries(body, registry: PluginRegistry, config_dir: Path) -> tup
                  for i, item in enumerate(body))
 
 
-def _resolve_component(section: str, body, registry: PluginRegistry, config_dir: Path,
+def _resolve_component(section: str, body: object, registry: PluginRegistry, config_dir: Path,
                        kind: Optional[str] = None) -> ComponentSpec:
     kind = kind or SECTION_KIND[section]
     if body is None:
@@ -167,7 +170,7 @@ def _resolve_component(section: str, body, registry: PluginRegistry, config_dir:
     return ComponentSpec(section, kind, str(name), cls, params)
 
 
-def _non_finite(value, path: str = ""):
+def _non_finite(value: object, path: str = "") -> Optional[tuple[str, Any]]:
     """(dotted key, value) of the first non-finite float the user set in ``value`` (a params
     model, list or dict), else None. Only keys given explicitly are checked: a plugin may use
     an infinite default internally; a user's ``.inf`` (which pydantic accepts unless a model
@@ -194,7 +197,7 @@ def _non_finite(value, path: str = ""):
     return None
 
 
-def load_config(path, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> RunConfig:
+def load_config(path: str | os.PathLike[str], registry: PluginRegistry, overrides: Optional[list[str]] = None) -> RunConfig:
     """Read, override and validate a YAML config file."""
     path = Path(path)
     data = load_yaml(path)
@@ -205,7 +208,7 @@ def load_config(path, registry: PluginRegistry, overrides: Optional[list[str]] =
     return resolve_config(data, registry, source=str(path), config_dir=path.resolve().parent)
 
 
-def load_section(path, section: str, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> ComponentSpec:
+def load_section(path: str | os.PathLike[str], section: str, registry: PluginRegistry, overrides: Optional[list[str]] = None) -> ComponentSpec:
     """One component section of a YAML config file (``"planner"``, ``"map"``, ...), read,
     overridden and validated exactly as :func:`load_config` would, without resolving the rest:
     for tools that need one component (e.g. ``mononav primitives`` draws the planner's library)."""

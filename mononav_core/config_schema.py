@@ -35,7 +35,7 @@ ConfigPath = Annotated[Path, AfterValidator(_resolve_config_path)]
 MAX_GOAL_M = 1.0e6  # |x|, |y|, |z| of a goal: 1000 km; beyond it the arithmetic overflows (issue 24 N27)
 
 
-def _finite_vector3(v):
+def _finite_vector3(v: Any) -> Optional[list[float]]:
     if v is None:
         return v
     if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
@@ -51,7 +51,7 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-def _on_off(value):
+def _on_off(value: Any) -> Any:
     """YAML 1.1 reads the documented ``off`` / ``on`` as booleans: take them back as words."""
     if value is True:
         return "on"
@@ -114,14 +114,14 @@ class RunSettings(Strict):
 
     @field_validator("pipelined_depth", mode="before")
     @classmethod
-    def _pipelined_words(cls, value):
+    def _pipelined_words(cls, value: Any) -> Any:
         return _on_off(value)
 
 
 class RetargetSettings(Strict):
     """``retarget:`` section: how vehicle frames become the depth estimator's views."""
 
-    camera: Union[Literal["auto"], str, dict] = Field(
+    camera: Union[Literal["auto"], str, dict[str, Any]] = Field(
         "auto", description="'auto' (the estimator's input camera), a named camera (kinect), or a camera dict."
     )
     views_yaw_deg: list[float] = Field(
@@ -132,7 +132,7 @@ class RetargetSettings(Strict):
 
     @field_validator("camera")
     @classmethod
-    def _known_camera(cls, value):
+    def _known_camera(cls, value: Any) -> Any:
         from .camera import camera_from_spec
 
         if value != "auto":
@@ -158,7 +158,7 @@ class OutputSettings(Strict):
 
     @field_validator("progress", mode="before")
     @classmethod
-    def _progress_words(cls, value):
+    def _progress_words(cls, value: Any) -> Any:
         return _on_off(value)
 
 
@@ -170,7 +170,7 @@ class ComponentSpec:
     cls: type
     params: BaseModel
 
-    def dump(self) -> dict:
+    def dump(self) -> dict[str, Any]:
         return {"type": self.name, **self.params.model_dump(mode="json")}
 
 
@@ -185,12 +185,12 @@ class RunConfig:
     run: RunSettings
     retarget: RetargetSettings
     output: OutputSettings
-    raw: dict = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
     recoveries: tuple[ComponentSpec, ...] = ()
-    faults: tuple = ()  # mononav_core.faults.FaultSpec entries (fault injection; empty normally)
+    faults: tuple[Any, ...] = ()  # mononav_core.faults.FaultSpec entries (fault injection; empty normally)
     viewer: Optional[ComponentSpec] = None
 
-    def dump(self) -> dict:
+    def dump(self) -> dict[str, Any]:
         """The fully resolved config (defaults filled in), ready for YAML."""
         out: dict[str, Any] = {"seed": self.seed}
         for section in PLUGIN_SECTIONS:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -16,9 +18,9 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     PyYAML would silently keep the last one)."""
 
 
-def _construct_unique_mapping(loader, node, deep=False):
+def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
     loader.flatten_mapping(node)
-    seen = {}
+    seen: dict[Any, Any] = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
         try:
@@ -35,12 +37,12 @@ def _construct_unique_mapping(loader, node, deep=False):
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
 
 
-def parse_yaml(text: str):
+def parse_yaml(text: str) -> Any:
     """YAML text -> Python data (safe types only; duplicate keys are errors)."""
     return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
 
 
-def load_yaml(path) -> dict:
+def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -64,12 +66,12 @@ def load_yaml(path) -> dict:
     return data
 
 
-def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> dict:
+def apply_overrides(data: dict[str, Any], overrides: list[str], source: str = "--set") -> dict[str, Any]:
     """Apply ``a.b.c=value`` overrides (value parsed as YAML) to a nested dict copy."""
     import copy
 
     data = copy.deepcopy(data)
-    given: dict[tuple, str] = {}
+    given: dict[tuple[Any, ...], str] = {}
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. planner.min_clearance_m=0.3")

@@ -46,7 +46,7 @@ def _size(n: int) -> str:
     return f"{n / MiB:.1f} MiB" if n >= MiB else f"{n} bytes"
 
 
-def file_problem(path, max_bytes: int) -> Optional[str]:
+def file_problem(path: str | os.PathLike[str], max_bytes: int) -> Optional[str]:
     """Why ``path`` must not be read (without the path), or None: missing, not a regular file
     (after following symlinks), or larger than ``max_bytes``. Nothing is opened."""
     try:
@@ -63,7 +63,7 @@ def file_problem(path, max_bytes: int) -> Optional[str]:
     return None
 
 
-def read_regular_bytes(path, what: str, max_bytes: int) -> bytes:
+def read_regular_bytes(path: str | os.PathLike[str], what: str, max_bytes: int) -> bytes:
     """The bytes of a regular file of at most ``max_bytes``; InputError ``"<path>: <what> ..."``
     otherwise. ``Path.read_bytes`` does the reading (a file that grew past the bound since the
     check is refused after it)."""
@@ -82,7 +82,7 @@ def read_regular_bytes(path, what: str, max_bytes: int) -> bytes:
     return data
 
 
-def read_regular_text(path, what: str, max_bytes: int) -> str:
+def read_regular_text(path: str | os.PathLike[str], what: str, max_bytes: int) -> str:
     """:func:`read_regular_bytes` decoded as UTF-8 (UnicodeDecodeError passes to the caller,
     which knows what the file should have held)."""
     return read_regular_bytes(path, what, max_bytes).decode("utf-8")

@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
 __all__ = ["plot_bench_report", "bench_report_figure"]
 
 
-def _k_of_n(entry: Optional[dict], n: int) -> str:
+def _k_of_n(entry: Optional[dict[str, Any]], n: int) -> str:
     return f"{entry['count']}/{n}" if entry and entry.get("count") is not None else ""
 
 
-def plot_bench_report(report: dict, path) -> Optional[Path]:
+def plot_bench_report(report: dict[str, Any], path: str | os.PathLike[str]) -> Optional[Path]:
     """Write ``report.png`` (see :func:`bench_report_figure`); None when there is nothing to plot."""
     import matplotlib.pyplot as plt
 
@@ -26,7 +27,7 @@ def plot_bench_report(report: dict, path) -> Optional[Path]:
     return Path(path)
 
 
-def bench_report_figure(report: dict):
+def bench_report_figure(report: dict[str, Any]) -> Any:
     """``report.png`` of a benchmark: per case and variant, the goal rate and the collision rate
     (Wilson 95 % intervals, each bar labelled k/n), the outcome mix per variant (navigable
     cases, with n), the progress of every episode per variant, and the dead-end cases' correct
@@ -43,7 +44,7 @@ def bench_report_figure(report: dict):
     width = 0.8 / max(len(variants), 1)
     colours = {v: plt.cm.tab10(i % 10) for i, v in enumerate(variants)}
 
-    def bars(ax, rows, key, title, cases):
+    def bars(ax: Any, rows: list[dict[str, Any]], key: str, title: str, cases: list[str]) -> None:
         get = {(r["variant"], r["case"]): r for r in rows}
         x = np.arange(len(cases))
         for i, v in enumerate(variants):

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["draw_candidates_inset"]
 
 
-def draw_candidates_inset(ax, candidates, feasible=None, chosen: Optional[int] = None, position_m=None, yaw_rad=None,
-                          occupied_world_m=None, margin_m: float = 0.6, size: float = 0.42, max_share: float = 0.3,
-                          avoid_xy=None):
+def draw_candidates_inset(ax: Any, candidates: Sequence[ArrayLike], feasible: Any = None, chosen: Optional[int] = None, position_m: Any = None, yaw_rad: Optional[float] = None,
+                          occupied_world_m: Any = None, margin_m: float = 0.6, size: float = 0.42, max_share: float = 0.3,
+                          avoid_xy: Any = None) -> Any:
     """A zoomed inset of a replan's candidates around the vehicle, in the corner of ``ax`` (its
     limits already set; not the upper left, the legend's) that hides the fewest map cells and
     ``avoid_xy`` points (the path so far), then the farthest from the vehicle: at
@@ -41,19 +42,20 @@ def draw_candidates_inset(ax, candidates, feasible=None, chosen: Optional[int] =
     frac = (hidden_by - (x0, y0)) / (x1 - x0, y1 - y0) if len(hidden_by) else np.zeros((0, 2))
     marked = [line for line in ax.lines if line.get_marker() not in (None, "None", "", " ") and 0 < len(line.get_xdata()) <= 2]
     # The start and goal markers (the goal, a star, counts twice: hiding it hides where the flight went).
-    marks = [np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float) for line in marked
+    marks: Any = [np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float) for line in marked
              for _ in range(2 if line.get_marker() == "*" else 1)]
     marks = (np.vstack(marks) - (x0, y0)) / (x1 - x0, y1 - y0) if marks else np.zeros((0, 2))
 
-    def inside(points, c, side):
+    def inside(points: np.ndarray, c: Any, side: float) -> int:
         return int(np.sum(np.all((points >= c) & (points <= (c[0] + side, c[1] + side)), axis=1))) if len(points) else 0
 
-    def cost(c, side):  # never over the zoomed region, the start or the goal; then the fewest cells and path points
+    def cost(c: Any, side: float) -> tuple[Any, ...]:  # never over the zoomed region, the start or the goal; then the fewest cells and path points
         overlaps = bool(np.all(np.array(c) < zoom[1]) and np.all(np.array(c) + side > zoom[0]))
         return (int(overlaps), inside(marks, c, side), inside(frac, c, side),
                 -((c[0] + side / 2 - here[0]) ** 2 + (c[1] + side / 2 - here[1]) ** 2))
 
-    options = []
+    options: list[Any] = []
+    c: Any
     for side in (size, 0.75 * size):  # a smaller inset when every corner of the large one hides something
         # Left: clear of the tick labels; top: room for the inset's title below the axes' own.
         for c in ((1 - side - 0.02, 0.02), (1 - side - 0.02, 1 - side - 0.06), (0.1, 0.02)):

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import csv
+import os
 import textwrap
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -19,7 +20,7 @@ OUTCOME_COLOURS = {"goal_reached": "tab:green", "collision": "tab:red", "error":
                    "timeout": "0.3", "interrupted": "0.3"}
 
 
-def _steps_track(steps_csv: Optional[Path]):
+def _steps_track(steps_csv: Optional[Path]) -> Optional[tuple[np.ndarray, np.ndarray]]:
     """(times, xy) of the step log (true position where known, else the estimate), or None."""
     if steps_csv is None or not Path(steps_csv).is_file():
         return None
@@ -41,28 +42,28 @@ def _steps_track(steps_csv: Optional[Path]):
     return (np.array(times), np.array(xy)) if times else None
 
 
-def _at_time(track, t: float) -> Optional[np.ndarray]:
+def _at_time(track: tuple[np.ndarray, np.ndarray], t: float) -> Optional[np.ndarray]:
     times, xy = track
     k = int(np.clip(np.searchsorted(times, t), 0, len(times) - 1))
     return xy[k]
 
 
-def _value(x):
+def _value(x: object) -> Any:
     return getattr(x, "value", x)
 
 
-def plot_run_top_down(path, run, result, steps_csv: Optional[Path] = None) -> Path:
+def plot_run_top_down(path: str | os.PathLike[str], run: Any, result: Any, steps_csv: Optional[Path] = None) -> Path:
     """A run's ``top_down.png`` (see the module doc). ``result``: the run's typed summary (or its
     dict); ``steps_csv``: the step log, for where each recovery began."""
     return plot_top_down(path, **run_picture(run, result, steps_csv))
 
 
-def run_top_down_figure(run, result, steps_csv: Optional[Path] = None):
+def run_top_down_figure(run: Any, result: Any, steps_csv: Optional[Path] = None) -> Any:
     """The figure :func:`plot_run_top_down` writes (for tests and notebooks)."""
     return top_down_figure(**run_picture(run, result, steps_csv))
 
 
-def run_picture(run, result, steps_csv: Optional[Path] = None) -> dict:
+def run_picture(run: Any, result: Any, steps_csv: Optional[Path] = None) -> dict[str, Any]:
     """The arguments of :func:`top_down_figure` for a finished run."""
     summary = result if isinstance(result, dict) else (result.to_dict() if hasattr(result, "to_dict") else vars(result))
     paths = {"estimated path": np.array(run.path_estimated).reshape(-1, 3)}
@@ -72,11 +73,11 @@ def run_picture(run, result, steps_csv: Optional[Path] = None) -> dict:
     tolerance = getattr(getattr(run.config, "run", None), "goal_tolerance_m", None)
     world = getattr(run.components.vehicle, "world", None)
     segments = None
-    if getattr(world, "vertices_m", None) is not None and getattr(world, "triangles", None) is not None:
+    if world is not None and getattr(world, "vertices_m", None) is not None and getattr(world, "triangles", None) is not None:
         flown = paths.get("true path", paths["estimated path"])
         z = float(np.median(flown[:, 2])) if len(flown) else 1.0
         segments = world_outline_segments(world.vertices_m, world.triangles, z)
-    markers = []
+    markers: list[dict[str, Any]] = []
     track = _steps_track(steps_csv)
     for i, entry in enumerate(summary.get("recovery_log") or [], start=1):
         t = entry.get("time_s")

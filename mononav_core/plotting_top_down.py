@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["EST_STYLE", "TRUE_STYLE", "WORLD_STYLE", "NEARBY_MAP_M", "world_outline_segments", "fit_extent",
            "draw_top_down", "plot_top_down", "top_down_figure"]
@@ -18,7 +20,7 @@ WORLD_STYLE = dict(color="0.15", lw=1.4)
 NEARBY_MAP_M = 2.5  # top-down pictures show the map this far around the paths, start and goal
 
 
-def world_outline_segments(vertices_m, triangles, z_m: float) -> np.ndarray:
+def world_outline_segments(vertices_m: ArrayLike, triangles: ArrayLike, z_m: float) -> np.ndarray:
     """(K, 2, 2) xy segments where the plane z = ``z_m`` cuts the mesh: the true outline of
     walls and boxes at that height (floor and ceiling do not reach it)."""
     v = np.asarray(vertices_m, dtype=float).reshape(-1, 3)
@@ -42,7 +44,7 @@ def world_outline_segments(vertices_m, triangles, z_m: float) -> np.ndarray:
     return seg
 
 
-def fit_extent(points_xy: Sequence, margin_m: float = 1.0, min_size_m: float = 3.0):
+def fit_extent(points_xy: Sequence[Any], margin_m: float = 1.0, min_size_m: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) xy bounds of ``points_xy`` (any number of (N, 2) arrays) with a margin."""
     pts = np.vstack([np.asarray(p, dtype=float).reshape(-1, 2) for p in points_xy if p is not None and len(p)] or [np.zeros((1, 2))])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
@@ -54,16 +56,16 @@ def fit_extent(points_xy: Sequence, margin_m: float = 1.0, min_size_m: float = 3
 
 
 def draw_top_down(
-    ax,
+    ax: Any,
     occupied_world_m: np.ndarray,
-    paths: Optional[dict] = None,
-    start_world_m=None,
-    goal_world_m=None,
+    paths: Optional[dict[str, Any]] = None,
+    start_world_m: Any = None,
+    goal_world_m: Any = None,
     max_points: int = 200_000,
     goal_tolerance_m: Optional[float] = None,
     world_segments: Optional[np.ndarray] = None,
-    extent=None,
-):
+    extent: Optional[tuple[np.ndarray, np.ndarray]] = None,
+) -> Any:
     """Draw occupied cells (coloured by height), named paths, start and goal on ``ax``; returns
     the scatter of the cells (for a colour bar) or None. ``extent`` (lo, hi): only cells inside
     it are drawn and the axes are set to it."""
@@ -81,7 +83,8 @@ def draw_top_down(
     if world_segments is not None and len(world_segments):
         from matplotlib.collections import LineCollection
 
-        ax.add_collection(LineCollection(np.asarray(world_segments), zorder=2, label="true walls and boxes", **WORLD_STYLE))
+        ax.add_collection(LineCollection(np.asarray(world_segments), zorder=2,  # type: ignore[arg-type]  # matplotlib's stubs want a Sequence; a (K, 2, 2) array is what it draws
+                                         label="true walls and boxes", **WORLD_STYLE))
     styles = ["-", "--", ":", "-."]
     for i, (name, path) in enumerate((paths or {}).items()):
         p = np.asarray(path, dtype=float).reshape(-1, 3)
@@ -96,8 +99,8 @@ def draw_top_down(
         if goal_tolerance_m:
             import matplotlib.patches as mpatches
 
-            ax.add_patch(mpatches.Circle(np.asarray(goal_world_m)[:2], goal_tolerance_m, fill=False, ls="--",
-                                         color="tab:red", lw=1.2, zorder=4, label=f"goal tolerance {goal_tolerance_m:g} m"))
+            ax.add_patch(mpatches.Circle(np.asarray(goal_world_m)[:2], goal_tolerance_m,  # type: ignore[arg-type]  # matplotlib's stubs: a tuple; an xy array works
+                                         fill=False, ls="--", color="tab:red", lw=1.2, zorder=4, label=f"goal tolerance {goal_tolerance_m:g} m"))
     if extent is not None:
         ax.set_xlim(extent[0][0], extent[1][0])
         ax.set_ylim(extent[0][1], extent[1][1])
@@ -108,8 +111,8 @@ def draw_top_down(
     return cells
 
 
-def plot_top_down(path, occupied_world_m, paths=None, start_world_m=None, goal_world_m=None, title: str = "",
-                  goal_tolerance_m: Optional[float] = None, world_segments=None, markers: Sequence[dict] = (),
+def plot_top_down(path: str | os.PathLike[str], occupied_world_m: Any, paths: Optional[dict[str, Any]] = None, start_world_m: Any = None, goal_world_m: Any = None, title: str = "",
+                  goal_tolerance_m: Optional[float] = None, world_segments: Optional[np.ndarray] = None, markers: Sequence[dict[str, Any]] = (),
                   fit: bool = True) -> Path:
     """Write a PNG of the map seen from above (see :func:`top_down_figure`)."""
     import matplotlib.pyplot as plt
@@ -121,9 +124,9 @@ def plot_top_down(path, occupied_world_m, paths=None, start_world_m=None, goal_w
     return Path(path)
 
 
-def top_down_figure(occupied_world_m, paths=None, start_world_m=None, goal_world_m=None, title: str = "",
-                    goal_tolerance_m: Optional[float] = None, world_segments=None, markers: Sequence[dict] = (),
-                    fit: bool = True):
+def top_down_figure(occupied_world_m: Any, paths: Optional[dict[str, Any]] = None, start_world_m: Any = None, goal_world_m: Any = None, title: str = "",
+                    goal_tolerance_m: Optional[float] = None, world_segments: Optional[np.ndarray] = None, markers: Sequence[dict[str, Any]] = (),
+                    fit: bool = True) -> Any:
     """The map seen from above as a matplotlib figure. ``markers``: dicts with ``xy``, ``label``
     and optional ``marker``, ``color``, ``text`` (drawn beside it). With ``fit`` the axes hold the
     paths, start, goal (and its circle) and markers with a margin; the figure takes their shape."""
@@ -165,10 +168,10 @@ def top_down_figure(occupied_world_m, paths=None, start_world_m=None, goal_world
         ax.plot(xy[0], xy[1], m.get("marker", "^"), color=m.get("color", "tab:purple"), mec="black", ms=m.get("ms", 10),
                 label=m.get("label"), zorder=6, ls="none")
         if m.get("text"):
-            ax.annotate(m["text"], xy[:2], xytext=(6, 6), textcoords="offset points", fontsize=9, weight="bold",
+            ax.annotate(m["text"], xy[:2], xytext=(6, 6), textcoords="offset points", fontsize=9, weight="bold",  # type: ignore[arg-type]  # matplotlib's stubs: xy a tuple; an array works
                         color=m.get("color", "tab:purple"), zorder=7)
     if cells is not None:
-        fig.colorbar(cells, cax=ax.inset_axes([1.01, 0.0, 0.015, 1.0]), label="map cell height z (m)")
+        fig.colorbar(cells, cax=ax.inset_axes((1.01, 0.0, 0.015, 1.0)), label="map cell height z (m)")
     if title:
         ax.set_title(title, fontsize=10, loc="left")
     handles, labels = ax.get_legend_handles_labels()

@@ -199,7 +199,7 @@ def export_run_mcap(run_dir: str | os.PathLike[str], output: str | os.PathLike[s
                     write(writer)
                 writer.close()
     except OSError as exc:  # a full disk (24 N5): one line, exit 1; the temporary file is gone
-        from .reconstruct import OutputWriteError
+        from .command_outputs import OutputWriteError
 
         raise OutputWriteError(f"{output}: cannot write the export ({exc.strerror or exc}); nothing is kept "
                                "under its name") from None
@@ -209,7 +209,7 @@ def export_run_mcap(run_dir: str | os.PathLike[str], output: str | os.PathLike[s
 
 
 def _output_for(run_dir: Path, given: Optional[Path], overwrite: bool) -> Path:
-    from .reconstruct import check_writable
+    from .command_outputs import check_writable
 
     output = Path(given) if given is not None else run_dir.resolve().parent / f"{run_dir.resolve().name}.mcap"
     if output.exists() and output.is_dir():

@@ -6,14 +6,19 @@ Import the submodules directly (``from mononav_core.datasets.mononav import read
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from .recording import Recording
 
 __all__ = ["detect_format", "read_recording"]
 
 
-def detect_format(folder) -> str:
+def detect_format(folder: str | os.PathLike[str]) -> str:
     """'mononav', 'tum' or 'rosbag' from the folder's contents (or the bag file); InputError when none."""
     from .mononav import is_mononav_folder
     from .rosbag import is_rosbag
@@ -34,7 +39,8 @@ def detect_format(folder) -> str:
     )
 
 
-def read_recording(folder, format: str = "auto", lenient: bool = False, **kwargs):
+def read_recording(folder: str | os.PathLike[str], format: str = "auto", lenient: bool = False,
+                   **kwargs: Any) -> Recording:
     """Read a recording of any layout (``format``: mononav | tum | rosbag | auto)."""
     if format == "auto":
         format = detect_format(folder)

@@ -17,10 +17,14 @@ writes the file (zstd chunks, with a summary and chunk indexes, so readers seek)
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, BinaryIO, Optional
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..camera import CameraModel
 
 __all__ = ["FOXGLOVE_MSGS", "WORLD_FRAME", "McapWriter", "ns", "read_ply_points", "require_libraries"]
 
@@ -102,7 +106,7 @@ def ns(time_s: float) -> int:
     return int(round(float(time_s) * 1e9))
 
 
-def _typestore():
+def _typestore() -> Any:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)  # builtin_interfaces and geometry_msgs
@@ -131,24 +135,24 @@ class McapWriter:
     Field helpers (``pose``, ``time``) build the nested ROS messages; ``close()`` finishes the
     file (summary, indexes). Import errors name the extra to install."""
 
-    def __init__(self, stream):
+    def __init__(self, stream: BinaryIO) -> None:
         require_libraries()
         from mcap.writer import Writer
 
         self.store = _typestore()
         self.types = self.store.types
-        self._writer = Writer(stream)
+        self._writer: Any = Writer(stream)
         self._writer.start(profile="ros2", library="mononav")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
         self.counts: dict[str, int] = {}
 
     # -- nested messages ---------------------------------------------------------------------
-    def time(self, time_s: float):
+    def time(self, time_s: float) -> Any:
         t = ns(time_s)
         return self.types["builtin_interfaces/msg/Time"](sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
 
-    def pose(self, T: np.ndarray):
+    def pose(self, T: np.ndarray) -> Any:
         from .ros_frames import matrix_to_quaternion_xyzw
 
         q = matrix_to_quaternion_xyzw(T[:3, :3])
@@ -157,7 +161,7 @@ class McapWriter:
             orientation=self.types["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
 
     # -- messages ----------------------------------------------------------------------------
-    def write(self, topic: str, schema: str, time_s: float, **fields) -> None:
+    def write(self, topic: str, schema: str, time_s: float, **fields: Any) -> None:
         """One message of ``foxglove_msgs/msg/<schema>`` on ``topic`` at ``time_s`` (log and header time)."""
         typename = f"foxglove_msgs/msg/{schema}"
         if topic not in self._channels:
@@ -185,7 +189,7 @@ class McapWriter:
         self.write(topic, "RawImage", time_s, frame_id=frame_id, width=d.shape[1], height=d.shape[0], encoding="32FC1",
                    step=4 * d.shape[1], data=d.view(np.uint8).reshape(-1))
 
-    def calibration(self, topic: str, time_s: float, frame_id: str, camera) -> None:
+    def calibration(self, topic: str, time_s: float, frame_id: str, camera: CameraModel) -> None:
         """A camera model as CameraCalibration (plumb_bob / kannala_brandt for OpenCV fisheye)."""
         model = getattr(camera, "model", "pinhole")
         distortion = [float(v) for v in getattr(camera, "distortion", np.zeros(5 if model != "fisheye" else 4))]
@@ -211,7 +215,7 @@ class McapWriter:
     def pose_in_frame(self, topic: str, time_s: float, T_world_x: np.ndarray, frame_id: str = WORLD_FRAME) -> None:
         self.write(topic, "PoseInFrame", time_s, frame_id=frame_id, pose=self.pose(T_world_x))
 
-    def path(self, topic: str, time_s: float, poses: list, frame_id: str = WORLD_FRAME) -> None:
+    def path(self, topic: str, time_s: float, poses: list[Any], frame_id: str = WORLD_FRAME) -> None:
         self.write(topic, "PosesInFrame", time_s, frame_id=frame_id, poses=[self.pose(T) for T in poses])
 
     def point_cloud(self, topic: str, time_s: float, points_m: np.ndarray, frame_id: str = WORLD_FRAME) -> None:
@@ -226,7 +230,7 @@ class McapWriter:
         self._writer.finish()
 
 
-def read_ply_points(path) -> Optional[np.ndarray]:
+def read_ply_points(path: str | os.PathLike[str]) -> Optional[np.ndarray]:
     """The x, y, z of a PLY vertex list (binary little-endian or ASCII), or None when unreadable."""
     path = Path(path)
     types = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
@@ -254,6 +258,7 @@ def read_ply_points(path) -> Optional[np.ndarray]:
                     props.append((words[2], types[words[1]]))
                 elif words[0] == "end_header":
                     break
+            data: Any
             if fmt == "binary_little_endian":
                 data = np.frombuffer(f.read(np.dtype(props).itemsize * count), dtype=np.dtype(props), count=count)
             elif fmt == "ascii":

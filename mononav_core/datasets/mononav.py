@@ -20,7 +20,7 @@ import io
 import os
 import re
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import cv2
 import numpy as np
@@ -59,7 +59,7 @@ def frame_stem(prefix: str, index: int) -> str:
     return f"{prefix}_frame-{int(index):06d}"
 
 
-def is_mononav_folder(folder) -> bool:
+def is_mononav_folder(folder: str | os.PathLike[str]) -> bool:
     folder = Path(folder)
     return (folder / RGB_DIR).is_dir() or (folder / POSE_DIR).is_dir()
 
@@ -88,7 +88,7 @@ def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
 class MonoNavWriter:
     """Writes frames, poses, intrinsics and the derived kinect-* folders of one recording."""
 
-    def __init__(self, folder, jpeg_quality: int = 95):
+    def __init__(self, folder: str | os.PathLike[str], jpeg_quality: int = 95) -> None:
         self.folder = Path(folder)
         self.jpeg_quality = int(jpeg_quality)
         self._made: set[str] = set()
@@ -221,7 +221,7 @@ def read_depth_mm_npy(path: Path) -> np.ndarray:
     return depth
 
 
-def _index_files(folder: Path, pattern: re.Pattern) -> dict[int, Path]:
+def _index_files(folder: Path, pattern: re.Pattern[str]) -> dict[int, Path]:
     out: dict[int, Path] = {}
     if not folder.is_dir():
         return out
@@ -266,10 +266,10 @@ def _read_timestamps(path: Path, lenient: bool, skipped: list[str]) -> dict[int,
     return out
 
 
-def _check_time_order(frames: list, path: Path, lenient: bool, skipped: list[str]) -> list:
+def _check_time_order(frames: list[Any], path: Path, lenient: bool, skipped: list[str]) -> list[Any]:
     """Frames (in index order) whose timestamps strictly increase; a frame going back in time is
     an error (lenient: dropped), since the loop's clock would run backwards."""
-    kept = []
+    kept: list[Any] = []
     for f in frames:
         if kept and not f.timestamp_s > kept[-1].timestamp_s:
             skip_or_raise(f"{path}: frame {f.index} at {f.timestamp_s:.6f} s is not after frame {kept[-1].index} "
@@ -280,7 +280,7 @@ def _check_time_order(frames: list, path: Path, lenient: bool, skipped: list[str
 
 
 def read_mononav(
-    folder,
+    folder: str | os.PathLike[str],
     lenient: bool = False,
     camera: Optional[CameraModel] = None,
     frame_period_s: float = DEFAULT_FRAME_PERIOD_S,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Optional
+from typing import Any, Callable, Iterable, Iterator, Optional
 
 import cv2
 import numpy as np
@@ -139,7 +139,7 @@ class Recording:
     frames: tuple[RecordedFrame, ...]
     depth_camera: Optional[CameraModel] = None
     skipped: tuple[str, ...] = ()
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -167,12 +167,12 @@ class Recording:
         return replace(self, frames=tuple(self.frames[start:stop:stride]))
 
 
-def check_pose_track(frames, where: Callable[[RecordedFrame], str], lenient: bool, skipped: list[str]) -> list:
+def check_pose_track(frames: Iterable[RecordedFrame], where: Callable[[RecordedFrame], str], lenient: bool, skipped: list[str]) -> list[Any]:
     """The frames (in time order) whose camera poses are plausible: finite, within MAX_POSITION_M
     of the world's origin, and moved at most POSE_STEP_SLACK_M + MAX_SPEED_M_S x dt from the
     previous kept frame. Others are an error naming ``where(frame)`` (the file) and the frame
     (lenient: dropped, and the next frame is compared with the last kept one)."""
-    kept = []
+    kept: list[Any] = []
     for f in frames:
         T = np.asarray(f.T_world_camera, dtype=np.float64)
         problem = None

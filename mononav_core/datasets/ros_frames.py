@@ -17,6 +17,8 @@ Facts from ROS REP 103 ("Standard Units of Measure and Coordinate Conventions") 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..geometry import invert, make_transform, rotation_z, yaw_of
@@ -51,13 +53,13 @@ def matrix_to_quaternion_xyzw(R: np.ndarray) -> np.ndarray:
     return -q if q[3] < 0 else q
 
 
-def transform_from_ros(translation, rotation) -> np.ndarray:
+def transform_from_ros(translation: Any, rotation: Any) -> np.ndarray:
     """T_parent_child of a geometry_msgs/Transform (``translation`` Vector3, ``rotation`` Quaternion)."""
     R = quaternion_xyzw_to_matrix(rotation.x, rotation.y, rotation.z, rotation.w)
     return make_transform(R, [translation.x, translation.y, translation.z])
 
 
-def ros_pose_to_matrix(pose) -> np.ndarray:
+def ros_pose_to_matrix(pose: Any) -> np.ndarray:
     """T_header_frame of a geometry_msgs/Pose (``position`` Point, ``orientation`` Quaternion)."""
     return transform_from_ros(pose.position, pose.orientation)
 

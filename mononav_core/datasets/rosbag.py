@@ -38,9 +38,10 @@ over the bag); :func:`read_rosbag` here puts them together.
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -65,7 +66,7 @@ __all__ = ["ROSBAG_SUFFIXES", "DEFAULT_MAX_DIFFERENCE_S", "DEFAULT_MAX_GAP_S", "
 
 
 def read_rosbag(
-    path,
+    path: str | os.PathLike[str],
     lenient: bool = False,
     camera: Optional[CameraModel] = None,
     options: Optional[RosbagOptions] = None,
@@ -113,7 +114,7 @@ def read_rosbag(
                              f"({topics.camera_info or 'intrinsics'}) is {camera.width}x{camera.height}")
     refs = in_time_order(scan.image_refs, topics.image, path, lenient, skipped)
     refs = without_clock_jumps(refs, topics.image, path, options.max_gap_s, lenient, skipped)
-    depth_refs = []
+    depth_refs: list[Any] = []
     for ref in sorted(scan.depth_refs, key=lambda r: r[0]):  # association needs sorted stamps, each once
         if not depth_refs or ref[0] > depth_refs[-1][0]:
             depth_refs.append(ref)
@@ -205,7 +206,7 @@ def read_rosbag(
         raise InputError(f"{path}: no camera frame with a plausible pose ({len(skipped)} skipped)")
     frames = plausible
     if not frames:
-        span = lambda s: f"{min(s) * 1e-9:.3f}..{max(s) * 1e-9:.3f} s" if len(s) else "none"  # noqa: E731
+        span: Callable[[list[int]], str] = lambda s: f"{min(s) * 1e-9:.3f}..{max(s) * 1e-9:.3f} s" if len(s) else "none"  # noqa: E731
         pose_span = span([r for r in pose_stamps]) if options.tf_frames is None else "TF"
         raise InputError(f"{path}: no camera frame has a pose within max_difference_s = {options.max_difference_s:g} s "
                          f"(frames {span([r[0] for r in refs])}, poses {pose_span}: different clocks? "
@@ -213,6 +214,7 @@ def read_rosbag(
     if no_depth == len(frames) and topics.depth:
         frames = [replace(f, depth_path=None, depth_image_path=None, depth_key=None) for f in frames]
     depth_camera = camera if any(f.has_depth for f in frames) else None  # registered: pixel for pixel the camera's
+    assert t0_ns is not None  # set with the first frame, and there is one
     info = {
         "time_origin_s": t0_ns * 1e-9,
         "topics": {"image": topics.image, "camera_info": topics.camera_info, "pose": topics.pose, "depth": topics.depth},

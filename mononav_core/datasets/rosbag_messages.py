@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import cv2
 import numpy as np
 
@@ -26,7 +28,7 @@ _COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
 _DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
 
 
-def camera_from_camera_info(info, where: str = "CameraInfo") -> CameraModel:
+def camera_from_camera_info(info: Any, where: str = "CameraInfo") -> CameraModel:
     """Our camera model of a sensor_msgs/CameraInfo (facts from its message definition).
 
     ``K`` holds fx, cx / fy, cy of the raw image; ``D`` the distortion of ``distortion_model``:
@@ -63,7 +65,7 @@ def camera_from_camera_info(info, where: str = "CameraInfo") -> CameraModel:
                      "(expected plumb_bob, equidistant, or rational_polynomial with k4..k6 = 0)")
 
 
-def decode_image(msg, msgtype: str, where: str) -> np.ndarray:
+def decode_image(msg: Any, msgtype: str, where: str) -> np.ndarray:
     """A camera message as HxWx3 uint8 RGB, or InputError naming the message and its encoding."""
     if msgtype == COMPRESSED_IMAGE:
         fmt = (msg.format or "").lower()
@@ -88,7 +90,7 @@ def decode_image(msg, msgtype: str, where: str) -> np.ndarray:
     return np.ascontiguousarray(pixels[..., :3])
 
 
-def _rows(msg, channels: int, dtype: np.dtype, where: str) -> np.ndarray:
+def _rows(msg: Any, channels: int, dtype: np.dtype[Any], where: str) -> np.ndarray:
     """The pixel array of a sensor_msgs/Image, honouring ``step`` (row padding) and endianness."""
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     row = width * channels * dtype.itemsize
@@ -102,7 +104,7 @@ def _rows(msg, channels: int, dtype: np.dtype, where: str) -> np.ndarray:
     return pixels[..., 0] if channels == 1 else pixels
 
 
-def decode_depth(msg, msgtype: str, where: str) -> np.ndarray:
+def decode_depth(msg: Any, msgtype: str, where: str) -> np.ndarray:
     """A depth Image as HxW float32 metres, NaN = no depth (0, NaN or inf in the message)."""
     if msgtype != IMAGE:
         raise InputError(f"{where}: depth must be a sensor_msgs/Image (16UC1 or 32FC1), got {msgtype}")

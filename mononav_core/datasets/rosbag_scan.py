@@ -20,7 +20,7 @@ from .rosbag_topics import RosbagOptions, Topics
 __all__ = ["BagScan", "scan_bag", "in_time_order", "without_clock_jumps"]
 
 
-def _header_stamp_ns(raw, is_ros2: bool) -> int:
+def _header_stamp_ns(raw: bytes, is_ros2: bool) -> int:
     """The header stamp of a stamped message without deserializing its payload.
 
     ROS 2 CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then the Header's
@@ -38,19 +38,19 @@ def _header_stamp_ns(raw, is_ros2: bool) -> int:
 
 @dataclass
 class BagScan:
-    image_refs: list = field(default_factory=list)  # (stamp_ns, log_ns, ordinal)
-    depth_refs: list = field(default_factory=list)
+    image_refs: list[Any] = field(default_factory=list)  # (stamp_ns, log_ns, ordinal)
+    depth_refs: list[Any] = field(default_factory=list)
     camera_info: Any = None
     camera_frame: str = ""
-    pose_stamps: list = field(default_factory=list)
-    pose_matrices: list = field(default_factory=list)
+    pose_stamps: list[Any] = field(default_factory=list)
+    pose_matrices: list[Any] = field(default_factory=list)
     pose_parent: str = ""
     pose_child: str = ""
     tf: TfTree = field(default_factory=TfTree)
     first_image: Any = None
 
 
-def scan_bag(reader, path: Path, topics: Topics, options: RosbagOptions, lenient: bool, skipped: list[str]) -> BagScan:
+def scan_bag(reader: Any, path: Path, topics: Topics, options: RosbagOptions, lenient: bool, skipped: list[str]) -> BagScan:
     """One pass over the selected topics: image and depth stamps (not their pixels), the first
     CameraInfo, every pose sample and transform."""
     scan = BagScan()
@@ -111,9 +111,9 @@ def scan_bag(reader, path: Path, topics: Topics, options: RosbagOptions, lenient
     return scan
 
 
-def in_time_order(refs: list, topic: str, path: Path, lenient: bool, skipped: list[str]) -> list:
+def in_time_order(refs: list[Any], topic: str, path: Path, lenient: bool, skipped: list[str]) -> list[Any]:
     """Messages (in the order the bag holds them) whose stamps strictly increase."""
-    kept = []
+    kept: list[Any] = []
     for ref in refs:
         if kept and not ref[0] > kept[-1][0]:
             unstamped = "; the driver leaves header stamps at 0: use vehicle.ros.stamps: receive" if ref[0] == 0 else ""
@@ -125,7 +125,7 @@ def in_time_order(refs: list, topic: str, path: Path, lenient: bool, skipped: li
     return kept
 
 
-def without_clock_jumps(refs: list, topic: str, path: Path, max_gap_s: float, lenient: bool, skipped: list[str]) -> list:
+def without_clock_jumps(refs: list[Any], topic: str, path: Path, max_gap_s: float, lenient: bool, skipped: list[str]) -> list[Any]:
     """Frames without a gap over ``max_gap_s`` (a clock jump); lenient keeps the longest run."""
     if len(refs) < 2:
         return refs

@@ -21,7 +21,7 @@ __all__ = ["ROSBAG_SUFFIXES", "is_rosbag", "one_line", "open_reader", "list_topi
 ROSBAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
-def is_rosbag(path) -> bool:
+def is_rosbag(path: str | os.PathLike[str]) -> bool:
     """A rosbag2 folder (metadata.yaml) or a .bag / .mcap / .db3 file."""
     path = Path(path)
     if path.is_dir():
@@ -56,7 +56,7 @@ def one_line(exc: BaseException) -> str:
     return text if len(text) < 300 else text[:297] + "..."
 
 
-def open_reader(path: Path):
+def open_reader(path: Path) -> Any:
     """An opened rosbags AnyReader, or InputError saying why the bag cannot be read."""
     try:
         from rosbags.highlevel import AnyReader
@@ -75,7 +75,7 @@ def open_reader(path: Path):
     return reader
 
 
-def list_topics(path) -> dict[str, str]:
+def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
     """topic -> message type of a bag."""
     reader = open_reader(Path(path))
     try:
@@ -87,23 +87,23 @@ def list_topics(path) -> dict[str, str]:
 class BagSource:
     """One bag opened for reading on first use and shared by a recording's frames."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path) -> None:
         self.path = path
         self._reader = None
         self._lock = threading.Lock()
 
-    def __getstate__(self):  # a recording sent to another process reopens the bag there
+    def __getstate__(self) -> dict[str, Any]:  # a recording sent to another process reopens the bag there
         return {"path": self.path}
 
-    def __setstate__(self, state):
-        self.__init__(state["path"])
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        type(self).__init__(self, state["path"])
 
-    def reader(self):
+    def reader(self) -> Any:
         if self._reader is None:
             self._reader = open_reader(self.path)
         return self._reader
 
-    def message(self, topic: str, log_time_ns: int, ordinal: int):
+    def message(self, topic: str, log_time_ns: int, ordinal: int) -> Any:
         """The message of ``topic`` logged at ``log_time_ns`` (the ``ordinal``-th at that time), deserialized."""
         with self._lock:
             reader = self.reader()
@@ -129,7 +129,7 @@ class BagSource:
                 finally:
                     self._reader = None
 
-    def __del__(self):
+    def __del__(self) -> None:
         try:
             self.close()
         except Exception:
@@ -146,7 +146,7 @@ class BagFrame(RecordedFrame):
     depth_topic: Optional[str] = None
     depth_key: Optional[tuple[int, int]] = None
 
-    def _where(self, topic: str, key) -> str:
+    def _where(self, topic: Optional[str], key: Any) -> str:
         return f"{self.source.path}: {topic} message at {key[0] * 1e-9:.6f} s"
 
     def load_image(self) -> np.ndarray:

@@ -14,7 +14,7 @@ __all__ = ["TfTree", "interpolate_pose"]
 class TfTree:
     """Transforms of /tf (time series per edge) and /tf_static (constant), looked up parent -> child."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.parent_of: dict[str, str] = {}
         self.static: dict[str, np.ndarray] = {}  # child -> T_parent_child
         self.dynamic: dict[str, list[tuple[int, np.ndarray]]] = {}
@@ -30,7 +30,7 @@ class TfTree:
 
     def finish(self) -> None:
         """Sort each edge's samples by stamp (the first of repeated stamps kept) for lookups."""
-        self._series: dict[str, tuple[np.ndarray, list[np.ndarray]]] = {}
+        self._series = {}
         for child, samples in self.dynamic.items():
             samples.sort(key=lambda s: s[0])
             stamps = np.array([s[0] for s in samples], dtype=np.int64)

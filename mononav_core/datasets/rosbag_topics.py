@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Iterable, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -49,7 +49,7 @@ class Topics:
     depth: Optional[str]
 
 
-def _of_types(topics: dict[str, str], types) -> list[str]:
+def _of_types(topics: dict[str, str], types: Iterable[str]) -> list[str]:
     return sorted(t for t, m in topics.items() if m in types)
 
 
@@ -70,7 +70,7 @@ def choose_topics(topics: dict[str, str], options: RosbagOptions, where: str) ->
     usable type) or the detected ones. Every failure is one line listing the bag's topics."""
     present = f"topics in the bag: {_topics_line(topics)}"
 
-    def check(topic: str, types, key: str) -> str:
+    def check(topic: str, types: Iterable[str], key: str) -> str:
         if topic not in topics:
             raise InputError(f"{where}: {key} {topic!r} is not in the bag; {present}")
         if topics[topic] not in types:
@@ -88,6 +88,7 @@ def choose_topics(topics: dict[str, str], options: RosbagOptions, where: str) ->
                              f"--image-topic or vehicle.ros.image_topic")
         image = cameras[0]
 
+    info: Optional[str]
     if options.camera_info_topic is not None:
         info = check(options.camera_info_topic, (CAMERA_INFO,), "camera_info_topic")
     else:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import cv2
 import numpy as np
@@ -44,7 +44,7 @@ DEFAULT_MAX_DIFFERENCE_S = 0.02
 WORLD_MODES = ("first_camera", "tum")
 
 
-def is_tum_folder(folder) -> bool:
+def is_tum_folder(folder: str | os.PathLike[str]) -> bool:
     return os.path.lexists(Path(folder) / "rgb.txt")  # a FIFO or device is refused when read, naming it
 
 
@@ -79,7 +79,9 @@ def _read_list(path: Path, columns: int, lenient: bool, skipped: list[str]) -> l
 
 def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np.ndarray, np.ndarray, Rotation]:
     rows = _read_list(path, 7, lenient, skipped)
-    stamps, positions, quats = [], [], []
+    stamps: list[float] = []
+    positions: list[np.ndarray] = []
+    quats: list[np.ndarray] = []
     for line_number, (stamp, values) in enumerate(rows, start=1):
         try:
             try:
@@ -100,9 +102,9 @@ def _read_groundtruth(path: Path, lenient: bool, skipped: list[str]) -> tuple[np
     if not stamps:
         raise InputError(f"{path}: no poses (expected lines 'timestamp tx ty tz qx qy qz qw')")
     order = np.argsort(stamps)
-    stamps = np.asarray(stamps)[order]
-    keep = np.concatenate([[True], np.diff(stamps) > 0])  # Slerp needs strictly increasing times
-    return stamps[keep], np.asarray(positions)[order][keep], Rotation.from_quat(np.asarray(quats)[order][keep])
+    sorted_stamps = np.asarray(stamps)[order]
+    keep = np.concatenate([[True], np.diff(sorted_stamps) > 0])  # Slerp needs strictly increasing times
+    return sorted_stamps[keep], np.asarray(positions)[order][keep], Rotation.from_quat(np.asarray(quats)[order][keep])
 
 
 def _member(folder: Path, name: str) -> Path | None:
@@ -157,7 +159,7 @@ def read_depth_png(path: Path) -> np.ndarray:
 
 
 def read_tum(
-    folder,
+    folder: str | os.PathLike[str],
     lenient: bool = False,
     camera: Optional[CameraModel] = None,
     max_difference_s: float = DEFAULT_MAX_DIFFERENCE_S,
@@ -198,7 +200,7 @@ def read_tum(
 
     rgb.sort(key=lambda r: r[0])
     depth_of = associate_one_to_one(np.array([r[0] for r in rgb]), depth_stamps, max_difference_s)
-    frames = []
+    frames: list[Any] = []
     no_pose = no_depth = 0
     T_tum_cam0_inv = None
     for n, (stamp, (name,)) in enumerate(rgb):
@@ -220,6 +222,7 @@ def read_tum(
             a, b = gt_stamps[i - 1], gt_stamps[i]
             w = (stamp - a) / (b - a)
             position = (1 - w) * gt_positions[i - 1] + w * gt_positions[i]
+            assert slerp is not None  # two bracketing samples: there is more than one
             rotation = slerp([stamp]).as_matrix()[0]
         else:
             j = _nearest(gt_stamps, stamp)

@@ -112,7 +112,7 @@ def combination_params(registry: Optional[PluginRegistry] = None, fixed: Optiona
 
 
 def recovery_combination_params(registry: Optional[PluginRegistry] = None, fixed: Optional[Mapping[str, str]] = None,
-                                base: Optional[Mapping[str, tuple]] = None) -> list:
+                                base: Optional[Mapping[str, tuple[Any, ...]]] = None) -> list[Any]:
     """``pytest.param(Combination, id=...)`` for every installed recovery with every planner and
     map (``fixed``: pin ``recovery``, ``planner`` or ``map`` to one name), flown by ``base``'s
     vehicle and depth estimator (default :data:`RECOVERY_BASE`); a combination whose components do

@@ -20,7 +20,16 @@ from .oracle import ZOEDEPTH_PROFILE, envelope_of
 from .transformers_runtime import TransformersDepthEstimator, TransformersParams, load_pretrained, resize_depth
 
 
-class DepthAnythingEstimator(TransformersDepthEstimator):
+class DepthAnythingParams(TransformersParams):
+    """Depth Anything V2's params (``DepthAnythingEstimator.Params``)."""
+
+    checkpoint: str = Field(
+        "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf", min_length=1,
+        description="Hub id of a Depth Anything V2 metric checkpoint, or a local folder.",
+    )
+
+
+class DepthAnythingEstimator(TransformersDepthEstimator[DepthAnythingParams]):
     """Depth Anything V2 metric (indoor by default)."""
 
     name: ClassVar[str] = "depth-anything"
@@ -33,11 +42,7 @@ class DepthAnythingEstimator(TransformersDepthEstimator):
         # the maps' 7 m depth range, so the combination episode has something to fuse.
         return save_tiny_depth_anything(folder, max_depth_m=6)
 
-    class Params(TransformersParams):
-        checkpoint: str = Field(
-            "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf", min_length=1,
-            description="Hub id of a Depth Anything V2 metric checkpoint, or a local folder.",
-        )
+    Params = DepthAnythingParams
 
     def _load(self):
         from transformers import AutoModelForDepthEstimation

@@ -248,24 +248,29 @@ def envelope_of(model: ErrorModel, source: str) -> DepthErrorEnvelope:
         min_depth_m=float(model.min_depth_m), max_depth_m=float(model.max_depth_m), source=source)
 
 
-class OracleDepth(DepthEstimator):
+class OracleParams(Params):
+    """The oracle's params (``OracleDepth.Params``)."""
+
+    noise: Literal["none", "zoedepth"] = Field(
+        "zoedepth", description="Error profile: 'none' (exact) or 'zoedepth' (calibrated to the paper's Table 1)."
+    )
+    input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
+        "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
+    )
+    correlation_frames: Optional[float] = Field(
+        None, ge=0,
+        description="Frames over which the scale error and distortion persist (0: independent frames); null: the profile's.",
+    )
+
+
+class OracleDepth(DepthEstimator[OracleParams]):
     """Ground-truth depth of the view, optionally corrupted like ZoeDepth's (``noise: zoedepth``)."""
 
     requires = frozenset({GROUND_TRUTH})
 
-    class Params(Params):
-        noise: Literal["none", "zoedepth"] = Field(
-            "zoedepth", description="Error profile: 'none' (exact) or 'zoedepth' (calibrated to the paper's Table 1)."
-        )
-        input_camera: Annotated[CameraSpec, AfterValidator(validate_camera_spec)] = Field(
-            "kinect", description="Camera the views are rendered in: a named camera (kinect) or a camera dict."
-        )
-        correlation_frames: Optional[float] = Field(
-            None, ge=0,
-            description="Frames over which the scale error and distortion persist (0: independent frames); null: the profile's.",
-        )
+    Params = OracleParams
 
-    def __init__(self, params: Optional[Params] = None, context: Optional[Context] = None):
+    def __init__(self, params: Optional[OracleParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         self._camera = resolve_input_camera(self.params.input_camera)
         self.error_model = PROFILES[self.params.noise]

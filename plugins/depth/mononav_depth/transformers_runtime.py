@@ -25,7 +25,7 @@ import socket
 import time
 import warnings
 from pathlib import Path
-from typing import Annotated, ClassVar, Literal, Optional, Sequence
+from typing import Annotated, ClassVar, Generic, Literal, Optional, Sequence, TypeVar
 from urllib.parse import urlparse
 
 import numpy as np
@@ -345,7 +345,10 @@ class TransformersParams(Params):
         return self
 
 
-class TransformersDepthEstimator(DepthEstimator):
+TP = TypeVar("TP", bound=TransformersParams)  # a transformers estimator's params: TransformersParams or a subclass
+
+
+class TransformersDepthEstimator(DepthEstimator[TP], Generic[TP]):
     """Base of the transformers estimators: subclasses load their model and predict one image."""
 
     name: ClassVar[str] = "transformers depth"
@@ -374,7 +377,7 @@ class TransformersDepthEstimator(DepthEstimator):
                 shutil.rmtree(staging, ignore_errors=True)
         return {"checkpoint": str(folder), "warmup_runs": 0, "input_camera": "kinect-320x240"}
 
-    def __init__(self, params: Optional[TransformersParams] = None, context: Optional[Context] = None):
+    def __init__(self, params: Optional[TP] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         self._camera = resolve_input_camera(self.params.input_camera)
         self.torch = import_torch()

@@ -28,7 +28,14 @@ def zoedepth_padding(height: int, width: int) -> tuple[int, int]:
     return int(np.sqrt(height / 2) * _PAD_FACTOR), int(np.sqrt(width / 2) * _PAD_FACTOR)
 
 
-class ZoeDepthEstimator(TransformersDepthEstimator):
+class ZoeDepthParams(TransformersParams):
+    """ZoeDepth's params (``ZoeDepthEstimator.Params``)."""
+
+    checkpoint: str = Field("Intel/zoedepth-nyu", min_length=1, description="Hub id (ZoeD_N) or a local folder.")
+    flip_augmentation: bool = Field(True, description="Average with the flipped image's prediction (ZoeDepth's infer_pil default).")
+
+
+class ZoeDepthEstimator(TransformersDepthEstimator[ZoeDepthParams]):
     """ZoeD_N metric depth; views in the Kinect camera unless ``input_camera`` says otherwise."""
 
     name: ClassVar[str] = "zoedepth"
@@ -39,9 +46,7 @@ class ZoeDepthEstimator(TransformersDepthEstimator):
 
         return save_tiny_zoedepth(folder)
 
-    class Params(TransformersParams):
-        checkpoint: str = Field("Intel/zoedepth-nyu", min_length=1, description="Hub id (ZoeD_N) or a local folder.")
-        flip_augmentation: bool = Field(True, description="Average with the flipped image's prediction (ZoeDepth's infer_pil default).")
+    Params = ZoeDepthParams
 
     @property
     def error_envelope(self) -> DepthErrorEnvelope:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import Literal, Optional
+from typing import Generic, Literal, Optional, TypeVar
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -62,12 +62,15 @@ class VoxelMapParams(Params):
         return self
 
 
-class VoxelMap(MapBackend):
+VP = TypeVar("VP", bound=VoxelMapParams)  # a voxel map's params: VoxelMapParams or a subclass
+
+
+class VoxelMap(MapBackend[VP], Generic[VP]):
     """Base of the voxel maps: queries through the incremental clearance field."""
 
     Params = VoxelMapParams
 
-    def __init__(self, params: Optional[VoxelMapParams] = None, context: Optional[Context] = None):
+    def __init__(self, params: Optional[VP] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         p = self.params
         v = p.voxel_size_m

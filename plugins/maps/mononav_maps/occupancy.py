@@ -76,7 +76,7 @@ class OccupancyParams(VoxelMapParams):
         return self
 
 
-class OccupancyMap(VoxelMap):
+class OccupancyMap(VoxelMap[OccupancyParams]):
     """Probabilistic occupancy with explored/unexplored space; see the module docstring."""
 
     Params = OccupancyParams

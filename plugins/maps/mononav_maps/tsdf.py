@@ -114,7 +114,7 @@ def _write_open3d(path: Path, write) -> Path:
     return write_with_atomic(path, checked)
 
 
-class TSDFMap(VoxelMap):
+class TSDFMap(VoxelMap[TSDFParams]):
     """Open3D TSDF fusion; see the module docstring."""
 
     Params = TSDFParams

@@ -103,7 +103,7 @@ class HorizonParams(Params):
         return self
 
 
-class HorizonPlanner(Planner):
+class HorizonPlanner(Planner[HorizonParams]):
     """Receding-horizon segment-sequence search with a route through observed space."""
 
     Params = HorizonParams

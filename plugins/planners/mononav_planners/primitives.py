@@ -90,7 +90,7 @@ class PrimitivesParams(Params):
         return self
 
 
-class MotionPrimitivePlanner(Planner):
+class MotionPrimitivePlanner(Planner[PrimitivesParams]):
     """MonoNav's planner: a fixed fan of sinusoidal-yaw-rate primitives, chosen by eq. (2)."""
 
     Params = PrimitivesParams

@@ -98,7 +98,7 @@ class RRTStarParams(Params):
         return self
 
 
-class RRTStarPlanner(Planner):
+class RRTStarPlanner(Planner[RRTStarParams]):
     """OMPL sampling-based planner with a path follower."""
 
     Params = RRTStarParams

@@ -62,7 +62,7 @@ class DatasetParams(Params):
         return self
 
 
-class DatasetVehicle(Vehicle):
+class DatasetVehicle(Vehicle[DatasetParams]):
     """Plays recorded frames and poses; see the module docstring."""
 
     Params = DatasetParams

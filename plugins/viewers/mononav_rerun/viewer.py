@@ -34,7 +34,7 @@ def _recovery_log(run) -> list:
     return list(log if log is not None else getattr(run, "recovery_log", []))
 
 
-class RerunViewer(Viewer):
+class RerunViewer(Viewer[RerunParams]):
     """Every stage of the pipeline on the ``sim_time`` and ``frame`` timelines (see
     :mod:`mononav_rerun.entities` for the entity paths and docs/viewer.md for the panels)."""
 

@@ -79,7 +79,7 @@ def resolve_backend(backend: str) -> str:
     return "torch"
 
 
-class CompactDepthEstimator(DepthEstimator):
+class CompactDepthEstimator(DepthEstimator[CompactParams]):
     """The compact network on the view in its training camera: metric depth, NaN where it has none."""
 
     name: ClassVar[str] = "compact"

@@ -72,7 +72,7 @@ def _retrace(start_m: np.ndarray, flown_m: np.ndarray, from_index: int, distance
     return np.array(points), owners
 
 
-class BackOffRecovery(Recovery):
+class BackOffRecovery(Recovery[BackOffParams]):
     """Fly back along the flown path, body-backwards at constant heading, checked."""
 
     Params = BackOffParams

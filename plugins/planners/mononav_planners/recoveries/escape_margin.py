@@ -39,7 +39,7 @@ class EscapeMarginParams(Params):
     max_attempts: int = Field(3, ge=1, description="Escapes per blocked spell.")
 
 
-class EscapeMarginRecovery(Recovery):
+class EscapeMarginRecovery(Recovery[EscapeMarginParams]):
     """Move along increasing clearance until the start is outside the margin (``start_occupied`` only)."""
 
     Params = EscapeMarginParams

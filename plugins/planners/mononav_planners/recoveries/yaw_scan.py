@@ -57,7 +57,7 @@ class YawScanParams(Params):
         return v
 
 
-class YawScanRecovery(Recovery):
+class YawScanRecovery(Recovery[YawScanParams]):
     """Yaw in place: +75, -150, +75 degrees by default, at a bounded yaw rate."""
 
     Params = YawScanParams

@@ -41,7 +41,7 @@ from .safety import BatteryMonitor, Geofence, staleness
 _POLL_S = 0.005
 
 
-class CrazyflieVehicle(Vehicle):
+class CrazyflieVehicle(Vehicle[CrazyflieParams]):
     """A Crazyflie 2.1 with a Flow deck v2 and an analog FPV camera (see docs/crazyflie.md)."""
 
     Params = CrazyflieParams

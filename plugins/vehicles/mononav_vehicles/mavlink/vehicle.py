@@ -46,7 +46,7 @@ _POLL_S = 0.005
 _PX4_SETPOINTS_BEFORE_OFFBOARD = 6  # PX4 accepts OFFBOARD only with a setpoint stream (> 2 Hz) running
 
 
-class MavlinkVehicle(Vehicle):
+class MavlinkVehicle(Vehicle[MavlinkParams]):
     """Any MAVLink multicopter running ArduPilot or PX4 (see docs/mavlink.md)."""
 
     Params = MavlinkParams

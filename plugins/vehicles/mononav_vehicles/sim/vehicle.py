@@ -51,7 +51,7 @@ class _Capture:
     timestamp_error_s: float = 0.0  # an injected frame_jitter fault
 
 
-class SimVehicle(Vehicle):
+class SimVehicle(Vehicle[SimParams]):
     """Plugin ``sim``: see docs/simulator.md."""
 
     Params = SimParams
