@@ -119,6 +119,27 @@ SLOW_TESTS = {
     "plugins/depth/tests/test_depth_oracle.py::test_zoedepth_profile_lands_near_table1": "scores many hallway frames",
     "plugins/maps/tests/test_maps_carving.py::test_a_phantom_wall_the_band_never_reaches_again_is_carved": "fuses many frames",
     "plugins/maps/tests/test_maps_carving.py::test_one_contradicting_frame_is_one_vote_not_a_verdict": "fuses many frames",
+    # measured at 1.4-5.5 CPU s each in the fast subset (per-test CPU, 2026-12-22): fusing many frames,
+    # a whole map against its reference, an episode the rule does not see
+    "plugins/maps/tests/test_maps_recent_obstacles.py::test_clearance_is_the_exact_distance_to_fused_or_recent_cells":
+        "fuses frames into both maps and checks every cell's clearance",
+    "plugins/maps/tests/test_maps_recent_obstacles.py::test_drifted_head_on_wall_is_kept_clear": "fuses a drifting approach",
+    "plugins/maps/tests/test_maps_recent_obstacles.py::test_a_wall_seen_at_range_stays": "fuses an approach to a wall",
+    "plugins/maps/tests/test_maps_carving.py::test_carving_survives_the_sliding_window_rebuild": "fuses many frames",
+    "plugins/maps/tests/test_maps_carving.py::test_readings_the_depth_error_allows_carve_nothing": "fuses many frames",
+    "plugins/maps/tests/test_maps_carving.py::test_a_thin_post_in_front_of_a_far_wall_is_kept": "fuses many frames",
+    "plugins/maps/tests/test_maps_occupancy_reference.py::test_map_agrees_with_the_reference_map": "a map against its reference",
+    "plugins/maps/tests/test_maps_occupancy_reference.py::test_coarse_carving_is_a_subset_of_the_exact_rule":
+        "a map against its reference",
+    "plugins/maps/tests/test_maps_tsdf.py::TestTSDFContract::test_save_load_round_trip": "fuses, saves and loads a TSDF",
+    "tests/test_run_story.py::test_the_dead_end_tells_each_recovery_and_the_stop": "flies a dead end with its recoveries",
+    "tests/test_reliability_datasets.py::test_frame_jitter_recording_round_trips": "writes and plays back a recording",
+    "tests/test_plugin_kit_playback.py::test_existing_outputs_are_refused_unless_overwrite_and_never_merged":
+        "plays back a recording three times",
+    "tests/test_docs_recovery_examples.py::test_the_planners_doc_recoveries_example_is_a_valid_config":
+        "builds the doc's stack and runs the recovery contract",
+    "plugins/planners/tests/test_planners_rrtstar.py::test_successive_replans_use_fresh_but_reproducible_seeds":
+        "plans RRT* several times",
 }
 
 
