@@ -20,10 +20,13 @@ import contextlib
 import errno
 import os
 from pathlib import Path
-from typing import Callable, Iterator, Optional
+from typing import Callable, Iterator, Optional, Union
 
 __all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic", "write_with_atomic", "temp_path_for",
            "AtomicFile", "fsync_file"]
+
+# Where a file goes (the callers pass str or Path; os.open and Path() accept both).
+PathArg = Union[str, os.PathLike[str]]
 
 
 def _tmp_name(path: Path) -> Path:
@@ -31,13 +34,13 @@ def _tmp_name(path: Path) -> Path:
     return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
 
 
-def temp_path_for(path) -> Path:
+def temp_path_for(path: PathArg) -> Path:
     """The temporary name :func:`atomic_path` writes ``path`` through (hidden, beside it, with
     the pid and the suffix: ``.flight.1234.tmp.rrd``); the test suites look for ``.*.tmp*``."""
     return _tmp_name(Path(path))
 
 
-def fsync_file(path) -> None:
+def fsync_file(path: PathArg) -> None:
     """Flush ``path``'s data to the disk (a write error reported only now raises OSError)."""
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
     try:
@@ -52,7 +55,7 @@ def _name_the_file(exc: BaseException, path: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_path(path, durable: bool = True) -> Iterator[Path]:
+def atomic_path(path: PathArg, durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path to write ``path`` through; fsynced (``durable``) and renamed over
     ``path`` on success, removed on any failure (the exception goes on, naming ``path``)."""
     path = Path(path)
@@ -69,18 +72,18 @@ def atomic_path(path, durable: bool = True) -> Iterator[Path]:
         raise
 
 
-def write_bytes_atomic(path, data: bytes, durable: bool = True) -> Path:
+def write_bytes_atomic(path: PathArg, data: bytes, durable: bool = True) -> Path:
     with atomic_path(path, durable) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
     return Path(path)
 
 
-def write_text_atomic(path, text: str, durable: bool = True) -> Path:
+def write_text_atomic(path: PathArg, text: str, durable: bool = True) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"), durable)
 
 
-def write_with_atomic(path, writer: Callable[[Path], object], durable: bool = True) -> Path:
+def write_with_atomic(path: PathArg, writer: Callable[[Path], object], durable: bool = True) -> Path:
     """``writer(tmp_path)`` writes the file; it appears under ``path`` only when complete."""
     with atomic_path(path, durable) as tmp:
         writer(tmp)
@@ -93,7 +96,7 @@ class AtomicFile:
     not whole), fsyncs and renames it to :attr:`path`; :meth:`discard` removes it. Either way
     nothing torn is ever found under :attr:`path`."""
 
-    def __init__(self, path, durable: bool = True):
+    def __init__(self, path: PathArg, durable: bool = True) -> None:
         self.path = Path(path)
         self.tmp = _tmp_name(self.path)
         self.durable = durable

@@ -53,9 +53,10 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .depth_envelope import UNDECLARED_ENVELOPE, DepthErrorEnvelope
 from .monitor_depth import DepthLaw, FrameObstacles, in_view, nearest_surface_m, reduce_view, resolve_law
@@ -63,11 +64,17 @@ from .monitor_crawl import CrawlWatch
 from .monitor_geometry import (arc_poses, closing_free_length, compose_se2, free_length, segment_distances, shorter_free,
                                wrap_angle)
 from .monitor_settings import SLOWDOWN, STOP, CollisionMonitorSettings, MonitorDecision, describe_report
-from .types import Setpoint
+from .types import Setpoint, VehicleState
+
+if TYPE_CHECKING:  # the pipeline imports the config, which imports this module's settings
+    from .pipeline import FrameRecord
 
 __all__ = ["CollisionMonitorSettings", "MonitorDecision", "CollisionMonitor", "arc_poses", "segment_distances",
            "nearest_surface_m", "FrameObstacles", "describe_report", "SLOWDOWN", "STOP", "DepthLaw", "resolve_law"]
 
+
+# The map's ``clearance``: (N, 3) world points -> (N,) distances (m).
+MapClearance = Callable[[np.ndarray], ArrayLike]
 
 _MOVING_M_S = 1e-6  # slower than this a setpoint does not move the body: nothing to sweep
 _TURNING_RAD_S = 1e-6
@@ -92,28 +99,29 @@ class CollisionMonitor:
     depth_envelope: DepthErrorEnvelope = UNDECLARED_ENVELOPE  # the estimator's declared error
     active: bool = True
     off_reason: str = ""
-    frames: deque = field(default_factory=deque)  # of lists of FrameObstacles (one per view), newest last
-    history: deque = field(default_factory=deque)  # of _Flown, oldest first
+    frames: deque[list[FrameObstacles]] = field(default_factory=deque)  # one per frame (a view each), newest last
+    history: deque[_Flown] = field(default_factory=deque)  # oldest first
     measured_latency_s: float = 0.0
-    counts: dict = field(default_factory=lambda: {"checked": 0, SLOWDOWN: 0, STOP: 0})
-    by_source: dict = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=lambda: {"checked": 0, SLOWDOWN: 0, STOP: 0})
+    by_source: dict[str, int] = field(default_factory=dict)
     slowed_distance_m: float = 0.0
     min_free_m: Optional[float] = None
-    log: list = field(default_factory=list)
-    _spell: Optional[dict] = None
+    log: list[dict[str, Any]] = field(default_factory=list)
+    _spell: Optional[dict[str, Any]] = None
 
     LOG_LIMIT = 100  # spells kept in the summary's log (the counts go on)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.law = resolve_law(self.settings, self.depth_envelope)
         self.crawl = CrawlWatch(self.settings.crawl_s, self.settings.crawl_progress_m)
 
     # -- inputs ----------------------------------------------------------------------------------
-    def add_frame(self, record, now_s: float) -> None:
+    def add_frame(self, record: FrameRecord, now_s: float) -> None:
         """A fused frame (``FrameRecord``): keep its views' readings in their own camera frames."""
         if not self.active:
             return
         frame = record.observation.frame
+        assert frame is not None  # a fused frame's record has its frame
         s = self.settings
         T_world_body = frame.T_world_camera @ np.linalg.inv(self.T_body_camera)
         R = T_world_body[:3, :3]
@@ -182,8 +190,9 @@ class CollisionMonitor:
                 speed = max(speed, math.hypot(item.setpoint.vx_m_s, item.setpoint.vy_m_s))
         return speed
 
-    def check(self, setpoint: Setpoint, state, now_s: float, map_clearance=None,
-              goal_world_m: Optional[np.ndarray] = None, who: str = "planner") -> MonitorDecision:
+    def check(self, setpoint: Setpoint, state: VehicleState, now_s: float,
+              map_clearance: Optional[MapClearance] = None, goal_world_m: Optional[np.ndarray] = None,
+              who: str = "planner") -> MonitorDecision:
         """The decision for ``setpoint`` (already validated) flown from ``state`` (estimated: its
         height, its speed and, for the map and the odometry placement, its pose) at ``now_s``.
         ``map_clearance``: the map's ``clearance`` function (None: depth only); ``goal_world_m``
@@ -208,7 +217,8 @@ class CollisionMonitor:
             self._record(decision, now_s, own_m)
         return decision
 
-    def _zones(self, setpoint: Setpoint, state, now_s: float, map_clearance) -> tuple[MonitorDecision, float]:
+    def _zones(self, setpoint: Setpoint, state: VehicleState, now_s: float,
+               map_clearance: Optional[MapClearance]) -> tuple[MonitorDecision, float]:
         """(the zones' decision, the setpoint's own arc length) for a setpoint; nothing recorded."""
         s = self.settings
         v = math.hypot(setpoint.vx_m_s, setpoint.vy_m_s)
@@ -274,7 +284,7 @@ class CollisionMonitor:
                     scales["unseen"] = max(s.min_scale, affordable(seen_m))
         if not scales or min(scales.values()) >= 1.0:
             return MonitorDecision(setpoint), own_m
-        source = min(scales, key=scales.get)
+        source = min(scales, key=lambda name: scales[name])
         scale = min(1.0, scales[source])
         frees = [f for f in (*free_stop.values(), *free_slow.values(), seen_m) if f is not None]
         free_m = float(min(frees)) if frees else None
@@ -306,7 +316,7 @@ class CollisionMonitor:
         self._record(stop, now_s, 0.0)
         return stop
 
-    def _placements(self, fo: "FrameObstacles", state, now_s: float) -> list:
+    def _placements(self, fo: FrameObstacles, state: VehicleState, now_s: float) -> list[np.ndarray]:
         """Where the body is now in the level frame of ``fo``'s capture, as (x, y, yaw): from the
         setpoints flown since, and (``odometry_check``) from the odometry's relative motion."""
         out = [self.motion_since(fo.time_s, now_s)]
@@ -320,14 +330,15 @@ class CollisionMonitor:
                 out.append(odo)
         return out
 
-    def _depth_distances(self, body_pts: np.ndarray, state, now_s: float, reach_m: float):
+    def _depth_distances(self, body_pts: np.ndarray, state: VehicleState, now_s: float,
+                         reach_m: float) -> tuple[np.ndarray, np.ndarray]:
         """(distance lower bound to the readings, seen by a camera or own space) per path sample;
         over several placements of the body, the smallest distance and seen only if seen in all."""
         s = self.settings
         height_m = float(state.height_m)
         dist = np.full(len(body_pts), np.inf)
         own = np.linalg.norm(body_pts, axis=1) <= s.body_radius_m  # the body's own space
-        seen_all = None
+        seen_all = np.ones(len(body_pts), dtype=bool)  # seen in every placement so far
         recent = [views for views in self.frames if views and now_s - views[0].time_s <= s.max_frame_age_s]
         placements = [self._placements(views[0], state, now_s) for views in recent]
         for k in range(max((len(p) for p in placements), default=1)):
@@ -349,11 +360,12 @@ class CollisionMonitor:
                                                                   s.body_half_height_m))
                     T = fo.T_view_level
                     seen |= in_view(pts @ T[:3, :3].T + T[:3, 3], fo, s.max_range_m)
-            seen_all = seen if seen_all is None else (seen_all & seen)
+            seen_all &= seen
         return dist, seen_all
 
     # -- bookkeeping -----------------------------------------------------------------------------
     def _record(self, d: MonitorDecision, now_s: float, own_m: float) -> None:
+        assert d.zone is not None  # only a slowdown or a stop is recorded
         self.counts[d.zone] += 1
         self.by_source[d.source] = self.by_source.get(d.source, 0) + 1
         if d.zone == SLOWDOWN:
@@ -379,7 +391,7 @@ class CollisionMonitor:
     def _end_spell(self) -> None:
         self._spell = None
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         """The summary's ``collision_monitor`` section."""
         if not self.active:
             return {"enabled": False, "why_off": self.off_reason}

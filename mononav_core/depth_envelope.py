@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["DepthErrorEnvelope", "UNDECLARED_ENVELOPE", "RANGE_TOLERANCE"]
 
@@ -48,7 +50,7 @@ class DepthErrorEnvelope:
     max_depth_m: float = math.inf
     source: str = ""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("log_sigma", "near_knee_m", "min_depth_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -68,7 +70,7 @@ class DepthErrorEnvelope:
         """k: the scale error covered at ``sigmas`` standard deviations (a reading within [g / k, g k])."""
         return float(math.exp(float(sigmas) * self.log_sigma))
 
-    def largest_reading_m(self, z_m, sigmas: float) -> np.ndarray:
+    def largest_reading_m(self, z_m: ArrayLike, sigmas: float) -> np.ndarray:
         """The largest reading a surface at depth ``z_m`` gives within the envelope (carving's side).
         The near-field law is taken uncapped (max_factor ignored): larger, so the safe side."""
         z = np.maximum(np.asarray(z_m, dtype=np.float64), 1e-6)
@@ -78,7 +80,7 @@ class DepthErrorEnvelope:
         near = self.near_knee_m * (z / self.near_knee_m) ** self.near_exponent
         return k * np.where(z < self.near_knee_m, np.maximum(near, z), z)
 
-    def nearest_surface_m(self, reading_m, sigmas: float, law_margin: float = 1.0) -> np.ndarray:
+    def nearest_surface_m(self, reading_m: ArrayLike, sigmas: float, law_margin: float = 1.0) -> np.ndarray:
         """The nearest true depth a reading allows (the monitor's side): g >= max(law^-1(d / m),
         d / (m max_factor)) for the near law taken ``law_margin`` times too far, and >= d / k."""
         d = np.asarray(reading_m, dtype=np.float64)
@@ -96,7 +98,7 @@ class DepthErrorEnvelope:
         with np.errstate(invalid="ignore"):
             return (depth_m >= self.min_depth_m / RANGE_TOLERANCE) & (depth_m <= self.max_depth_m * RANGE_TOLERANCE)
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """For the run summary (JSON: an infinite range becomes null)."""
         out = asdict(self)
         if not math.isfinite(out["max_depth_m"]):

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .camera_models import PinholeCamera
 from .depth_envelope import DepthErrorEnvelope
 from .monitor_settings import CollisionMonitorSettings
 
@@ -29,16 +31,16 @@ class FrameObstacles:
     time_s: float
     height_m: float
     T_level_view: np.ndarray
-    camera: object
+    camera: PinholeCamera
     block_px: int
     near: np.ndarray
     far: np.ndarray
     inflation: np.ndarray
     seen: np.ndarray
     frame_index: int = 0
-    pose_xyyaw: Optional[tuple] = None  # the estimated body pose at capture (world x, y, yaw), for odometry_check
+    pose_xyyaw: Optional[tuple[float, float, float]] = None  # the estimated body pose at capture (world x, y, yaw), for odometry_check
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # Bounds of each segment (widened by its inflation), for the cheap pre-selection of a check.
         i = self.inflation[:, None]
         self.box_lo = np.minimum(self.near, self.far) - i
@@ -53,7 +55,7 @@ class FrameObstacles:
         return np.flatnonzero(keep)
 
 
-def _block_reduce(values: np.ndarray, block: int, how, pad: float) -> np.ndarray:
+def _block_reduce(values: np.ndarray, block: int, how: np.ufunc, pad: float) -> np.ndarray:
     """``how`` (np.minimum, np.maximum, np.add) over block x block tiles; the last row and
     column of tiles are padded with ``pad`` (a value that does not change the answer)."""
     h, w = values.shape
@@ -72,7 +74,8 @@ def _block_reduce(values: np.ndarray, block: int, how, pad: float) -> np.ndarray
     return out
 
 
-def nearest_surface_m(reading_m, k: float, knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0):
+def nearest_surface_m(reading_m: ArrayLike, k: float, knee_m: float = 0.0, exponent: float = 1.0,
+                      max_factor: float = 1.0) -> np.ndarray:
     """The nearest true depth a reading allows: the estimator reads a surface at g as
     s * law(g) with law(g) = knee (g / knee)^exponent below the knee (at most max_factor * g) and g
     beyond it, and a scale error s <= k; so g >= max(law^-1(d / k), d / (k max_factor))."""
@@ -84,8 +87,9 @@ def nearest_surface_m(reading_m, k: float, knee_m: float = 0.0, exponent: float 
     return np.maximum(inverse, q / max_factor)
 
 
-def reduce_view(depth_m: np.ndarray, camera, k: float, max_range_m: float, block_angle_rad: float,
-                knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0, law_margin: float = 1.0):
+def reduce_view(depth_m: np.ndarray, camera: PinholeCamera, k: float, max_range_m: float, block_angle_rad: float,
+                knee_m: float = 0.0, exponent: float = 1.0, max_factor: float = 1.0, law_margin: float = 1.0,
+                ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(block_px, rays, z_lo, z_hi, inflation, seen) of one depth image (see FrameObstacles)."""
     d = np.asarray(depth_m, dtype=np.float64)
     with np.errstate(invalid="ignore"):
@@ -128,7 +132,7 @@ class DepthLaw:
     max_factor: float
     from_estimator: bool
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {"k": round(self.k, 4), "near_knee_m": self.knee_m, "near_exponent": self.exponent,
                 "near_max_factor": self.max_factor, "from": "estimator" if self.from_estimator else "settings"}
 

@@ -4,7 +4,7 @@ setpoint, and the run line's sentence for its summary section (:mod:`mononav_cor
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -86,7 +86,7 @@ class CollisionMonitorSettings(BaseModel):
 
     @model_validator(mode="before")
     @classmethod
-    def _words(cls, value):
+    def _words(cls, value: Any) -> Any:
         # `collision_monitor: off` (YAML reads it as False) / `on` / true / false / a mapping.
         if isinstance(value, bool):
             return {"enabled": value}
@@ -97,7 +97,7 @@ class CollisionMonitorSettings(BaseModel):
         return value
 
     @model_validator(mode="after")
-    def _zones_nest(self):
+    def _zones_nest(self) -> CollisionMonitorSettings:
         if self.slowdown_margin_m < self.stop_margin_m:
             raise ValueError(f"slowdown_margin_m ({self.slowdown_margin_m}) must be >= stop_margin_m ({self.stop_margin_m}): "
                              "the slowdown zone contains the stop zone")
@@ -120,7 +120,7 @@ class MonitorDecision:
 
 
 
-def describe_report(report: Optional[dict]) -> str:
+def describe_report(report: Optional[dict[str, Any]]) -> str:
     """The run line's sentence for a summary's ``collision_monitor`` section."""
     if not report:
         return "collision monitor: not recorded"
