@@ -44,11 +44,12 @@ import os
 import pkgutil
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Optional, TextIO
+from typing import TYPE_CHECKING, Any, Optional, TextIO
 
 from . import __version__
 
-from .errors import MonoNavError, PluginError
+from .cli_commands import CommandSet, add_config_arguments, add_plugin_commands
+from .errors import MonoNavError
 from .plugins import DISABLE_ENV, KINDS
 
 if TYPE_CHECKING:
@@ -74,13 +75,6 @@ def plugin_registry(args: Optional[argparse.Namespace] = None) -> PluginRegistry
 
 
 _registry = plugin_registry  # the old private name, kept for code written against it
-
-
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """The CONFIG positional and repeatable ``--set KEY=VALUE`` overrides (for commands that take a config)."""
-    parser.add_argument("config", type=Path, help="YAML config file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config value, e.g. planner.min_clearance_m=0.3 (repeatable)")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -207,68 +201,13 @@ def _add_global_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=["debug", "info", "warning", "error"], help="diagnostics on stderr (default warning)")
 
 
-class CommandSet:
-    """Where commands are added: what ``mononav_add_commands(subparsers, registry)`` receives as
-    ``subparsers`` (the stable, documented API for plugin commands; argparse's private
-    ``_SubParsersAction`` is never handed out).
-
-    ``add(NAME, help=..., run=FUNCTION)`` adds the command ``mononav NAME`` and returns its
-    ``argparse.ArgumentParser`` for the command's own arguments; ``FUNCTION(args)`` gets the
-    parsed arguments (``args.registry``: the installed plugins with ``--disable-plugin``
-    applied) and returns the exit status. ``config_arguments=True`` adds the CONFIG positional
-    and ``--set`` as for ``mononav run``. ``add_parser(NAME, **kwargs)`` (then
-    ``set_defaults(func=...)``) is kept for plugins written before ``add``. A name that is
-    already a command is refused with one line naming both owners."""
-
-    def __init__(self, subparsers: argparse._SubParsersAction[argparse.ArgumentParser], owner: str = "mononav",
-                 _owners: Optional[dict[str, str]] = None) -> None:
-        self._sub = subparsers
-        self.owner = owner
-        self._owners: dict[str, str] = {} if _owners is None else _owners
-
-    def names(self) -> list[str]:
-        """Every command added so far (built-in and from plugins)."""
-        return sorted(self._owners)
-
-    def owner_of(self, name: str) -> Optional[str]:
-        return self._owners.get(name)
-
-    def for_owner(self, owner: str) -> "CommandSet":
-        """The same set, adding on behalf of ``owner`` (named when a command clashes)."""
-        return CommandSet(self._sub, owner, self._owners)
-
-    def _claim(self, name: str, aliases: tuple[str, ...] | list[str] = ()) -> None:
-        for word in (name, *aliases):
-            if not isinstance(word, str) or not word or word.startswith("-") or any(c.isspace() for c in word):
-                raise PluginError(f"{self.owner}: command name {word!r}: expected one word")
-            if word in self._owners:
-                raise PluginError(f"{self.owner}: command {word!r} already belongs to {self._owners[word]}")
-
-    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
-        self._claim(name, kwargs.get("aliases", ()))
-        parser: argparse.ArgumentParser = self._sub.add_parser(name, **kwargs)
-        for word in (name, *kwargs.get("aliases", ())):
-            self._owners[word] = self.owner
-        return parser
-
-    def add(self, name: str, *, help: str, run: Callable[[argparse.Namespace], int], description: Optional[str] = None,
-            config_arguments: bool = False) -> argparse.ArgumentParser:
-        if not callable(run):
-            raise PluginError(f"{self.owner}: command {name!r}: run must be a function of the parsed arguments")
-        parser = self.add_parser(name, help=help, description=description or help)
-        if config_arguments:
-            add_config_arguments(parser)
-        parser.set_defaults(func=run)
-        return parser
-
-
 def _build(registry: Optional[PluginRegistry] = None,
            with_plugin_commands: bool = False) -> tuple[argparse.ArgumentParser, CommandSet]:
     """(parser, its CommandSet): the built-in commands, and the plugins' when asked."""
     parser = argparse.ArgumentParser(prog="mononav", description="MonoNav: monocular navigation for small robots")
     parser.add_argument("--version", action="version", version=f"mononav {__version__}")
     _add_global_arguments(parser)
-    commands = CommandSet(parser.add_subparsers(dest="command", metavar="COMMAND"))
+    commands = CommandSet(parser)
 
     p = commands.add_parser("run", help="fly a config (simulator or robot) and write a run folder")
     add_config_arguments(p)
@@ -325,35 +264,6 @@ def _build(registry: Optional[PluginRegistry] = None,
 def build_parser(with_plugin_commands: bool = True, registry: Optional[PluginRegistry] = None) -> argparse.ArgumentParser:
     """The parser; ``with_plugin_commands`` imports hook plugins to add their subcommands."""
     return _build(registry, with_plugin_commands)[0]
-
-
-def add_plugin_commands(commands: CommandSet, registry: PluginRegistry) -> None:
-    """Commands from the enabled hook plugins of ``registry``, each plugin on its own (so a clash
-    or a failure names that plugin); a broken hook plugin is reported (one line) and skipped so
-    that the other commands stay usable (``mononav run`` still refuses to run with it). Every
-    hook plugin passes the same hook-name check as in a run; disabled ones are not loaded."""
-    import pluggy
-
-    from .hooks import PROJECT, MonoNavHookSpec, register_checked
-
-    pm = pluggy.PluginManager(PROJECT)
-    pm.add_hookspecs(MonoNavHookSpec)
-    loaded = []
-    for info in registry.infos("hooks"):
-        try:
-            plugin = registry.load("hooks", info.name)
-            register_checked(pm, plugin, info.name, f"hook plugin {info.describe()}")
-        except MonoNavError as exc:
-            log.warning("%s; its commands are unavailable", exc)
-            continue
-        loaded.append((info, plugin))
-    for info, plugin in loaded:
-        others = [p for _, p in loaded if p is not plugin]
-        caller = pm.subset_hook_caller("mononav_add_commands", remove_plugins=others)
-        try:
-            caller(subparsers=commands.for_owner(f"hook plugin {info.name!r} ({info.distribution})"), registry=registry)
-        except (MonoNavError, argparse.ArgumentError) as exc:
-            log.warning("%s; its other commands are unavailable", exc)
 
 
 _add_plugin_commands = add_plugin_commands  # the old private name

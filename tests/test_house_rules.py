@@ -18,9 +18,7 @@ MAX_LOOP_FUNCTION_LINES = 60
 
 # Files over the bound today: path -> who owns it and why it is over. Each is an xfail (not
 # strict: it passes once split; a missing file fails); the rule holds for every other file.
-KNOWN_OVER: dict[str, str] = {
-    "mononav_core/cli.py": "HA: 468 lines, grew past the bound with issue 26 item 6; not split yet",
-}
+KNOWN_OVER: dict[str, str] = {}
 
 
 def _core_files() -> list[Path]:
