@@ -97,6 +97,7 @@ class OccupancyMap(VoxelMap[OccupancyParams]):
         self._store = BlockStore(_BLOCK, fields)
         self._window: deque = deque()  # (frame index, hit keys, free keys)
         self._ray_cache: dict = {}  # (camera, stride) -> its subsampled unit rays (cameras are rebuilt per frame)
+        self._evicted_blocks = 0  # blocks dropped at max_blocks (stats: a long flight may lose old space)
 
     # -- integration ------------------------------------------------------------------------------
     def integrate(self, depth, T_world_camera, color=None) -> None:
@@ -135,6 +136,7 @@ class OccupancyMap(VoxelMap[OccupancyParams]):
         victims = self._store.oldest_blocks(excess, unpack(block_keys))
         self._field.mark_dirty_blocks(victims, _BLOCK)
         self._store.remove_blocks(victims)
+        self._evicted_blocks += len(victims)
 
     def _apply(self, cells, delta, count_delta, stamp, born_before, blocks=None) -> None:
         """Add ``delta`` log-odds and ``count_delta`` observations to ``cells`` (unique);
@@ -330,6 +332,7 @@ class OccupancyMap(VoxelMap[OccupancyParams]):
             "known_cells": int(len(self.known_cell_states()[0])),
             "blocks": len(self._store),
             "max_blocks": self.params.max_blocks,
+            "evicted_blocks": int(self._evicted_blocks),
             "bytes": int(self._store.nbytes + self._field.nbytes + window_bytes),
         }
         out.update(self._common_stats())

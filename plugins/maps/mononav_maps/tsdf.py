@@ -140,6 +140,7 @@ class TSDFMap(VoxelMap[TSDFParams]):
         self._trunc = float(p.trunc_voxels)
         self._K_cache: dict = {}
         self._carved_votes = 0  # free votes cast by carving (stats)
+        self._evicted_blocks = 0  # blocks dropped at block_count (stats: a long flight may lose old space)
         self._envelope = ReadingEnvelope.resolve(self.context.depth_envelope, p.carve_sigmas, p.carve_margin_m,
                                                  p.carve_knee_m, p.carve_exponent, p.carve_scale_margin)
 
@@ -265,6 +266,7 @@ class TSDFMap(VoxelMap[TSDFParams]):
         candidates = active[~np.isin(active, protected_buf)]
         victims = candidates[np.argsort(self._touched[candidates], kind="stable")[:count]]
         self._erase_buffers(victims)
+        self._evicted_blocks += len(victims)
 
     def _erase_buffers(self, buf_indices: np.ndarray) -> None:
         """Erase blocks by buffer index, zeroing their voxels first (Open3D reuses buffers as they are)."""
@@ -460,6 +462,7 @@ class TSDFMap(VoxelMap[TSDFParams]):
             "known_cells": int(len(self._mirror.nonzero_cells("flags", lambda f: (f & _KNOWN) > 0))),
             "active_blocks": int(hm.size()),
             "block_count": int(self.params.block_count),
+            "evicted_blocks": int(self._evicted_blocks),
             "preallocated_bytes": self.preallocated_bytes,
             "seen_cells": self._seen.cell_count if self._seen is not None else 0,
             "bytes": int(self.preallocated_bytes + self._mirror.nbytes + self._field.nbytes
