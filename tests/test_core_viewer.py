@@ -65,3 +65,25 @@ def test_viewer_mistakes_are_one_line(tmp_path, viewer_registry):
         load_config(write_toy_config(tmp_path, viewer={"type": "countin"}), viewer_registry)
     with pytest.raises(ConfigError, match=r"viewer.mode"):
         load_config(write_toy_config(tmp_path, viewer={"type": "counting", "mode": "loud"}), viewer_registry)
+
+
+class MisspeltViewer(CountingViewer):
+    """A third-party viewer whose hook name has a typo: pluggy alone would register it and never call it."""
+
+    @hookimpl
+    def mononav_frame_procesed(self, run, record):
+        SEEN["frames"] += 1
+
+
+def test_a_viewer_with_a_misspelt_hook_is_refused_like_every_hook_plugin(tmp_path, viewer_registry):
+    from mononav_core.errors import PluginError
+
+    viewer_registry.register("viewers", "typo", MisspeltViewer)
+    config = load_config(write_toy_config(tmp_path, viewer={"type": "typo"}), viewer_registry)
+    with pytest.raises(PluginError) as exc:
+        execute_run(config, viewer_registry, tmp_path / "run")
+    message = str(exc.value)
+    assert "viewer plugin 'typo'" in message and "'mononav_frame_procesed'" in message
+    assert "did you mean 'mononav_frame_processed'" in message and "\n" not in message
+    assert SEEN["closed"] and SEEN["frames"] == 0  # built, closed again, nothing flown
+    assert not (tmp_path / "run").exists()  # refused before the run folder is kept
