@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def add_command(subparsers) -> None:
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+
+
+def add_command(subparsers: CommandSet) -> None:
     from ..bench.cli import add_bench_command
 
     add_bench_command(subparsers)

@@ -7,9 +7,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Optional, Sequence, Union
 
 from ..errors import InputError, MonoNavError
+
+if TYPE_CHECKING:
+    from ..config import RunConfig
+
+# The folders a command reads (never written into).
+Inputs = Sequence[Union[str, os.PathLike[str]]]
 
 # What reconstruct writes into its output folder (an earlier run's are never merged with new
 # ones; --overwrite removes exactly these, and only in a folder reconstruct wrote).
@@ -45,7 +51,7 @@ def output_names(folder: Path, names: Sequence[str] = OUTPUT_NAMES, pattern: Opt
 
 def prepare_output(folder: Path, overwrite: bool = False, names: Sequence[str] = OUTPUT_NAMES,
                    what: str = "--output", command: str = "reconstruct", pattern: Optional[str] = MAP_OUTPUT,
-                   inputs: Sequence = ()) -> None:
+                   inputs: Inputs = ()) -> None:
     """Make ``folder`` ready for a command's outputs, in one line when it cannot be: inside an
     input (inputs are read-only), a file in the way, no write permission, or an earlier run's
     outputs there (refused unless ``overwrite``, which removes them first so stale frames never
@@ -89,7 +95,7 @@ def _write_error_line(output: Path, exc: OSError) -> str:
     return f"{name}: cannot write the output ({why or type(exc).__name__}); nothing was kept in {output}"
 
 
-def default_output(config, command: str, source: Path, inputs: Sequence) -> Path:
+def default_output(config: RunConfig, command: str, source: str | os.PathLike[str], inputs: Inputs) -> Path:
     """A new folder ``output.dir/<time>-<command>-<source name>`` for a command's outputs
     (``runs/`` by default); never inside one of ``inputs`` (then ``./runs``; one line when that
     is inside an input too)."""

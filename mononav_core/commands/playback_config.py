@@ -5,18 +5,24 @@ selection and ROS bag options of the command line.
 
 from __future__ import annotations
 
+import argparse
 import copy
 import json
 import logging
+import os
 from dataclasses import replace
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
 
 from ..errors import ConfigError, InputError, MonoNavError
 from ..interfaces import GROUND_TRUTH, PLAYBACK, DepthEstimator, Params, PlaybackRequest
 from ..types import DepthImage, View
+
+if TYPE_CHECKING:  # imported where used (the registry finds the installed plugins)
+    from ..config import RunConfig
+    from ..plugins import PluginRegistry
 
 log = logging.getLogger("mononav_core.commands.reconstruct")  # the name its warnings always had
 
@@ -33,7 +39,7 @@ DEFAULT_CONFIG = {
 }
 
 
-class RecordedDepth(DepthEstimator):
+class RecordedDepth(DepthEstimator[Params]):
     """The recording's own depth, as the pipeline put it into the view (``ground_truth_depth_m``)."""
 
     Params = Params
@@ -45,7 +51,7 @@ class RecordedDepth(DepthEstimator):
         return DepthImage(np.asarray(view.ground_truth_depth_m, dtype=np.float32), view.camera)
 
 
-def registry_with_recorded_depth(registry=None):
+def registry_with_recorded_depth(registry: Optional[PluginRegistry] = None) -> PluginRegistry:
     from ..plugins import PluginRegistry
 
     registry = registry if registry is not None else PluginRegistry()
@@ -53,11 +59,9 @@ def registry_with_recorded_depth(registry=None):
     return registry
 
 
-def find_player(registry, preferred: Optional[str] = None) -> str:
+def find_player(registry: PluginRegistry, preferred: Optional[str] = None) -> str:
     """The vehicle plugin that plays recordings: ``preferred`` when given (it must provide
     ``playback``), else the one installed vehicle that provides it (imported to ask)."""
-    from ..plugins import PluginRegistry  # noqa: F401  (type of registry)
-
     def plays(name: str) -> bool:
         return PLAYBACK in getattr(registry.load("vehicles", name), "provides", frozenset())
 
@@ -83,17 +87,17 @@ def find_player(registry, preferred: Optional[str] = None) -> str:
 
 
 def recording_config(
-    dataset,
+    dataset: str | os.PathLike[str],
     config_path: Optional[Path],
     overrides: Sequence[str],
-    registry,
+    registry: PluginRegistry,
     request: Optional[PlaybackRequest] = None,
     use_recorded_depth: bool = False,
-    base: Optional[dict] = None,
+    base: Optional[dict[str, Any]] = None,
     source: str = "<defaults>",
     config_dir: Optional[Path] = None,
     player: Optional[str] = None,
-):
+) -> RunConfig:
     """A validated config whose vehicle plays ``dataset``.
 
     The config comes from ``config_path``, else ``base``, else :data:`DEFAULT_CONFIG`; its
@@ -120,7 +124,7 @@ def recording_config(
         except MonoNavError:
             pass  # the config's (live) vehicle is broken here: it is replaced anyway
     player = find_player(registry, player)
-    section = {k: v for k, v in old.items() if k != "type"} if old_type == player else {}
+    section = {k: v for k, v in old.items() if k != "type"} if isinstance(old, dict) and old_type == player else {}
     section.update(registry.load("vehicles", player).playback_params(request))
     data["vehicle"] = {"type": player, **section}
     if use_recorded_depth:
@@ -132,7 +136,7 @@ def recording_config(
     return resolve_config(data, registry, source=source, config_dir=config_dir)
 
 
-def playback_request(args, use_recorded_depth: bool) -> PlaybackRequest:
+def playback_request(args: argparse.Namespace, use_recorded_depth: bool) -> PlaybackRequest:
     """The frame selection of the command-line options (the path is filled in later)."""
     fmt = getattr(args, "format", None) or "auto"
     return PlaybackRequest(path=Path("."), format=fmt, lenient=bool(getattr(args, "lenient", False)),
@@ -140,7 +144,7 @@ def playback_request(args, use_recorded_depth: bool) -> PlaybackRequest:
                            recorded_depth=use_recorded_depth)
 
 
-def add_dataset_arguments(p) -> None:
+def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, help="YAML config (depth, map, planner, retarget); its vehicle is replaced by the dataset")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. map.voxel_size_m=0.05 or vehicle.stride=2 (repeatable)")
@@ -158,7 +162,7 @@ def add_dataset_arguments(p) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run in the output folder")
 
 
-def ros_overrides(args) -> list[str]:
+def ros_overrides(args: argparse.Namespace) -> list[str]:
     """The ROS bag options of the command line as ``vehicle.ros.*`` overrides."""
     out = []
     for key in ("image", "camera_info", "pose", "depth"):

@@ -18,11 +18,12 @@ returns the ground-truth depth the pipeline puts into each view.
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import sys
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional, TextIO
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from ..types import Setpoint
 # The recording's config and the output folder live in their own modules (issue 25 item 1); their
 # names stay importable from here, as other code and plugins have always imported them.
 from .command_outputs import (  # noqa: F401
-    MAP_OUTPUT, OUTPUT_NAMES, OutputWriteError, _write_error_line, check_dataset_folder, check_writable,
+    MAP_OUTPUT, OUTPUT_NAMES, Inputs, OutputWriteError, _write_error_line, check_dataset_folder, check_writable,
     default_output, output_names, prepare_output,
 )
 from .playback_config import (  # noqa: F401
@@ -41,11 +42,16 @@ from .playback_config import (  # noqa: F401
     recording_config, registry_with_recorded_depth, ros_overrides,
 )
 
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+    from ..config import RunConfig
+    from ..pipeline import FramePipeline
+
 _IGNORED_SETPOINT = Setpoint(0.0, 0.0, 0.0, 0.0, 0.0)  # a playback vehicle ignores commands
 log = logging.getLogger(__name__)
 
 
-def identity_view_index(pipeline) -> Optional[int]:
+def identity_view_index(pipeline: FramePipeline) -> Optional[int]:
     """The view whose pose is the frame's (the one the MonoNav kinect-* folders hold), if any."""
     for i, table in enumerate(pipeline.retargeter.tables):
         if np.allclose(table.T_camera_view, np.eye(4), atol=1e-12):
@@ -53,8 +59,9 @@ def identity_view_index(pipeline) -> Optional[int]:
     return None
 
 
-def reconstruct(config, output: Path, progress: bool = False, write_derived: bool = True, stream=None,
-                overwrite: bool = False, inputs: Sequence = (), created: bool = False) -> dict:
+def reconstruct(config: RunConfig, output: Path, progress: bool = False, write_derived: bool = True,
+                stream: Optional[TextIO] = None, overwrite: bool = False, inputs: Inputs = (),
+                created: bool = False) -> dict[str, Any]:
     """Fuse every frame of the config's dataset vehicle; write the outputs; return the figures.
 
     ``inputs``: folders that must not be written into (the dataset; refused as ``output``).
@@ -74,7 +81,8 @@ def reconstruct(config, output: Path, progress: bool = False, write_derived: boo
         raise
 
 
-def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stream) -> dict:
+def _reconstruct(config: RunConfig, output: Path, progress: bool, write_derived: bool,
+                 stream: Optional[TextIO]) -> dict[str, Any]:
     from ..atomic import write_text_atomic, write_with_atomic
     from ..datasets.mononav import MonoNavWriter
     from ..loop import StageTimer, build_components
@@ -103,7 +111,9 @@ def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stre
         if writer is not None:
             writer.write_intrinsics(vehicle.camera)
         timer = StageTimer()
-        positions, valid_fractions, frame_indices = [], [], []
+        positions: list[np.ndarray] = []
+        valid_fractions: list[float] = []
+        frame_indices: list[int] = []
         total = len(recording)
         from tqdm import tqdm
 
@@ -114,11 +124,12 @@ def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stre
             record = pipeline.process(observation)
             if record is not None:
                 frame = observation.frame
+                assert frame is not None  # a processed observation has its frame
                 timer.add(record.timings_ms)
                 positions.append(frame.T_world_camera[:3, 3].copy())
                 frame_indices.append(frame.index)
                 valid_fractions.append(float(np.mean([d.valid.mean() for d in record.depths])))
-                if writer is not None:
+                if writer is not None and derived_view is not None:  # (both or neither)
                     # The output is a MonoNav dataset of its own: the frame (image, pose, time)
                     # beside its retargeted view and estimated depth.
                     writer.write_frame(frame.index, frame.image, frame.T_world_camera, timestamp_s=frame.timestamp_s)
@@ -165,7 +176,7 @@ def _reconstruct(config, output: Path, progress: bool, write_derived: bool, stre
         components.close()
 
 
-def _json_default(value):
+def _json_default(value: object) -> object:
     if isinstance(value, (np.integer,)):
         return int(value)
     if isinstance(value, (np.floating,)):
@@ -175,7 +186,7 @@ def _json_default(value):
     return str(value)
 
 
-def run_reconstruct(args) -> int:
+def run_reconstruct(args: argparse.Namespace) -> int:
     from ..cli import plugin_registry
 
     dataset = Path(args.dataset)
@@ -211,7 +222,7 @@ def run_reconstruct(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     p = subparsers.add_parser(
         "reconstruct",
         help="estimate depth and fuse a recorded dataset into a map (MonoNav or TUM RGB-D layout)",

@@ -20,23 +20,29 @@ the live run used (from its summary.json); for a plain dataset, the recording's 
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional, TextIO, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..errors import ConfigError, InputError, PluginFailure
+from ..errors import ConfigError, InputError, MonoNavError, PluginFailure
 from ..progress import progress_enabled
 from ..signals import RunInterrupted, SignalGuard, exit_status_for
 # The step log, its drawing and the video live in replay_log.py (issue 25 item 1); importable from here too.
 from .replay_log import CSV_COLUMNS, ReplayDrawer, ReplayLog, _FrameCounter, mp4_incomplete  # noqa: F401
-from .command_outputs import OutputWriteError, _write_error_line, default_output, output_names, prepare_output
+from .command_outputs import Inputs, OutputWriteError, _write_error_line, default_output, output_names, prepare_output
 from .playback_config import (
     add_dataset_arguments, playback_request, recording_config, registry_with_recorded_depth, ros_overrides,
 )
 from .reconstruct import _json_default
+
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+    from ..config import RunConfig
 
 
 # What replay writes (an earlier replay's are replaced only with --overwrite, and only in a
@@ -45,12 +51,27 @@ REPLAY_OUTPUTS = ("replay.csv", "replay.json", "replay.mp4", "frames", "config.y
 DEPTH_HINT = "--set 'depth={type: multiview}'"  # weight-free depth from the recorded images
 
 
-def find_run(folder: Path) -> Optional[dict]:
+class RunFolder(TypedDict):
+    """A run folder's recording, config file and summary (empty when it wrote none)."""
+
+    recording: Path
+    config: Path
+    summary: dict[str, Any]
+
+
+class _Logged(TypedDict):
+    """What the replay got to before it failed: its steps, and the write error of its hook."""
+
+    steps: int
+    write_error: Optional[OSError]
+
+
+def find_run(folder: Path) -> Optional[RunFolder]:
     """{'recording', 'config', 'summary'} when ``folder`` is a run folder, else None."""
     folder = Path(folder)
     recording = folder / "recording"
     if (folder / "config.yaml").is_file() and recording.is_dir():
-        summary = {}
+        summary: dict[str, Any] = {}
         if (folder / "summary.json").is_file():
             try:
                 summary = json.loads((folder / "summary.json").read_text())
@@ -60,7 +81,8 @@ def find_run(folder: Path) -> Optional[dict]:
     return None
 
 
-def _raise_if_failed(summary: dict, signals=None, interrupted_ok: bool = False) -> Optional[str]:
+def _raise_if_failed(summary: dict[str, Any], signals: Optional[SignalGuard] = None,
+                     interrupted_ok: bool = False) -> Optional[str]:
     """A playback that failed or was interrupted ends the command as a live run would. With
     ``interrupted_ok`` an interruption is returned (the signal's name) so that what was replayed is
     saved first (then :class:`RunInterrupted`), as ``run`` lands and saves."""
@@ -75,22 +97,22 @@ def _raise_if_failed(summary: dict, signals=None, interrupted_ok: bool = False) 
 
 
 def replay(
-    config,
+    config: RunConfig,
     output: Path,
     mode: str = "incremental",
     map_file: Optional[Path] = None,
-    goal_world_m=None,
+    goal_world_m: Optional[ArrayLike] = None,
     draw: bool = True,
     video: bool = True,
     fps: float = 5.0,
     every: int = 1,
     progress: bool = False,
-    stream=None,
+    stream: Optional[TextIO] = None,
     overwrite: bool = False,
-    inputs=(),
+    inputs: Inputs = (),
     created: bool = False,
-    signals=None,
-) -> dict:
+    signals: Optional[SignalGuard] = None,
+) -> dict[str, Any]:
     """Plan at every recorded pose; write replay.csv / replay.json and (with ``draw``) the frames.
 
     Built on the run machinery (:class:`~mononav_core.playback.PlaybackRun`): the same assembly,
@@ -103,14 +125,14 @@ def replay(
         raise ValueError(f"mode must be incremental or final, got {mode!r}")
     output = Path(output)
     prepare_output(output, overwrite=overwrite, names=REPLAY_OUTPUTS, command="replay", pattern=None, inputs=inputs)
-    logged = {"steps": 0}
+    logged: _Logged = {"steps": 0, "write_error": None}
     try:
         return _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged,
                        signals)
     except BaseException as exc:
         if isinstance(exc, RunInterrupted) and (output / "replay.json").exists():
             raise  # interrupted mid-replay: what was replayed is saved (replay.json says "interrupted")
-        written = exc if isinstance(exc, OSError) else logged.get("write_error")
+        written = exc if isinstance(exc, OSError) else logged["write_error"]
         if isinstance(written, OSError):  # a full disk (also inside the replay's own hook): nothing it wrote is kept
             remove_own_outputs(output, output_names(output, REPLAY_OUTPUTS), created)
             raise OutputWriteError(_write_error_line(output, written)) from None
@@ -124,8 +146,9 @@ def replay(
         raise
 
 
-def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, every, progress, stream, logged,
-            signals=None) -> dict:
+def _replay(config: RunConfig, output: Path, mode: str, map_file: Optional[Path], goal_world_m: Optional[ArrayLike],
+            draw: bool, video: bool, fps: float, every: int, progress: bool, stream: Optional[TextIO], logged: _Logged,
+            signals: Optional[SignalGuard] = None) -> dict[str, Any]:
     from tqdm import tqdm
 
     from ..assembly import build_components
@@ -145,7 +168,8 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
         if mode == "final":
             if map_file is not None:
                 try:
-                    plan_map = config.components["map"].cls.load(Path(map_file), components.map.context)
+                    # The config's map class (components.map was built from it): a typed MapBackend.
+                    plan_map = type(components.map).load(Path(map_file), components.map.context)
                 except (OSError, ValueError) as exc:
                     raise InputError(f"{map_file}: cannot load as a {components.names['map']} map ({exc})") from None
                 map_source = str(map_file)
@@ -210,7 +234,8 @@ def _replay(config, output, mode, map_file, goal_world_m, draw, video, fps, ever
         components.close()
 
 
-def _with_fix_hint(exc, config, args, run, dataset):
+def _with_fix_hint(exc: MonoNavError, config: RunConfig, args: argparse.Namespace, run: Optional[RunFolder],
+                   dataset: Path) -> MonoNavError:
     """The config's depth needs ground truth the recording lacks (a default-config run flew
     the simulator's oracle depth): the same line with the fix (issue 26 item 4, issue 24 N31)."""
     from ..interfaces import GROUND_TRUTH
@@ -230,7 +255,7 @@ def _with_fix_hint(exc, config, args, run, dataset):
     return ConfigError(f"{exc}; {fix}")  # a choice of the user's: exit 2, as for any config mistake
 
 
-def run_replay(args) -> int:
+def run_replay(args: argparse.Namespace) -> int:
     from ..datasets.rosbag import is_rosbag
 
     source = Path(args.source)
@@ -248,13 +273,14 @@ def run_replay(args) -> int:
     run = find_run(source)
     dataset = run["recording"] if run else source
     request = playback_request(args, args.use_recorded_depth)
-    base = None
+    base: Optional[dict[str, Any]] = None
+    base_source = "<defaults>"
     if run and args.config is None:
         from ..config import load_yaml
 
-        base = load_yaml(run["config"])
+        base, base_source = load_yaml(run["config"]), str(run["config"])
     config = recording_config(dataset, args.config, list(args.overrides) + ros_overrides(args), registry, request, args.use_recorded_depth,
-                              base=base, source=str(run["config"]) if base is not None else "<defaults>",
+                              base=base, source=base_source,
                               config_dir=source if base is not None else None, player=args.player)
     goal = None
     if run and config.run.goal_m == "vehicle" and run["summary"].get("goal_world_m") is not None:
@@ -290,7 +316,7 @@ def run_replay(args) -> int:
     return 0
 
 
-def add_command(subparsers) -> None:
+def add_command(subparsers: CommandSet) -> None:
     p = subparsers.add_parser(
         "replay",
         help="run the planner at every pose of a recorded run or dataset; draw PNG frames and an MP4",

@@ -11,12 +11,24 @@ import errno
 import sys
 import textwrap
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional, TextIO, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..hooks import hookimpl
 from ..types import Plan, Stop
+
+if TYPE_CHECKING:  # imported where used, as before: matplotlib, imageio and tqdm load only for a replay
+    from imageio.core.format import Format
+    from matplotlib.axes import Axes
+    from tqdm import tqdm
+
+    from ..atomic import AtomicFile
+    from ..datasets.recording import Recording
+    from ..loop import Run
+    from ..pipeline import FrameRecord
+    from ..types import VehicleState
 
 CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "result", "chosen_index",
                "feasible", "candidates", "reason"]
@@ -25,7 +37,7 @@ CSV_COLUMNS = ["step", "frame", "time_s", "x_m", "y_m", "z_m", "yaw_rad", "resul
 class ReplayDrawer:
     """Draws one replay step into a fixed-size figure (fixed limits so the video does not jump)."""
 
-    def __init__(self, extent_xy: tuple[np.ndarray, np.ndarray], size_px: int = 800):
+    def __init__(self, extent_xy: tuple[np.ndarray, np.ndarray], size_px: int = 800) -> None:
         import matplotlib
 
         matplotlib.use("Agg", force=True)
@@ -34,12 +46,14 @@ class ReplayDrawer:
         self.plt = plt
         self.fig, self.ax = plt.subplots(figsize=(size_px / 100, size_px / 100), dpi=100)
         self.lo, self.hi = extent_xy
+        self._inset: Optional[Axes] = None  # the candidates' zoom of the last frame
 
-    def draw(self, occupied, path, state, goal, result, title: str) -> np.ndarray:
+    def draw(self, occupied: ArrayLike, path: np.ndarray, state: VehicleState, goal: Optional[np.ndarray],
+             result: Union[Plan, Stop], title: str) -> np.ndarray:
         from ..plotting import draw_top_down
 
         ax = self.ax
-        if getattr(self, "_inset", None) is not None:
+        if self._inset is not None:
             self._inset.remove()
         ax.clear()
         draw_top_down(ax, np.zeros((0, 3)), {"recorded path": path}, path[0] if len(path) else None, goal)
@@ -48,8 +62,7 @@ class ReplayDrawer:
             occ = occ[np.random.default_rng(0).choice(len(occ), 60_000, replace=False)]
         if len(occ):  # above the candidates, so the obstacles that block them stay visible
             ax.scatter(occ[:, 0], occ[:, 1], c=occ[:, 2], s=4, cmap="viridis", marker="s", linewidths=0, zorder=4, label="occupied")
-        candidates = getattr(result, "candidates", None)
-        feasible = getattr(result, "feasible", None)
+        candidates, feasible = result.candidates, result.feasible
         chosen = result.chosen_index if isinstance(result, Plan) else None
         if candidates is not None:
             cands = np.asarray(candidates, dtype=float)
@@ -73,17 +86,20 @@ class ReplayDrawer:
         ax.set_aspect("equal", adjustable="box")
         from ..plotting import draw_candidates_inset  # zoomed: short candidates are sub-pixel at map scale
 
-        self._inset = draw_candidates_inset(ax, candidates, feasible, chosen, p, yaw, occ, avoid_xy=path)
+        # Its candidates a sequence of (M, 3) paths (none: no inset).
+        self._inset = draw_candidates_inset(ax, [] if candidates is None else list(candidates), feasible, chosen, p, yaw, occ,
+                                            avoid_xy=path)
         ax.set_title(textwrap.fill(title, 90), fontsize=9, color="tab:red" if isinstance(result, Stop) else "black")
         ax.legend(loc="upper left", fontsize=7)
         self.fig.canvas.draw()
-        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        # The Agg canvas (chosen above) has buffer_rgba; matplotlib's stubs type fig.canvas as the base class.
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
 
     def close(self) -> None:
         self.plt.close(self.fig)
 
 
-def _extent(positions: np.ndarray, goal, margin_m: float = 2.5):
+def _extent(positions: np.ndarray, goal: Optional[ArrayLike], margin_m: float = 2.5) -> tuple[np.ndarray, np.ndarray]:
     pts = positions[:, :2]
     if goal is not None:
         pts = np.vstack([pts, np.asarray(goal)[None, :2]])
@@ -96,16 +112,17 @@ class ReplayLog:
     """The replay's hook plugin: at every plan a CSV row, the choice, and (with a drawer) a
     picture of the step; a progress bar over the recording."""
 
-    def __init__(self, output: Path, recording, goal_world_m, planner_name: str, draw: bool, video: bool,
-                 fps: float, every: int, progress: bool, stream=None):
+    def __init__(self, output: Path, recording: Recording, goal_world_m: Optional[np.ndarray], planner_name: str, draw: bool,
+                 video: bool, fps: float, every: int, progress: bool, stream: Optional[TextIO] = None) -> None:
         from tqdm import tqdm
 
         self.output, self.goal, self.planner_name, self.every = output, goal_world_m, planner_name, every
-        self.rows: list[dict] = []
+        self.rows: list[dict[str, Any]] = []
         self.choices: dict[int, Optional[int]] = {}
         self.path: list[np.ndarray] = []
-        self.drawer = self.writer = None
-        self._video = None
+        self.drawer: Optional[ReplayDrawer] = None
+        self.writer: Optional[Format.Writer] = None  # the video encoder
+        self._video: Optional[AtomicFile] = None
         self.write_error: Optional[OSError] = None
         if draw:
             self.drawer = ReplayDrawer(_extent(recording.positions_world_m(), goal_world_m))
@@ -122,22 +139,22 @@ class ReplayLog:
         self._csv_file = open(output / "replay.csv", "w", newline="")
         self._csv = csv.writer(self._csv_file)
         self._csv.writerow(CSV_COLUMNS)
-        self._bar = tqdm(total=len(recording), unit="step", desc="replay", disable=not progress, file=stream or sys.stderr)
+        self._bar: tqdm[Any] = tqdm(total=len(recording), unit="step", desc="replay", disable=not progress, file=stream or sys.stderr)
 
     @hookimpl
-    def mononav_plan_computed(self, run, state, result):
+    def mononav_plan_computed(self, run: Run, state: VehicleState, result: Union[Plan, Stop]) -> None:
         try:
             self._log_plan(run, state, result)
         except OSError as exc:  # an output could not be written (a full disk): the replay's failure, said as such
             self.write_error = exc
             raise
 
-    def _log_plan(self, run, state, result) -> None:
+    def _log_plan(self, run: Run, state: VehicleState, result: Union[Plan, Stop]) -> None:
         frame = run.current_frame_index
+        assert frame is not None  # a replay plans at a recorded frame
         step = len(self.rows)
         self.path.append(np.array(state.position_m, dtype=float))
-        feasible = getattr(result, "feasible", None)
-        candidates = getattr(result, "candidates", None)
+        feasible, candidates = result.feasible, result.candidates
         chosen = result.chosen_index if isinstance(result, Plan) else None
         reason = result.reason if isinstance(result, Stop) else ""
         row = [step, frame, round(state.time_s, 4), *np.round(state.position_m, 4), round(state.yaw_rad, 4),
@@ -171,6 +188,7 @@ class ReplayLog:
         try:
             if self.writer is not None:
                 writer, self.writer = self.writer, None
+                assert self._video is not None  # the encoder writes into it
                 try:
                     writer.close()
                 except Exception as exc:  # the encoder failed (ffmpeg on a full disk): a short OSError
@@ -215,9 +233,9 @@ def mp4_incomplete(path: Path) -> Optional[str]:
 class _FrameCounter:
     """Progress of the map rebuild (final mode)."""
 
-    def __init__(self, bar):
+    def __init__(self, bar: tqdm[Any]) -> None:
         self.bar = bar
 
     @hookimpl
-    def mononav_frame_processed(self, run, record):
+    def mononav_frame_processed(self, run: Run, record: FrameRecord) -> None:
         self.bar.update(1)
