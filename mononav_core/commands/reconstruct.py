@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Optional, TextIO
 
 import numpy as np
 
+from ..episode.provenance import provenance
 from ..errors import ConfigError, InputError
 from ..interfaces import GROUND_TRUTH, PLAYBACK
 from ..progress import progress_enabled
@@ -168,6 +169,7 @@ def _reconstruct(config: RunConfig, output: Path, progress: bool, write_derived:
             "timings_ms": timer.means(),
             "field_of_view": pipeline.retargeter.field_of_view_report(),
             "artifacts": artifacts,
+            "provenance": provenance(config),  # version, commit, date, command line, config.yaml's hash
         }
         # Written last: a folder with reconstruct.json holds complete outputs.
         write_text_atomic(output / "reconstruct.json", json.dumps(summary, indent=2, default=_json_default))

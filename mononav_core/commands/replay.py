@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, Optional, TextIO, TypedDict
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..episode.provenance import provenance
 from ..errors import ConfigError, InputError, MonoNavError, PluginFailure
 from ..progress import progress_enabled
 from ..signals import RunInterrupted, SignalGuard, exit_status_for
@@ -215,6 +216,7 @@ def _replay(config: RunConfig, output: Path, mode: str, map_file: Optional[Path]
                 "frames": str(output / "frames") if draw else None,
                 "video": str(output / "replay.mp4") if log.writer is not None else None,
             },
+            "provenance": provenance(config),  # version, commit, date, command line, config.yaml's hash
         }
         if log is not None:
             log.close(keep=True)  # the video and the CSV complete before the report that lists them
