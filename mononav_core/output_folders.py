@@ -163,15 +163,7 @@ def clear_previous_outputs(folder: str | os.PathLike[str], command: str, names: 
     if not owned_by(folder, command, report):
         raise InputError(f"{folder}: holds {', '.join(present)} but is not an output folder of mononav {command} "
                          f"(no {MANIFEST}); --overwrite removes only a previous {command}'s outputs: choose another --output")
-    for n in present:
-        target = folder / n
-        try:
-            if target.is_dir() and not target.is_symlink():
-                shutil.rmtree(target)
-            else:
-                target.unlink()
-        except OSError as exc:
-            raise InputError(f"{target}: cannot remove the previous {command}'s output ({exc.strerror or exc})") from None
+    _remove_all(folder, present, f"the previous {command}'s output")
     return present
 
 
@@ -199,7 +191,14 @@ def clear_previous_run(folder: str | os.PathLike[str], names: Sequence[str], map
     if not is_previous_run(folder):
         raise InputError(f"{folder}: holds {', '.join(present)} but no run (no summary.json of a MonoNav run); "
                          "--overwrite replaces only a previous run's files: choose another --output")
-    for n in present:
+    _remove_all(folder, present, "the previous run's file")
+    return present
+
+
+def _remove_all(folder: Path, names: Sequence[str], what: str) -> None:
+    """Remove each of ``names`` in ``folder`` (a folder whole, a link itself, never its target);
+    the first that cannot be removed is one line naming it and ``what`` it was."""
+    for n in names:
         target = folder / n
         try:
             if target.is_dir() and not target.is_symlink():
@@ -207,8 +206,7 @@ def clear_previous_run(folder: str | os.PathLike[str], names: Sequence[str], map
             else:
                 target.unlink()
         except OSError as exc:
-            raise InputError(f"{target}: cannot remove the previous run's file ({exc.strerror or exc})") from None
-    return present
+            raise InputError(f"{target}: cannot remove {what} ({exc.strerror or exc})") from None
 
 
 def remove_own_outputs(folder: str | os.PathLike[str], names: Sequence[str], created: bool) -> None:
