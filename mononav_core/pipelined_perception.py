@@ -88,6 +88,7 @@ class PipelinedPerception(Generic[J, R]):
         self._error: Optional[BaseException] = None
         self._closed = False
         self._busy = False
+        self._running: Optional[J] = None  # the job the worker is processing (what it is left in, if it hangs)
         self._submitted = self._processed = self._dropped_in = self._dropped_out = 0
         self._thread = threading.Thread(target=self._run, name=f"mononav-{name}", daemon=True)
         self._thread.start()
@@ -151,6 +152,12 @@ class PipelinedPerception(Generic[J, R]):
         """The worker thread is still running (a job may be finishing after ``close``)."""
         return self._thread.is_alive()
 
+    @property
+    def in_progress(self) -> Optional[J]:
+        """The job the worker is processing now, or None."""
+        with self._cond:
+            return self._running
+
     def close(self, timeout_s: float = 10.0) -> bool:
         """Stop taking jobs, drop a waiting one, let a running one finish; True if the worker ended.
         ``timeout_s=0`` only asks it to stop; calling again waits for it."""
@@ -179,20 +186,20 @@ class PipelinedPerception(Generic[J, R]):
                     return
                 job = self._inbox.take()
                 assert job is not None  # the inbox is full here
-                self._busy = True
+                self._busy, self._running = True, job
             started = time.monotonic()
             try:
                 output = self._process(job)
             except BaseException as exc:  # handed to the caller's thread, which owns the fault path
                 with self._cond:
-                    self._error, self._busy, self._closed = exc, False, True
+                    self._error, self._busy, self._closed, self._running = exc, False, True, None
                     self._cond.notify_all()
                 return
             result = PerceptionResult(job, output, started, time.monotonic())
             with self._cond:
                 self._processed += 1
                 self._dropped_out += int(self._outbox.put(result))
-                self._busy = False
+                self._busy, self._running = False, None
                 self._cond.notify_all()
 
     def _raise_if_failed(self) -> None:
@@ -251,6 +258,7 @@ class DepthWorker:
         self.fusions = 0
         self.warm_wait_s = 0.0  # wall time spent waiting for the first depth
         self.ended: Optional[bool] = None  # after close: whether the thread ended
+        self.left_in_frame: Optional[int] = None  # after a close that gave up: the frame the worker was estimating
 
     def step(self, observation: Observation, now_s: float, clock: Callable[[], float]) -> Optional[Fusion]:
         frame = observation.frame
@@ -291,14 +299,19 @@ class DepthWorker:
             self.ended = True
             return True
         self.ended = self._perception.close(timeout_s)
+        # Read when the wait gave up, from the worker's own bookkeeping: what the summary says
+        # then holds whatever the abandoned thread does later.
+        job = None if self.ended else self._perception.in_progress
+        self.left_in_frame = job.observation.frame.index if job is not None and job.observation.frame is not None else None
         return self.ended
 
     def report(self) -> dict[str, Any]:
         """For the run summary: frames submitted, estimated, fused, dropped, and the warm-start wait."""
         if self._perception is None:
             return {"submitted": 0, "estimated": 0, "fused": 0, "dropped_frames": 0, "warm_start_wait_s": 0.0,
-                    "worker_ended": True}
+                    "worker_ended": True, "worker_left_in_frame": None}
         s = self._perception.stats
         return {"submitted": s.submitted, "estimated": s.processed, "fused": self.fusions,
                 "dropped_frames": s.dropped_inputs, "dropped_estimates": s.dropped_results, "failed": s.failed,
-                "warm_start_wait_s": round(self.warm_wait_s, 3), "worker_ended": bool(self.ended)}
+                "warm_start_wait_s": round(self.warm_wait_s, 3), "worker_ended": bool(self.ended),
+                "worker_left_in_frame": self.left_in_frame}

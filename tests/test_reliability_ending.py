@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from core_helpers import write_toy_config
@@ -180,29 +181,64 @@ def test_a_signal_during_a_hung_map_save_still_writes_the_summary(tmp_path):
 
 
 # -- N10: pipelined depth with a hung worker ---------------------------------------------------
-HUNG_DEPTH = [{"target": "depth", "kind": "hang", "at_frame": 5, "duration_s": 3600}]
+# Every estimate hangs, from the first frame: the worker is in the hung call whenever the run ends.
+# (A hang from frame 5 was flaky under load: the loop's simulated clock outran the worker, which
+# had not reached frame 5 when the blind-flight watch ended the run, so it did end: true, not a race.)
+# Before its first fusion the loop waits for the worker at every step (the warm-start wait), so
+# the worker has taken the first frame long before the watch fires.
+HUNG_DEPTH = [{"target": "depth", "kind": "hang", "at_frame": 0, "duration_s": 3600}]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "flaky under load, seen once in a fresh-clone CI on 2026-12-22: the run ends blind_flight as it "
-    "should, but pipelined_depth.worker_ended read True (the hung worker's end raced the summary); "
-    "the exit status this test is about held. Open: make worker_ended a guarantee or stop asserting it"))
 def test_a_hung_depth_worker_ends_a_run_with_its_own_status(tmp_path):
     run = {"pipelined_depth": "on", "frame_timeout_s": 0.5, "ending": {"call_timeout_s": 1.0}}
     proc, out = _start_toy(tmp_path, HUNG_DEPTH, run=run)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     on_disk = saved(out)
-    assert on_disk["stop_code"] == "blind_flight" and on_disk["pipelined_depth"]["worker_ended"] is False
-    # SIGTERM while the worker hangs (the loop itself held in a hung apply, so the signal comes mid-run)
-    hung_apply = vehicle_fault("apply", "hang", at_frame=8, duration_s=3600)
-    proc, out = _start_toy(tmp_path, HUNG_DEPTH + [hung_apply], run={**run, "frame_timeout_s": 60.0}, name="term")
-    wait_for(lambda: len(csv_rows(out / "steps.csv")) >= 3, 240, proc)
-    time.sleep(1.0)
+    worker = on_disk["pipelined_depth"]
+    assert on_disk["stop_code"] == "blind_flight" and worker["fused"] == 0
+    assert worker["worker_ended"] is False and isinstance(worker["worker_left_in_frame"], int), worker
+    # SIGTERM while the worker hangs, the loop held in a hung apply (it can end no other way).
+    hung_apply = vehicle_fault("apply", "hang", at_frame=1, duration_s=3600)
+    proc, out = _start_toy(tmp_path, HUNG_DEPTH + [hung_apply], run=run, name="term")
+    wait_for(lambda: len(csv_rows(out / "steps.csv")) >= 1, 240, proc)  # after a warm-start wait, so mid-run
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     assert saved(out)["outcome"] == "interrupted"
+
+
+def test_a_worker_left_behind_is_reported_as_it_was_when_the_wait_gave_up():
+    """``worker_ended`` / ``worker_left_in_frame`` are read when the bounded wait gives up, from
+    the worker's own bookkeeping: a worker that ends later does not change them."""
+    import threading
+    from types import SimpleNamespace
+
+    from mononav_core.pipelined_perception import DepthWorker
+    from mononav_core.testing.maps import CAMERA
+    from mononav_core.types import Frame, Observation, VehicleState
+
+    entered, release = threading.Event(), threading.Event()
+
+    def hung_estimate(observation):
+        entered.set()
+        release.wait(60)
+        return SimpleNamespace(observation=observation)
+
+    worker = DepthWorker(SimpleNamespace(estimate=hung_estimate), warm_wait_s=0.0)
+    image = np.zeros((2, 2, 3), np.uint8)
+    frame = Frame(image, CAMERA, 0.0, np.eye(4), index=7)
+    observation = Observation(VehicleState(0.0, np.eye(4)), frame)
+    worker.step(observation, 0.0, lambda: 0.0)
+    assert entered.wait(60)  # the worker is in the call
+    assert worker.close(0.05) is False
+    release.set()
+    assert worker._perception.close(60)  # it has ended now; the report keeps what held at the give-up
+    report = worker.report()
+    assert report["worker_ended"] is False and report["worker_left_in_frame"] == 7
+    idle = DepthWorker(SimpleNamespace(estimate=hung_estimate), warm_wait_s=0.0)
+    idle.step(observation, 0.0, lambda: 0.0)  # released: returns at once
+    assert idle.close(60) is True and idle.report()["worker_left_in_frame"] is None
 
 
 # -- the parts: bounded calls, the grace period --------------------------------------------------
