@@ -386,8 +386,9 @@ class Vehicle(Component[P]):
     def ground_truth_summary(self) -> dict[str, Any]:
         """Evaluation figures only a vehicle with ground truth knows.
 
-        Keys (all optional): ``min_clearance_m`` (true clearance of the body centre to the world
-        along the flown path, float), ``collision_point_world_m`` (list of 3 floats or None),
+        Keys (all optional): ``min_true_clearance_m`` (true clearance of the body centre to the
+        world along the flown path, float; ``min_clearance_m`` from vehicles written before the
+        rename is still read), ``collision_point_world_m`` (list of 3 floats or None),
         ``true_distance_m`` (length of the true path).
         """
         return {}

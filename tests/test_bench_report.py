@@ -40,7 +40,7 @@ def row(case, variant, seed, outcome, progress=None, collisions=0, expect="goal"
         recoveries=None, failure=None):
     summary = None
     if outcome != "error" or failure is None:
-        summary = {"outcome": outcome, "progress_to_goal": progress, "collisions": collisions, "min_clearance_m": clearance,
+        summary = {"outcome": outcome, "progress_to_goal": progress, "collisions": collisions, "min_true_clearance_m": clearance,
                    "timings_ms": {"plan_ms": 20.0}, "plan_time_median_ms": 18.0 + seed, "wall_time_s": 3.0}
         if stop_code:
             summary["stop_code"] = stop_code

@@ -52,7 +52,7 @@ def _run(tmp_path, far_cell_x=60.0):
                                    map=SimpleNamespace(occupied_points=lambda: cells)))
     summary = {"outcome": "stopped", "stop_code": "recoveries_exhausted", "reason": "no feasible segment: all 14 come "
                "closer than 0.5 m", "progress_to_goal": 0.6, "distance_m": 6.0, "sim_time_s": 30.0, "replans": 12,
-               "min_clearance_m": 0.52, "collision_point_world_m": None,
+               "min_true_clearance_m": 0.52, "collision_point_world_m": None,
                "recovery_log": [{"recovery": "yaw-scan", "stop_code": "no_valid_path", "time_s": 20.0},
                                 {"recovery": "back-off", "stop_code": "no_valid_path", "time_s": 25.0}]}
     return run, summary, steps

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..metrics import progress_to_goal
 from ..outcomes import Outcome
-from ..summary import Landing, RunSummary, rounded, vector
+from ..summary import Landing, RunSummary, read_summary_key, rounded, vector
 from .ending import Ended
 
 if TYPE_CHECKING:
@@ -83,7 +83,7 @@ def build_summary(ended: Ended, landing: Landing, figures: EpisodeFigures, confi
                                            if goal is not None and start_est is not None and end_est is not None else None),
         collisions=1 if ended.outcome is Outcome.COLLISION else 0,
         collision_point_world_m=vector(coll_point),
-        min_true_clearance_m=rounded(gt.get("min_true_clearance_m", gt.get("min_clearance_m"))),  # the vehicle's key
+        min_true_clearance_m=rounded(read_summary_key(gt, "min_true_clearance_m")),  # also a pre-rename vehicle's min_clearance_m
         distance_m=rounded(gt.get("true_distance_m", _path_length(true) if true is not None else _path_length(est))),
         distance_estimated_m=rounded(_path_length(est)),
         frames=pipeline.frames, views_per_frame=len(pipeline.retargeter.tables),

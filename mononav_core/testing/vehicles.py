@@ -168,8 +168,12 @@ class VehicleContract:
             self.assert_state(vehicle.true_state(), "true_state()")
         summary = vehicle.ground_truth_summary()
         assert isinstance(summary, dict)
-        if summary.get("min_clearance_m") is not None:
-            assert summary["min_clearance_m"] >= 0
+        assert "min_clearance_m" not in summary, (
+            "ground_truth_summary(): the measured true clearance is called 'min_true_clearance_m' "
+            "('min_clearance_m' is the planner's margin; the core still reads a vehicle's old key)")
+        clearance = summary.get("min_true_clearance_m")
+        if clearance is not None:
+            assert clearance >= 0
         point = summary.get("collision_point_world_m")
         assert point is None or len(point) == 3
 

@@ -45,7 +45,7 @@ def test_flying_into_the_end_wall_collides_where_the_sphere_touches_it():
     assert s.position_m[0] == pytest.approx(END_WALL_FACE_X - R, abs=1e-3)  # stopped at contact
     summary = v.ground_truth_summary()
     assert summary["collision_point_world_m"] == pytest.approx(point.tolist())
-    assert summary["min_clearance_m"] == pytest.approx(R, abs=1e-3)
+    assert summary["min_true_clearance_m"] == pytest.approx(R, abs=1e-3)
     # crashed from then on: it does not move, and keeps reporting the collision
     t = v.clock_s()
     again = v.apply(Setpoint(1.0, 0.0, 0.0, 0.4, 0.25))
@@ -61,7 +61,7 @@ def test_a_clear_corridor_is_no_collision_and_clearance_is_exact():
     summary = v.ground_truth_summary()
     assert summary["collision_point_world_m"] is None
     # nearest surface along the centre line at 0.4 m: the floor (0.4 m), walls are 1.2 m away
-    assert summary["min_clearance_m"] == pytest.approx(0.4, abs=0.01)
+    assert summary["min_true_clearance_m"] == pytest.approx(0.4, abs=0.01)
     assert summary["true_distance_m"] == pytest.approx(v.true_state().position_m[0], abs=0.02)
 
 

@@ -284,7 +284,7 @@ class SimVehicle(Vehicle[SimParams]):
     def ground_truth_summary(self) -> dict:
         est = self._odometry.estimate.position_m
         return {
-            "min_clearance_m": None if not math.isfinite(self._min_clearance_m) else float(self._min_clearance_m),
+            "min_true_clearance_m": None if not math.isfinite(self._min_clearance_m) else float(self._min_clearance_m),
             "collision_point_world_m": None if self._crash is None else [float(v) for v in self._crash[1]],
             "collision_time_s": None if self._crash is None else float(self._crash[0]),
             "true_distance_m": float(self._true_distance_m),
