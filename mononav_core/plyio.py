@@ -1,4 +1,5 @@
-"""Minimal binary PLY writer for point clouds (no Open3D needed for simple exports)."""
+"""Minimal PLY I/O for point clouds (no Open3D needed): write binary vertices, read a vertex
+list back, tell a torn binary file."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["write_ply_points", "ply_incomplete"]
+from .errors import InputError
+
+__all__ = ["write_ply_points", "read_ply_points", "ply_incomplete"]
 
 
 def write_ply_points(path: str | os.PathLike[str], points: np.ndarray, colors: Optional[np.ndarray] = None) -> Path:
@@ -34,6 +37,53 @@ def write_ply_points(path: str | os.PathLike[str], points: np.ndarray, colors: O
             f.write(("\n".join(header) + "\n").encode("ascii"))
             f.write(data.tobytes())
     return path
+
+
+# The PLY format's scalar types as NumPy dtypes (little-endian, as the binary files we read are).
+_PLY_DTYPES = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
+               "char": "i1", "int8": "i1", "ushort": "<u2", "uint16": "<u2", "short": "<i2", "int16": "<i2",
+               "uint": "<u4", "uint32": "<u4", "int": "<i4", "int32": "<i4"}
+
+
+def read_ply_points(path: str | os.PathLike[str]) -> np.ndarray:
+    """(N, 3) float64 x, y, z of a PLY's vertex element, binary little-endian or ASCII (the map
+    exports, the viewer's and MCAP's map layers). Anything else is one :class:`InputError` line."""
+    path = Path(path)
+    fmt: Optional[str] = None
+    try:
+        with open(path, "rb") as f:
+            if f.readline().strip() != b"ply":
+                raise InputError(f"{path}: not a PLY file")
+            count, props, in_vertex = 0, [], False
+            while True:
+                line = f.readline()
+                if not line:
+                    raise InputError(f"{path}: PLY header without end_header")
+                words = line.decode("ascii", "replace").split()
+                if not words:
+                    continue
+                if words[0] == "format":
+                    fmt = words[1]
+                elif words[0] == "element":
+                    in_vertex = words[1] == "vertex"
+                    if in_vertex:
+                        count = int(words[2])
+                elif words[0] == "property" and in_vertex:
+                    if words[1] == "list" or words[1] not in _PLY_DTYPES:  # variable-length or unknown rows
+                        raise InputError(f"{path}: unsupported vertex property {' '.join(words[1:])}")
+                    props.append((words[2], _PLY_DTYPES[words[1]]))
+                elif words[0] == "end_header":
+                    break
+            names = [n for n, _ in props]
+            if fmt == "binary_little_endian":
+                data = np.frombuffer(f.read(count * np.dtype(props).itemsize), dtype=props, count=count)
+                return np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
+            if fmt == "ascii":
+                rows = np.loadtxt(f, max_rows=count, ndmin=2)
+                return rows[:, [names.index("x"), names.index("y"), names.index("z")]].astype(np.float64)
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc})") from None
+    raise InputError(f"{path}: unsupported PLY format {fmt!r}")
 
 
 _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,

@@ -18,10 +18,12 @@ writes the file (zstd chunks, with a summary and chunk indexes, so readers seek)
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, Optional
 
 import numpy as np
+
+from .. import plyio
+from ..errors import InputError
 
 if TYPE_CHECKING:
     from ..camera import CameraModel
@@ -231,41 +233,9 @@ class McapWriter:
 
 
 def read_ply_points(path: str | os.PathLike[str]) -> Optional[np.ndarray]:
-    """The x, y, z of a PLY vertex list (binary little-endian or ASCII), or None when unreadable."""
-    path = Path(path)
-    types = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
-             "char": "i1", "int8": "i1", "ushort": "<u2", "uint16": "<u2", "short": "<i2", "int16": "<i2",
-             "uint": "<u4", "uint32": "<u4", "int": "<i4", "int32": "<i4"}
+    """The x, y, z of a PLY vertex list (:func:`mononav_core.plyio.read_ply_points`), or None
+    when unreadable: the map layer of an export is optional."""
     try:
-        with open(path, "rb") as f:
-            if f.readline().strip() != b"ply":
-                return None
-            fmt, count, props, in_vertex = None, 0, [], False
-            while True:
-                line = f.readline()
-                if not line:
-                    return None
-                words = line.decode("ascii", "replace").split()
-                if not words:
-                    continue
-                if words[0] == "format":
-                    fmt = words[1]
-                elif words[0] == "element":
-                    in_vertex = words[1] == "vertex"
-                    if in_vertex:
-                        count = int(words[2])
-                elif words[0] == "property" and in_vertex and words[1] != "list":
-                    props.append((words[2], types[words[1]]))
-                elif words[0] == "end_header":
-                    break
-            data: Any
-            if fmt == "binary_little_endian":
-                data = np.frombuffer(f.read(np.dtype(props).itemsize * count), dtype=np.dtype(props), count=count)
-            elif fmt == "ascii":
-                rows = np.loadtxt(f, max_rows=count, ndmin=2)
-                data = {name: rows[:, i] for i, (name, _) in enumerate(props)}
-            else:
-                return None
-        return np.stack([np.asarray(data[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
-    except (OSError, ValueError, KeyError, TypeError):
+        return plyio.read_ply_points(path)
+    except InputError:
         return None

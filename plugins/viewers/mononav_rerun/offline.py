@@ -20,6 +20,7 @@ import numpy as np
 from mononav_core.errors import InputError
 from mononav_core.frames import T_BODY_CAMERA_FORWARD
 from mononav_core.geometry import invert
+from mononav_core.plyio import read_ply_points
 
 from . import entities as E
 from .settings import RerunParams
@@ -30,46 +31,6 @@ T_CAMERA_BODY = invert(T_BODY_CAMERA_FORWARD)
 
 def is_run_folder(folder: Path) -> bool:
     return (folder / "config.yaml").is_file() and ((folder / "steps.csv").is_file() or (folder / "recording").is_dir())
-
-
-def read_ply_points(path: Path) -> np.ndarray:
-    """(N, 3) float vertices of a binary little-endian or ASCII PLY (the map exports)."""
-    types = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
-             "char": "i1", "int8": "i1", "ushort": "<u2", "short": "<i2", "uint": "<u4", "int": "<i4"}
-    try:
-        with open(path, "rb") as f:
-            if f.readline().strip() != b"ply":
-                raise InputError(f"{path}: not a PLY file")
-            fmt, count, props, in_vertex = None, 0, [], False
-            while True:
-                line = f.readline()
-                if not line:
-                    raise InputError(f"{path}: PLY header without end_header")
-                words = line.decode("ascii", "replace").split()
-                if not words:
-                    continue
-                if words[0] == "format":
-                    fmt = words[1]
-                elif words[0] == "element":
-                    in_vertex = words[1] == "vertex"
-                    if in_vertex:
-                        count = int(words[2])
-                elif words[0] == "property" and in_vertex:
-                    if words[1] == "list" or words[1] not in types:
-                        raise InputError(f"{path}: unsupported vertex property {' '.join(words[1:])}")
-                    props.append((words[2], types[words[1]]))
-                elif words[0] == "end_header":
-                    break
-            if fmt == "binary_little_endian":
-                data = np.frombuffer(f.read(count * np.dtype(props).itemsize), dtype=props, count=count)
-                return np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
-            if fmt == "ascii":
-                names = [n for n, _ in props]
-                rows = np.loadtxt(f, max_rows=count, ndmin=2)
-                return rows[:, [names.index("x"), names.index("y"), names.index("z")]].astype(np.float64)
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc})") from None
-    raise InputError(f"{path}: unsupported PLY format {fmt!r}")
 
 
 def _rows(path: Path) -> list[dict]:
