@@ -14,11 +14,12 @@ import json
 import statistics
 from collections import Counter
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
 from ..atomic import write_text_atomic, write_with_atomic
+from ..episode.provenance import provenance_for
 from ..errors import InputError
 from ..summary import read_summary_key
 from .execute import EPISODES_FILE, MANIFEST_FILE, BenchWriteError, read_manifest, read_rows, row_key, why
@@ -192,10 +193,35 @@ def _md_table(rows: list[dict], dead_end: bool) -> list[str]:
     return lines
 
 
+def report_provenance(manifest: dict[str, Any]) -> dict[str, Any]:
+    """``provenance``: who wrote this report (version, commit, date, command line) with the
+    flown suite's config hash; ``flown_with``: the suite.json blocks of the runs that flew it."""
+    flown = manifest.get("provenance")
+    flown_with: list[Any] = [*manifest.get("earlier_provenance", []), flown] if isinstance(flown, dict) else []
+    suite_hash = flown.get("config_sha256") if isinstance(flown, dict) else None
+    return {"provenance": provenance_for(suite_hash), "flown_with": flown_with}
+
+
+def _made_by(prov: Any) -> str:
+    if not isinstance(prov, dict):
+        return "(unknown)"
+    commit = f", commit {prov['git_commit']}" if prov.get("git_commit") else ""
+    return f"MonoNav {prov.get('mononav_version')}{commit}, {prov.get('date_utc')}: `{prov.get('command_line')}`"
+
+
+def _provenance_lines(report: dict[str, Any]) -> list[str]:
+    if "provenance" not in report:
+        return []
+    prov = report["provenance"]
+    lines = ["", f"- report written by {_made_by(prov)}; suite config `{prov.get('config_sha256') or 'unknown'}`"]
+    return lines + [f"- flown by {_made_by(p)}" for p in report.get("flown_with", [])]
+
+
 def to_markdown(report: dict) -> str:
     out = [f"# Benchmark report: {report.get('suite') or '(suite unknown)'}", ""]
     done = f"{report['episodes']} episodes" + (f" of {report['planned']} planned" if report.get("planned") else "")
-    out += [f"Suite file: `{report.get('source')}`; base config: `{report.get('base')}`; {done}.", ""]
+    out += [f"Suite file: `{report.get('source')}`; base config: `{report.get('base')}`; {done}.",
+            *_provenance_lines(report), ""]
     for v in report["variants"]:
         sets = report["variant_overrides"].get(v)
         out.append(f"- variant `{v}`: " + (" ".join(f"`--set {s}`" for s in sets) if sets else "the base config"))
@@ -267,6 +293,7 @@ def write_reports(out_dir: Path, png: bool = True) -> dict:
     if not rows:
         raise InputError(f"{out_dir / EPISODES_FILE}: no episodes recorded yet")
     report = compute(rows, manifest)
+    report.update(report_provenance(manifest))  # here, not in compute(): the statistics have no clock
     buffer = io.StringIO(newline="")
     writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
     writer.writeheader()

@@ -14,9 +14,10 @@ import json
 import os
 import signal
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 from ..atomic import write_text_atomic
+from ..episode.provenance import data_hash, provenance_for
 from ..errors import ConfigError, InputError, MonoNavError
 from .suite import Suite
 
@@ -95,6 +96,26 @@ def row_key(row: dict) -> tuple[str, str, int]:
     return (row["case"], row["variant"], int(row["seed"]))
 
 
+def suite_config_hash(suite: Suite) -> str:
+    """The suite's config hash: the base config and every episode's override layers, which make
+    each episode's config (each row's summary.provenance has that episode's resolved hash)."""
+    episodes = [[e.case, e.variant, e.seed, [list(layer) for layer in (e.layers or (e.overrides,))]]
+                for e in suite.episodes]
+    return data_hash({"base": suite.base, "base_path": str(suite.base_path), "episodes": episodes})
+
+
+def _provenance_entries(suite: Suite, existing: Optional[dict[str, Any]]) -> dict[str, Any]:
+    """``provenance``: this invocation's block; ``earlier_provenance``: those of the runs it
+    resumes (oldest first), so a suite flown across commits says so."""
+    earlier: list[Any] = list((existing or {}).get("earlier_provenance", []))
+    if existing and isinstance(existing.get("provenance"), dict):
+        earlier.append(existing["provenance"])
+    entries: dict[str, Any] = {"provenance": provenance_for(suite_config_hash(suite))}
+    if earlier:
+        entries["earlier_provenance"] = earlier
+    return entries
+
+
 def _manifest(suite: Suite, existing: Optional[dict]) -> dict:
     planned = {json.dumps([e.case, e.variant, e.seed]) for e in suite.episodes}
     cases = {e.case: {"family": e.family, "expect": e.expect} for e in suite.episodes}
@@ -110,11 +131,13 @@ def _manifest(suite: Suite, existing: Optional[dict]) -> dict:
         "suite": suite.name, "source": str(suite.source), "base": str(suite.base_path),
         "variants": order, "variant_overrides": sets, "cases": cases,
         "episodes": sorted(json.loads(k) for k in planned),
+        **_provenance_entries(suite, existing),
     }
 
 
 MANIFEST_TYPES = {"suite": (str, type(None)), "source": (str, type(None)), "base": (str, type(None)), "variants": list,
-                  "variant_overrides": dict, "cases": dict, "episodes": list}
+                  "variant_overrides": dict, "cases": dict, "episodes": list,
+                  "provenance": dict, "earlier_provenance": list}
 
 
 def read_manifest(path: Path) -> dict:
