@@ -3,6 +3,8 @@ map's name; a damaged file is one line naming it, whatever the damage."""
 
 from __future__ import annotations
 
+import json
+import os
 import zipfile
 
 import numpy as np
@@ -79,3 +81,33 @@ def test_blocks_evicted_at_the_cap_are_counted_in_the_stats(cls, blocks):
     # Every block made is either still held or was evicted; none is made twice (disjoint views).
     assert stats[blocks] == cap
     assert stats["evicted_blocks"] == 4 * per_view - cap
+
+
+# -- 24 N5: Open3D says True after RPly failed mid-file on a full disk ---------------------------
+def test_a_torn_ply_that_open3d_calls_written_is_an_artifact_error_not_a_file(tmp_path, registry, monkeypatch):
+    from core_helpers import write_toy_config
+    from mononav_core.config import load_config
+    from mononav_core.open3d_loader import import_open3d
+    from mononav_core.outcomes import run_exit_status
+    from mononav_core.runner import execute_run
+
+    o3d = import_open3d()
+    real_write = o3d.t.io.write_point_cloud
+
+    def torn_write(path, pcd, *args, **kwargs):  # as on a full disk: half the file, and "success"
+        assert real_write(path, pcd, *args, **kwargs)
+        with open(path, "r+b") as f:
+            f.truncate(os.path.getsize(path) * 2 // 3)
+        return True
+
+    monkeypatch.setattr(o3d.t.io, "write_point_cloud", torn_write)
+    config = write_toy_config(tmp_path, map={"type": "tsdf", "block_count": 600, "color": False},
+                              run={"goal_m": [11, 0, 0.5], "max_time_s": 10})
+    summary, _ = execute_run(load_config(config, registry), registry, tmp_path / "run", load_installed_hooks=False)
+    out = tmp_path / "run"
+    assert "map_surface.ply" in summary["artifact_errors"]["ply"] and "torn" in summary["artifact_errors"]["ply"]
+    assert not (out / "map_surface.ply").exists() and not list(out.glob(".*.tmp*"))  # no torn file, no temporary
+    assert (out / "map_occupied.ply").exists()  # the writes before it stay, whole
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["artifact_errors"] == summary["artifact_errors"]
+    assert run_exit_status(summary)[0] == 1  # not exit 0
