@@ -9,10 +9,11 @@ compensation gains 0.015 and 1.25, manual primitives V = 0.5 m/s, A = 0.7 rad/s,
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Literal, Optional, Union
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from mononav_core.config import ConfigPath
 from mononav_core.interfaces import Params
@@ -24,6 +25,18 @@ def _vector3(v):
     if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
         raise ValueError("expected three finite numbers [x, y, z] in metres")
     return [float(x) for x in v]
+
+
+def resolve_camera_source(source: Union[int, str], config_dir: Path) -> Union[int, str]:
+    """A device index, a URL, or a file path resolved against the config folder."""
+    if isinstance(source, int):
+        return source
+    if source.strip().lstrip("-").isdigit():
+        return int(source)
+    if "://" in source:
+        return source
+    path = Path(source).expanduser()
+    return str(path if path.is_absolute() else (Path(config_dir) / path))
 
 
 class CrazyflieParams(Params):
@@ -111,6 +124,21 @@ class CrazyflieParams(Params):
     def _vectors(cls, v):
         return _vector3(v)
 
+    @field_validator("camera_source")
+    @classmethod
+    def _video_file_exists(cls, v: Union[int, str], info: ValidationInfo) -> Union[int, str]:
+        # From a config (the loader passes its folder): a missing video file is the config's
+        # mistake, so `config check` and `run` refuse it before a run folder exists. A device
+        # index is not looked up here: it belongs to the machine that flies, not the one checking.
+        config_dir = (info.context or {}).get("config_dir")
+        if config_dir is None:
+            return v
+        source = resolve_camera_source(v, Path(config_dir))
+        if isinstance(source, str) and "://" not in source and not os.path.isfile(source):
+            raise ValueError(f"no such video file {source} (expected a device index, a video file relative to "
+                             "the config, or a stream URL)")
+        return v
+
     @field_validator("uri")
     @classmethod
     def _uri(cls, v: str) -> str:
@@ -140,12 +168,4 @@ class CrazyflieParams(Params):
 
     def resolved_camera_source(self, config_dir: Path) -> Union[int, str]:
         """A device index, a URL, or a file path resolved against the config folder."""
-        src = self.camera_source
-        if isinstance(src, int):
-            return src
-        if src.strip().lstrip("-").isdigit():
-            return int(src)
-        if "://" in src:
-            return src
-        path = Path(src).expanduser()
-        return str(path if path.is_absolute() else (Path(config_dir) / path))
+        return resolve_camera_source(self.camera_source, config_dir)
