@@ -163,3 +163,32 @@ def test_close_reports_a_failing_part_after_closing_the_others(tmp_path):
         vehicle.close()
     assert keys.closed and frames.closed and link.closed  # one failure does not leave the radio open
     vehicle.close()  # safe to call twice
+
+
+# -- issue 24 item 2: the ending's last resort, the stop setpoint ---------------------------------
+def test_a_hung_land_ends_in_the_stop_setpoint(tmp_path, firmware, monkeypatch):
+    import threading
+
+    from mononav_core.config_schema import RunSettings
+    from mononav_core.episode.ending import CallLog, land
+
+    settings = RunSettings.model_validate({"hover_before_land_s": 0.1, "ending": {"land_timeout_s": 0.5}})
+    vehicle = support.build_vehicle(tmp_path, firmware.uri)
+    release = threading.Event()
+    try:
+        vehicle.start()
+        assert not vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.1)).must_land
+        assert firmware.state.motors_on
+        monkeypatch.setattr(vehicle, "land", lambda: release.wait(60))  # a land that never returns
+        log = CallLog()
+        landing = land(vehicle, settings, True, log, lambda *_: None)
+        assert landing.landed is False and log.motors_off is True, log.calls
+        assert [(c["call"], c["ok"]) for c in log.calls] == [("hover", True), ("land", False), ("motors_off", True)]
+        assert support.wait_until(lambda: len(firmware.packets("stop")) == 1, 5.0)
+        assert not firmware.state.motors_on and not vehicle.streamer.running
+    finally:
+        release.set()
+        vehicle.close()
+    assert len(firmware.packets("stop")) == 1, "close() does not land again after the motors were cut"
+    kinds = [r.kind for r in firmware.received if r.kind in ("hover", "stop")]
+    assert kinds[-1] == "stop" and kinds.count("stop") == 1, "no setpoint after the stop setpoint"

@@ -109,6 +109,7 @@ def test_pilot_mode_switch_is_a_manual_override_never_fought(flavour, pilot_mode
             assert pilot_mode in events.message
             vehicle.hover(0.3)
             vehicle.land()
+            vehicle.motors_off()  # the ending's last resort never disarms the pilot's aircraft
         finally:
             vehicle.close()
         override = [e for e in vehicle.events if e["event"] == "manual_override"]
@@ -195,3 +196,34 @@ def test_non_finite_setpoint_is_refused_then_the_geofence_lands():
         assert vehicle.observe().state.position_m[0] < 0.4 + 0.8 * 0.3, "stopped soon after the boundary"
         for s in standin.messages("SET_POSITION_TARGET_LOCAL_NED"):
             assert all(math.isfinite(s.fields[k]) for k in ("vx", "vy", "vz", "yaw_rate"))
+
+
+# -- issue 24 item 2: the ending's last resort, a force disarm ------------------------------------
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_a_hung_land_ends_in_a_force_disarm(flavour, monkeypatch):
+    from mononav_core.config_schema import RunSettings
+    from mononav_core.episode.ending import CallLog, land
+    from mononav_vehicles.mavlink.vehicle import _CMD_ARM_DISARM
+
+    settings = RunSettings.model_validate({"hover_before_land_s": 0.1, "ending": {"land_timeout_s": 0.5}})
+    with running_standin(flavour) as standin:
+        vehicle = _flying(standin)
+        release = threading.Event()
+        try:
+            assert not vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.3, 0.2)).must_land
+            monkeypatch.setattr(vehicle, "land", lambda: release.wait(60))  # a land that never returns
+            log = CallLog()
+            landing = land(vehicle, settings, True, log, lambda *_: None)
+            assert landing.landed is False and log.motors_off is True, log.calls
+            assert [(c["call"], c["ok"]) for c in log.calls] == [("hover", True), ("land", False), ("motors_off", True)]
+            assert not standin.armed
+        finally:
+            release.set()
+            vehicle.close()
+        disarm = [c for c in standin.commands(_CMD_ARM_DISARM) if c.fields["param1"] == 0]
+        assert len(disarm) == 1 and disarm[0].fields["param2"] == 21196, [c.fields for c in disarm]
+        assert any(what == "disarmed (disarm command)" for _, what in standin.events), standin.events
+        setpoints = standin.messages("SET_POSITION_TARGET_LOCAL_NED")
+        assert setpoints and max(m.time_s for m in setpoints) < disarm[0].time_s, "the stream ended before the disarm"
+        assert not [c for c in standin.commands() if c.time_s > disarm[0].time_s], "nothing commanded after it"
+        assert any(e["event"] == "motors_off" for e in vehicle.events)

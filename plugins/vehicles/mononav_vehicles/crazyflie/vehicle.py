@@ -395,6 +395,17 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         finally:  # also when a second Ctrl-C interrupts the descent: motors off, never left hovering
             streamer.stop_motors()
 
+    def motors_off(self) -> None:
+        """The ending's last resort, called only after ``land()`` failed or did not return: end
+        the setpoint stream and send cflib's stop setpoint (motors off at once; the Crazyflie falls
+        from where it is). Once sent, nothing more is streamed."""
+        self._landed, self._flying = True, False
+        with self._lock:
+            self._manual = None
+            self._base = lambda now: None
+        if self._streamer is not None:
+            self._streamer.stop_motors()
+
     def close(self) -> None:
         if self._closed:
             return

@@ -44,6 +44,8 @@ from .params import MavlinkParams
 
 _POLL_S = 0.005
 _PX4_SETPOINTS_BEFORE_OFFBOARD = 6  # PX4 accepts OFFBOARD only with a setpoint stream (> 2 Hz) running
+_CMD_ARM_DISARM = 400  # MAV_CMD_COMPONENT_ARM_DISARM: param1 1 arm, 0 disarm
+_FORCE_DISARM = 21196  # param2: disarm even in flight (ArduPilot's and PX4's documented value)
 
 
 class MavlinkVehicle(Vehicle[MavlinkParams]):
@@ -348,7 +350,7 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         """Arm, then watch the mode once HEARTBEAT confirms both (a heartbeat sent before the
         command must not read as an override)."""
         p, link = self.params, self._link
-        link.require(400, (1,), "arming", p.command_timeout_s, p.command_retries)
+        link.require(_CMD_ARM_DISARM, (1,), "arming", p.command_timeout_s, p.command_retries)
         if not link.wait_for(lambda: link.armed and link.mode == guided, 3.0):
             raise MavlinkError(f"the autopilot acknowledged arming in {guided} but its HEARTBEAT says "
                                f"{'armed' if link.armed else 'disarmed'} in {link.mode}")
@@ -550,6 +552,26 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         else:
             self._event("land", f"not disarmed within {p.land_timeout_s:g} s"
                                 + (f" ({self._link_problem()})" if self._link_problem() else ""))
+
+    def motors_off(self) -> None:
+        """The ending's last resort, called only after ``land()`` failed or did not return: force
+        disarm (the motors stop at once and the aircraft falls from where it is). Not under a
+        manual override: the pilot has the aircraft. Raises when the autopilot does not confirm."""
+        link, p = self._link, self.params
+        self._landed, self._flying = True, False
+        if self._override is not None:
+            self._event("motors_off", "not commanded: manual override, the pilot has the aircraft")
+            return
+        if self._stream is None or link is None:
+            return  # never armed (fly: false, or start failed before arming)
+        self._stream.stop()
+        self._expected_mode = None  # the disarm that follows is ours, not an override
+        lost = self._link_problem()
+        tries, timeout = (3, min(0.3, p.command_timeout_s)) if lost else (p.command_retries, p.command_timeout_s)
+        link.require(_CMD_ARM_DISARM, (0, _FORCE_DISARM), "force disarm", timeout, tries)
+        if not link.wait_for(lambda: not link.armed, p.command_timeout_s):
+            raise MavlinkError("the autopilot acknowledged the force disarm but its HEARTBEAT still says armed")
+        self._event("motors_off", "force disarm acknowledged: motors stopped")
 
     def close(self) -> None:
         if self._closed:
