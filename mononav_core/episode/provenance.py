@@ -9,6 +9,7 @@ import datetime as _dt
 import functools
 import hashlib
 import json
+import os
 import shlex
 import subprocess
 import sys
@@ -18,12 +19,17 @@ from typing import TYPE_CHECKING, Any, Optional
 if TYPE_CHECKING:
     from ..config import RunConfig
 
-__all__ = ["provenance", "provenance_for", "config_hash", "data_hash", "git_commit"]
+__all__ = ["provenance", "provenance_for", "config_hash", "config_file_hash", "data_hash", "git_commit"]
 
 
 def config_hash(config: RunConfig) -> str:
     """sha256 of the resolved config as the run folder's config.yaml holds it."""
     return "sha256:" + hashlib.sha256(config.to_yaml().encode("utf-8")).hexdigest()
+
+
+def config_file_hash(path: str | os.PathLike[str]) -> str:
+    """sha256 of a config.yaml as a run wrote it: the :func:`config_hash` of that run's config."""
+    return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def data_hash(data: Any) -> str:

@@ -33,6 +33,10 @@ def view_depth(i: int) -> str:
 
 EVENTS = "events"
 
+# The recording property (Rerun shows it with the recording; stored at /__properties/mononav):
+# where the recording came from, the keys of summary.json's provenance block.
+PROVENANCE = "mononav"
+
 PLOT_TIMING = "plots/timing_ms"  # children: retarget_ms, depth_ms, integrate_ms, plan_ms
 PLOT_VALID = "plots/depth_valid_share"  # children: view0, view1, ...
 PLOT_CLEARANCE = "plots/clearance_m"  # children: chosen, required

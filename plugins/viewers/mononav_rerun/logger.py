@@ -8,7 +8,7 @@ few hundred frames, and raw 640x480 RGB would make the file hundreds of MB.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -117,6 +117,12 @@ class FlightLogger:
                                              colors=[(255, 0, 255)], labels=["goal"]), static=True)
         self.rec.log(f"{E.VEHICLE}/body", rr.Arrows3D(vectors=[[0.3, 0, 0], [0, 0.2, 0], [0, 0, 0.2]],
                                                       colors=[(255, 60, 60), (60, 255, 60), (60, 60, 255)]), static=True)
+
+    def provenance(self, block: Mapping[str, Any]) -> None:
+        """The ``mononav`` recording property: version, commit, date, command line and config
+        hash (a value that is None, as the commit outside a git checkout, is left out)."""
+        values = {key: str(value) for key, value in block.items() if value is not None}
+        self.rec.send_property(E.PROVENANCE, self.rr.AnyValues(**values))
 
     # -- images -----------------------------------------------------------------------------
     def _scaled(self, image: np.ndarray, nearest: bool = False) -> np.ndarray:

@@ -94,6 +94,11 @@ def build_recording(source: Path, rrd_path: Path, params: Optional[RerunParams] 
     if stream is None:
         raise InputError(f"{source}: nothing to write to (no --output file and no live viewer)")
     lg = FlightLogger(stream, params)
+    from mononav_core.episode.provenance import config_file_hash, provenance_for
+
+    # This command's block; the config hash is the recorded run's (a dataset has none).
+    config_yaml = source / "config.yaml"
+    lg.provenance(provenance_for(config_file_hash(config_yaml) if run and config_yaml.is_file() else None))
     lg.at(0.0, 0)
     lg.world(summary.get("goal_world_m"))
     lg.event(f"built by mononav view from {'run folder' if run else 'dataset'} {source.name}")

@@ -31,6 +31,24 @@ def verify(path) -> str:
     return (out.stdout + out.stderr).strip()
 
 
+def properties(path, name: str = "mononav") -> dict[str, str]:
+    """The recording property ``name`` (``/__properties/NAME``) as {field: text}, read from
+    ``rerun rrd print -vvv --transposed``. Rerun's table cuts a cell after 100 characters (it
+    then ends in "…"): a long command line comes back as its start."""
+    entity = f"/__properties/{name}"
+    out = _rerun("rrd", "print", "-vvv", "--transposed", "--entity", entity, str(Path(path)))
+    if out.returncode != 0:
+        raise RuntimeError(f"rerun rrd print {path}: exit {out.returncode}: {(out.stderr or out.stdout).strip()[-500:]}")
+    found: dict[str, str] = {}
+    for line in out.stdout.splitlines():
+        if "┆" not in line:
+            continue
+        key, _, value = (part.strip(" │") for part in line.partition("┆"))
+        if key and key != "RowId" and value.startswith("["):  # a cut cell lost its "]"
+            found[key] = value[1:-1] if value.endswith("]") else value[1:]
+    return found
+
+
 def entity_rows(path) -> Counter:
     """Rows per entity path (``/world/plan/candidates`` ...) summed over the recording's chunks,
     as ``rerun rrd print`` lists them (the blueprint's own entities included)."""

@@ -84,6 +84,9 @@ class RerunViewer(Viewer[RerunParams]):
         if self.rec is None:
             return
         self.logger = FlightLogger(self.rec, self.params)
+        from mononav_core.episode.provenance import provenance
+
+        self.logger.provenance(provenance(run.config))  # the block summary.json gets, at the start
         self.logger.at(0.0, 0)
         vertices, triangles = world_mesh(run.components.vehicle)
         self.logger.world(run.goal_world_m, vertices, triangles)
