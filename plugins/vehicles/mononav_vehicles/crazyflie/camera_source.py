@@ -10,14 +10,36 @@ camera-timeout monitor then reports).
 from __future__ import annotations
 
 import os
+import re
+import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Optional, Union
 
 import numpy as np
 
 from .errors import CrazyflieError
+
+
+def video_device_problem(index: int, dev: Path = Path("/dev")) -> Optional[str]:
+    """Why capture device ``index`` cannot open on this machine, found without opening it (an open
+    grabs the device and can take seconds), or None. Only on Linux, where OpenCV's index N is
+    ``/dev/videoN`` (V4L2); elsewhere indices name no file and the camera's start decides."""
+    if not sys.platform.startswith("linux"):
+        return None
+    present = sorted((p for p in dev.glob("video*") if re.fullmatch(r"video\d+", p.name)), key=lambda p: int(p.name[5:]))
+    found = ", ".join(str(p) for p in present) or "none"
+    fix = "connect the video receiver, or set vehicle.camera_source to its index, a video file or a stream URL"
+    device = (present[0] if present else None) if index < 0 else dev / f"video{index}"  # -1: the first one
+    if device is None or not device.exists():
+        wanted = f"video device {device}" if device is not None else "video device"
+        return f"camera_source {index}: no {wanted} on this machine (video devices: {found}); {fix}"
+    if not os.access(device, os.R_OK | os.W_OK):  # V4L2 opens read-write
+        return (f"camera_source {index}: no permission to open {device} "
+                "(add your user to the 'video' group and log in again)")
+    return None
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,8 @@ class CrazyflieParams(Params):
     def _video_file_exists(cls, v: Union[int, str], info: ValidationInfo) -> Union[int, str]:
         # From a config (the loader passes its folder): a missing video file is the config's
         # mistake, so `config check` and `run` refuse it before a run folder exists. A device
-        # index is not looked up here: it belongs to the machine that flies, not the one checking.
+        # index is not looked up here: it belongs to the machine that flies, not the one checking
+        # (the vehicle looks it up when it is built, camera_source.video_device_problem).
         config_dir = (info.context or {}).get("config_dir")
         if config_dir is None:
             return v

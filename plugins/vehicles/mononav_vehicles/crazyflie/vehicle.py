@@ -31,6 +31,7 @@ from mononav_core.interfaces import Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, Observation, Setpoint, StepEvents, VehicleState
 
 from ..camera_config import camera_from_params
+from .camera_source import video_device_problem  # no OpenCV import: that waits for start()
 from .errors import CrazyflieError
 from .hover_command import HoverCommand, hover_at, hover_command
 from .keyboard import KeyReader, terminal_available
@@ -53,6 +54,9 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
     def __init__(self, params: Optional[CrazyflieParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         p: CrazyflieParams = self.params
+        source = p.resolved_camera_source(self.context.config_dir)
+        if isinstance(source, int) and (problem := video_device_problem(source)) is not None:
+            raise ValueError(problem)  # the config names a device this machine lacks: refused before anything starts
         self._t0 = time.monotonic()
         self._camera = self._load_camera(p)
         self._T_body_camera = camera_mount(math.radians(p.camera_pitch_down_deg), p.camera_offset_body_m)
