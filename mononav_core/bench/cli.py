@@ -5,14 +5,19 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError, InputError
+
+if TYPE_CHECKING:
+    from ..cli import CommandSet
+    from ..signals import SignalGuard
 
 EXIT_EPISODE_ERRORS = 1
 EXIT_INTERRUPTED = 130
 
 
-def add_bench_command(subparsers) -> None:
+def add_bench_command(subparsers: CommandSet) -> None:
     p = subparsers.add_parser(
         "bench",
         help="fly a benchmark suite (worlds x seeds x variants) on Ray; `bench report DIR` rewrites its reports",
@@ -35,7 +40,7 @@ def add_bench_command(subparsers) -> None:
     p.set_defaults(func=cmd_bench)
 
 
-def cmd_bench(args) -> int:
+def cmd_bench(args: argparse.Namespace) -> int:
     if args.suite == "report" and not Path("report").is_file():
         if args.report_dir is None:
             raise ConfigError("bench report: expected the results folder, e.g. mononav bench report runs/bench-standard")
@@ -85,7 +90,7 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def _by(signals) -> str:
+def _by(signals: SignalGuard) -> str:
     return f" by {signals.first_signal}" if signals.first_signal else ""
 
 
@@ -127,6 +132,6 @@ def _print_overview(out: Path) -> None:
     print(f"reports: {Path(out) / 'report.md'} (.csv .json" + (" .png)" if (Path(out) / "report.png").exists() else ")"))
 
 
-def _rate(entry) -> str:
+def _rate(entry: object) -> str:
     rate = entry.get("rate") if isinstance(entry, dict) else None
     return "-" if rate is None else f"{rate:.2f}"

@@ -21,13 +21,15 @@ connected one line says the cluster's address, its alive nodes and CPUs.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import socket
 import sys
 import tempfile
 import threading
 from dataclasses import dataclass
-from typing import Optional
+from types import ModuleType
+from typing import Callable, Iterator, Mapping, Optional, TypedDict
 
 from ..errors import ConfigError, MonoNavError
 
@@ -77,7 +79,8 @@ def _found_on_this_machine() -> tuple[Optional[str], list[str]]:
         from ray._private import services  # Ray's own discovery, as ``ray.init(address="auto")`` uses it
 
         latest = services.find_bootstrap_address(None)
-        running = sorted(services.find_gcs_addresses())
+        # Ray's private discovery is not annotated (unused-ignore: where Ray is absent it is untyped anyway).
+        running = sorted(services.find_gcs_addresses())  # type: ignore[no-untyped-call, unused-ignore]
     except Exception:  # another Ray version: fall back to the file `ray start` writes
         latest, running = None, []
         with contextlib.suppress(OSError):
@@ -96,7 +99,7 @@ def _session_owner() -> Optional[int]:
     return None
 
 
-def resolve(workers: Optional[int], address: Optional[str], environ=None) -> Target:
+def resolve(workers: Optional[int], address: Optional[str], environ: Optional[Mapping[str, str]] = None) -> Target:
     """Where to fly, from the options and the environment (no connection yet)."""
     environ = os.environ if environ is None else environ
     env = (environ.get(RAY_ADDRESS_ENV) or "").strip()
@@ -105,7 +108,7 @@ def resolve(workers: Optional[int], address: Optional[str], environ=None) -> Tar
         if not address:
             raise ConfigError("--address '': expected auto, local or HOST:PORT of a running Ray cluster")
     if address is None or address == "local":
-        note = ()
+        note: tuple[str, ...] = ()
         if env and (workers is not None or address == "local"):
             why = ("--workers 0 flies in this process" if workers == 0 else
                    f"--workers {workers} starts a local Ray instance" if workers else "--address local starts a local Ray instance")
@@ -176,7 +179,7 @@ def probe(address: str, flag: str, timeout_s: float = CONNECT_PROBE_S) -> None:
 
 
 @contextlib.contextmanager
-def _stderr_kept_aside():
+def _stderr_kept_aside() -> Iterator[Callable[[], None]]:
     """Ray's native connection retries write to file descriptor 2: keep them in a temporary file
     while connecting (``lines()`` reads them), then give the terminal back."""
     sys.stderr.flush()
@@ -185,7 +188,7 @@ def _stderr_kept_aside():
     os.dup2(spool.fileno(), 2)
     restored = threading.Event()
 
-    def restore():
+    def restore() -> None:
         if not restored.is_set():
             restored.set()
             with contextlib.suppress(OSError, ValueError):
@@ -206,7 +209,15 @@ def one_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-def init(target: Target):
+class _Quiet(TypedDict):
+    """ray.init's keywords that keep Ray's logging off the terminal."""
+
+    log_to_driver: bool
+    configure_logging: bool
+    logging_level: int
+
+
+def init(target: Target) -> ModuleType:
     """``ray.init`` for the target; returns the ``ray`` module. A cluster that does not answer in
     time ends the command with one line (nothing has flown yet)."""
     # Ray's native failure handler (absl's, installed in the driver and in every Ray process)
@@ -219,7 +230,7 @@ def init(target: Target):
         import ray
     except ImportError:
         raise ConfigError("mononav bench needs Ray: pip install 'mononav[bench]' (or --workers 0 to fly in this process)") from None
-    quiet = dict(log_to_driver=False, configure_logging=True, logging_level="ERROR")
+    quiet = _Quiet(log_to_driver=False, configure_logging=True, logging_level=logging.ERROR)  # what Ray made of "ERROR"
     if target.kind == "local":
         try:
             # Episodes pass small dicts: a small object store suits small machines and CI.
@@ -230,11 +241,13 @@ def init(target: Target):
             raise MonoNavError(f"cannot start a local Ray instance ({one_line(exc)}); --workers 0 flies without Ray") from None
         return ray
     flag = target.flag
+    address = target.address
+    assert address is not None  # a cluster target names its address (resolve)
     limit = connect_timeout_s()
-    probe(target.address, flag, min(CONNECT_PROBE_S, limit))
+    probe(address, flag, min(CONNECT_PROBE_S, limit))
     done = threading.Event()
     with _stderr_kept_aside() as restore:
-        def give_up():
+        def give_up() -> None:
             if done.is_set():
                 return
             restore()
@@ -247,7 +260,7 @@ def init(target: Target):
         timer.daemon = True
         timer.start()
         try:
-            ray.init(address=target.address, **quiet)
+            ray.init(address=address, **quiet)
         except Exception as exc:
             raise ConfigError(f"{flag} {target.address}: cannot join the Ray cluster ({one_line(exc)})") from None
         finally:
@@ -256,7 +269,7 @@ def init(target: Target):
     return ray
 
 
-def describe_connected(ray, target: Target) -> str:
+def describe_connected(ray: ModuleType, target: Target) -> str:
     """One line: where the episodes fly, with the cluster's address, alive nodes and CPUs."""
     try:
         address = ray.get_runtime_context().gcs_address

@@ -27,7 +27,8 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Optional
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Optional, TypedDict
 
 from ..errors import ConfigError, MonoNavError
 from .suite import Episode, Suite, is_safe_name
@@ -42,6 +43,20 @@ from .results import (  # noqa: F401
     row_key, why, write_manifest,
 )
 
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from ..signals import SignalGuard
+    from .cluster import Target
+
+__all__ = [
+    "JsonObject", "EpisodeRow", "EpisodeTask", "is_timing_key", "NOT_FLIGHT_KEYS", "comparable", "one_line",
+    "episode_task", "episode_run_dir", "run_episode", "OUTCOME_CLASSES", "OUTCOME_SHORT", "run_suite",
+    # from ray_flight and results, importable from here as they always were
+    "RAY_CANCEL_SAFE_POINT_S", "CancelGuard", "SafePoints", "RAY_EPISODES_PER_WORKER", "RAY_LANDING_GRACE_S",
+    "EPISODES_FILE", "LOCK_FILE", "MANIFEST_FILE", "MANIFEST_TYPES", "ROW_TYPES", "BenchWriteError", "OutLock", "RowLog",
+    "claim_out_dir", "read_manifest", "read_rows", "row_key", "why", "write_manifest",
+]
 
 
 def is_timing_key(key: str) -> bool:
@@ -54,7 +69,7 @@ def is_timing_key(key: str) -> bool:
 NOT_FLIGHT_KEYS = frozenset({"provenance"})
 
 
-def comparable(summary):
+def comparable(summary: object) -> object:
     """The summary without its timing fields (at any depth) and its provenance: equal for the
     same episode on any machine and worker count."""
     if isinstance(summary, dict):
@@ -70,7 +85,49 @@ def one_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-def episode_task(episode: Episode, suite: Suite, run_root: Optional[Path]) -> dict:
+# A JSON object as json.loads gives it: a run summary, the manifest, a report.
+JsonObject = dict[str, Any]
+
+
+class _EpisodeKey(TypedDict):
+    case: str
+    variant: str
+    seed: int
+
+
+class EpisodeRow(_EpisodeKey, total=False):
+    """One line of episodes.jsonl (see the module doc). A row read back has its key (checked
+    by results.read_rows); the rest is as its writer wrote it (older files lack newer fields)."""
+
+    family: str
+    expect: str
+    overrides: list[str]
+    outcome: str
+    summary: Optional[JsonObject]  # null when the episode raised
+    failure: Optional[str]
+    wall_s: Optional[float]
+    node: Optional[str]
+    pid: Optional[int]
+    run_dir: Optional[str]
+
+
+class EpisodeTask(TypedDict):
+    """Everything a worker needs to fly one episode (see :func:`episode_task`)."""
+
+    case: str
+    family: str
+    expect: str
+    variant: str
+    seed: int
+    overrides: list[str]
+    layers: list[list[str]]  # the overrides in their layers (Episode.layers)
+    base: JsonObject  # the base config
+    base_dir: str
+    source: str  # the suite file
+    run_dir: Optional[str]  # its --keep-runs folder
+
+
+def episode_task(episode: Episode, suite: Suite, run_root: Optional[Path]) -> EpisodeTask:
     """Everything a worker needs, as plain data (it crosses process and machine boundaries)."""
     run_dir = None
     if run_root is not None:
@@ -102,25 +159,26 @@ def episode_run_dir(run_root: Path, episode: Episode) -> Path:
 
 # The signal guard of this process while it flies episodes itself (``--workers 0``): the loop
 # then lands and saves the episode in flight on SIGTERM / SIGHUP as ``mononav run`` does.
-_local_signals = None
+_local_signals: Optional[SignalGuard] = None
 
 
-def run_episode(task: dict) -> dict:
+def run_episode(task: EpisodeTask) -> EpisodeRow:
     """Fly one episode; never raises for an episode's failure (it becomes an ``error`` row)."""
     from ..config import resolve_config
     from .suite import apply_layers
     from ..plugins import PluginRegistry
     from ..runner import execute_run
 
-    row = {k: task[k] for k in ("case", "family", "expect", "variant", "seed", "overrides")}
     t0 = time.perf_counter()
-    summary, failure = None, None
+    summary: Optional[JsonObject] = None
+    failure: Optional[str] = None
     try:
         where = f"{task['source']}: case {task['case']!r}, variant {task['variant']!r}, seed {task['seed']}"
         registry = PluginRegistry()
         data = apply_layers(task["base"], task.get("layers") or [task["overrides"]], where)
         config = resolve_config(data, registry, source=where, config_dir=Path(task["base_dir"]))
-        run_dir = Path(task["run_dir"]) if task.get("run_dir") else None
+        run_dir_name = task.get("run_dir")
+        run_dir = Path(run_dir_name) if run_dir_name else None
         extra = [SafePoints(_local_signals)] if isinstance(_local_signals, CancelGuard) else []
         summary, _ = execute_run(config, registry, run_dir, extra_plugins=extra, progress=False, signals=_local_signals)
         summary = json.loads(json.dumps(summary, default=str))  # plain JSON types, as written
@@ -128,15 +186,16 @@ def run_episode(task: dict) -> dict:
             failure = summary.get("error") or "error"
     except Exception as exc:  # an episode's failure, reported; Ctrl-C passes
         failure = one_line(exc)
-    row.update(
-        outcome=summary["outcome"] if summary is not None else "error",
-        summary=summary, failure=failure, wall_s=round(time.perf_counter() - t0, 3),
-        node=None, pid=os.getpid(), run_dir=task.get("run_dir"),
-    )
-    return row
+    return {
+        "case": task["case"], "family": task["family"], "expect": task["expect"], "variant": task["variant"],
+        "seed": task["seed"], "overrides": task["overrides"],
+        "outcome": summary["outcome"] if summary is not None else "error",
+        "summary": summary, "failure": failure, "wall_s": round(time.perf_counter() - t0, 3),
+        "node": None, "pid": os.getpid(), "run_dir": task.get("run_dir"),
+    }
 
 
-def _ray_episode(task: dict) -> dict:
+def _ray_episode(task: EpisodeTask) -> EpisodeRow:
     """One episode in a Ray worker, under a signal guard as ``mononav run``: a cancel or a signal
     (SIGINT / SIGTERM) ends its flight the safe way at its next step or frame (``CancelGuard``),
     and the landing is shielded from the next one."""
@@ -160,32 +219,33 @@ OUTCOME_SHORT = {"goal_reached": "goal", "stopped": "stop", "timeout": "timeout"
 class _Progress:
     """tqdm bar: done/total, ETA, the running count of every outcome class."""
 
-    def __init__(self, total: int, initial_rows: list[dict], enabled: bool):
+    def __init__(self, total: int, initial_rows: list[EpisodeRow], enabled: bool) -> None:
         self.counts = {"n": 0, **{k: 0 for k in OUTCOME_CLASSES}}
         for row in initial_rows:
             self._count(row)
-        self.bar = None
+        self.bar: Optional[tqdm[Any]] = None
         if enabled:
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, initial=len(initial_rows), unit="ep", dynamic_ncols=True, smoothing=0.1)
-            self._postfix()
+            self._postfix(self.bar)
 
-    def _count(self, row):
+    def _count(self, row: EpisodeRow) -> None:
         self.counts["n"] += 1
-        if row.get("outcome") in self.counts:
-            self.counts[row["outcome"]] += 1
+        outcome = row.get("outcome")
+        if outcome in self.counts:
+            self.counts[outcome] += 1
 
-    def _postfix(self):
-        self.bar.set_postfix_str(" ".join(f"{OUTCOME_SHORT[k]} {self.counts[k]}" for k in OUTCOME_CLASSES), refresh=False)
+    def _postfix(self, bar: tqdm[Any]) -> None:
+        bar.set_postfix_str(" ".join(f"{OUTCOME_SHORT[k]} {self.counts[k]}" for k in OUTCOME_CLASSES), refresh=False)
 
-    def update(self, row):
+    def update(self, row: EpisodeRow) -> None:
         self._count(row)
         if self.bar is not None:
-            self._postfix()
+            self._postfix(self.bar)
             self.bar.update(1)
 
-    def close(self):
+    def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
 
@@ -198,10 +258,10 @@ def run_suite(
     resume: bool = False,
     keep_runs: bool = False,
     progress: bool = True,
-    signals=None,
+    signals: Optional[SignalGuard] = None,
     lock: bool = True,
-    target=None,
-) -> tuple[list[dict], bool]:
+    target: Optional[Target] = None,
+) -> tuple[list[EpisodeRow], bool]:
     """Fly every episode not yet recorded in ``out_dir``; returns (rows of this suite, interrupted).
 
     ``workers`` 0 flies in this process (no Ray: for debugging); otherwise a local Ray instance
@@ -219,13 +279,14 @@ def run_suite(
     return _run_locked(suite, out_dir, target, resume, keep_runs, progress, signals)
 
 
-def _run_locked(suite, out_dir: Path, target, resume, keep_runs, progress, signals) -> tuple[list[dict], bool]:
+def _run_locked(suite: Suite, out_dir: Path, target: Target, resume: bool, keep_runs: bool, progress: bool,
+                signals: Optional[SignalGuard]) -> tuple[list[EpisodeRow], bool]:
     jsonl = out_dir / EPISODES_FILE
     old = read_rows(jsonl)
     if old and not resume:
         raise ConfigError(f"{jsonl}: already holds {len(old)} episodes; pass --resume to finish the suite, or another --out")
     wanted = {e.key: e for e in suite.episodes}
-    done = {}
+    done: dict[tuple[str, str, int], EpisodeRow] = {}
     for row in old:
         key = row_key(row)
         ep = wanted.get(key)
@@ -238,7 +299,7 @@ def _run_locked(suite, out_dir: Path, target, resume, keep_runs, progress, signa
     todo = [e for e in suite.episodes if e.key not in done]
     tasks = [episode_task(e, suite, run_root) for e in todo]
     mine = [done[k] for k in wanted if k in done]
-    ray = None
+    ray: Optional[ModuleType] = None
     interrupted = False
     try:
         if tasks and target.kind != "process":
@@ -255,7 +316,7 @@ def _run_locked(suite, out_dir: Path, target, resume, keep_runs, progress, signa
         raise
     bar = _Progress(len(suite.episodes), mine, progress)
 
-    def record(row, stopping: bool = False):
+    def record(row: EpisodeRow, stopping: bool = False) -> None:
         if row.get("outcome") == "interrupted":
             # A signal reached the episode (Ctrl-C, SIGTERM): it landed and is no result; the suite stops here.
             if stopping:
@@ -268,7 +329,7 @@ def _run_locked(suite, out_dir: Path, target, resume, keep_runs, progress, signa
             # A signal was deferred while the episode landed and saved: it counts, and ends the suite now.
             from ..signals import RunInterrupted
 
-            raise RunInterrupted(signals.first_signal)
+            raise RunInterrupted(signals.received[0])
 
     global _local_signals
     try:
@@ -277,6 +338,7 @@ def _run_locked(suite, out_dir: Path, target, resume, keep_runs, progress, signa
             for task in tasks:
                 record(run_episode(task))
         elif tasks:
+            assert ray is not None  # connected above for every target but this process
             _run_on_ray(ray, tasks, record)
     except KeyboardInterrupt:
         interrupted = True

@@ -11,11 +11,17 @@ import signal
 import sys
 import threading
 import time
-from typing import Optional
+from types import ModuleType, TracebackType
+from typing import TYPE_CHECKING, Any, Optional, Protocol
 
 from ..hooks import hookimpl
 from ..signals import RunInterrupted, SignalGuard
-from .cluster import one_line
+from .cluster import Target, one_line
+
+if TYPE_CHECKING:  # annotations only (execute imports this module)
+    from ..loop import Run, StepRecord
+    from ..pipeline import FrameRecord
+    from .execute import EpisodeRow, EpisodeTask
 
 # On an interruption, how long episodes in flight on Ray get to land and save before their
 # workers are killed (a second signal kills them at once).
@@ -38,20 +44,21 @@ class CancelGuard(SignalGuard):
     where the episode is, as a plain guard does. While the ending runs, signals are deferred
     as by any guard."""
 
-    def __init__(self, grace_s: float = 10.0, safe_point_s: float = RAY_CANCEL_SAFE_POINT_S):
+    def __init__(self, grace_s: float = 10.0, safe_point_s: float = RAY_CANCEL_SAFE_POINT_S) -> None:
         super().__init__(grace_s)
         self.safe_point_s = float(safe_point_s)
         self.pending: Optional[str] = None
         self._force = False
         self._safe_timer: Optional[threading.Timer] = None
 
-    def _handler(self, signum, frame):
+    def _handler(self, signum: int, frame: object) -> None:
         if self._shield_depth > 0 or self._force or self._kick or self.pending is not None:
             return super()._handler(signum, frame)
         self.pending = signal.Signals(signum).name
         main = threading.main_thread().ident
+        assert main is not None  # the main thread runs: this handler runs in it
 
-        def force():
+        def force() -> None:
             if self.pending is None:
                 return  # a safe point came first
             self._force = True
@@ -73,7 +80,7 @@ class CancelGuard(SignalGuard):
         self.received.append(name)
         raise RunInterrupted(name)
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self._safe_timer is not None:
             self._safe_timer.cancel()
         self.pending = None
@@ -84,27 +91,28 @@ class SafePoints:
     """Hook plugin of an episode on Ray: where a noted cancel ends the flight (``trylast``: after
     the recorder has written the step's row, or the frame's row and recording files)."""
 
-    def __init__(self, guard):
+    def __init__(self, guard: CancelGuard) -> None:
         self.guard = guard
 
     @hookimpl(trylast=True)
-    def mononav_step(self, run, record):
+    def mononav_step(self, run: Run, record: StepRecord) -> None:
         self.guard.at_safe_point()
 
     @hookimpl(trylast=True)
-    def mononav_frame_processed(self, run, record):
+    def mononav_frame_processed(self, run: Run, record: FrameRecord) -> None:
         self.guard.at_safe_point()
 
 
 class _suppress_any:
-    def __enter__(self):
+    def __enter__(self) -> _suppress_any:
         return self
 
-    def __exit__(self, kind, exc, tb):
+    def __exit__(self, kind: Optional[type[BaseException]], exc: Optional[BaseException],
+                 tb: Optional[TracebackType]) -> bool:
         return kind is not None and issubclass(kind, Exception)
 
 
-def _connect(target, signals):
+def _connect(target: Target, signals: Optional[SignalGuard]) -> ModuleType:
     from . import cluster
 
     for note in target.notes:
@@ -125,14 +133,25 @@ def _connect(target, signals):
 RAY_EPISODES_PER_WORKER = 8
 
 
-def _failed_row(task: dict, exc: BaseException) -> dict:
-    row = {k: task[k] for k in ("case", "family", "expect", "variant", "seed", "overrides")}
-    row.update(outcome="error", summary=None, failure=f"worker failed: {one_line(exc)}",
-               wall_s=None, node=None, pid=None, run_dir=task.get("run_dir"))
-    return row
+class RowRecorder(Protocol):
+    """What takes each finished row (``stopping``: while the episodes in flight land)."""
+
+    def __call__(self, row: EpisodeRow, stopping: bool = False) -> None: ...
 
 
-def _run_on_ray(ray, tasks: list[dict], record) -> None:
+# Ray's ObjectRef of each running episode -> its task (keys untyped: ObjectRef's typing differs
+# across the Ray versions the bench extra allows; the value quoted: imported for annotations only).
+Pending = dict[Any, "EpisodeTask"]
+
+
+def _failed_row(task: EpisodeTask, exc: BaseException) -> EpisodeRow:
+    return {"case": task["case"], "family": task["family"], "expect": task["expect"], "variant": task["variant"],
+            "seed": task["seed"], "overrides": task["overrides"], "outcome": "error", "summary": None,
+            "failure": f"worker failed: {one_line(exc)}", "wall_s": None, "node": None, "pid": None,
+            "run_dir": task.get("run_dir")}
+
+
+def _run_on_ray(ray: ModuleType, tasks: list[EpisodeTask], record: RowRecorder) -> None:
     # SPREAD: episodes go to every node of a cluster; no retries: a crash is an error row.
     # max_calls: a worker process is replaced after that many episodes. Measured 2026-12-20:
     # inside Ray workers, rrtstar episodes grew the worker by ~0.35 GB each (7 GB after ~20 on
@@ -145,7 +164,7 @@ def _run_on_ray(ray, tasks: list[dict], record) -> None:
                         max_calls=RAY_EPISODES_PER_WORKER)(_ray_episode)
     capacity = max(1, int(ray.cluster_resources().get("CPU", 1)))
     queue = list(tasks)
-    pending: dict = {}
+    pending: Pending = {}
     try:
         while queue or pending:
             # A bounded window (2 per CPU) keeps a 10,000-episode sweep's bookkeeping small.
@@ -165,7 +184,7 @@ def _run_on_ray(ray, tasks: list[dict], record) -> None:
         raise
 
 
-def _land_in_flight(ray, pending: dict, record) -> None:
+def _land_in_flight(ray: ModuleType, pending: Pending, record: RowRecorder) -> None:
     """Interrupted: each running episode is ended the safe way (hover, land, save) by its loop:
     ``ray.cancel`` without force raises KeyboardInterrupt (RunInterrupted, under the worker's
     signal guard) in its worker at the next Python instruction. Episodes that finish within

@@ -14,7 +14,7 @@ import json
 import statistics
 from collections import Counter
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Iterator, Optional
 
 import numpy as np
 
@@ -22,7 +22,8 @@ from ..atomic import write_text_atomic, write_with_atomic
 from ..episode.provenance import provenance_for
 from ..errors import InputError
 from ..summary import read_summary_key
-from .execute import EPISODES_FILE, MANIFEST_FILE, BenchWriteError, read_manifest, read_rows, row_key, why
+from .execute import (EPISODES_FILE, MANIFEST_FILE, BenchWriteError, EpisodeRow, JsonObject, read_manifest, read_rows,
+                      row_key, why)
 from .stats import bootstrap_mean_ci, wilson
 
 ALL = "all"
@@ -30,7 +31,7 @@ RATE_OUTCOMES = ("goal_reached", "collision", "stopped", "timeout", "error")
 RATE_NAMES = {"goal_reached": "goal", "collision": "collision", "stopped": "stop", "timeout": "timeout", "error": "error"}
 
 
-def load(out_dir: Path) -> tuple[list[dict], dict]:
+def load(out_dir: Path) -> tuple[list[EpisodeRow], JsonObject]:
     """Rows (the last line of each episode wins) and the manifest (empty when absent)."""
     out_dir = Path(out_dir)
     path = out_dir / EPISODES_FILE
@@ -41,25 +42,24 @@ def load(out_dir: Path) -> tuple[list[dict], dict]:
     return list(rows.values()), manifest
 
 
-def _summary(row) -> dict:
+def _summary(row: EpisodeRow) -> JsonObject:
     return row.get("summary") or {}
 
 
-def _rate(rows, pred) -> dict:
+def _rate(rows: list[EpisodeRow], pred: Callable[[EpisodeRow], bool]) -> JsonObject:
     k = sum(1 for r in rows if pred(r))
     lo, hi = wilson(k, len(rows))
     return {"count": k, "rate": k / len(rows) if rows else None, "ci95": [lo, hi]}
 
 
-def group_stats(rows: list[dict], seed: int = 0) -> dict:
+def group_stats(rows: list[EpisodeRow], seed: int = 0) -> JsonObject:
     """The table row of one group of episodes."""
     n = len(rows)
-    out: dict = {"episodes": n}
+    out: JsonObject = {"episodes": n}
     for outcome in RATE_OUTCOMES:
-        out[RATE_NAMES[outcome]] = _rate(rows, lambda r, o=outcome: r.get("outcome") == o)
+        out[RATE_NAMES[outcome]] = _rate(rows, lambda r: r.get("outcome") == outcome)  # called at once: no late binding
     out["correct_stop"] = _rate(rows, lambda r: r.get("outcome") == "stopped" and not _summary(r).get("collisions"))
-    progress = [_summary(r).get("progress_to_goal") for r in rows]
-    progress = [p for p in progress if p is not None]
+    progress: list[float] = [p for p in (_summary(r).get("progress_to_goal") for r in rows) if p is not None]
     lo, hi = bootstrap_mean_ci(progress, seed=seed)
     out["progress"] = {"mean": float(np.mean(progress)) if progress else None, "ci95": [lo, hi], "n": len(progress)}
     # the measured true clearance; episodes.jsonl files written before the rename call it min_clearance_m
@@ -75,7 +75,7 @@ def group_stats(rows: list[dict], seed: int = 0) -> dict:
     # Stop codes and recoveries come with newer loops; older summaries simply have none.
     out["stop_codes"] = dict(sorted(Counter(
         str(_summary(r)["stop_code"]) for r in rows if _summary(r).get("stop_code")).items()))
-    recoveries: Counter = Counter()
+    recoveries: Counter[str] = Counter()
     for r in rows:
         rec = _summary(r).get("recoveries")
         if isinstance(rec, dict):
@@ -84,12 +84,13 @@ def group_stats(rows: list[dict], seed: int = 0) -> dict:
     return out
 
 
-def paired(rows: list[dict], baseline: str, other: str, seed: int = 0) -> Optional[dict]:
+def paired(rows: list[EpisodeRow], baseline: str, other: str, seed: int = 0) -> Optional[JsonObject]:
     """``other`` minus ``baseline`` over the episodes (case, seed) both flew without error."""
-    by = {}
+    by: dict[tuple[str, int], dict[str, EpisodeRow]] = {}
     for r in rows:
         by.setdefault((r["case"], int(r["seed"])), {})[r["variant"]] = r
-    pairs, skipped = [], 0
+    pairs: list[tuple[JsonObject, JsonObject]] = []
+    skipped = 0
     for key in sorted(by):
         both = by[key]
         if baseline not in both or other not in both:
@@ -114,17 +115,17 @@ def paired(rows: list[dict], baseline: str, other: str, seed: int = 0) -> Option
     }
 
 
-def compute(rows: list[dict], manifest: Optional[dict] = None) -> dict:
+def compute(rows: list[EpisodeRow], manifest: Optional[JsonObject] = None) -> JsonObject:
     manifest = manifest or {}
     variants = [v for v in manifest.get("variants", []) if any(r["variant"] == v for r in rows)]
     variants += sorted({r["variant"] for r in rows} - set(variants))
     cases = list(dict.fromkeys(r["case"] for r in sorted(rows, key=lambda r: _case_order(r, manifest))))
-    sections = {}
+    sections: dict[str, JsonObject] = {}
     for scope, expect in (("navigable", "goal"), ("dead_end", "stop")):
         scoped = [r for r in rows if r.get("expect", "goal") == expect]
         if not scoped:
             continue
-        table = []
+        table: list[JsonObject] = []
         for v in variants:
             vrows = [r for r in scoped if r["variant"] == v]
             if not vrows:
@@ -134,7 +135,7 @@ def compute(rows: list[dict], manifest: Optional[dict] = None) -> dict:
                 crows = [r for r in vrows if r["case"] == c]
                 if crows:
                     table.append({"variant": v, "case": c, "family": crows[0].get("family"), **group_stats(crows)})
-        section = {"rows": table}
+        section: JsonObject = {"rows": table}
         if scope == "navigable" and len(variants) > 1:
             section["paired"] = [p for p in (paired(scoped, variants[0], v) for v in variants[1:]) if p]
         sections[scope] = section
@@ -148,18 +149,18 @@ def compute(rows: list[dict], manifest: Optional[dict] = None) -> dict:
     }
 
 
-def _case_order(row, manifest):
+def _case_order(row: EpisodeRow, manifest: JsonObject) -> int:
     order = list(manifest.get("cases", {}))
     return order.index(row["case"]) if row["case"] in order else len(order)
 
 
 # ---------- writing ----------
 
-def _f(v, nd=3):
+def _f(v: Optional[float], nd: int = 3) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
-def _ci(v: dict, nd=2) -> str:
+def _ci(v: JsonObject, nd: int = 2) -> str:
     lo, hi = v.get("ci95", [None, None])
     centre = v.get("rate", v.get("mean"))
     if centre is None:
@@ -167,11 +168,11 @@ def _ci(v: dict, nd=2) -> str:
     return f"{centre:.{nd}f} [{_f(lo, nd)}, {_f(hi, nd)}]"
 
 
-def _counts(d: dict) -> str:
+def _counts(d: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in d.items()) or "-"
 
 
-def _md_table(rows: list[dict], dead_end: bool) -> list[str]:
+def _md_table(rows: list[JsonObject], dead_end: bool) -> list[str]:
     if dead_end:
         head = ["variant", "case", "n", "correct stop (no collision)", "collision", "timeout", "error",
                 "min clearance m (mean / min)", "wall s / ep", "stop codes", "recoveries"]
@@ -217,7 +218,7 @@ def _provenance_lines(report: dict[str, Any]) -> list[str]:
     return lines + [f"- flown by {_made_by(p)}" for p in report.get("flown_with", [])]
 
 
-def to_markdown(report: dict) -> str:
+def to_markdown(report: JsonObject) -> str:
     out = [f"# Benchmark report: {report.get('suite') or '(suite unknown)'}", ""]
     done = f"{report['episodes']} episodes" + (f" of {report['planned']} planned" if report.get("planned") else "")
     out += [f"Suite file: `{report.get('source')}`; base config: `{report.get('base')}`; {done}.",
@@ -252,7 +253,7 @@ CSV_COLUMNS = ["scope", "variant", "case", "episodes", "goal_rate", "goal_lo", "
                "clearance_mean_m", "clearance_min_m", "plan_ms_median", "wall_s_mean", "stop_codes", "recoveries"]
 
 
-def _csv_rows(report: dict):
+def _csv_rows(report: JsonObject) -> Iterator[JsonObject]:
     for scope in ("navigable", "dead_end"):
         for r in report.get(scope, {}).get("rows", []):
             row = {"scope": scope, "variant": r["variant"], "case": r["case"], "episodes": r["episodes"]}
@@ -269,7 +270,7 @@ def _csv_rows(report: dict):
             yield row
 
 
-def plot(report: dict, path: Path) -> Optional[Path]:
+def plot(report: JsonObject, path: Path) -> Optional[Path]:
     """report.png: goal and collision rates per case and variant with k/n, the outcome mix and
     the progress per variant, dead-end correct stops (drawn by :func:`mononav_core.plotting.plot_bench_report`)."""
     from ..plotting import plot_bench_report
@@ -277,7 +278,7 @@ def plot(report: dict, path: Path) -> Optional[Path]:
     return plot_bench_report(report, path)
 
 
-def _written(out_dir: Path, name: str, write) -> None:
+def _written(out_dir: Path, name: str, write: Callable[[Path], object]) -> None:
     path = out_dir / name
     try:
         write(path)
@@ -286,7 +287,7 @@ def _written(out_dir: Path, name: str, write) -> None:
                               f"{out_dir / EPISODES_FILE}: make room and run `mononav bench report {out_dir}`") from None
 
 
-def write_reports(out_dir: Path, png: bool = True) -> dict:
+def write_reports(out_dir: Path, png: bool = True) -> JsonObject:
     """Compute the report from ``out_dir``'s episodes.jsonl and write report.{md,csv,json,png}."""
     out_dir = Path(out_dir)
     rows, manifest = load(out_dir)
@@ -301,7 +302,7 @@ def write_reports(out_dir: Path, png: bool = True) -> dict:
     # Each file is complete or absent (a full disk never leaves a torn or zero-byte report).
     for name, text in (("report.json", json.dumps(report, indent=1)), ("report.md", to_markdown(report)),
                        ("report.csv", buffer.getvalue())):
-        _written(out_dir, name, lambda path, text=text: write_text_atomic(path, text))
+        _written(out_dir, name, lambda path: write_text_atomic(path, text))  # called at once
     if png and (report.get("navigable") or report.get("dead_end")):
         nav = [r for r in rows if r.get("expect", "goal") == "goal"]
         report["_progress_by_variant"] = {

@@ -14,12 +14,16 @@ import json
 import os
 import signal
 from pathlib import Path
-from typing import Any, Optional
+from types import FrameType, TracebackType
+from typing import TYPE_CHECKING, Any, Callable, Literal, NoReturn, Optional, Union, cast
 
 from ..atomic import write_text_atomic
 from ..episode.provenance import data_hash, provenance_for
 from ..errors import ConfigError, InputError, MonoNavError
 from .suite import Suite
+
+if TYPE_CHECKING:  # the row types live with the code that makes the rows (execute imports this module)
+    from .execute import EpisodeRow, JsonObject
 
 EPISODES_FILE = "episodes.jsonl"
 MANIFEST_FILE = "suite.json"
@@ -36,10 +40,10 @@ def why(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
-ROW_TYPES = {"case": str, "variant": str, "seed": int}
+ROW_TYPES: dict[str, type] = {"case": str, "variant": str, "seed": int}
 
 
-def _check_row(row, path: Path, n: int) -> dict:
+def _check_row(row: object, path: Path, n: int) -> EpisodeRow:
     where = f"{path}:{n}"
     if not isinstance(row, dict) or not {"case", "variant", "seed"} <= set(row):
         raise InputError(f"{where}: not an episode row (expected a JSON object with case, variant, seed, summary)")
@@ -51,15 +55,15 @@ def _check_row(row, path: Path, n: int) -> dict:
         raise InputError(f"{where}: summary: expected a JSON object or null, got {type(row['summary']).__name__}")
     if row.get("outcome") is not None and not isinstance(row["outcome"], str):
         raise InputError(f"{where}: outcome: expected a string, got {row['outcome']!r:.60}")
-    return row
+    return cast("EpisodeRow", row)  # its key, summary and outcome checked above
 
 
-def read_rows(path: Path) -> list[dict]:
+def read_rows(path: Path) -> list[EpisodeRow]:
     """Rows of an episodes.jsonl; a torn last line (the process was killed mid-write) is ignored.
     A damaged file (not text, a line in the middle that is not a row) is one line naming the
     file and line."""
     path = Path(path)
-    rows = []
+    rows: list[EpisodeRow] = []
     if not path.exists():
         return rows
     try:
@@ -92,7 +96,7 @@ def read_rows(path: Path) -> list[dict]:
     return rows
 
 
-def row_key(row: dict) -> tuple[str, str, int]:
+def row_key(row: EpisodeRow) -> tuple[str, str, int]:
     return (row["case"], row["variant"], int(row["seed"]))
 
 
@@ -116,7 +120,7 @@ def _provenance_entries(suite: Suite, existing: Optional[dict[str, Any]]) -> dic
     return entries
 
 
-def _manifest(suite: Suite, existing: Optional[dict]) -> dict:
+def _manifest(suite: Suite, existing: Optional[JsonObject]) -> JsonObject:
     planned = {json.dumps([e.case, e.variant, e.seed]) for e in suite.episodes}
     cases = {e.case: {"family": e.family, "expect": e.expect} for e in suite.episodes}
     if existing:
@@ -135,12 +139,12 @@ def _manifest(suite: Suite, existing: Optional[dict]) -> dict:
     }
 
 
-MANIFEST_TYPES = {"suite": (str, type(None)), "source": (str, type(None)), "base": (str, type(None)), "variants": list,
-                  "variant_overrides": dict, "cases": dict, "episodes": list,
-                  "provenance": dict, "earlier_provenance": list}
+MANIFEST_TYPES: dict[str, Union[type, tuple[type, ...]]] = {
+    "suite": (str, type(None)), "source": (str, type(None)), "base": (str, type(None)), "variants": list,
+    "variant_overrides": dict, "cases": dict, "episodes": list, "provenance": dict, "earlier_provenance": list}
 
 
-def read_manifest(path: Path) -> dict:
+def read_manifest(path: Path) -> JsonObject:
     """suite.json (``{}`` when absent); a damaged one is one line naming it."""
     path = Path(path)
     if not path.exists():
@@ -170,10 +174,9 @@ def read_manifest(path: Path) -> dict:
     return data
 
 
-def _kind_name(kinds) -> str:
-    kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+def _kind_name(kinds: Union[type, tuple[type, ...]]) -> str:
     names = {str: "a string", list: "a list", dict: "an object", type(None): "null"}
-    return " or ".join(names.get(k, k.__name__) for k in kinds)
+    return " or ".join(names.get(k, k.__name__) for k in (kinds if isinstance(kinds, tuple) else (kinds,)))
 
 
 def claim_out_dir(out_dir: Path) -> Path:
@@ -196,7 +199,7 @@ class OutLock:
     dies, so a lock file left by a dead process is taken over; where ``flock`` is not supported
     the pid in the file decides (alive: refused; dead: taken over)."""
 
-    def __init__(self, out_dir: Path):
+    def __init__(self, out_dir: Path) -> None:
         self.out_dir = Path(out_dir)
         self.path = self.out_dir / LOCK_FILE
         self.fd: Optional[int] = None
@@ -208,7 +211,7 @@ class OutLock:
         except (OSError, ValueError, IndexError):
             return None
 
-    def _refuse(self, holder: Optional[int]):
+    def _refuse(self, holder: Optional[int]) -> NoReturn:
         who = f"pid {holder}" if holder else "a process whose pid it does not say"
         raise ConfigError(f"{self.out_dir}: in use by another `mononav bench` ({who}, see {self.path}); "
                           "wait for it to end or choose another --out")
@@ -249,7 +252,7 @@ class OutLock:
         self.fd = fd
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self.fd is not None:
             with _suppress_os():
                 os.ftruncate(self.fd, 0)  # no pid left behind; the file stays (unlinking races a waiting locker)
@@ -268,11 +271,16 @@ def _pid_alive(pid: int) -> bool:
 
 
 class _suppress_os:
-    def __enter__(self):
+    def __enter__(self) -> _suppress_os:
         return self
 
-    def __exit__(self, kind, exc, tb):
+    def __exit__(self, kind: Optional[type[BaseException]], exc: Optional[BaseException],
+                 tb: Optional[TracebackType]) -> bool:
         return kind is not None and issubclass(kind, OSError)
+
+
+# What signal.getsignal returns: a Python handler, SIG_DFL / SIG_IGN, or None (set outside Python).
+_Handler = Union[Callable[[int, Optional[FrameType]], Any], int, signal.Handlers, None]
 
 
 class _SignalsHeld:
@@ -281,11 +289,11 @@ class _SignalsHeld:
     not the signal mask: a process-directed signal reaches Python through any thread, and a
     mask would only hold it in this one."""
 
-    def __enter__(self):
+    def __enter__(self) -> _SignalsHeld:
         import threading
 
         self.caught: list[int] = []
-        self.previous: dict = {}
+        self.previous: dict[int, _Handler] = {}
         if threading.current_thread() is threading.main_thread():
             for s in _SIGNALS:
                 current = signal.getsignal(s)
@@ -298,10 +306,10 @@ class _SignalsHeld:
                         pass
         return self
 
-    def _note(self, signum, frame):
+    def _note(self, signum: int, frame: Optional[FrameType]) -> None:
         self.caught.append(signum)
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         for s, handler in self.previous.items():
             with _suppress_os():
                 signal.signal(s, handler)
@@ -318,24 +326,26 @@ class _SignalsHeld:
 class RowLog:
     """episodes.jsonl, appended one whole row at a time: written, fsynced, or cut back."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path) -> None:
         self.path = Path(path)
         try:
-            self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
         except IsADirectoryError:
             raise InputError(f"{self.path}: is a folder, expected the episodes file (JSON lines)") from None
         except OSError as exc:
             raise BenchWriteError(f"{self.path}: cannot open the episodes file ({why(exc)})") from None
+        self.fd: Optional[int] = fd  # None once closed
         self.rows = 0
         try:
             self._mend_tail()
         except OSError as exc:
-            os.close(self.fd)
+            os.close(fd)
             raise BenchWriteError(f"{self.path}: cannot mend its torn last line ({why(exc)})") from None
 
     def _mend_tail(self) -> None:
         """A last line without its newline: a complete row gets the newline; a torn one is cut off."""
-        size = os.fstat(self.fd).st_size
+        fd = self._open_fd()
+        size = os.fstat(fd).st_size
         if size == 0:
             return
         with open(self.path, "rb") as f:
@@ -355,28 +365,35 @@ class RowLog:
         if complete:
             self._write_all(b"\n")
         else:
-            os.ftruncate(self.fd, cut)
-        os.fsync(self.fd)
+            os.ftruncate(fd, cut)
+        os.fsync(fd)
+
+    def _open_fd(self) -> int:
+        if self.fd is None:
+            raise ValueError(f"{self.path}: the episodes file is closed")
+        return self.fd
 
     def _write_all(self, data: bytes) -> None:
+        fd = self._open_fd()
         view = memoryview(data)
         while view:
-            n = os.write(self.fd, view)
+            n = os.write(fd, view)
             if n <= 0:
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
             view = view[n:]
 
-    def append(self, row: dict, kept: int) -> None:
+    def append(self, row: EpisodeRow, kept: int) -> None:
         data = (json.dumps(row) + "\n").encode("utf-8")
+        fd = self._open_fd()
         with _SignalsHeld():
-            start = os.fstat(self.fd).st_size
+            start = os.fstat(fd).st_size
             try:
                 self._write_all(data)
-                os.fsync(self.fd)
+                os.fsync(fd)
             except BaseException as exc:
                 with _suppress_os():
-                    os.ftruncate(self.fd, start)  # the rows before it stay whole
-                    os.fsync(self.fd)
+                    os.ftruncate(fd, start)  # the rows before it stay whole
+                    os.fsync(fd)
                 if not isinstance(exc, OSError):
                     raise
                 key = f"{row.get('case')}/{row.get('variant')}/seed {row.get('seed')}"
@@ -390,7 +407,7 @@ class RowLog:
             self.fd = None
 
 
-def write_manifest(path: Path, manifest: dict) -> None:
+def write_manifest(path: Path, manifest: JsonObject) -> None:
     try:
         write_text_atomic(path, json.dumps(manifest, indent=1))
     except OSError as exc:

@@ -26,10 +26,11 @@ case, ``MAX_CONFIGS`` (case, variant) pairs and ``MAX_EPISODES`` episodes (a typ
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal, Optional, Union
+from typing import Any, Iterable, Literal, Optional, Sequence, TypeGuard, Union
 
 from pydantic import Field, field_validator
 
@@ -57,7 +58,7 @@ class Seeds(Strict):
 SeedSpec = Union[int, list[int], Seeds]
 
 
-def _seed_list(spec) -> list[int]:
+def _seed_list(spec: SeedSpec) -> list[int]:
     if isinstance(spec, Seeds):
         return list(range(spec.start, spec.start + spec.count))
     if isinstance(spec, int):
@@ -65,14 +66,17 @@ def _seed_list(spec) -> list[int]:
     return list(spec)
 
 
-def _check_seeds(value):
+def _is_int(value: object) -> TypeGuard[int]:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_seeds(value: object) -> SeedSpec:
     """Before parsing: a positive count, a list of distinct non-negative integers, or {start, count}."""
     expected = "expected a seed count (10), a list of seeds ([0, 4, 9]) or {start: 100, count: 10}"
     too_many = f"at most {MAX_SEEDS} seeds a case"
     if isinstance(value, dict):
         count, start = value.get("count"), value.get("start", 0)
-        if set(value) - {"start", "count"} or any(isinstance(v, bool) or not isinstance(v, int) for v in (count, start)) \
-                or count < 1 or start < 0:
+        if set(value) - {"start", "count"} or not _is_int(count) or not _is_int(start) or count < 1 or start < 0:
             raise ValueError(f"{expected} (count >= 1, start >= 0)")
         if count > MAX_SEEDS:
             raise ValueError(f"{too_many} (count)")
@@ -98,7 +102,8 @@ class CaseModel(Strict):
 
     name: Optional[str] = Field(None, description="Unique case name (default: the family).")
     family: str = Field(description="Simulator world family (vehicle.world.family).")
-    world: dict = Field(default_factory=dict, description="vehicle.world keys replaced for this case.")
+    # Plain dicts as YAML gives them (dict[Any, Any] validates as the bare dict did; the keys are checked downstream).
+    world: dict[Any, Any] = Field(default_factory=dict, description="vehicle.world keys replaced for this case.")
     set: Overrides = Field(default_factory=list, description="Further overrides for this case.")
     seeds: Optional[SeedSpec] = Field(None, description="This case's seeds (default: the suite's).")
     expect: Literal["goal", "stop"] = Field(
@@ -107,8 +112,12 @@ class CaseModel(Strict):
 
     @field_validator("seeds", mode="before")
     @classmethod
-    def _valid_seeds(cls, value):
+    def _valid_seeds(cls, value: object) -> Optional[SeedSpec]:
         return value if value is None else _check_seeds(value)
+
+
+def _one_default_variant() -> dict[str, Overrides]:
+    return {"default": []}
 
 
 class SuiteModel(Strict):
@@ -117,17 +126,17 @@ class SuiteModel(Strict):
     base: str = Field(description="Base run config (YAML), relative to the suite file.")
     set: Overrides = Field(default_factory=list, description="Overrides for every episode.")
     seeds: SeedSpec = Field(description="Seeds of every case without its own.")
-    cases: list[dict] = Field(min_length=1, description="World cases (each validated as a CaseModel).")
-    variants: dict[str, Overrides] = Field(default_factory=lambda: {"default": []})
+    cases: list[dict[Any, Any]] = Field(min_length=1, description="World cases (each validated as a CaseModel).")
+    variants: dict[str, Overrides] = Field(default_factory=_one_default_variant)
 
     @field_validator("seeds", mode="before")
     @classmethod
-    def _valid_seeds(cls, value):
+    def _valid_seeds(cls, value: object) -> SeedSpec:
         return _check_seeds(value)
 
     @field_validator("variants")
     @classmethod
-    def _some_variant(cls, value):
+    def _some_variant(cls, value: dict[str, Overrides]) -> dict[str, Overrides]:
         if not value:
             raise ValueError("expected at least one variant, e.g. {default: []}")
         return value
@@ -166,12 +175,12 @@ VARIANT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 NAME_RULE = f"one folder name of letters, digits and _.+- starting with a letter or digit, at most {MAX_NAME_LENGTH} characters"
 
 
-def is_safe_name(name) -> bool:
+def is_safe_name(name: object) -> bool:
     """One path component that stays inside its folder: no separator, not '.' or '..', not absolute."""
     return isinstance(name, str) and len(name) <= MAX_NAME_LENGTH and bool(VARIANT_NAME.match(name))
 
 
-def _check_name(name, where: str, what: str) -> str:
+def _check_name(name: str, where: str, what: str) -> str:
     if not is_safe_name(name):
         raise ConfigError(f"{where}: {name!r}: expected {NAME_RULE} ({what})")
     return name
@@ -184,9 +193,9 @@ class Suite:
     name: str
     source: Path
     base_path: Path
-    base: dict
+    base: dict[str, Any]
     cases: tuple[Case, ...]
-    variant_sets: dict
+    variant_sets: dict[str, tuple[str, ...]]
 
     @property
     def variants(self) -> tuple[str, ...]:
@@ -237,14 +246,14 @@ class Suite:
         suite.check_size(f"{self.source} with --variant")
         return suite
 
-    def config_data(self, episode: Episode) -> dict:
+    def config_data(self, episode: Episode) -> dict[str, Any]:
         """The episode's config as a dict (unvalidated), to resolve against ``base_path``'s folder."""
         return apply_layers(self.base, episode.layers or (episode.overrides,), f"{self.source}: {episode.case}/{episode.variant}")
 
     def check(self, registry: Optional[PluginRegistry] = None) -> None:
         """Validate every (case, variant) config (first seed) so a typo fails before any episode flies."""
         registry = registry if registry is not None else PluginRegistry()
-        seen = set()
+        seen: set[tuple[str, str]] = set()
         for ep in self.episodes:
             if (ep.case, ep.variant) in seen:
                 continue
@@ -257,7 +266,7 @@ class Suite:
                 raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
-def apply_layers(base: dict, layers, source: str) -> dict:
+def apply_layers(base: dict[str, Any], layers: Iterable[Sequence[str]], source: str) -> dict[str, Any]:
     """The base config with each layer of overrides applied in turn (a later layer wins)."""
     data = base
     for layer in layers:
@@ -272,7 +281,7 @@ def _is_path_key(key: str) -> bool:
     return leaf in ("path", "dir") or leaf.endswith("_path") or leaf.endswith("_dir")
 
 
-def _rebase(key: str, value, suite_dir: Path):
+def _rebase(key: str, value: object, suite_dir: Path) -> object:
     if isinstance(value, dict):
         return {k: _rebase(f"{key}.{k}", v, suite_dir) for k, v in value.items()}
     if isinstance(value, str) and _is_path_key(key) and not Path(value).expanduser().is_absolute():
@@ -282,6 +291,7 @@ def _rebase(key: str, value, suite_dir: Path):
 
 def _override_strings(overrides: Overrides, suite_dir: Path, where: str) -> list[str]:
     """A list of ``KEY=VALUE`` strings or a mapping ``{dotted.key: value}`` -> KEY=VALUE strings."""
+    items: list[tuple[str, object]]
     if isinstance(overrides, dict):
         items = list(overrides.items())
     else:
@@ -295,7 +305,7 @@ def _override_strings(overrides: Overrides, suite_dir: Path, where: str) -> list
     return [f"{k}={json.dumps(_rebase(k, v, suite_dir))}" for k, v in items]
 
 
-def _yaml_value(text: str):
+def _yaml_value(text: str) -> object:
     import yaml
 
     try:
@@ -304,7 +314,7 @@ def _yaml_value(text: str):
         return text
 
 
-def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = True) -> Suite:
+def load_suite(path: str | os.PathLike[str], registry: Optional[PluginRegistry] = None, check: bool = True) -> Suite:
     """Read and validate a suite file; ``check`` also validates every (case, variant) config
     (seed of the case's first episode) so a typo fails before any episode flies."""
     path = Path(path)
@@ -328,7 +338,8 @@ def load_suite(path, registry: Optional[PluginRegistry] = None, check: bool = Tr
     base = load_yaml(base_path)
     common = _override_strings(model.set, suite_dir, f"{path}: set")
     variants = {name: _override_strings(ov, suite_dir, f"{path}: variants.{name}") for name, ov in model.variants.items()}
-    cases, names = [], []
+    cases: list[Case] = []
+    names: list[str] = []
     for i, body in enumerate(model.cases):
         try:
             case = validate_model(CaseModel, body, f"cases[{i}]", suite_dir)
