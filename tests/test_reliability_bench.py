@@ -567,10 +567,10 @@ def test_where_the_episodes_fly(monkeypatch):
                                           r"10.0.0.9:6379.*not joined unasked"):
         cluster.resolve(None, "auto", {})
     monkeypatch.setattr(cluster, "_found_on_this_machine", lambda: ("10.0.0.7:6379", ["10.0.0.7:6379"]))
-    monkeypatch.setattr(cluster, "_session_owner", lambda: os.getuid())
+    monkeypatch.setattr(cluster, "_cluster_owner", lambda: os.getuid())
     found = cluster.resolve(None, "auto", {})
     assert found.address == "10.0.0.7:6379" and "warning: --address auto joins the Ray cluster at 10.0.0.7:6379" in found.notes[0]
-    monkeypatch.setattr(cluster, "_session_owner", lambda: os.getuid() + 1)
+    monkeypatch.setattr(cluster, "_cluster_owner", lambda: os.getuid() + 1)
     with pytest.raises(ConfigError, match=r"belongs to another user"):
         cluster.resolve(None, "auto", {})
 

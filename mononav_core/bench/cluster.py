@@ -10,7 +10,7 @@ Which one (issue 26 item 8, issue 24 N32):
 - ``--address HOST:PORT``: that cluster. ``--address auto``: the cluster ``RAY_ADDRESS`` names, or
   else the last one ``ray start`` made on this machine, joined with a warning that names it;
   refused when there is none (another program's ``ray.init`` instance is never joined, unlike
-  Ray's own ``auto``) or when it belongs to another user.
+  Ray's own ``auto``) or when another user started it (the owner of the file ``ray start`` wrote).
 
 Joining is bounded in time: the address must answer a TCP connection within
 ``CONNECT_PROBE_S``, and Ray's own connection within ``connect_timeout_s()`` (default 30 s,
@@ -84,18 +84,28 @@ def _found_on_this_machine() -> tuple[Optional[str], list[str]]:
     except Exception:  # another Ray version: fall back to the file `ray start` writes
         latest, running = None, []
         with contextlib.suppress(OSError):
-            latest = open(os.path.join(tempfile.gettempdir(), "ray", "ray_current_cluster")).read().strip() or None
+            with open(_cluster_file()) as f:
+                latest = f.read().strip() or None
     return latest, running
 
 
-def _session_owner() -> Optional[int]:
-    """The uid that owns the latest Ray session folder on this machine (None when unknown)."""
-    for root in (os.environ.get("RAY_TMPDIR"), tempfile.gettempdir(), "/tmp"):
-        if not root:
-            continue
-        path = os.path.join(root, "ray", "session_latest")
-        with contextlib.suppress(OSError):
-            return os.stat(path).st_uid
+def _cluster_file() -> str:
+    """Where ``ray start`` writes the address of the cluster it started (Ray's own path:
+    ``$RAY_TMPDIR/ray/ray_current_cluster``, under /tmp by default)."""
+    try:
+        from ray._common.utils import get_ray_address_file  # Ray 2.4x; older ones: the fallback below
+
+        return str(get_ray_address_file(None))
+    except Exception:  # another Ray version: where Ray 2 keeps it on Linux
+        root = os.environ.get("RAY_TMPDIR") or os.environ.get("TMPDIR") or "/tmp"
+        return os.path.join(root, "ray", "ray_current_cluster")
+
+
+def _cluster_owner() -> Optional[int]:
+    """The uid whose ``ray start`` wrote the cluster file (None when unknown). Not the latest
+    session folder's owner: any program's ``ray.init`` makes a newer one."""
+    with contextlib.suppress(OSError):
+        return os.stat(_cluster_file()).st_uid
     return None
 
 
@@ -137,7 +147,7 @@ def _auto(flag: str) -> Target:
                   "not joined unasked") if running else ""
         raise ConfigError(f"{flag}: no Ray cluster started on this machine with `ray start` and {RAY_ADDRESS_ENV} is "
                           f"unset{others}; name the cluster with --address HOST:PORT")
-    owner = _session_owner()
+    owner = _cluster_owner()
     if owner is not None and hasattr(os, "getuid") and owner != os.getuid():
         raise ConfigError(f"{flag}: the Ray cluster found on this machine ({found}) belongs to another user "
                           f"(uid {owner}); name the cluster you mean with --address HOST:PORT")
