@@ -43,6 +43,7 @@ def check_recorded(prop: dict[str, str], command_line: str, since: dt.datetime, 
     check_commit(prop.get("git_commit"))  # absent (None) only outside a git checkout
 
 
+@pytest.mark.slow  # a 1 s flight and a rebuilt recording (main(args): the conftest rule does not see the command)
 def test_flight_rrd_and_mononav_view_carry_provenance(tmp_path, monkeypatch, capsys):
     out = tmp_path / "run"
     args = ["run", str(DEFAULT), "--set", "run.max_time_s=1", "--set", "output.progress=off",
