@@ -18,7 +18,7 @@ PUBLIC_MODULES = (
     "mononav_core.camera", "mononav_core.retarget", "mononav_core.frames", "mononav_core.geometry", "mononav_core.hooks",
     "mononav_core.plugins", "mononav_core.config", "mononav_core.suggest", "mononav_core.progress",
     "mononav_core.metrics", "mononav_core.depth_metrics", "mononav_core.plyio", "mononav_core.open3d_loader",
-    "mononav_core.atomic", "mononav_core.output_folders", "mononav_core.datasets", "mononav_core.datasets.recording",
+    "mononav_core.atomic", "mononav_core.output_folders", "mononav_core.episode.provenance", "mononav_core.datasets", "mononav_core.datasets.recording",
     "mononav_core.datasets.mononav", "mononav_core.datasets.tum", "mononav_core.datasets.rosbag", "mononav_core.cli",
     "mononav_core.testing.depth", "mononav_core.testing.maps", "mononav_core.testing.planners",
     "mononav_core.testing.vehicles", "mononav_core.testing.fakes", "mononav_core.testing.combinations",
