@@ -5,7 +5,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from typing import Iterator, Optional
 
-__all__ = ["MonoNavError", "ConfigError", "PluginError", "InputError", "PluginFailure", "plugin_call"]
+__all__ = ["MonoNavError", "ConfigError", "PluginError", "InputError", "PluginFailure", "plugin_call", "first_line"]
 
 
 class MonoNavError(Exception):
@@ -75,3 +75,11 @@ def plugin_call(kind: str, name: str, frame: Optional[int] = None, what: str = "
         else:
             message = f"{kind} plugin {name!r}{doing} failed{where}: {type(exc).__name__}: {exc}"
         raise PluginFailure(message, kind=kind, name=name, frame=frame) from exc
+
+
+def first_line(exc: BaseException) -> str:
+    """An exception as one line for a message: our own errors' text, anything else prefixed with
+    its type, cut to its first non-blank line (a traceback or Ray's multi-line dump never spills)."""
+    text = str(exc) if isinstance(exc, MonoNavError) else f"{type(exc).__name__}: {exc}"
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[0] if lines else type(exc).__name__

@@ -32,6 +32,7 @@ from types import ModuleType
 from typing import Callable, Iterator, Mapping, Optional, TypedDict
 
 from ..errors import ConfigError, MonoNavError
+from ..errors import first_line as one_line
 
 RAY_ADDRESS_ENV = "RAY_ADDRESS"
 CONNECT_TIMEOUT_ENV = "MONONAV_RAY_CONNECT_TIMEOUT_S"
@@ -211,12 +212,6 @@ def _stderr_kept_aside() -> Iterator[Callable[[], None]]:
         restore()
         os.close(saved)
         spool.close()
-
-
-def one_line(exc: BaseException) -> str:
-    text = str(exc) if isinstance(exc, MonoNavError) else f"{type(exc).__name__}: {exc}"
-    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
-    return lines[0] if lines else type(exc).__name__
 
 
 class _Quiet(TypedDict):

@@ -30,7 +30,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Optional, TypedDict
 
-from ..errors import ConfigError, MonoNavError
+from ..errors import ConfigError
+from ..errors import first_line as one_line
 from .suite import Episode, Suite, is_safe_name
 # The results folder (rows, manifest, lock) and the flying on Ray live in their own modules
 # (issue 25 item 1); their names stay importable from here, as they always were.
@@ -77,12 +78,6 @@ def comparable(summary: object) -> object:
     if isinstance(summary, list):
         return [comparable(v) for v in summary]
     return summary
-
-
-def one_line(exc: BaseException) -> str:
-    text = str(exc) if isinstance(exc, MonoNavError) else f"{type(exc).__name__}: {exc}"
-    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
-    return lines[0] if lines else type(exc).__name__
 
 
 # A JSON object as json.loads gives it: a run summary, the manifest, a report.

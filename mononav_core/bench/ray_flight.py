@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any, Optional, Protocol
 
 from ..hooks import hookimpl
 from ..signals import RunInterrupted, SignalGuard
-from .cluster import Target, one_line
+from ..errors import first_line as one_line
+from .cluster import Target
 
 if TYPE_CHECKING:  # annotations only (execute imports this module)
     from ..loop import Run, StepRecord
