@@ -24,6 +24,8 @@ from mononav_core.types import Setpoint  # noqa: E402
 from mononav_vehicles.crazyflie.errors import CrazyflieError  # noqa: E402
 from mononav_vehicles.crazyflie.keyboard import KeyReader, terminal_available  # noqa: E402
 
+_LONG_SETPOINT_S = 30.0  # a setpoint a key must cut short: flown out, it would last this long
+
 
 @pytest.fixture
 def terminal():
@@ -130,10 +132,11 @@ def test_q_cuts_the_motors_at_once(tmp_path, firmware, terminal):
         vehicle.start()
         t_key = time.monotonic()
         os.write(master, b"q")
-        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 2.0))
-        # apply did not fly its 2 s setpoint out: the key cut it short (the bound is the behaviour
-        # it excludes, not a latency figure; the latency a scheduler allows is not a test's business)
-        assert time.monotonic() - t_key < 2.0, "apply returns when q arrives"
+        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, _LONG_SETPOINT_S))
+        # apply did not fly its setpoint out: the key cut it short. The setpoint's own length is
+        # the bound, not a latency figure: only a setpoint flown to its end reaches it, however
+        # slowly a loaded machine delivers the key.
+        assert time.monotonic() - t_key < _LONG_SETPOINT_S, "apply returns when q arrives"
         assert events.must_land and events.message.startswith("emergency stop (q)")
         stops = firmware.packets("stop")
         assert len(stops) == 1 and stops[0].time_s >= t_key

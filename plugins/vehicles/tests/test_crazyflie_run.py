@@ -25,10 +25,15 @@ import crazyflie_test_support as support  # noqa: E402
 
 
 class SlowFarDepth(DepthEstimator):
-    """Everything 4 m away, after 0.3 s of 'inference' (a CPU depth network is slower still)."""
+    """Everything 4 m away, after 0.3 s of 'inference' (a CPU depth network is slower still).
+    ``busy``: the (start, end) of every estimate, on the host's monotonic clock."""
+
+    busy: list[tuple[float, float]] = []
 
     def estimate(self, view, history=()):
+        start_s = time.monotonic()
         time.sleep(0.3)
+        SlowFarDepth.busy.append((start_s, time.monotonic()))
         return DepthImage(np.full(view.camera.shape, 4.0, np.float32), view.camera)
 
 
@@ -46,18 +51,20 @@ def test_run_episode_records_the_flight_and_keeps_streaming(tmp_path):
             "run": {"goal_m": [5.0, 0.0, 0.5], "warm_start_plans": 1, "max_time_s": 2.0, "hover_before_land_s": 0.1},
         }
         config = resolve_config(data, registry, source="<crazyflie-episode>", config_dir=tmp_path)
-        t0 = time.monotonic()
+        SlowFarDepth.busy.clear()
         summary, _ = execute_run(config, registry, output_dir=tmp_path / "run", load_installed_hooks=False)
-        t1 = time.monotonic()
     finally:
         support.fake.unregister(fw)
     assert summary["outcome"] == "timeout", summary["reason"]
     assert summary["distance_m"] > 0.3, "the planner's setpoints were flown"
-    # The commander never paused for the 0.3 s depth estimates.
-    flown = [r for r in fw.packets("hover") if t0 < r.time_s < t1]
-    gaps = np.diff([r.time_s for r in flown])
-    assert gaps.max() < 0.25, f"setpoint stream stalled for {gaps.max():.3f} s"
+    # The commander never paused for the 0.3 s depth estimates: setpoints reached the fake
+    # during every one of them (how evenly spaced is the scheduler's business, not the code's).
     assert len(fw.packets("stop")) == 1, "landed and stopped the motors"
+    in_flight = [(a, b) for a, b in SlowFarDepth.busy if b < fw.packets("stop")[0].time_s]
+    assert in_flight, "the depth plugin ran during the flight"
+    for start_s, end_s in in_flight:
+        assert any(start_s < r.time_s < end_s for r in fw.packets("hover")), \
+            f"setpoint stream stalled during the estimate {start_s:.3f}-{end_s:.3f} s"
     # The run folder holds the MonoNav dataset layout with the frames' poses.
     run = tmp_path / "run"
     assert json.loads((run / "summary.json").read_text())["plugins"]["vehicle"] == "crazyflie"

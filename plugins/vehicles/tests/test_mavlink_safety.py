@@ -101,9 +101,13 @@ def test_pilot_mode_switch_is_a_manual_override_never_fought(flavour, pilot_mode
     with running_standin(flavour) as standin:
         vehicle = _flying(standin)
         try:
-            threading.Timer(0.3, standin.pilot_mode, (pilot_mode,)).start()
             switched = []
-            threading.Timer(0.3, lambda: switched.append(standin.time_s())).start()
+
+            def switch():  # the time first, then the switch: whatever follows it is stamped after
+                switched.append(standin.time_s())
+                standin.pilot_mode(pilot_mode)
+
+            threading.Timer(0.3, switch).start()
             events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.3, 3.0))
             assert events.must_land and events.message.startswith("manual override:"), events.message
             assert pilot_mode in events.message
@@ -117,7 +121,7 @@ def test_pilot_mode_switch_is_a_manual_override_never_fought(flavour, pilot_mode
         override_ms = override[0]["time_s"] * 1000
         stamps = [s.fields["time_boot_ms"] for s in standin.messages("SET_POSITION_TARGET_LOCAL_NED")]
         assert stamps and max(stamps) <= override_ms, "no setpoint after the override was seen"
-        after = [c for c in standin.commands() if c.time_s - standin._t0 >= switched[0] - 0.05]
+        after = [c for c in standin.commands() if c.time_s - standin._t0 >= switched[0]]
         assert not after, [c.fields for c in after]
         assert standin.mode == pilot_mode and standin.armed and not standin.on_ground, "the pilot keeps the aircraft"
         assert any(e["event"] == "land" and "not commanded" in e["message"] for e in vehicle.events)
