@@ -50,6 +50,8 @@ NOT_RUN = {
         "the whole test suite, of which this test is part (.ci/run runs it)",
     'python -m pytest -m "not slow" -n 2 -q':
         "the test suite's fast subset, of which this test is part",
+    "python -m mypy":
+        "the strict type check, which .ci/run runs before the tests and tests/test_types.py runs on the core",
     "python -m pytest plugins/planners/tests -q -n 2":
         "a part of this test suite (the full run covers it)",
     "mononav train-depth configs/train-depth.yaml":
