@@ -8,7 +8,6 @@ compensation gains 0.015 and 1.25, manual primitives V = 0.5 m/s, A = 0.7 rad/s,
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Literal, Optional, Union
@@ -18,25 +17,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 from mononav_core.config import ConfigPath
 from mononav_core.interfaces import Params
 
-
-def _vector3(v):
-    if v is None:
-        return v
-    if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
-        raise ValueError("expected three finite numbers [x, y, z] in metres")
-    return [float(x) for x in v]
-
-
-def resolve_camera_source(source: Union[int, str], config_dir: Path) -> Union[int, str]:
-    """A device index, a URL, or a file path resolved against the config folder."""
-    if isinstance(source, int):
-        return source
-    if source.strip().lstrip("-").isdigit():
-        return int(source)
-    if "://" in source:
-        return source
-    path = Path(source).expanduser()
-    return str(path if path.is_absolute() else (Path(config_dir) / path))
+from ..live_params import check_geofence, resolve_camera_source, vector3
 
 
 class CrazyflieParams(Params):
@@ -122,7 +103,7 @@ class CrazyflieParams(Params):
     @field_validator("camera_offset_body_m", "geofence_min_m", "geofence_max_m")
     @classmethod
     def _vectors(cls, v):
-        return _vector3(v)
+        return vector3(v)
 
     @field_validator("camera_source")
     @classmethod
@@ -151,13 +132,7 @@ class CrazyflieParams(Params):
 
     @model_validator(mode="after")
     def _geofence(self):
-        lo, hi = self.geofence_min_m, self.geofence_max_m
-        if (lo is None) != (hi is None):
-            raise ValueError("geofence_min_m and geofence_max_m must both be set or both be null")
-        if lo is not None and not all(a < b for a, b in zip(lo, hi)):
-            raise ValueError(f"geofence_min_m {lo} must be below geofence_max_m {hi} on every axis")
-        if lo is not None and not (lo[2] < self.height_m < hi[2]):
-            raise ValueError(f"height_m {self.height_m} lies outside the geofence z range [{lo[2]}, {hi[2]}]")
+        check_geofence(self.geofence_min_m, self.geofence_max_m, self.height_m)
         return self
 
     def command_limits(self):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Literal, Optional, Union
 
@@ -11,15 +10,8 @@ from pydantic import Field, field_validator, model_validator
 from mononav_core.config import ConfigPath
 from mononav_core.interfaces import Params
 
+from ..live_params import check_geofence, resolve_camera_source, vector3
 from ..sim.params import CameraParams, WorldParams
-
-
-def _vector3(v):
-    if v is None:
-        return v
-    if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
-        raise ValueError("expected three finite numbers [x, y, z] in metres")
-    return [float(x) for x in v]
 
 
 class StandinParams(Params):
@@ -34,7 +26,7 @@ class StandinParams(Params):
     @field_validator("start_ned_m")
     @classmethod
     def _start(cls, v):
-        return _vector3(v)
+        return vector3(v)
 
 
 class SimCameraParams(Params):
@@ -118,7 +110,7 @@ class MavlinkParams(Params):
     @field_validator("camera_offset_body_m", "geofence_min_m", "geofence_max_m")
     @classmethod
     def _vectors(cls, v):
-        return _vector3(v)
+        return vector3(v)
 
     @field_validator("connection")
     @classmethod
@@ -134,13 +126,7 @@ class MavlinkParams(Params):
 
     @model_validator(mode="after")
     def _consistent(self):
-        lo, hi = self.geofence_min_m, self.geofence_max_m
-        if (lo is None) != (hi is None):
-            raise ValueError("geofence_min_m and geofence_max_m must both be set or both be null")
-        if lo is not None and not all(a < b for a, b in zip(lo, hi)):
-            raise ValueError(f"geofence_min_m {lo} must be below geofence_max_m {hi} on every axis")
-        if lo is not None and not (lo[2] < self.height_m < hi[2]):
-            raise ValueError(f"height_m {self.height_m} lies outside the geofence z range [{lo[2]}, {hi[2]}]")
+        check_geofence(self.geofence_min_m, self.geofence_max_m, self.height_m)
         if self.standin is not None and "connection" in self.model_fields_set:
             raise ValueError("set either connection (a real autopilot or SITL) or standin (the built-in stand-in), not both")
         if self.sim_camera is not None and {"camera_source", "intrinsics_path", "camera_name"} & self.model_fields_set:
@@ -154,13 +140,5 @@ class MavlinkParams(Params):
         return float(self.geofence_max_m[2]) if self.geofence_max_m is not None else max(3.0, 2 * self.height_m)
 
     def resolved_camera_source(self, config_dir: Path) -> Union[int, str]:
-        """A device index, a URL or pipeline, or a file path resolved against the config folder."""
-        src = self.camera_source
-        if isinstance(src, int):
-            return src
-        if src.strip().lstrip("-").isdigit():
-            return int(src)
-        if "://" in src or "!" in src:  # a URL or a GStreamer pipeline
-            return src
-        path = Path(src).expanduser()
-        return str(path if path.is_absolute() else (Path(config_dir) / path))
+        """A device index, a URL or GStreamer pipeline, or a file path resolved against the config folder."""
+        return resolve_camera_source(self.camera_source, config_dir, pipelines=True)
