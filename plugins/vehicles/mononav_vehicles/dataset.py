@@ -21,7 +21,7 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import Field, model_validator
 
-from mononav_core.camera import CameraModel, load_intrinsics_json
+from mononav_core.camera import load_intrinsics_json
 from mononav_core.config import ConfigPath
 from mononav_core.datasets import read_recording
 from mononav_core.datasets.rosbag import RosbagOptions
@@ -30,6 +30,8 @@ from mononav_core.frames import camera_mount
 from mononav_core.geometry import invert
 from mononav_core.interfaces import GROUND_TRUTH, PLAYBACK, Params, PlaybackRequest, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
+
+from .mounted_camera import MountedCamera
 
 
 class DatasetParams(Params):
@@ -62,7 +64,7 @@ class DatasetParams(Params):
         return self
 
 
-class DatasetVehicle(Vehicle[DatasetParams]):
+class DatasetVehicle(MountedCamera, Vehicle[DatasetParams]):
     """Plays recorded frames and poses; see the module docstring."""
 
     Params = DatasetParams
@@ -147,14 +149,6 @@ class DatasetVehicle(Vehicle[DatasetParams]):
         self._delivered = -1
 
     # -- properties --------------------------------------------------------------------------
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
-
-    @property
-    def T_body_camera(self) -> np.ndarray:
-        return self._T_body_camera
-
     @property
     def is_simulated(self) -> bool:
         return True

@@ -6,6 +6,7 @@ mistakes refused before takeoff, and the end of the stream landing the vehicle."
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 pytest.importorskip("pymavlink")
 cv2 = pytest.importorskip("cv2")
 
+from mononav_core.cli import main  # noqa: E402
 from mononav_core.interfaces import Context  # noqa: E402
 from mononav_core.types import Setpoint  # noqa: E402
 from mononav_vehicles.mavlink import MavlinkVehicle  # noqa: E402
@@ -112,6 +114,46 @@ def test_missing_video_file_is_refused_before_takeoff(folder):
     with running_standin("ardupilot") as standin:
         _refused_before_takeoff(folder, standin, r"vehicle.camera_source: no such video file .*nope\.avi",
                                 camera_source="nope.avi")
+
+
+SHIPPED_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "mavlink.yaml"
+
+
+def _real_camera_config(folder: Path, camera_source: int) -> Path:
+    """configs/mavlink.yaml for a real autopilot and camera: no stand-in, no sim camera; a
+    connection nothing listens on (the vehicle is refused before it connects)."""
+    text = SHIPPED_CONFIG.read_text()
+    standin = "  standin: {flavour: ardupilot}"
+    start = text.index(standin)
+    text = text[:start] + "  connection: udpin:127.0.0.1:14999\n" + text[text.index("\n", start) + 1:]
+    start, end = text.index("  sim_camera:"), text.index("  # camera_source: 0")
+    text = text[:start] + f"  camera_source: {camera_source}\n  intrinsics_path: ../intrinsics.json\n" + text[end:]
+    (folder / "cfg").mkdir()
+    path = folder / "cfg" / "mavlink.yaml"  # its ../runs: folder/runs
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="index N is /dev/videoN only on Linux (V4L2)")
+def test_a_missing_video_device_is_refused_when_the_vehicle_is_built(folder, capsys):
+    """The Crazyflie's check (the same camera reader): a device index this machine lacks is the
+    config's mistake, one line and exit 2 before anything connects, no run folder."""
+    index = next(i for i in range(99, 200) if not Path(f"/dev/video{i}").exists())
+    with pytest.raises(ValueError, match=rf"^camera_source {index}: no video device /dev/video{index} on this machine"):
+        _vehicle(folder, "udpin:127.0.0.1:14999", camera_source=index)
+    _vehicle(folder, "udpin:127.0.0.1:14999")  # a video file is the camera's start's to check (as before)
+    config = _real_camera_config(folder, index)
+    assert main(["config", "check", str(config)]) == 0  # the checking machine need not have the camera
+    capsys.readouterr()
+    assert main(["run", str(config)]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f"mononav: error: {config}: vehicle (mavlink): camera_source {index}: no video device /dev/video{index} "
+        "on this machine (video devices: "), err
+    assert "outcome=" not in out
+    runs = folder / "runs"
+    assert not runs.exists() or not any(runs.iterdir()), list(runs.iterdir())
 
 
 def test_end_of_the_stream_is_a_camera_timeout_that_lands(folder):

@@ -42,6 +42,14 @@ def video_device_problem(index: int, dev: Path = Path("/dev")) -> Optional[str]:
     return None
 
 
+def refuse_missing_video_device(source: Union[int, str]) -> None:
+    """A ValueError naming ``video_device_problem`` when ``source`` is a device index this
+    machine lacks: the config's mistake, refused while the vehicle is built, before anything
+    starts (files and URLs are left to the camera's start)."""
+    if isinstance(source, int) and (problem := video_device_problem(source)) is not None:
+        raise ValueError(problem)
+
+
 @dataclass(frozen=True)
 class CapturedFrame:
     """``image``: HxWx3 uint8 RGB; ``time_s``: host (vehicle) clock at capture; ``index``: 0, 1, ..."""
@@ -49,6 +57,20 @@ class CapturedFrame:
     image: np.ndarray
     time_s: float
     index: int
+
+
+def first_frame(reader, timeout_s: float) -> Optional[CapturedFrame]:
+    """The first frame of a camera thread (``reader``: ``latest()`` and ``ended``) within
+    ``timeout_s``, or None when none came by then or the reader ended first."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        frame = reader.latest()
+        if frame is not None:
+            return frame
+        if reader.ended:
+            break
+        time.sleep(0.005)
+    return None
 
 
 class FrameSource:
@@ -122,18 +144,13 @@ class FrameSource:
             return self._latest
 
     def wait_first(self, timeout_s: float) -> CapturedFrame:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            frame = self.latest()
-            if frame is not None:
-                return frame
-            if self.ended:
-                break
-            time.sleep(0.005)
-        raise CrazyflieError(
-            f"vehicle.camera_source {self.source!r} delivered no frame within {timeout_s:g} s "
-            "(is the video receiver on and tuned to the camera's channel?)"
-        )
+        frame = first_frame(self, timeout_s)
+        if frame is None:
+            raise CrazyflieError(
+                f"vehicle.camera_source {self.source!r} delivered no frame within {timeout_s:g} s "
+                "(is the video receiver on and tuned to the camera's channel?)"
+            )
+        return frame
 
     def close(self) -> None:
         self._stop.set()

@@ -39,6 +39,14 @@ class Geofence:
         self.min_m = None if min_m is None else np.asarray(min_m, dtype=float)
         self.max_m = None if max_m is None else np.asarray(max_m, dtype=float)
 
+    def check_body(self, T_world_body: np.ndarray, horizontal_only: bool = False) -> Optional[str]:
+        """``check`` of the body's position; ``horizontal_only`` (a dry run: carried by hand or
+        sitting on the floor) holds the height inside the box, so only x and y can leave it."""
+        position = np.array(T_world_body[:3, 3], dtype=float)
+        if horizontal_only and self.min_m is not None:
+            position[2] = np.clip(position[2], self.min_m[2], self.max_m[2])
+        return self.check(position)
+
     def check(self, position_m: np.ndarray) -> Optional[str]:
         if self.min_m is None:
             return None
@@ -58,3 +66,11 @@ def staleness(what: str, last_s: Optional[float], since_s: float, now_s: float, 
     if age > timeout_s:
         return f"{what} timeout: nothing new for {age:.2f} s (limit {timeout_s:g} s)"
     return None
+
+
+def camera_timeout(frames, flight_start_s: float, now_s: float, timeout_s: float) -> Optional[str]:
+    """The camera's ``staleness`` (``frames``: a reader with ``latest()``; None: no camera, no reason)."""
+    if frames is None:
+        return None
+    captured = frames.latest()
+    return staleness("camera", captured.time_s if captured else None, flight_start_s, now_s, timeout_s)

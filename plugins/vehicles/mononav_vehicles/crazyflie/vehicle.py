@@ -28,21 +28,21 @@ import numpy as np
 from mononav_core.camera import CameraModel
 from mononav_core.frames import camera_mount
 from mononav_core.interfaces import Context, SetpointLimits, Vehicle
-from mononav_core.types import Frame, Observation, Setpoint, StepEvents, VehicleState
+from mononav_core.types import Observation, Setpoint, StepEvents, VehicleState
 
 from ..camera_config import camera_from_params
-from .camera_source import video_device_problem  # no OpenCV import: that waits for start()
+from ..live_vehicle import NewFrames, frame_size_problem, land_then_close, start_or_close, wait_until
+from ..mounted_camera import MountedCamera
+from .camera_source import refuse_missing_video_device  # no OpenCV import: that waits for start()
 from .errors import CrazyflieError
 from .hover_command import HoverCommand, hover_at, hover_command
 from .keyboard import KeyReader, terminal_available
 from .manual import KEY_BINDINGS, ManualPrimitive, manual_primitive
 from .params import CrazyflieParams
-from .safety import BatteryMonitor, Geofence, staleness
-
-_POLL_S = 0.005
+from .safety import BatteryMonitor, Geofence, camera_timeout, staleness
 
 
-class CrazyflieVehicle(Vehicle[CrazyflieParams]):
+class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
     """A Crazyflie 2.1 with a Flow deck v2 and an analog FPV camera (see docs/crazyflie.md)."""
 
     Params = CrazyflieParams
@@ -54,9 +54,7 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
     def __init__(self, params: Optional[CrazyflieParams] = None, context: Optional[Context] = None):
         super().__init__(params, context)
         p: CrazyflieParams = self.params
-        source = p.resolved_camera_source(self.context.config_dir)
-        if isinstance(source, int) and (problem := video_device_problem(source)) is not None:
-            raise ValueError(problem)  # the config names a device this machine lacks: refused before anything starts
+        refuse_missing_video_device(p.resolved_camera_source(self.context.config_dir))
         self._t0 = time.monotonic()
         self._camera = self._load_camera(p)
         self._T_body_camera = camera_mount(math.radians(p.camera_pitch_down_deg), p.camera_offset_body_m)
@@ -77,8 +75,7 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         self._landed = False
         self._closed = False
         self._flight_start_s = 0.0
-        self._frames_delivered = 0
-        self._last_capture_index = -1
+        self._new_frames = NewFrames()
         self._battery = BatteryMonitor(p.battery_min_v, p.battery_low_duration_s)
         self._geofence = Geofence(p.geofence_min_m, p.geofence_max_m)
         self.key_log: list[tuple[float, str, str]] = []  # (time, key, action) for the run log
@@ -87,14 +84,6 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         return camera_from_params(p.intrinsics_path, p.camera_name, p.capture_width, p.capture_height, self.context)
 
     # -- Vehicle interface: properties -----------------------------------------------------------
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
-
-    @property
-    def T_body_camera(self) -> np.ndarray:
-        return self._T_body_camera
-
     @property
     def sends_setpoints(self) -> bool:
         return bool(self.params.fly)  # fly: false is the dry run: nothing commanded is flown
@@ -195,11 +184,7 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         if self._started:
             raise RuntimeError("CrazyflieVehicle.start() called twice")
         self._started = True
-        try:
-            return self._start()
-        except BaseException:
-            self.close()
-            raise
+        return start_or_close(self._start, self.close)
 
     def _start_keyboard(self) -> None:
         p = self.params
@@ -232,14 +217,9 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         source = p.resolved_camera_source(self.context.config_dir)
         self._frames = FrameSource(source, self.clock_s, p.capture_width, p.capture_height)
         self._frames.start()
-        first = self._frames.wait_first(p.camera_start_timeout_s)
-        h, w = first.image.shape[:2]
-        if (w, h) != (self._camera.width, self._camera.height):
-            raise CrazyflieError(
-                f"vehicle.camera_source delivers {w}x{h} frames but the calibration is "
-                f"{self._camera.width}x{self._camera.height}; calibrate at this size or set "
-                "vehicle.capture_width / capture_height"
-            )
+        problem = frame_size_problem(self._frames.wait_first(p.camera_start_timeout_s).image, self._camera)
+        if problem is not None:
+            raise CrazyflieError(problem)
 
         self._yaw_sign = cflib_yawrate_sign()
         self._link = CrazyflieLink(self._link_uri(), self.clock_s, p.state_period_ms, p.health_period_ms,
@@ -265,12 +245,12 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
 
     def _wait(self, duration_s: float) -> None:
         """Sleep on the wall clock, returning early on an emergency stop or a lost link."""
-        end = self.clock_s() + duration_s
-        while self._emergency is None and not (self._link is not None and self._link.lost_reason):
-            remaining = end - self.clock_s()
-            if remaining <= 0:
-                return
-            time.sleep(min(_POLL_S, remaining))
+        wait_until(self.clock_s, self.clock_s() + duration_s, self._interrupted)
+
+    def _interrupted(self, now_s: float) -> Optional[str]:
+        if self._emergency is not None:
+            return self._emergency
+        return (self._link.lost_reason or None) if self._link is not None else None
 
     # -- state and frames -------------------------------------------------------------------------
     def _state(self) -> VehicleState:
@@ -282,15 +262,8 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
     def observe(self) -> Observation:
         state = self._state()
         captured = self._frames.latest() if self._frames is not None else None
-        if captured is None or captured.index == self._last_capture_index:
-            return Observation(state)
-        self._last_capture_index = captured.index
-        T_world_body = self._link.history.T_world_body_at(captured.time_s)
-        if T_world_body is None:
-            T_world_body = state.T_world_body
-        frame = Frame(captured.image, self._camera, captured.time_s, T_world_body @ self._T_body_camera,
-                      index=self._frames_delivered)
-        self._frames_delivered += 1
+        frame = self._new_frames.frame(captured, lambda t: self._link.history.T_world_body_at(t), state,
+                                       self._camera, self._T_body_camera)
         return Observation(state, frame)
 
     # -- safety -------------------------------------------------------------------------------------
@@ -314,23 +287,14 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
                            p.state_timeout_s)
         if reason:
             return reason
-        if self._frames is not None:
-            captured = self._frames.latest()
-            reason = staleness("camera", captured.time_s if captured else None, self._flight_start_s, now_s,
-                               p.camera_timeout_s)
-            if reason:
-                return reason
+        reason = camera_timeout(self._frames, self._flight_start_s, now_s, p.camera_timeout_s)
+        if reason:
+            return reason
         reason = self._battery.update(link.battery_v, now_s)
         if reason:
             return reason
         if latest is not None:
-            position = latest.T_world_body[:3, 3].copy()
-            if not p.fly and self._geofence.min_m is not None:
-                # Carried by hand or sitting on the floor: only the horizontal box applies.
-                position[2] = np.clip(position[2], self._geofence.min_m[2], self._geofence.max_m[2])
-            reason = self._geofence.check(position)
-            if reason:
-                return reason
+            return self._geofence.check_body(latest.T_world_body, horizontal_only=not p.fly)
         return None
 
     def _check(self, now_s: float) -> Optional[str]:
@@ -363,15 +327,10 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         else:
             self._set_hover()
             message = "autonomy not started: hovering (press g)"
-        end = start + setpoint.duration_s
-        while True:
-            now = self.clock_s()
-            reason = self._check(now)
-            if reason is not None:
-                return StepEvents(must_land=True, message=reason)
-            if now >= end:
-                return StepEvents(message=message)
-            time.sleep(min(_POLL_S, end - now))
+        reason = wait_until(self.clock_s, start + setpoint.duration_s, self._check)
+        if reason is not None:
+            return StepEvents(must_land=True, message=reason)
+        return StepEvents(message=message)
 
     def hover(self, duration_s: float = 0.5) -> None:
         if not self._flying or self._landed or self._emergency is not None:
@@ -414,18 +373,7 @@ class CrazyflieVehicle(Vehicle[CrazyflieParams]):
         if self._closed:
             return
         self._closed = True
-        problems: list[str] = []
-        try:
-            if self._started and not self._landed:
-                self.land()
-        finally:
-            if self._streamer is not None:
-                self._streamer.stop()
-            for what, part in (("keyboard", self._keys), ("camera", self._frames), ("radio link", self._link)):
-                if part is not None:
-                    try:
-                        part.close()
-                    except Exception as exc:  # close the other parts first; report every failure below
-                        problems.append(f"{what}: {type(exc).__name__}: {exc}")
+        problems = land_then_close(self.land if self._started and not self._landed else None, self._streamer,
+                                   (("keyboard", self._keys), ("camera", self._frames), ("radio link", self._link)))
         if problems:  # reached only when landing did not raise (its error goes first)
             raise CrazyflieError("closing the Crazyflie failed: " + "; ".join(problems))

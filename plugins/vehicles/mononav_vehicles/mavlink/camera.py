@@ -24,7 +24,7 @@ import numpy as np
 
 from mononav_core.geometry import pose_2d
 
-from ..crazyflie.camera_source import CapturedFrame, FrameSource
+from ..crazyflie.camera_source import CapturedFrame, FrameSource, first_frame
 from ..crazyflie.errors import CrazyflieError
 from .errors import MavlinkError
 from .params import SimCameraParams
@@ -149,16 +149,11 @@ class SimRenderSource:
             return self._renderer.depth(camera, self.T_simworld_world @ np.asarray(T_world_camera, dtype=np.float64))
 
     def wait_first(self, timeout_s: float) -> CapturedFrame:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            frame = self.latest()
-            if frame is not None:
-                return frame
-            if self.ended:
-                break
-            time.sleep(0.005)
-        raise MavlinkError(f"vehicle.sim_camera rendered no frame within {timeout_s:g} s"
-                           + (f": {self.error}" if self.error else ""))
+        frame = first_frame(self, timeout_s)
+        if frame is None:
+            raise MavlinkError(f"vehicle.sim_camera rendered no frame within {timeout_s:g} s"
+                               + (f": {self.error}" if self.error else ""))
+        return frame
 
     def close(self) -> None:
         self._stop.set()

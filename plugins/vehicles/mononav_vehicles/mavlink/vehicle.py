@@ -31,10 +31,13 @@ import numpy as np
 from mononav_core.camera import CameraModel
 from mononav_core.frames import camera_mount
 from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehicle
-from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
+from mononav_core.types import GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
 from ..camera_config import camera_from_params
-from ..crazyflie.safety import BatteryMonitor, Geofence, staleness
+from ..crazyflie.camera_source import refuse_missing_video_device  # no OpenCV import: that waits for start()
+from ..crazyflie.safety import BatteryMonitor, Geofence, camera_timeout, staleness
+from ..live_vehicle import NewFrames, frame_size_problem, land_then_close, start_or_close, wait_until
+from ..mounted_camera import MountedCamera
 from . import health
 from .command import HOLD, VelocityCommand, VelocityLimits, setpoint_frame, velocity_command
 from .errors import MavlinkError
@@ -42,13 +45,12 @@ from .frames import T_world_ned_at_takeoff, body_flu_velocity, ned_to_world_vect
 from .modes import ARDUPILOT, GUIDED_MODE, LAND_MODE, PX4
 from .params import MavlinkParams
 
-_POLL_S = 0.005
 _PX4_SETPOINTS_BEFORE_OFFBOARD = 6  # PX4 accepts OFFBOARD only with a setpoint stream (> 2 Hz) running
 _CMD_ARM_DISARM = 400  # MAV_CMD_COMPONENT_ARM_DISARM: param1 1 arm, 0 disarm
 _FORCE_DISARM = 21196  # param2: disarm even in flight (ArduPilot's and PX4's documented value)
 
 
-class MavlinkVehicle(Vehicle[MavlinkParams]):
+class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
     """Any MAVLink multicopter running ArduPilot or PX4 (see docs/mavlink.md)."""
 
     Params = MavlinkParams
@@ -86,6 +88,7 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
                                                self._T_body_camera)
             self._camera = self._sim_camera.camera
         else:
+            refuse_missing_video_device(p.resolved_camera_source(self.context.config_dir))
             self._camera = self._load_camera(p)
         self.provides = frozenset({GROUND_TRUTH}) if self._sim_camera is not None else frozenset()
         self._lock = threading.RLock()
@@ -105,8 +108,7 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         self._landed = False
         self._closed = False
         self._flight_start_s = 0.0
-        self._frames_delivered = 0
-        self._last_capture_index = -1
+        self._new_frames = NewFrames()
         self._battery = BatteryMonitor(p.battery_min_v, p.battery_low_duration_s)
         self._geofence = Geofence(p.geofence_min_m, p.geofence_max_m)
         self._limits = VelocityLimits(p.max_speed_m_s, math.radians(p.max_yaw_rate_deg_s), p.max_vertical_speed_m_s,
@@ -117,14 +119,6 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         return camera_from_params(p.intrinsics_path, p.camera_name, p.capture_width, p.capture_height, self.context)
 
     # -- Vehicle interface: properties -------------------------------------------------------------
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
-
-    @property
-    def T_body_camera(self) -> np.ndarray:
-        return self._T_body_camera
-
     @property
     def default_goal_world_m(self) -> Optional[np.ndarray]:
         if self._sim_camera is None:
@@ -224,11 +218,7 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         if self._started:
             raise RuntimeError("MavlinkVehicle.start() called twice")
         self._started = True
-        try:
-            return self._start()
-        except BaseException:
-            self.close()
-            raise
+        return start_or_close(self._start, self.close)
 
     def _start(self) -> VehicleState:
         from .link import MavlinkLink
@@ -275,12 +265,9 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
             self._frames = CaptureSource(p.resolved_camera_source(self.context.config_dir), self.clock_s,
                                          p.capture_width, p.capture_height, p.camera_latency_s)
             self._frames.start()
-        first = self._frames.wait_first(p.camera_start_timeout_s)
-        h, w = first.image.shape[:2]
-        if (w, h) != (self._camera.width, self._camera.height):
-            raise MavlinkError(f"vehicle.camera_source delivers {w}x{h} frames but the calibration is "
-                               f"{self._camera.width}x{self._camera.height}; calibrate at this size or set "
-                               "vehicle.capture_width / capture_height")
+        problem = frame_size_problem(self._frames.wait_first(p.camera_start_timeout_s).image, self._camera)
+        if problem is not None:
+            raise MavlinkError(problem)
 
         if p.fly:
             self._take_off()
@@ -365,12 +352,8 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         self._stream.start()
 
     def _wait(self, duration_s: float) -> None:
-        end = self.clock_s() + duration_s
-        while self._override is None and self._link_problem() is None:
-            remaining = end - self.clock_s()
-            if remaining <= 0:
-                return
-            time.sleep(min(_POLL_S, remaining))
+        """Sleep on the wall clock, returning early on a manual override or a lost link."""
+        wait_until(self.clock_s, self.clock_s() + duration_s, lambda now: self._override or self._link_problem())
 
     # -- state and frames -------------------------------------------------------------------------------
     def _pose_for_camera(self, time_s: float) -> Optional[np.ndarray]:
@@ -398,16 +381,10 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
             captured, rendered_T_world_body = self._sim_camera.latest_with_pose()
         else:
             captured = self._frames.latest()
-        if captured is None or captured.index == self._last_capture_index:
+        frame = self._new_frames.frame(captured, lambda t: self._link.history.T_world_body_at(t), state,
+                                       self._camera, self._T_body_camera)
+        if frame is None:
             return Observation(state)
-        self._last_capture_index = captured.index
-        # Posed like any camera: the estimate interpolated at the frame's time.
-        T_world_body = self._link.history.T_world_body_at(captured.time_s)
-        if T_world_body is None:
-            T_world_body = state.T_world_body
-        frame = Frame(captured.image, self._camera, captured.time_s, T_world_body @ self._T_body_camera,
-                      index=self._frames_delivered)
-        self._frames_delivered += 1
         ground_truth = None
         if rendered_T_world_body is not None:
             ground_truth = GroundTruth(rendered_T_world_body, rendered_T_world_body @ self._T_body_camera, None,
@@ -457,21 +434,15 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         problem = self._estimate_problem()
         if problem is not None:
             return f"estimate no longer good enough to fly on: {problem}"
-        if self._frames is not None:
-            captured = self._frames.latest()
-            reason = staleness("camera", captured.time_s if captured else None, self._flight_start_s, now_s,
-                               p.camera_timeout_s)
-            if reason:
-                return reason
+        reason = camera_timeout(self._frames, self._flight_start_s, now_s, p.camera_timeout_s)
+        if reason:
+            return reason
         reason = self._battery_reason(now_s)
         if reason:
             return reason
         latest = self._link.history.latest()
         if latest is not None:
-            position = latest.T_world_body[:3, 3].copy()
-            if not p.fly and self._geofence.min_m is not None:  # carried by hand: only the horizontal box
-                position[2] = np.clip(position[2], self._geofence.min_m[2], self._geofence.max_m[2])
-            return self._geofence.check(position)
+            return self._geofence.check_body(latest.T_world_body, horizontal_only=not p.fly)
         return None
 
     def _check(self, now_s: float) -> Optional[str]:
@@ -495,15 +466,10 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
             self._set_setpoint(setpoint)
         else:
             velocity_command(setpoint.vx_m_s, setpoint.vy_m_s, setpoint.yaw_rate_rad_s, setpoint.height_m, 0.0)
-        end = self.clock_s() + setpoint.duration_s
-        while True:
-            now = self.clock_s()
-            reason = self._check(now)
-            if reason is not None:
-                return StepEvents(must_land=True, message=reason)
-            if now >= end:
-                return StepEvents()
-            time.sleep(min(_POLL_S, end - now))
+        reason = wait_until(self.clock_s, self.clock_s() + setpoint.duration_s, self._check)
+        if reason is not None:
+            return StepEvents(must_land=True, message=reason)
+        return StepEvents()
 
     def hover(self, duration_s: float = 0.5) -> None:
         if not self._flying or self._landed or self._override is not None:
@@ -577,21 +543,12 @@ class MavlinkVehicle(Vehicle[MavlinkParams]):
         if self._closed:
             return
         self._closed = True
-        problems: list[str] = []
         try:
-            if self._started and not self._landed:
-                self.land()
+            problems = land_then_close(self.land if self._started and not self._landed else None, self._stream,
+                                       (("camera", self._frames), ("link", self._link), ("stand-in", self._standin)))
         finally:
-            if self._stream is not None:
-                self._stream.stop()
-            for what, part in (("camera", self._frames), ("link", self._link), ("stand-in", self._standin)):
-                if part is not None:
-                    try:
-                        part.close()
-                    except Exception as exc:  # close the other parts first; report every failure below
-                        problems.append(f"{what}: {type(exc).__name__}: {exc}")
-            self._write_events()
-        if problems:
+            self._write_events()  # also when landing raised: the events say what happened
+        if problems:  # reached only when landing did not raise (its error goes first)
             raise MavlinkError("closing the MAVLink vehicle failed: " + "; ".join(problems))
 
     def _write_events(self) -> None:

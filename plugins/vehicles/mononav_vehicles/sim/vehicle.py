@@ -27,6 +27,7 @@ from mononav_core.frames import camera_mount
 from mononav_core.interfaces import GROUND_TRUTH, Context, SetpointLimits, Vehicle
 from mononav_core.types import Frame, GroundTruth, Observation, Setpoint, StepEvents, VehicleState
 
+from ..mounted_camera import MountedCamera
 from .dynamics import BodyState, HoverDynamics
 from .faults import FaultSchedule, jumped
 from .odometry import FlowOdometry
@@ -51,7 +52,7 @@ class _Capture:
     timestamp_error_s: float = 0.0  # an injected frame_jitter fault
 
 
-class SimVehicle(Vehicle[SimParams]):
+class SimVehicle(MountedCamera, Vehicle[SimParams]):
     """Plugin ``sim``: see docs/simulator.md."""
 
     Params = SimParams
@@ -121,14 +122,6 @@ class SimVehicle(Vehicle[SimParams]):
         self._last_stamp_s = -math.inf  # the newest delivered frame's timestamp (frame_jitter keeps order)
 
     # -- properties ---------------------------------------------------------------------------
-    @property
-    def camera(self) -> CameraModel:
-        return self._camera
-
-    @property
-    def T_body_camera(self) -> np.ndarray:
-        return self._T_body_camera
-
     @property
     def default_goal_world_m(self) -> Optional[np.ndarray]:
         return None if self._default_goal is None else self._default_goal.copy()
