@@ -19,8 +19,8 @@ from mononav_core.types import Frame, VehicleState
 if TYPE_CHECKING:  # the vehicles' packages import this module: no import of theirs at run time
     from .crazyflie.camera_source import CapturedFrame
 
-__all__ = ["POLL_S", "NewFrames", "close_parts", "frame_size_problem", "land_then_close", "start_or_close",
-           "wait_until"]
+__all__ = ["POLL_S", "Lifecycle", "NewFrames", "close_parts", "frame_size_problem", "land_then_close", "poll", "sleep_until",
+           "start_or_close"]
 
 POLL_S = 0.005  # how often a wait looks at the safety checks (the setpoint thread flies meanwhile)
 
@@ -33,6 +33,47 @@ class _Stream(Protocol):
     def stop(self) -> None: ...
 
 
+class Lifecycle:
+    """Where a live vehicle is between ``start()`` and ``close()``: ``started`` (start() was
+    called), ``flying`` (took off, until landing begins), ``landed`` (landing begun, or the
+    motors cut: never twice), ``closed``. Each step's guard is here, once."""
+
+    def __init__(self, vehicle: str) -> None:
+        self._vehicle = vehicle
+        self.started = False
+        self.flying = False
+        self.landed = False
+        self.closed = False
+
+    def begin_start(self) -> None:
+        if self.started:
+            raise RuntimeError(f"{self._vehicle}.start() called twice")
+        self.started = True
+
+    def begin_landing(self) -> bool:
+        """False when there is nothing to land (never started, or landing began already); else
+        the vehicle lands from here on, flying no more."""
+        if not self.started or self.landed:
+            return False
+        self.landed, self.flying = True, False
+        return True
+
+    def motors_cut(self) -> None:
+        self.landed, self.flying = True, False
+
+    @property
+    def may_fly(self) -> bool:
+        """Started and not landing: what ``close()`` must land first."""
+        return self.started and not self.landed
+
+    def begin_close(self) -> bool:
+        """False when closed already (close is safe to call twice)."""
+        if self.closed:
+            return False
+        self.closed = True
+        return True
+
+
 def start_or_close(start: Callable[[], VehicleState], close: Callable[[], None]) -> VehicleState:
     """``start()``; when it fails (Ctrl-C included), ``close()`` first (it lands whatever took
     off and ends the threads), then the failure goes on."""
@@ -43,7 +84,7 @@ def start_or_close(start: Callable[[], VehicleState], close: Callable[[], None])
         raise
 
 
-def wait_until(clock: Callable[[], float], end_s: float, stop_reason: Callable[[float], Optional[str]]) -> Optional[str]:
+def sleep_until(clock: Callable[[], float], end_s: float, stop_reason: Callable[[float], Optional[str]]) -> Optional[str]:
     """Sleep on ``clock`` until ``end_s``, asking ``stop_reason(now)`` every ``POLL_S`` (and
     once more at the end): its first reason ends the wait and is returned; None at ``end_s``."""
     while True:
@@ -54,6 +95,17 @@ def wait_until(clock: Callable[[], float], end_s: float, stop_reason: Callable[[
         if now >= end_s:
             return None
         time.sleep(min(POLL_S, end_s - now))
+
+
+def poll(predicate: Callable[[], bool], timeout_s: float, period_s: float = POLL_S) -> bool:
+    """True as soon as ``predicate()`` holds, asked every ``period_s`` for ``timeout_s`` (wall
+    clock); at the timeout, its last answer."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period_s)
+    return predicate()
 
 
 def frame_size_problem(image: np.ndarray, camera: CameraModel) -> Optional[str]:

@@ -5,10 +5,11 @@ Test files import it by name: this folder is on pytest's ``pythonpath`` (pyproje
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
+
+from mononav_vehicles.live_vehicle import poll
 
 HERE = Path(__file__).resolve().parent
 
@@ -81,9 +82,4 @@ def hover_packets(firmware, since_s: float = 0.0):
 
 
 def wait_until(predicate, timeout_s: float = 2.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
+    return poll(predicate, timeout_s)

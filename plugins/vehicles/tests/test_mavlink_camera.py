@@ -147,13 +147,9 @@ def test_a_missing_video_device_is_refused_when_the_vehicle_is_built(folder, cap
     capsys.readouterr()
     assert main(["run", str(config)]) == 2
     out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(
-        f"mononav: error: {config}: vehicle (mavlink): camera_source {index}: no video device /dev/video{index} "
-        "on this machine (video devices: "), err
-    assert "outcome=" not in out
-    runs = folder / "runs"
-    assert not runs.exists() or not any(runs.iterdir()), list(runs.iterdir())
+    assert err.startswith(f"mononav: error: {config}: vehicle (mavlink): camera_source {index}: no video device "
+                          f"/dev/video{index} on this machine (video devices: ") and err.count("\n") == 1, err
+    assert "outcome=" not in out and not list((folder / "runs").glob("*")), "refused before a run folder"
 
 
 def test_end_of_the_stream_is_a_camera_timeout_that_lands(folder):

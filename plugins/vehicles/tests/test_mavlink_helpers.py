@@ -5,10 +5,11 @@ Test files import it by name (this folder is on pytest's ``pythonpath``)."""
 from __future__ import annotations
 
 import contextlib
-import time
 from pathlib import Path
 
 import numpy as np
+
+from mononav_vehicles.live_vehicle import poll
 
 SMALL_CAMERA = {"model": "pinhole", "width": 64, "height": 48, "fx": 40.0, "fy": 40.0, "cx": 31.5, "cy": 23.5}
 
@@ -96,9 +97,4 @@ def video_params(**overrides) -> dict:
 
 
 def wait_until(predicate, timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
+    return poll(predicate, timeout_s, period_s=0.01)

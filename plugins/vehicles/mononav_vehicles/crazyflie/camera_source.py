@@ -59,37 +59,60 @@ class CapturedFrame:
     index: int
 
 
-def first_frame(reader, timeout_s: float) -> Optional[CapturedFrame]:
-    """The first frame of a camera thread (``reader``: ``latest()`` and ``ended``) within
-    ``timeout_s``, or None when none came by then or the reader ended first."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        frame = reader.latest()
-        if frame is not None:
-            return frame
-        if reader.ended:
-            break
-        time.sleep(0.005)
-    return None
+class CameraThread:
+    """A camera read in its own thread that keeps only the newest frame: what the live capture
+    (:class:`FrameSource`) and the MAVLink vehicle's rendered camera share. The reader's thread
+    stores ``_latest`` under ``_lock`` and stops on ``_stop``; ``ended`` (and ``error``, why)
+    say that no frame will come any more, for the camera-timeout monitor."""
 
-
-class FrameSource:
-    """``source``: a device index, a video file path or a stream URL."""
-
-    def __init__(self, source: Union[int, str], clock: Callable[[], float],
-                 width: Optional[int] = None, height: Optional[int] = None):
-        self.source = source
-        self._clock = clock
-        self._width = width
-        self._height = height
-        self._is_file = isinstance(source, str) and "://" not in source
-        self._cap = None
+    def __init__(self) -> None:
         self._latest: Optional[CapturedFrame] = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self.ended = False
         self.error: Optional[str] = None
+
+    def _start_thread(self, run: Callable[[], None], name: str) -> None:
+        self._thread = threading.Thread(target=run, name=name, daemon=True)
+        self._thread.start()
+
+    def latest(self) -> Optional[CapturedFrame]:
+        with self._lock:
+            return self._latest
+
+    def _first_frame(self, timeout_s: float) -> Optional[CapturedFrame]:
+        """The first frame within ``timeout_s``, or None when none came by then or the reader ended."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            frame = self.latest()
+            if frame is not None:
+                return frame
+            if self.ended:
+                break
+            time.sleep(0.005)
+        return None
+
+    def close(self) -> None:
+        """End the thread (it stops within one read or render)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+
+class FrameSource(CameraThread):
+    """``source``: a device index, a video file path or a stream URL."""
+
+    def __init__(self, source: Union[int, str], clock: Callable[[], float],
+                 width: Optional[int] = None, height: Optional[int] = None):
+        super().__init__()
+        self.source = source
+        self._clock = clock
+        self._width = width
+        self._height = height
+        self._is_file = isinstance(source, str) and "://" not in source
+        self._cap = None
 
     def start(self) -> None:
         import cv2
@@ -111,8 +134,7 @@ class FrameSource:
         fps = cap.get(cv2.CAP_PROP_FPS) if self._is_file else 0.0
         self._frame_period_s = 1.0 / fps if fps and 0 < fps < 1000 else (1.0 / 30.0 if self._is_file else 0.0)
         self._cap = cap
-        self._thread = threading.Thread(target=self._run, name="CrazyflieCamera", daemon=True)
-        self._thread.start()
+        self._start_thread(self._run, "CrazyflieCamera")
 
     def _run(self) -> None:
         import cv2
@@ -139,12 +161,8 @@ class FrameSource:
                 next_time += self._frame_period_s
                 self._stop.wait(max(0.0, next_time - time.monotonic()))
 
-    def latest(self) -> Optional[CapturedFrame]:
-        with self._lock:
-            return self._latest
-
     def wait_first(self, timeout_s: float) -> CapturedFrame:
-        frame = first_frame(self, timeout_s)
+        frame = self._first_frame(timeout_s)
         if frame is None:
             raise CrazyflieError(
                 f"vehicle.camera_source {self.source!r} delivered no frame within {timeout_s:g} s "
@@ -153,10 +171,7 @@ class FrameSource:
         return frame
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        super().close()
         if self._cap is not None:
             self._cap.release()
             self._cap = None

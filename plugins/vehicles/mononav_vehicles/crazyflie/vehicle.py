@@ -31,7 +31,7 @@ from mononav_core.interfaces import Context, SetpointLimits, Vehicle
 from mononav_core.types import Observation, Setpoint, StepEvents, VehicleState
 
 from ..camera_config import camera_from_params
-from ..live_vehicle import NewFrames, frame_size_problem, land_then_close, start_or_close, wait_until
+from ..live_vehicle import Lifecycle, NewFrames, frame_size_problem, land_then_close, sleep_until, start_or_close
 from ..mounted_camera import MountedCamera
 from .camera_source import refuse_missing_video_device  # no OpenCV import: that waits for start()
 from .errors import CrazyflieError
@@ -70,10 +70,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
         self._emergency: Optional[str] = None
         self._stop_request: Optional[str] = None
         self._must_land: Optional[str] = None
-        self._flying = False
-        self._started = False
-        self._landed = False
-        self._closed = False
+        self._life = Lifecycle("CrazyflieVehicle")
         self._flight_start_s = 0.0
         self._new_frames = NewFrames()
         self._battery = BatteryMonitor(p.battery_min_v, p.battery_low_duration_s)
@@ -165,7 +162,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
                 self._base = lambda t: hover_at(z)
             elif action == "autonomy":
                 self._autonomy = True
-            elif self._flying and self._emergency is None and self._must_land is None:
+            elif self._life.flying and self._emergency is None and self._must_land is None:
                 p = self.params
                 self._manual = manual_primitive(
                     action, now, p.manual_speed_m_s, p.manual_yaw_rate_rad_s, p.manual_duration_s, p.height_m
@@ -181,9 +178,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> VehicleState:
-        if self._started:
-            raise RuntimeError("CrazyflieVehicle.start() called twice")
-        self._started = True
+        self._life.begin_start()
         return start_or_close(self._start, self.close)
 
     def _start_keyboard(self) -> None:
@@ -236,7 +231,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
             self._wait(p.takeoff_duration_s)
             self._set_hover(p.height_m)
             self._wait(p.takeoff_hold_s)
-        self._flying = True
+        self._life.flying = True
         self._flight_start_s = self.clock_s()
         return self._state()
 
@@ -245,7 +240,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
 
     def _wait(self, duration_s: float) -> None:
         """Sleep on the wall clock, returning early on an emergency stop or a lost link."""
-        wait_until(self.clock_s, self.clock_s() + duration_s, self._interrupted)
+        sleep_until(self.clock_s, self.clock_s() + duration_s, self._interrupted)
 
     def _interrupted(self, now_s: float) -> Optional[str]:
         if self._emergency is not None:
@@ -315,7 +310,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
 
     # -- flying ---------------------------------------------------------------------------------------
     def apply(self, setpoint: Setpoint) -> StepEvents:
-        if not self._flying:
+        if not self._life.flying:
             raise RuntimeError("CrazyflieVehicle.apply() before start()")
         reason = self._check(self.clock_s())
         if reason is not None:
@@ -327,23 +322,21 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
         else:
             self._set_hover()
             message = "autonomy not started: hovering (press g)"
-        reason = wait_until(self.clock_s, start + setpoint.duration_s, self._check)
+        reason = sleep_until(self.clock_s, start + setpoint.duration_s, self._check)
         if reason is not None:
             return StepEvents(must_land=True, message=reason)
         return StepEvents(message=message)
 
     def hover(self, duration_s: float = 0.5) -> None:
-        if not self._flying or self._landed or self._emergency is not None:
+        if not self._life.flying or self._life.landed or self._emergency is not None:
             return
         if self._streamer is not None and self._link.lost_reason is None:
             self._set_hover()
         self._wait(duration_s)
 
     def land(self) -> None:
-        if not self._started or self._landed:
+        if not self._life.begin_landing():
             return
-        self._landed = True
-        self._flying = False
         streamer = self._streamer
         if streamer is None or streamer.motors_stopped:
             return
@@ -362,7 +355,7 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
         """The ending's last resort, called only after ``land()`` failed or did not return: end
         the setpoint stream and send cflib's stop setpoint (motors off at once; the Crazyflie falls
         from where it is). Once sent, nothing more is streamed."""
-        self._landed, self._flying = True, False
+        self._life.motors_cut()
         with self._lock:
             self._manual = None
             self._base = lambda now: None
@@ -370,10 +363,9 @@ class CrazyflieVehicle(MountedCamera, Vehicle[CrazyflieParams]):
             self._streamer.stop_motors()
 
     def close(self) -> None:
-        if self._closed:
+        if not self._life.begin_close():
             return
-        self._closed = True
-        problems = land_then_close(self.land if self._started and not self._landed else None, self._streamer,
+        problems = land_then_close(self.land if self._life.may_fly else None, self._streamer,
                                    (("keyboard", self._keys), ("camera", self._frames), ("radio link", self._link)))
         if problems:  # reached only when landing did not raise (its error goes first)
             raise CrazyflieError("closing the Crazyflie failed: " + "; ".join(problems))

@@ -11,7 +11,8 @@
   ground truth (the pose each frame was rendered at, exact depth of any view), so the weight-free
   oracle depth of the default config can run over MAVLink too.
 
-Both deliver :class:`~mononav_vehicles.crazyflie.camera_source.CapturedFrame`.
+Both are :class:`~mononav_vehicles.crazyflie.camera_source.CameraThread` readers delivering
+:class:`~mononav_vehicles.crazyflie.camera_source.CapturedFrame`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 
 from mononav_core.geometry import pose_2d
 
-from ..crazyflie.camera_source import CapturedFrame, FrameSource, first_frame
+from ..crazyflie.camera_source import CameraThread, CapturedFrame, FrameSource
 from ..crazyflie.errors import CrazyflieError
 from .errors import MavlinkError
 from .params import SimCameraParams
@@ -52,7 +53,7 @@ class CaptureSource(FrameSource):
                                "(is the camera streaming? try the URL in ffplay or the device in cheese)") from None
 
 
-class SimRenderSource:
+class SimRenderSource(CameraThread):
     """Renders ``params.world`` at ``pose_at(t)`` (T_world_body, our world) every frame period.
 
     ``T_simworld_world``: where our world (origin at takeoff, x along the takeoff heading) lies
@@ -65,6 +66,7 @@ class SimRenderSource:
         from ..sim.scene import WorldScene
         from ..sim.worlds import build_world
 
+        super().__init__()
         self.params = params
         seed = int(params.world.seed if params.world.seed is not None else seed)
         try:
@@ -84,15 +86,9 @@ class SimRenderSource:
         self._T_body_camera = np.asarray(T_body_camera, dtype=np.float64)
         self._period_s = 1.0 / params.camera.frame_rate_hz
         self._latency_s = params.camera.latency_s
-        self._latest: Optional[CapturedFrame] = None
-        self._latest_T_world_body: Optional[np.ndarray] = None
-        self._lock = threading.Lock()
+        self._latest_T_world_body: Optional[np.ndarray] = None  # with _latest, under _lock
         self._render_lock = threading.Lock()  # the camera thread and render_depth share one renderer
-        self._stop = threading.Event()
-        self._thread: Optional[threading.Thread] = None
         self.source = f"sim:{self.world.name}"
-        self.ended = False
-        self.error: Optional[str] = None
 
     def default_goal_world_m(self, height_m: float) -> Optional[np.ndarray]:
         """The sim world's goal in our world (None when the world has none)."""
@@ -105,8 +101,7 @@ class SimRenderSource:
         return (np.linalg.inv(self.T_simworld_world) @ np.append(goal_sim, 1.0))[:3]
 
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="MavlinkSimCamera", daemon=True)
-        self._thread.start()
+        self._start_thread(self._run, "MavlinkSimCamera")
 
     def _run(self) -> None:
         index = 0
@@ -134,10 +129,6 @@ class SimRenderSource:
             self.error = f"{type(exc).__name__}: {exc}"
             self.ended = True
 
-    def latest(self) -> Optional[CapturedFrame]:
-        with self._lock:
-            return self._latest
-
     def latest_with_pose(self) -> tuple[Optional[CapturedFrame], Optional[np.ndarray]]:
         """The newest frame and the body pose (our world) it was rendered at: its ground truth."""
         with self._lock:
@@ -149,15 +140,9 @@ class SimRenderSource:
             return self._renderer.depth(camera, self.T_simworld_world @ np.asarray(T_world_camera, dtype=np.float64))
 
     def wait_first(self, timeout_s: float) -> CapturedFrame:
-        frame = first_frame(self, timeout_s)
+        frame = self._first_frame(timeout_s)
         if frame is None:
             raise MavlinkError(f"vehicle.sim_camera rendered no frame within {timeout_s:g} s"
                                + (f": {self.error}" if self.error else ""))
         return frame
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
 

@@ -17,6 +17,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..crazyflie.state_history import StateHistory
+from ..live_vehicle import poll
 from .command import VelocityCommand
 from .errors import MavlinkError
 from .frames import T_FRD_FLU, T_ned_frd_from_euler, T_ned_frd_from_quaternion
@@ -247,12 +248,7 @@ class MavlinkLink:
         self.require(CMD_DO_SET_MODE, (r.param1, r.param2, r.param3), f"mode {name}", timeout_s, retries)
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(0.005)
-        return predicate()
+        return poll(predicate, timeout_s)
 
     def send_setpoint(self, command: VelocityCommand, frame: int, time_boot_ms: int) -> None:
         fields = command.fields(time_boot_ms, self.target_system, self.target_component, frame)

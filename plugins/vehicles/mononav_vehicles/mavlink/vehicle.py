@@ -36,7 +36,7 @@ from mononav_core.types import GroundTruth, Observation, Setpoint, StepEvents, V
 from ..camera_config import camera_from_params
 from ..crazyflie.camera_source import refuse_missing_video_device  # no OpenCV import: that waits for start()
 from ..crazyflie.safety import BatteryMonitor, Geofence, camera_timeout, staleness
-from ..live_vehicle import NewFrames, frame_size_problem, land_then_close, start_or_close, wait_until
+from ..live_vehicle import Lifecycle, NewFrames, frame_size_problem, land_then_close, sleep_until, start_or_close
 from ..mounted_camera import MountedCamera
 from . import health
 from .command import HOLD, VelocityCommand, VelocityLimits, setpoint_frame, velocity_command
@@ -103,10 +103,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
         self._override: Optional[str] = None
         self._must_land: Optional[str] = None
         self._link_lost: Optional[str] = None
-        self._flying = False
-        self._started = False
-        self._landed = False
-        self._closed = False
+        self._life = Lifecycle("MavlinkVehicle")
         self._flight_start_s = 0.0
         self._new_frames = NewFrames()
         self._battery = BatteryMonitor(p.battery_min_v, p.battery_low_duration_s)
@@ -215,9 +212,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
 
     # -- lifecycle ------------------------------------------------------------------------------------------
     def start(self) -> VehicleState:
-        if self._started:
-            raise RuntimeError("MavlinkVehicle.start() called twice")
-        self._started = True
+        self._life.begin_start()
         return start_or_close(self._start, self.close)
 
     def _start(self) -> VehicleState:
@@ -271,7 +266,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
 
         if p.fly:
             self._take_off()
-        self._flying = True
+        self._life.flying = True
         self._flight_start_s = self.clock_s()
         return self._state()
 
@@ -353,7 +348,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
 
     def _wait(self, duration_s: float) -> None:
         """Sleep on the wall clock, returning early on a manual override or a lost link."""
-        wait_until(self.clock_s, self.clock_s() + duration_s, lambda now: self._override or self._link_problem())
+        sleep_until(self.clock_s, self.clock_s() + duration_s, lambda now: self._override or self._link_problem())
 
     # -- state and frames -------------------------------------------------------------------------------
     def _pose_for_camera(self, time_s: float) -> Optional[np.ndarray]:
@@ -457,7 +452,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
 
     # -- flying -----------------------------------------------------------------------------------------------
     def apply(self, setpoint: Setpoint) -> StepEvents:
-        if not self._flying:
+        if not self._life.flying:
             raise RuntimeError("MavlinkVehicle.apply() before start()")
         reason = self._check(self.clock_s())
         if reason is not None:
@@ -466,23 +461,21 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
             self._set_setpoint(setpoint)
         else:
             velocity_command(setpoint.vx_m_s, setpoint.vy_m_s, setpoint.yaw_rate_rad_s, setpoint.height_m, 0.0)
-        reason = wait_until(self.clock_s, self.clock_s() + setpoint.duration_s, self._check)
+        reason = sleep_until(self.clock_s, self.clock_s() + setpoint.duration_s, self._check)
         if reason is not None:
             return StepEvents(must_land=True, message=reason)
         return StepEvents()
 
     def hover(self, duration_s: float = 0.5) -> None:
-        if not self._flying or self._landed or self._override is not None:
+        if not self._life.flying or self._life.landed or self._override is not None:
             return
         if self._stream is not None and self._link_problem() is None:
             self._set_hover()
         self._wait(duration_s)
 
     def land(self) -> None:
-        if not self._started or self._landed:
+        if not self._life.begin_landing():
             return
-        self._landed = True
-        self._flying = False
         link, p = self._link, self.params
         if self._override is not None:
             self._event("land", "not commanded: manual override, the pilot has the aircraft")
@@ -524,7 +517,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
         disarm (the motors stop at once and the aircraft falls from where it is). Not under a
         manual override: the pilot has the aircraft. Raises when the autopilot does not confirm."""
         link, p = self._link, self.params
-        self._landed, self._flying = True, False
+        self._life.motors_cut()
         if self._override is not None:
             self._event("motors_off", "not commanded: manual override, the pilot has the aircraft")
             return
@@ -540,11 +533,10 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
         self._event("motors_off", "force disarm acknowledged: motors stopped")
 
     def close(self) -> None:
-        if self._closed:
+        if not self._life.begin_close():
             return
-        self._closed = True
         try:
-            problems = land_then_close(self.land if self._started and not self._landed else None, self._stream,
+            problems = land_then_close(self.land if self._life.may_fly else None, self._stream,
                                        (("camera", self._frames), ("link", self._link), ("stand-in", self._standin)))
         finally:
             self._write_events()  # also when landing raised: the events say what happened
@@ -553,7 +545,7 @@ class MavlinkVehicle(MountedCamera, Vehicle[MavlinkParams]):
 
     def _write_events(self) -> None:
         out = self.context.output_dir
-        if out is None or not self._started:
+        if out is None or not self._life.started:
             return
         record = {"autopilot": self.autopilot, "events": self.events,
                   "status_texts": [] if self._link is None else [{"time_s": round(t, 3), "text": s}
