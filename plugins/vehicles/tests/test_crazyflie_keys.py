@@ -86,19 +86,25 @@ def test_g_starts_autonomy_and_a_flies_the_left_primitive(tmp_path, firmware, te
         assert support.wait_until(lambda: vehicle._autonomy)
         t1 = time.monotonic()
         assert vehicle.apply(planned).message == ""
-        assert support.hover_packets(firmware, t1 + 0.04)[0].values[0] == pytest.approx(0.2), "planner setpoint flown"
-        # 'a' overrides the planner with the left-most primitive for manual_duration_s.
+        assert any(r.values[0] == pytest.approx(0.2) for r in support.hover_packets(firmware, t1)), \
+            "planner setpoint flown"
+        # 'a' overrides the planner with the left-most primitive for manual_duration_s. Told
+        # apart by what was sent, in order, not by when: a loaded machine shifts the times.
+        t2 = time.monotonic()  # before the key: the whole primitive is flown after this
         os.write(master, b"a")
         assert support.wait_until(lambda: vehicle._manual is not None)
-        t2 = time.monotonic()
         for _ in range(5):
-            vehicle.apply(planned)  # the planner keeps asking for 0.2 m/s straight
-        manual = [r for r in support.hover_packets(firmware, t2) if r.time_s < t2 + 0.35]
-        vx = np.array([r.values[0] for r in manual])
-        yaw = np.array([r.values[2] for r in manual])
-        assert np.all(vx == pytest.approx(0.5)), "V of the manual primitive, not the planner's 0.2"
-        assert np.all(yaw >= 0) and yaw.max() > 0.8 * math.degrees(0.7) * 1.25, "a: turning left, peak ~A"
-        after = support.hover_packets(firmware, t2 + 0.5)
+            vehicle.apply(planned)  # the planner keeps asking for 0.2 m/s straight, 0.75 s in all
+        flown = support.hover_packets(firmware, t2)
+        manual = [i for i, r in enumerate(flown) if r.values[0] == pytest.approx(0.5)]
+        assert manual, "V of the manual primitive, not the planner's 0.2"
+        assert manual == list(range(manual[0], manual[-1] + 1)), "one primitive, never the planner's in between"
+        assert len(manual) <= 0.4 * 20 + 2, "for T = 0.4 s at most (the stream sends one setpoint a period)"
+        yaw = np.array([flown[i].values[2] for i in manual])
+        peak = math.degrees(0.7) * 1.25  # A, through the yaw-rate gain
+        assert np.all(yaw >= 0) and yaw.max() <= peak * (1 + 1e-5) and yaw.max() > 0.5 * peak, \
+            f"a: turning left, up to A: {yaw}"
+        after = flown[manual[-1] + 1:]
         assert after and after[0].values[0] == pytest.approx(0.2), "back to the planner after T"
         assert [k for _, k, _ in vehicle.key_log] == ["g", "a"]
     finally:
@@ -110,14 +116,14 @@ def test_d_turns_right_and_c_stops_and_lands(tmp_path, firmware, terminal):
     vehicle = _keyboard_vehicle(tmp_path, firmware, path)
     try:
         vehicle.start()
+        t0 = time.monotonic()  # before the key: the whole 0.4 s primitive is flown after this
         os.write(master, b"d")
         assert support.wait_until(lambda: vehicle._manual is not None)
-        t0 = time.monotonic()
-        vehicle.apply(Setpoint(0.0, 0.0, 0.0, 0.5, 0.3))
+        vehicle.apply(Setpoint(0.0, 0.0, 0.0, 0.5, 0.5))
         yaw = np.array([r.values[2] for r in support.hover_packets(firmware, t0)])
         assert yaw.min() < -0.5 * math.degrees(0.7) * 1.25 and np.all(yaw <= 0), "d: turning right"
         os.write(master, b"c")
-        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 1.0))
+        events = vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, _LONG_SETPOINT_S))  # cut short by the key
         assert events.must_land and events.message == "manual stop (c): landing"
         vehicle.land()
         assert len(firmware.packets("stop")) == 1

@@ -33,15 +33,18 @@ def _fly_until_must_land(vehicle, setpoint, limit_s=30.0):
     raise AssertionError(f"no forced landing within {limit_s} s")
 
 
-def _assert_hovered_then_landed(firmware, vehicle, since_s):
-    """After the event: zero-velocity setpoints, then a descending ramp and the stop setpoint."""
-    t_land = time.monotonic()
+def _assert_hovered_then_landed(firmware, vehicle):
+    """After the event (the caller has seen must_land): zero-velocity setpoints, then a
+    descending ramp and the stop setpoint. Told by the order of the setpoints, not their times:
+    the fake records every one the stream sends, in order, so those after the stream's count
+    now were computed after the event (but one, computed before and still on its way)."""
+    since = vehicle.streamer.sent + 1
     vehicle.hover(0.1)
     vehicle.land()
-    after = support.hover_packets(firmware, since_s)
-    assert after and all(r.values[0] == 0.0 and r.values[2] == 0.0 for r in after if r.time_s > since_s + 0.06)
-    landing = support.hover_packets(firmware, t_land + 0.1)
-    assert landing[-1].values[3] < 0.2
+    assert len(firmware.packets("hover")) == vehicle.streamer.sent, "the fake saw every setpoint sent, in order"
+    after = firmware.packets("hover")[since:]
+    assert after and all(r.values[0] == 0.0 and r.values[2] == 0.0 for r in after)
+    assert after[-1].values[3] < 0.2, "the landing ramp reached the floor"
     assert len(firmware.packets("stop")) == 1
 
 
@@ -58,7 +61,7 @@ def test_low_battery_lands(tmp_path, firmware):
         assert time.monotonic() - t_low >= 0.2, "the low voltage has to last battery_low_duration_s"
         # Latched: every later step says the same.
         assert vehicle.apply(Setpoint(0.3, 0.0, 0.0, 0.5, 0.05)).message == events.message
-        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+        _assert_hovered_then_landed(firmware, vehicle)
     finally:
         vehicle.close()
 
@@ -82,7 +85,7 @@ def test_geofence_exit_lands(tmp_path, firmware):
         assert events.message.startswith("geofence exit: estimate (")
         x = vehicle.observe().state.position_m[0]
         assert 0.3 < x < 0.5, "caught right after crossing x = 0.3 m"
-        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+        _assert_hovered_then_landed(firmware, vehicle)
     finally:
         vehicle.close()
 
@@ -103,7 +106,7 @@ def test_camera_timeout_hovers_and_lands(tmp_path, firmware):
         vehicle.start()
         events = _fly_until_must_land(vehicle, Setpoint(0.3, 0.0, 0.0, 0.5, 0.05))
         assert events.message.startswith("camera timeout: nothing new for")
-        _assert_hovered_then_landed(firmware, vehicle, time.monotonic())
+        _assert_hovered_then_landed(firmware, vehicle)
     finally:
         vehicle.close()
 
