@@ -13,8 +13,35 @@ from .errors import ConfigError
 __all__ = ["parse_yaml", "load_yaml", "apply_overrides"]
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a key given twice in one mapping (YAML says keys are unique;
+# libyaml's parser when PyYAML was built with it (the wheels are): the same safe types, ~10x
+# faster on a large file (a suite listing a million seeds took 92 s in the pure-Python parser).
+_SAFE_LOADER: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+# A config, suite or run file is a few KiB; the largest legitimate one (a suite listing 100 000
+# seeds a case, the bound suite.py enforces) is under 1 MiB. Over 4 MiB is a mistake, refused unread.
+MAX_YAML_BYTES = 4 * 1024 * 1024
+
+
+# No config nests past a dozen levels; deeper data would only meet recursion limits later.
+MAX_YAML_DEPTH = 100
+
+
+def _nested_deeper_than(data: Any, limit: int) -> bool:
+    """Whether lists / mappings nest more than ``limit`` levels (walked without recursion)."""
+    stack: list[tuple[Any, int]] = [(data, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return True
+        if isinstance(item, dict):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            stack.extend((v, depth + 1) for v in item)
+    return False
+
+
+class _UniqueKeyLoader(_SAFE_LOADER):  # type: ignore[valid-type,misc]  # a class chosen at import
+    """A safe loader that refuses a key given twice in one mapping (YAML says keys are unique;
     PyYAML would silently keep the last one)."""
 
 
@@ -45,6 +72,10 @@ def parse_yaml(text: str) -> Any:
 def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise ConfigError(f"{path}: {size / 2**20:.1f} MiB, larger than any config or suite file "
+                              f"(at most {MAX_YAML_BYTES // 2**20} MiB); give seeds as a count (seeds: 10) or {{start: 100, count: 10}}")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
@@ -59,6 +90,8 @@ def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
         where = f":{mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ConfigError(f"{path}{where}: invalid YAML ({problem})") from None
+    if _nested_deeper_than(data, MAX_YAML_DEPTH):  # libyaml parses any depth; our readers recurse
+        raise ConfigError(f"{path}: invalid YAML (nested too deeply), over {MAX_YAML_DEPTH} levels")
     if data is None:
         data = {}
     if not isinstance(data, dict):

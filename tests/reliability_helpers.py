@@ -110,10 +110,15 @@ def fly_oracle_run(out: Path, **output) -> dict:
     return summary
 
 
-def cli_env() -> dict:
+def cli_env(viewer: bool = False) -> dict:
+    """The environment of a ``mononav`` subprocess: the toy plugins on the path and, unless
+    ``viewer``, the Rerun viewer plugin disabled (it would only slow the runs that do not use it)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TOY_SITE), env.get("PYTHONPATH")]))
-    env["MONONAV_DISABLE_PLUGINS"] = "rerun"  # a viewer would only slow the subprocess runs
+    if viewer:
+        env.pop("MONONAV_DISABLE_PLUGINS", None)
+    else:
+        env["MONONAV_DISABLE_PLUGINS"] = "rerun"
     return env
 
 

@@ -124,6 +124,19 @@ def test_a_huge_suite_is_one_line_from_the_cli(tmp_path, capsys, no_flight):
     assert not no_flight and not (tmp_path / "out").exists()
 
 
+def test_a_suite_file_listing_a_million_seeds_is_refused_unread(tmp_path, capsys, no_flight):
+    # 24 N33 as a hostile user writes it: the seeds spelt out, 8-9 MB of YAML that took 92 s to parse
+    # before its size was bounded. The limit is on the file, so it holds for every config file.
+    path = suite_file(tmp_path)
+    body = yaml.safe_load(path.read_text())
+    path.write_text(yaml.safe_dump(body) + "seeds: [" + ", ".join(map(str, range(1_000_000))) + "]\n")
+    assert path.stat().st_size > 4 * 2**20
+    assert main(bench(path, "--out", tmp_path / "out")) == 2
+    line = one_line_error(capsys)
+    assert str(path) in line and "MiB, larger than any config or suite file" in line
+    assert not no_flight and not (tmp_path / "out").exists()
+
+
 # ---------- N8: names are one path component ----------
 
 @pytest.mark.parametrize("change, key", [

@@ -20,21 +20,13 @@ import pytest
 import yaml
 
 from core_helpers import write_toy_config
-from reliability_helpers import cli_env, fill_leaving, small_tmpfs
+from reliability_helpers import ORACLE_RUN, cli_env, fill_leaving, small_tmpfs
 
 ENOSPC = "No space left on device"
 
-# A small simulated flight with a recording (replay / view / export read it); oracle depth.
-SIM_RUN = {
-    "seed": 3,
-    "vehicle": {"type": "sim", "world": {"family": "left-turn"},
-                "camera": {"frame_rate_hz": 10.0, "latency_s": 0.0, "render_scale": 0.25}},
-    "depth": {"type": "oracle", "noise": "none"},
-    "map": {"type": "occupancy"},
-    "planner": {"type": "primitives", "min_clearance_m": 0.3, "duration_s": 0.5},
-    "run": {"warm_start_plans": 0, "max_time_s": 1.5},
-    "output": {"plot": False},
-}
+# A small simulated flight with a recording (replay / view / export read it); oracle depth: the
+# helpers' short flight, 1.5 simulated s.
+SIM_RUN = {**ORACLE_RUN, "run": {**ORACLE_RUN["run"], "max_time_s": 1.5}}
 
 
 @contextlib.contextmanager
@@ -45,9 +37,9 @@ def full_disk(folder: Path, size: str, leave_bytes: int):
         yield disk
 
 
-def cli(*args, cwd=None, timeout=600) -> subprocess.CompletedProcess:
+def cli(*args, cwd=None, timeout=600, viewer=False) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "mononav_core.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, env=cli_env(), timeout=timeout)
+                          cwd=cwd, env=cli_env(viewer=viewer), timeout=timeout)
 
 
 def check_full_disk_error(res: subprocess.CompletedProcess, names: str = "") -> str:
@@ -161,7 +153,7 @@ def test_run_with_the_viewer_on_a_full_disk_keeps_no_torn_flight_rrd(tmp_path):
     config = tmp_path / "sim.yaml"
     config.write_text(yaml.safe_dump({**SIM_RUN, "run": {**SIM_RUN["run"], "max_time_s": 2.0}}))
     with full_disk(tmp_path / "disk", "3m", 600 * 1024) as disk:
-        res = cli("run", config, "--viewer", "rerun:save", "--output", disk / "run", timeout=400)
+        res = cli("run", config, "--viewer", "rerun:save", "--output", disk / "run", timeout=400, viewer=True)
         line = check_full_disk_error(res)
         assert "flight.rrd" in line or "not every output was written" in line, line
         assert not (disk / "run" / "flight.rrd").exists() or b"RRF2FOOT" in (disk / "run" / "flight.rrd").read_bytes()[-12:]
