@@ -13,6 +13,7 @@ import threading
 import time
 from typing import Callable, Optional
 
+from ..ticker import Ticker
 from .hover_command import HoverCommand
 
 
@@ -61,7 +62,7 @@ class SetpointStreamer:
         return self._motors_stopped
 
     def _run(self) -> None:
-        next_tick = time.monotonic()
+        ticker = Ticker(self._period_s)
         while not self._stopped.is_set():
             try:
                 command = self._provider(self._clock())
@@ -74,11 +75,7 @@ class SetpointStreamer:
                         self.last_sent = command
             except Exception as exc:  # keep the reason; the vehicle reports it and lands
                 self.error = exc
-            next_tick += self._period_s
-            delay = next_tick - time.monotonic()
-            if delay < 0:  # fell behind (e.g. a stalled link): do not burst to catch up
-                next_tick, delay = time.monotonic(), 0.0
-            self._stopped.wait(delay)
+            ticker.wait(self._stopped)  # after a stall (e.g. a stalled link): no burst to catch up
 
     def stop(self) -> None:
         """End the stream (no stop setpoint)."""

@@ -18,7 +18,6 @@ Both are :class:`~mononav_vehicles.crazyflie.camera_source.CameraThread` readers
 from __future__ import annotations
 
 import threading
-import time
 from typing import Callable, Optional
 
 import numpy as np
@@ -27,6 +26,7 @@ from mononav_core.geometry import pose_2d
 
 from ..crazyflie.camera_source import CameraThread, CapturedFrame, FrameSource
 from ..crazyflie.errors import CrazyflieError
+from ..ticker import Ticker
 from .errors import MavlinkError
 from .params import SimCameraParams
 
@@ -105,7 +105,7 @@ class SimRenderSource(CameraThread):
 
     def _run(self) -> None:
         index = 0
-        next_capture = time.monotonic()
+        ticker = Ticker(self._period_s)
         try:
             while not self._stop.is_set():
                 captured_s = self._clock()
@@ -120,11 +120,7 @@ class SimRenderSource(CameraThread):
                         self._latest = CapturedFrame(image, captured_s, index)
                         self._latest_T_world_body = T_world_body
                     index += 1
-                next_capture += self._period_s
-                delay = next_capture - time.monotonic()
-                if delay < 0:
-                    next_capture, delay = time.monotonic(), 0.0
-                self._stop.wait(delay)
+                ticker.wait(self._stop)
         except Exception as exc:  # reported through the camera timeout with this reason
             self.error = f"{type(exc).__name__}: {exc}"
             self.ended = True

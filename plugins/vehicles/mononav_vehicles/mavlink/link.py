@@ -18,6 +18,7 @@ import numpy as np
 
 from ..crazyflie.state_history import StateHistory
 from ..live_vehicle import poll
+from ..ticker import Ticker
 from .command import VelocityCommand
 from .errors import MavlinkError
 from .frames import T_FRD_FLU, T_ned_frd_from_euler, T_ned_frd_from_quaternion
@@ -297,7 +298,7 @@ class SetpointStream:
         return self._thread is not None and self._thread.is_alive() and not self._stopped.is_set()
 
     def _run(self) -> None:
-        next_tick = time.monotonic()
+        ticker = Ticker(self._period_s)
         while not self._stopped.is_set():
             try:
                 with self._gate:
@@ -311,11 +312,7 @@ class SetpointStream:
                         self.last_sent, self.last_sent_s = command, now
             except Exception as exc:  # kept; the vehicle reports it and lands
                 self.error = exc
-            next_tick += self._period_s
-            delay = next_tick - time.monotonic()
-            if delay < 0:  # fell behind: never burst to catch up
-                next_tick, delay = time.monotonic(), 0.0
-            self._stopped.wait(delay)
+            ticker.wait(self._stopped)  # fell behind: never bursts to catch up
 
     def stop(self) -> None:
         with self._gate:

@@ -41,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..ticker import Ticker
 from . import health
 from .command import (AX_IGNORE, AY_IGNORE, AZ_IGNORE, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED,
                       MAV_FRAME_LOCAL_NED, VX_IGNORE, VY_IGNORE, VZ_IGNORE, YAW_RATE_IGNORE)
@@ -239,8 +240,8 @@ class AutopilotStandin:
 
     # -- the loop ----------------------------------------------------------------------------------
     def _run(self) -> None:
-        next_tick = time.monotonic()
-        last = next_tick
+        ticker = Ticker(self._period_s)
+        last = time.monotonic()
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
@@ -249,11 +250,7 @@ class AutopilotStandin:
                     self._step(now - last)
                     self._transmit(now)
                 last = now
-                next_tick += self._period_s
-                delay = next_tick - time.monotonic()
-                if delay < 0:
-                    next_tick, delay = time.monotonic(), 0.0
-                self._stop.wait(delay)
+                ticker.wait(self._stop)
         except Exception as exc:  # kept for the test that drives it; the vehicle sees silence
             self.error = exc
 
