@@ -11,7 +11,7 @@ covered by the frames before it.
 Flies a config (collision monitor off) on world seeds from 1000 up; for every fused view, every
 ``--stride``-th pixel whose true surface is in the body's height band and nearer than
 ``--near-m`` is a point P (true depth, the view's pose); P is projected into each of the last
-``--frames`` views (their poses: the relative motion over at most 1.5 s), and frame j covers P at
+views of each union in ``--windows`` (their poses: the relative motion over at most 1.5 s), and frame j covers P at
 factor k when its reading at P's pixel (or, with ``--window`` 1, the smallest reading of the 3 x 3
 pixels around it: P within one pixel's angle of a covered ray) satisfies d_j / k <= z_j, P's depth
 in frame j. Prints, per k and band of true depth, the share of points that no frame covers, the
@@ -52,12 +52,13 @@ class Coverage:
     """Hook plugin: per near in-band point, its true depth and, per recent frame that sees it, the
     ratio d_j / z_j (the factor k at which frame j would just cover it)."""
 
-    def __init__(self, frames: int, max_age_s: float, near_m: float, band_m: float, stride: int, window: int):
-        self.frames, self.max_age_s, self.near_m, self.band_m = frames, max_age_s, near_m, band_m
+    def __init__(self, windows: list[tuple[int, float]], near_m: float, band_m: float, stride: int, window: int):
+        self.windows, self.near_m, self.band_m = windows, near_m, band_m
         self.stride, self.window = stride, window
-        self.recent: deque = deque(maxlen=frames)
+        self.recent: deque = deque(maxlen=max(n for n, _ in windows))
         self.g: list[np.ndarray] = []
-        self.best: list[np.ndarray] = []  # the smallest d_j / z_j over the recent frames (inf: none sees P)
+        # Per window (frames, age): the smallest d_j / z_j over its recent frames (inf: none sees P).
+        self.best: dict[tuple[int, float], list[np.ndarray]] = {w: [] for w in windows}
         self.newest: list[np.ndarray] = []  # the same for the newest frame alone (P's own pixel)
         self.seen_by: list[np.ndarray] = []
 
@@ -84,12 +85,12 @@ class Coverage:
                 continue
             P_cam = np.stack([x_n[m] * g[m], y_n[m] * g[m], g[m], np.ones(int(m.sum()))], 1)
             P_world = P_cam @ view.T_world_camera.T
-            best = np.full(len(P_cam), np.inf)
+            best = {w: np.full(len(P_cam), np.inf) for w in self.windows}
             seen = np.zeros(len(P_cam), dtype=np.int64)
             newest = np.full(len(P_cam), np.inf)
-            for t_s, T_wc, d_j, dmin_j, cam_j in self.recent:
-                if view.timestamp_s - t_s > self.max_age_s:
-                    continue
+            first = self.windows[0]
+            for back, (t_s, T_wc, d_j, dmin_j, cam_j) in enumerate(reversed(self.recent)):
+                age_s = view.timestamp_s - t_s
                 p = P_world @ np.linalg.inv(T_wc).T
                 z = p[:, 2]
                 front = z > 0.05
@@ -101,12 +102,16 @@ class Coverage:
                 inside = front & (ui >= 0) & (ui < cam_j.width) & (vi >= 0) & (vi < cam_j.height)
                 ratio = np.full(len(z), np.inf)
                 ratio[inside] = dmin_j[vi[inside], ui[inside]] / z[inside]
-                seen += inside
-                best = np.minimum(best, ratio)
+                for w in self.windows:
+                    if back < w[0] and age_s <= w[1]:
+                        best[w] = np.minimum(best[w], ratio)
+                if back < first[0] and age_s <= first[1]:
+                    seen += inside
                 if t_s == view.timestamp_s:
                     newest = np.where(inside, d_j[np.clip(vi, 0, cam_j.height - 1), np.clip(ui, 0, cam_j.width - 1)] / np.where(inside, z, 1.0), np.inf)
             self.g.append(g[m].astype(np.float32))
-            self.best.append(best.astype(np.float32))
+            for w in self.windows:
+                self.best[w].append(best[w].astype(np.float32))
             self.newest.append(newest.astype(np.float32))
             self.seen_by.append(seen.astype(np.int8))
 
@@ -118,8 +123,8 @@ def main() -> None:
     ap.add_argument("--families", nargs="+", default=FAMILIES)
     ap.add_argument("--seeds", nargs="+", type=int, default=[1000, 1001])
     ap.add_argument("--max-time-s", type=float, default=30.0)
-    ap.add_argument("--frames", type=int, default=6, help="the monitor's frames")
-    ap.add_argument("--max-age-s", type=float, default=1.5, help="the monitor's max_frame_age_s")
+    ap.add_argument("--windows", nargs="+", default=["6:1.5"],
+                    help="FRAMES:MAX_AGE_S of the union, the first as the monitor's (frames 6, max_frame_age_s 1.5)")
     ap.add_argument("--near-m", type=float, default=3.0)
     ap.add_argument("--band-m", type=float, default=0.25)
     ap.add_argument("--stride", type=int, default=3)
@@ -129,7 +134,8 @@ def main() -> None:
     if min(args.seeds) < 1000:
         ap.error("seeds from 1000 up only (0-999 may have been trained on)")
     registry = PluginRegistry()
-    cov = Coverage(args.frames, args.max_age_s, args.near_m, args.band_m, args.stride, args.window)
+    windows = [(int(w.split(":")[0]), float(w.split(":")[1])) for w in args.windows]
+    cov = Coverage(windows, args.near_m, args.band_m, args.stride, args.window)
     for family in args.families:
         for seed in args.seeds:
             config = load_config(args.config, registry, overrides=[
@@ -138,21 +144,25 @@ def main() -> None:
             summary, _ = execute_run(config, registry, None, extra_plugins=[cov], load_installed_hooks=False,
                                      ground_truth_views=True)
             print(f"flew {family} seed {seed}: {summary['outcome']}", flush=True)
-    g, best, newest = (np.concatenate(x).astype(np.float64) for x in (cov.g, cov.best, cov.newest))
+    g, newest = (np.concatenate(x).astype(np.float64) for x in (cov.g, cov.newest))
     seen = np.concatenate(cov.seen_by)
+    bests = {w: np.concatenate(cov.best[w]).astype(np.float64) for w in windows}
     if args.save is not None:
-        np.savez_compressed(args.save, g=g, best=best, newest=newest, seen=seen)
+        np.savez_compressed(args.save, g=g, newest=newest, seen=seen,
+                            **{f"best_{n}_{a:g}": b for (n, a), b in bests.items()})
     print(f"\n{len(g)} near in-band points (true depth < {args.near_m} m, within {args.band_m} m of the camera's "
           f"height); frames seeing each: median {np.median(seen):.0f}, share seen by 1 only {np.mean(seen == 1):.3f}")
-    print("\nshare of points no recent frame covers (union, as the monitor) / the newest frame alone misses:\n")
-    print("| true depth m | points | " + " | ".join(f"k {k:g}" for k in KS) + " |")
-    print("|---|---|" + "---|" * len(KS))
-    for lo, hi in [(0.0, args.near_m), *BANDS_M]:
-        s = (g >= lo) & (g < hi)
-        if s.sum() < 100:
-            continue
-        cells = " | ".join(f"{np.mean(best[s] > k):.1e} / {np.mean(newest[s] > k):.1e}" for k in KS)
-        print(f"| {lo:g}-{hi:g} | {s.sum()} | {cells} |")
+    for (n, age), best in bests.items():
+        print(f"\nshare of points no frame of the union ({n} frames, at most {age:g} s old) covers / the newest "
+              "frame alone misses:\n")
+        print("| true depth m | points | " + " | ".join(f"k {k:g}" for k in KS) + " |")
+        print("|---|---|" + "---|" * len(KS))
+        for lo, hi in [(0.0, args.near_m), *BANDS_M]:
+            s = (g >= lo) & (g < hi)
+            if s.sum() < 100:
+                continue
+            cells = " | ".join(f"{np.mean(best[s] > k):.1e} / {np.mean(newest[s] > k):.1e}" for k in KS)
+            print(f"| {lo:g}-{hi:g} | {s.sum()} | {cells} |")
 
 
 if __name__ == "__main__":
