@@ -26,7 +26,8 @@ from mononav_core.bench.execute import LOCK_FILE, OutLock, episode_run_dir, read
 from mononav_core.bench.suite import MAX_EPISODES, MAX_SEEDS, Episode, load_suite
 from mononav_core.cli import main
 from mononav_core.errors import ConfigError
-from reliability_helpers import check_safe_ending, cli_env, csv_rows, sim_config, start_cli, wait_for, write_config
+from reliability_helpers import (check_safe_ending, cli_env, csv_rows, fill_up, sim_config, small_tmpfs, start_cli, wait_for,
+                                 write_config)
 
 REPO = Path(__file__).resolve().parents[1]
 ENOSPC = "No space left on device"
@@ -268,43 +269,21 @@ def test_a_torn_last_row_is_cut_before_the_next_is_appended(tmp_path, no_flight)
 @pytest.fixture
 def small_disk(tmp_path):
     """A 1 MB tmpfs; ``fill()`` fills it to the last byte, ``free()`` empties the filler again."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({res.stderr.strip() or res.returncode}): disk-full test needs it")
+    with small_tmpfs(tmp_path / "disk", "1m") as disk:
 
-    class Disk:
-        path = disk
+        class Disk:
+            path = disk
 
-        @staticmethod
-        def fill():
-            n = 0
-            while True:  # whole pages first, then the last bytes
-                try:
-                    with open(disk / f"filler-{n}", "wb") as f:
-                        f.write(b"\0" * 65536)
-                    n += 1
-                except OSError:
-                    break
-            for size in (4096, 512, 64, 1):
-                while True:
-                    try:
-                        with open(disk / f"filler-{n}", "wb") as f:
-                            f.write(b"\0" * size)
-                        n += 1
-                    except OSError:
-                        break
+            @staticmethod
+            def fill():
+                fill_up(disk)
 
-        @staticmethod
-        def free():
-            for p in disk.glob("filler-*"):
-                p.unlink()
+            @staticmethod
+            def free():
+                for p in disk.glob("filler-*"):
+                    p.unlink()
 
-    try:
         yield Disk
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
 def test_disk_full_mid_bench_keeps_every_finished_row(tmp_path, small_disk, monkeypatch, capsys):

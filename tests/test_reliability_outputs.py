@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from core_helpers import run_cli, write_toy_config
+from reliability_helpers import fill_leaving, small_tmpfs
 from mononav_core.config import load_config
 from mononav_core.errors import InputError
 from mononav_core.hooks import hookimpl
@@ -125,26 +126,12 @@ def test_csv_write_failure_keeps_whole_rows(tmp_path):
 @pytest.fixture
 def small_disk(tmp_path):
     """A 2 MiB tmpfs (needs mount rights: root in a container that allows it)."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({res.stderr.strip() or res.returncode}): disk-full test needs it")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
-
-
-def fill(folder: Path, leave_bytes: int) -> None:
-    st = os.statvfs(folder)
-    free = st.f_bavail * st.f_frsize
-    with open(folder / "filler", "wb") as f:
-        f.write(b"\0" * max(0, free - leave_bytes))
+    with small_tmpfs(tmp_path / "disk", "2m") as disk:
+        yield disk
 
 
 def test_disk_full_mid_run_keeps_a_valid_summary_and_whole_files(tmp_path, registry, small_disk):
-    fill(small_disk, 160 * 1024)  # room for the reservation, the CSVs and a few frames
+    fill_leaving(small_disk, 160 * 1024)  # room for the reservation, the CSVs and a few frames
     out = small_disk / "run"
     summary, _ = fly(tmp_path, registry, out, run={"max_time_s": 20})
     assert summary["outcome"] == "goal_reached"  # the flight does not depend on the log
@@ -160,7 +147,7 @@ def test_disk_full_mid_run_keeps_a_valid_summary_and_whole_files(tmp_path, regis
 
 
 def test_disk_full_before_the_run_is_one_line(tmp_path, registry, small_disk):
-    fill(small_disk, 0)
+    fill_leaving(small_disk, 0)
     with pytest.raises(RecorderError) as info:
         fly(tmp_path, registry, small_disk / "run")
     assert str(info.value) == f"{small_disk / 'run' / 'summary.json'}: cannot write the run summary (No space left on device)"
