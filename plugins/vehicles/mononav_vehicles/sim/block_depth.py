@@ -25,6 +25,8 @@ import numpy as np
 
 from mononav_core.camera import CameraModel
 
+from .rays import origin_and_directions
+
 # cv2.remap interpolates with weights in steps of 1/32: a block size dividing 32 keeps them exact.
 BLOCK_SIZES = (2, 4, 8, 16, 32)
 _MISS = np.uint32(0xFFFFFFFF)  # Open3D's primitive id of a ray that hits nothing
@@ -126,7 +128,4 @@ class BlockDepth:
 
 def _rays(R: np.ndarray, origin: np.ndarray, rays_camera: np.ndarray) -> np.ndarray:
     """(N, 6) float32 [origin, world direction] of (3, N) camera-frame rays."""
-    buf = np.empty((rays_camera.shape[1], 6), np.float32)
-    buf[:, :3] = origin
-    buf[:, 3:] = (R @ rays_camera).T
-    return buf
+    return origin_and_directions(R, origin, rays_camera)[0]

@@ -18,6 +18,7 @@ from mononav_core.camera import CameraModel
 
 from .appearance import Appearance
 from .block_depth import BlockDepth, supports
+from .rays import origin_and_directions
 from .scene import WorldScene
 from .worlds import CEILING, FLOOR, OBSTACLE, WALL
 
@@ -209,10 +210,7 @@ class Renderer:
         t0 = time.perf_counter()
         rays_c = self.rays_of(camera)
         T = np.asarray(T_world_camera, dtype=np.float32)
-        buf = np.empty((rays_c.shape[1], 6), np.float32)
-        buf[:, :3] = T[:3, 3]
-        dirs = T[:3, :3] @ rays_c  # (3, N) world directions, also kept contiguous for shading
-        buf[:, 3:] = dirs.T
+        buf, dirs = origin_and_directions(T[:3, :3], T[:3, 3], rays_c)  # dirs (3, N) kept for shading
         out = self.scene.cast(buf) if full else {"t_hit": self.scene.cast_depth(buf)}
         out["directions"] = dirs
         self.rays_cast += rays_c.shape[1]
