@@ -82,3 +82,12 @@ def test_render_gives_the_reference_bytes(world):
             np.testing.assert_array_equal(depth, ref_depth)
             misses += int(np.isnan(depth).sum())
     assert misses > 0
+
+
+def test_wrap_tile_is_np_mod():
+    rng = np.random.default_rng(3)
+    edges = np.array([0.0, -0.0, 512, -512, 1024, -1e-30, 1e-30, 511.99997, -511.99997, -1e-6, 1e7, -1e7], np.float32)
+    for x in (edges, rng.uniform(-2e4, 2e4, 200_000).astype(np.float32), (rng.standard_normal(200_000) * 1e-4).astype(np.float32),
+              np.arange(-2**16, 2**16, dtype=np.float32) / np.float32(64)):
+        want = np.mod(x, np.float32(R.TILE_TEXELS))
+        assert np.array_equal(R._wrap_tile(x.copy()).view(np.uint32), want.view(np.uint32))

@@ -23,7 +23,7 @@ from .scene import WorldScene
 from .worlds import CEILING, FLOOR, OBSTACLE, WALL
 
 TEXEL_M = Appearance.texel_m  # of the fixed look; a randomised world draws its own
-TILE_TEXELS = 512  # textures repeat every 10.24 m; each surface starts at its own random offset
+TILE_TEXELS = 512  # textures repeat every 10.24 m; each surface starts at its own random offset (a power of 2: _wrap_tile)
 
 
 def _hash01(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
@@ -56,6 +56,16 @@ def _grid(size: int, period: int, line: int) -> np.ndarray:
     k = np.arange(size) % period
     on = (k < line // 2 + 1) | (k >= period - line // 2)
     return (on[None, :] | on[:, None]).astype(np.float32)
+
+
+def _wrap_tile(x: np.ndarray) -> np.ndarray:
+    """``np.mod(x, TILE_TEXELS)`` of float32 texel coordinates, in place, with the same bytes at
+    ~1/40 of its cost (numpy's float mod is an fmod per element). With a power-of-two tile,
+    x / 512 and floor(.) * 512 are exact and x - that is the exact remainder, or (x < 0) the
+    remainder + 512 rounded once, as np.mod rounds it; a zero remainder is +0 in both."""
+    q = np.floor(x * np.float32(1.0 / TILE_TEXELS))
+    q *= np.float32(TILE_TEXELS)
+    return np.subtract(x, q, out=x)
 
 
 def _tile_ids(size: int, period: int, salt: int) -> np.ndarray:
@@ -150,8 +160,8 @@ class SurfaceTextures:
         inv = np.float32(1.0 / self.texel_m)
         u = np.where(tables["u_is_x"][prim], px, py) * inv + tables["base_u"][prim]
         v = np.where(tables["v_is_z"][prim], pz, py) * inv + tables["base_v"][prim]
-        u = np.mod(u, np.float32(TILE_TEXELS), out=u) + tables["tile_u"][prim]
-        v = np.mod(v, np.float32(TILE_TEXELS), out=v) + np.float32(1.0)
+        u = _wrap_tile(u) + tables["tile_u"][prim]
+        v = _wrap_tile(v) + np.float32(1.0)
         w = 1024
         rows = -(-count // w)
         pad = rows * w - count
