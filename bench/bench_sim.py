@@ -43,6 +43,7 @@ def main() -> int:
     from mononav_core.interfaces import Context
     from mononav_core.types import Setpoint
     from mononav_vehicles.sim import SimVehicle
+    from mononav_vehicles.sim.rays import origin_and_directions
 
     t_build = time.perf_counter()
     overrides = {"camera": {"render_scale": 1.0}} if args.full_res else {}
@@ -70,11 +71,10 @@ def main() -> int:
     rays_c = vehicle.renderer.rays_of(KINECT)
 
     def bare_rays(T_world_camera):
+        # The simulator's own ray builder: a threaded OpenBLAS product here would leave its
+        # threads spinning through the timed cast and inflate the baseline (sim/rays.py).
         T = np.asarray(T_world_camera, dtype=np.float32)
-        buf = np.empty((rays_c.shape[1], 6), np.float32)
-        buf[:, :3] = T[:3, 3]
-        buf[:, 3:] = (T[:3, :3] @ rays_c).T
-        return o3d.core.Tensor(buf)
+        return o3d.core.Tensor(origin_and_directions(T[:3, :3], T[:3, 3], rays_c)[0])
 
     sim0 = vehicle.clock_s()
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -82,7 +82,7 @@ def main() -> int:
     # The baseline interleaved with the flight: one bare cast of every Kinect pixel at each
     # frame's pose, so the bound sees the same poses and the same machine load as the flight
     # (left out of the flight's wall and CPU time).
-    bare_s, skip_wall_s, skip_cpu_s = 0.0, 0.0, 0.0
+    bare_s, bare_cpu_s, skip_wall_s, skip_cpu_s = 0.0, 0.0, 0.0, 0.0
     while vehicle.clock_s() - sim0 < args.sim_seconds - 1e-9:
         t = vehicle.clock_s() - sim0
         t0 = time.perf_counter()
@@ -95,12 +95,13 @@ def main() -> int:
                 oracle_s += time.perf_counter() - t1
             tb0, cb0 = time.perf_counter(), time.process_time()
             tensor = bare_rays(obs.ground_truth.T_world_camera)
-            tb1 = time.perf_counter()
+            tb1, cb1 = time.perf_counter(), time.process_time()
             vehicle.scene._scene.cast_rays(tensor)
-            tb2 = time.perf_counter()
+            tb2, cb2 = time.perf_counter(), time.process_time()
             bare_s += tb2 - tb1
+            bare_cpu_s += cb2 - cb1  # the cast alone (building the rays is the simulator's overhead)
             skip_wall_s += tb2 - tb0
-            skip_cpu_s += time.process_time() - cb0
+            skip_cpu_s += cb2 - cb0
         # A gentle weave down the main corridor (yaw +-0.19 rad, +-0.12 m sideways), slowing
         # before the crossing corridor's far wall.
         speed = 0.5 if t < 14.0 else 0.15
@@ -189,7 +190,7 @@ def main() -> int:
         print(f"real-time factor / nominal bound {sim / wall / bound:.2f}; / full-resolution bound {sim / wall / bound_full:.2f}")
         # The same ratio in CPU time (the flight's CPU against the bare casts' CPU): steadier on a
         # loaded machine, where wall time waits for other processes.
-        bare_cpu_per_frame = skip_cpu_s / max(frames, 1)
+        bare_cpu_per_frame = bare_cpu_s / max(frames, 1)
         print(f"in CPU time: {sim / max(cpu, 1e-9):.2f} simulated s per CPU s; bound of the casts made"
               f" {sim / (frames * actual * bare_cpu_per_frame):.2f}; ratio {frames * actual * bare_cpu_per_frame / max(cpu, 1e-9):.2f}")
     vehicle.close()

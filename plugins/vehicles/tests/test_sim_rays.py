@@ -34,3 +34,15 @@ def test_rotate_random_widths_and_strided_rays():
         R = rng.standard_normal((3, 3)).astype(np.float32)
         rays = rng.standard_normal((3, 2 * n)).astype(np.float32)[:, ::2]  # not contiguous
         assert np.array_equal(rotate(R, rays).view(np.uint32), (R @ rays).view(np.uint32)), n
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 30608])
+def test_origin_and_directions_sizes(n):
+    rng = np.random.default_rng(n)
+    R = rng.standard_normal((3, 3)).astype(np.float32)
+    rays = rng.standard_normal((3, n)).astype(np.float32)
+    buf, _ = origin_and_directions(R, np.float32([0.25, 3.0, -1.0]), rays)
+    want = np.empty((n, 6), np.float32)
+    want[:, :3] = [0.25, 3.0, -1.0]
+    want[:, 3:] = (R @ rays).T
+    assert buf.shape == (n, 6) and buf.dtype == np.float32 and np.array_equal(buf, want)
