@@ -172,6 +172,8 @@ NOT_RUN.update({
     # docs/results.md
     "python bench/plan_time_split.py configs/default.yaml t-intersection 0 run.max_time_s=20": BENCH_SCRIPT,
     "python bench/plan_time_split.py configs/paper.yaml t-intersection 0 run.max_time_s=20": BENCH_SCRIPT,
+    "python bench/bench_monitor_summary.py runs/bench-s3-monitor-da87bb7/episodes.jsonl --pair default monitor-off":
+        "reads the episodes.jsonl of the suite run above, which only that run (minutes of flying) makes",
 })
 # Every `mononav bench` suite line of docs/results.md: the record of how each table was made.
 NOT_RUN.update({command: SUITE_RUN for command in (
@@ -193,6 +195,9 @@ NOT_RUN.update({command: SUITE_RUN for command in (
     "mononav bench benchmarks/dead-end.yaml --workers 0 --out runs/bench-monitor-dead-end-rrtstar "
     "--variant rrtstar --variant rrtstar-monitor-off",
     "mononav bench benchmarks/standard-3.yaml --workers 0 --out runs/bench-standard-3-monitor "
+    '--variant default --variant "monitor-off:run.collision_monitor=off"',
+    'mononav bench benchmarks/standard.yaml --out runs/bench-compact-5a55632 --workers 2 --variant "compact:depth={type: compact}"',
+    "mononav bench benchmarks/standard-3.yaml --out runs/bench-s3-monitor-da87bb7 --workers 2 "
     '--variant default --variant "monitor-off:run.collision_monitor=off"',
     "mononav bench benchmarks/standard.yaml --out runs/bench-1220-cone --workers 2 "
     '--variant "cone20:map.recent_obstacles_path_m=2.0;map.recent_obstacles_cone_deg=20;map.recent_obstacles_min_z_m=0.25"',
