@@ -177,7 +177,19 @@ def _dist_given(config) -> bool:
     return any(w == "-d" or w.startswith("--dist") for w in words)
 
 
+def _restore_ctrl_c() -> None:
+    """A test run started as a background job of a non-interactive shell (``cmd &``, ``nohup``)
+    inherits SIGINT ignored, and then Python installs no KeyboardInterrupt handler and every child
+    inherits the ignore: the tests that press Ctrl-C (a real SIGINT) would see nothing happen.
+    Restore Python's own handler here; children then start with SIGINT at its default."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def pytest_configure(config):
+    _restore_ctrl_c()  # in the controller and in each xdist worker
     if hasattr(config, "workerinput") or getattr(config.option, "dist", "no") != "load" or _dist_given(config):
         return
     config.option.dist = "loadfile"

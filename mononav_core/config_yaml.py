@@ -86,6 +86,8 @@ def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     except RecursionError:
         raise ConfigError(f"{path}: invalid YAML (nested too deeply)") from None
     except yaml.YAMLError as exc:
+        if "nesting depth" in str(getattr(exc, "problem", None) or exc):  # libyaml's own bound (1000 in 0.2.5)
+            raise ConfigError(f"{path}: invalid YAML (nested too deeply)") from None
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
