@@ -30,7 +30,9 @@ def running_standin(flavour="ardupilot", **kwargs):
 
 
 def fast_params(connection=None, **overrides) -> dict:
-    """Vehicle params with a small rendered camera and short timeouts: a flight takes seconds."""
+    """Vehicle params with a small rendered camera and short timeouts: a flight takes seconds.
+    The link timeouts leave room for a loaded test machine: a 0.71 s pause of the telemetry
+    threads under pytest-xdist once latched "link lost" during takeoff at state_timeout_s 0.5."""
     params = dict(
         sim_camera={"world": {"family": "straight-hallway"},
                     "camera": {"intrinsics": SMALL_CAMERA, "frame_rate_hz": 10.0, "latency_s": 0.05,
@@ -39,8 +41,8 @@ def fast_params(connection=None, **overrides) -> dict:
         takeoff_hold_s=0.1,
         connect_timeout_s=5.0,
         estimator_timeout_s=5.0,
-        heartbeat_timeout_s=1.5,
-        state_timeout_s=0.5,
+        heartbeat_timeout_s=2.5,
+        state_timeout_s=1.0,
         land_timeout_s=10.0,
         camera_timeout_s=1.0,
         hold_last_setpoint_s=0.2,

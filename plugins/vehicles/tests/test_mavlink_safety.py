@@ -227,7 +227,10 @@ def test_a_hung_land_ends_in_a_force_disarm(flavour, monkeypatch):
         disarm = [c for c in standin.commands(_CMD_ARM_DISARM) if c.fields["param1"] == 0]
         assert len(disarm) == 1 and disarm[0].fields["param2"] == 21196, [c.fields for c in disarm]
         assert any(what == "disarmed (disarm command)" for _, what in standin.events), standin.events
-        setpoints = standin.messages("SET_POSITION_TARGET_LOCAL_NED")
-        assert setpoints and max(m.time_s for m in setpoints) < disarm[0].time_s, "the stream ended before the disarm"
-        assert not [c for c in standin.commands() if c.time_s > disarm[0].time_s], "nothing commanded after it"
+        # By arrival order, not time: messages read in one stand-in cycle share its timestamp.
+        received = list(standin.received)
+        at = next(i for i, r in enumerate(received) if r is disarm[0])
+        assert any(r.type == "SET_POSITION_TARGET_LOCAL_NED" for r in received[:at]), "the stream ran before it"
+        after = [r.type for r in received[at + 1:] if r.type in ("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG")]
+        assert not after, f"the stream ended before the disarm and nothing was commanded after it: {after}"
         assert any(e["event"] == "motors_off" for e in vehicle.events)
