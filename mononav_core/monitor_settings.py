@@ -32,7 +32,10 @@ class CollisionMonitorSettings(BaseModel):
     slowdown_margin_m: float = Field(0.15, ge=0, le=2.0, description="Slowdown zone: the body swept over the horizon "
                                      "plus slowdown_distance_m, this much wider (>= stop_margin_m).")
     slowdown_distance_m: float = Field(0.25, ge=0, le=5.0, description="How much farther than the stop horizon the slowdown zone reaches.")
-    slowdown_scale: float = Field(0.5, gt=0, le=1.0, description="Setpoint scale in the slowdown zone.")
+    slowdown_scale: float = Field(
+        0.75, gt=0, le=1.0, description="Setpoint scale in the slowdown zone (the stop zone is checked at the "
+        "scaled speed either way; 0.5 cost the default 3 of 18 goals on standard-3 in timeouts, 0.75 none: "
+        "docs/results.md).")
     slowdown_closing_rate: float = Field(
         0.35, ge=0, le=1.0, description="The slowdown zone's wider margin counts only the part of the sweep that "
         "closes on what it meets: a path sample whose distance is at least this x 0.1 m lower than over the 0.1 m of path "

@@ -180,9 +180,13 @@ def test_a_circling_crawl_ends_in_a_stop_not_a_timeout(tmp_path, registry):
     planner = {"type": "into-walls", "speed_m_s": 0.4, "yaw_rate_rad_s": 1.0}
     common = dict(seed=2, planner=planner, goal_m=[3.0, 0.0, 0.4], max_time_s=20.0, drift=False, artifacts=False,
                   world={"length_m": 12.0, "width_m": 6.0})  # walls 3 m away: only the unseen turns slow it
-    summary, _ = fly(tmp_path, registry, wall_episode("straight-hallway", monitor={"crawl_s": 4.0}, **common))
+    # slowdown_scale 0.5 (the default before 2026-12-22): at 0.75 this circle on seed 2 meets a
+    # depth conflict and the stop zone ends it first, which is safe but not the crawl watch's case.
+    slow = {"slowdown_scale": 0.5}
+    summary, _ = fly(tmp_path, registry, wall_episode("straight-hallway", monitor={"crawl_s": 4.0, **slow}, **common))
     assert summary["collisions"] == 0 and summary["outcome"] == "stopped", summary["reason"]
     assert summary["stop_code"] == "collision_monitor" and "slowed for" in summary["reason"], summary["reason"]
     assert summary["collision_monitor"]["by_source"].get("crawl", 0) >= 1
-    off, _ = fly(tmp_path, registry, wall_episode("straight-hallway", monitor={"crawl_s": None}, **common), name="off")
+    off, _ = fly(tmp_path, registry, wall_episode("straight-hallway", monitor={"crawl_s": None, **slow}, **common),
+                 name="off")
     assert off["collisions"] == 0 and off["outcome"] == "timeout", off["reason"]
