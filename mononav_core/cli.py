@@ -19,7 +19,14 @@ def _quit_while_starting(signum: int, frame: object) -> None:  # runs only in th
     _os._exit(128 + signum)
 
 
-_STARTING_AS_CLI = __name__ == "__main__" or _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("mononav", "__main__.py")
+def _started_as_cli(argv0: str) -> bool:
+    """The ``mononav`` script or ``python -m mononav_core``; not another program's ``__main__.py``
+    (``python -m pytest`` importing the CLI must keep its own Ctrl-C)."""
+    path = _os.path.normpath(argv0)
+    return _os.path.basename(path) == "mononav" or path.endswith(_os.path.join("mononav_core", "__main__.py"))
+
+
+_STARTING_AS_CLI = __name__ == "__main__" or _started_as_cli(_sys.argv[0] if _sys.argv else "")
 if _STARTING_AS_CLI:
     for _s in (_signal.SIGINT, _signal.SIGTERM, getattr(_signal, "SIGHUP", None)):
         if _s is not None:

@@ -174,6 +174,10 @@ NOT_RUN.update({
     "python bench/plan_time_split.py configs/paper.yaml t-intersection 0 run.max_time_s=20": BENCH_SCRIPT,
     "python bench/bench_monitor_summary.py runs/bench-s3-monitor-da87bb7/episodes.jsonl --pair default monitor-off":
         "reads the episodes.jsonl of the suite run above, which only that run (minutes of flying) makes",
+    "python bench/bench_monitor_summary.py runs/bench-s3-slowdown-67f46e8/episodes.jsonl --pair slowdown-0.75 default":
+        "reads the episodes.jsonl of the suite run above, which only that run (minutes of flying) makes",
+    "python bench/bench_monitor_summary.py runs/bench-standard-monitor-2842c8a/episodes.jsonl --pair monitor-off default":
+        "reads the episodes.jsonl of the suite run above, which only that run (an hour of flying) makes",
 })
 # Every `mononav bench` suite line of docs/results.md: the record of how each table was made.
 NOT_RUN.update({command: SUITE_RUN for command in (
@@ -199,6 +203,12 @@ NOT_RUN.update({command: SUITE_RUN for command in (
     'mononav bench benchmarks/standard.yaml --out runs/bench-compact-5a55632 --workers 2 --variant "compact:depth={type: compact}"',
     "mononav bench benchmarks/standard-3.yaml --out runs/bench-s3-monitor-da87bb7 --workers 2 "
     '--variant default --variant "monitor-off:run.collision_monitor=off"',
+    "mononav bench benchmarks/standard-3.yaml --out runs/bench-s3-slowdown-67f46e8 --workers 2 --variant default "
+    '--variant "monitor-off:run.collision_monitor=off" --variant "slowdown-0.75:run.collision_monitor.slowdown_scale=0.75"',
+    "mononav bench benchmarks/standard.yaml --out runs/bench-standard-monitor-2842c8a --workers 2 "
+    '--variant default --variant "monitor-off:run.collision_monitor=off"',
+    "mononav bench benchmarks/dead-end.yaml --out runs/bench-dead-end-2842c8a --workers 2 --variant horizon "
+    "--variant primitives --variant rrtstar",
     "mononav bench benchmarks/standard.yaml --out runs/bench-1220-cone --workers 2 "
     '--variant "cone20:map.recent_obstacles_path_m=2.0;map.recent_obstacles_cone_deg=20;map.recent_obstacles_min_z_m=0.25"',
     'mononav bench benchmarks/standard.yaml --out runs/bench-1220b --workers 2 --variant default '

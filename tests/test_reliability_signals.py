@@ -68,6 +68,25 @@ def test_signal_during_import_is_quiet(tmp_path, sig):
         check_safe_ending(tmp_path / "out", started=saved.get("flight_time_s") is not None)  # timed once started
 
 
+def test_only_the_mononav_command_installs_the_start_up_handlers(tmp_path):
+    """The start-up window's handlers (quit at once, one line) belong to the ``mononav`` process
+    alone. Another program whose script is a ``__main__.py`` (``python -m pytest``) importing the
+    CLI keeps Python's KeyboardInterrupt: its Ctrl-C used to end it with os._exit(130)."""
+    import subprocess
+    import sys
+
+    from mononav_core.cli import _started_as_cli
+    from reliability_helpers import cli_env
+
+    assert _started_as_cli("/usr/local/bin/mononav") and _started_as_cli("/venv/lib/site-packages/mononav_core/__main__.py")
+    assert not _started_as_cli("/venv/lib/site-packages/pytest/__main__.py") and not _started_as_cli("-c")
+    script = tmp_path / "__main__.py"
+    script.write_text("import signal\nimport mononav_core.cli\n"
+                      "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, env=cli_env())
+    assert done.stdout.strip() == "True", (done.stdout, done.stderr)
+
+
 @pytest.mark.parametrize("sig, moment", [
     ("SIGHUP", "warm start"),
     ("SIGTERM", "mid-flight"),
@@ -124,7 +143,11 @@ def test_signal_while_saving_is_deferred_until_everything_is_saved(tmp_path, sig
     assert "received while landing and saving; finishing that first" in err
     saved = check_safe_ending(out)
     assert saved["outcome"] == "timeout"  # the flight had ended; the signal only waited for the saving
-    assert "map" in saved["artifacts"] and "Traceback" not in err
+    assert "Traceback" not in err
+    if len(signals_sent) == 1 or "map" in saved["artifacts"]:  # two signals that arrive together are one
+        assert "map" in saved["artifacts"], saved
+    else:  # a second Ctrl-C abandons the call in progress at once (the summary is still written, and says so)
+        assert saved["artifact_errors"]["map"].startswith("abandoned after SIGINT"), saved
 
 
 def test_plugin_fault_exit_status_and_one_line(tmp_path):

@@ -81,9 +81,14 @@ def test_the_dead_end_tells_each_recovery_and_the_stop(dead_end):
     assert told == flown, story
     refused = [e for e in summary["recovery_log"] if "rejected" in e]
     assert sum(" refused: " in line for line in story) == len(refused)
-    # Each planner stop once: the recoveries answered all but the last.
+    # Each stop that went to the recoveries is told once, a planner's or the monitor's ("then the
+    # recoveries"); the recoveries answered all but the last, which ends the episode.
+    answered = [m.group(1) for line in story if (m := re.search(r" after the (planner|monitor) stop \[", line))]
+    assert len(answered) == len(flown) + 1, story
     stops = [line for line in story if PLANNER_STOP.match(line)]
-    assert len(stops) == len(flown) + 1 and all("obstacle ahead" in line for line in stops), story
+    assert len(stops) == answered.count("planner") and all("obstacle ahead" in line for line in stops), story
+    handed = [line for line in story if "collision monitor stop (" in line and line.endswith("then the recoveries")]
+    assert len(handed) == answered.count("monitor"), story
     assert sum("no recovery helps" in line for line in story) == 1
     ended = [line for line in story if line.startswith("episode ended: ")]
     assert ended == [f"episode ended: stopped [recoveries_exhausted]: {summary['reason']} "
@@ -213,9 +218,12 @@ def test_off_a_terminal_a_run_prints_plain_progress_lines(tmp_path):
     lines = [line for line in done.stderr.splitlines() if re.match(r"t=\s*\d+\.\d\ds frames=\s*\d+ replans=", line)]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert lines[0].startswith("t=  0.00s frames=   1 replans=   1 ") and lines[-1].endswith("ended: stopped"), lines
-    # Each event has its line: the planner stops, the recoveries, the monitor stops.
-    assert sum(" planner stop: " in line for line in lines) == sum(summary["recoveries"].values()) + 1
-    assert sum(re.search(r" recovery \S+$", line) is not None for line in lines) == sum(summary["recoveries"].values())
+    # Each event has its line: the planner stops, the recoveries, the monitor stops; each recovery
+    # right after the stop it answers.
+    recoveries = [i for i, line in enumerate(lines) if re.search(r" recovery \S+$", line)]
+    assert len(recoveries) == sum(summary["recoveries"].values()) >= 1, lines
+    assert all(re.search(r" (planner stop|collision monitor stop): ", lines[i - 1]) for i in recoveries), lines
+    assert sum(" planner stop: " in line for line in lines) >= 1
     assert sum(" collision monitor stop: " in line for line in lines) == summary["collision_monitor"]["stops"]
 
 
