@@ -12,7 +12,7 @@ from mononav_core.errors import ConfigError
 from mononav_core.runner import execute_run
 
 
-def fly(tmp_path, registry, overrides=(), output=True, **sections):
+def fly(tmp_path, registry, overrides=(), output=True, signals=None, **sections):
     cfg = load_config(write_toy_config(tmp_path, **sections), registry, list(overrides))
     out = None
     if output:  # a fresh folder per flight: the recorder refuses a used one (issue 14, D16)
@@ -21,7 +21,7 @@ def fly(tmp_path, registry, overrides=(), output=True, **sections):
         while out.exists():
             n += 1
             out = tmp_path / f"run-{n}"
-    return execute_run(cfg, registry, out)
+    return execute_run(cfg, registry, out, signals=signals)
 
 
 def test_goal_reached_and_summary_is_consistent(tmp_path, registry):
@@ -164,7 +164,12 @@ def test_multiple_views_are_fused_with_their_own_pose(tmp_path, registry):
 
 
 def test_ctrl_c_lands_and_saves(tmp_path, registry):
-    summary, run = fly(tmp_path, registry, vehicle={"interrupt_after_steps": 12})
+    from mononav_core.signals import SignalGuard
+
+    # Under the guard `mononav run` flies with: without it, the SIGINT's KeyboardInterrupt lands
+    # wherever Python next checks for signals, and one that escaped the run ended the xdist worker.
+    with SignalGuard() as signals:
+        summary, run = fly(tmp_path, registry, signals=signals, vehicle={"interrupt_after_steps": 12})
     assert summary["outcome"] == "interrupted" and summary["steps"] == 12
     assert run.components.vehicle.landed
     assert (tmp_path / "run" / "summary.json").exists()

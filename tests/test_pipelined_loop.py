@@ -127,9 +127,9 @@ def trace(registry):
     return trace
 
 
-def fly(tmp_path, registry, name="run", **sections):
+def fly(tmp_path, registry, name="run", signals=None, **sections):
     cfg = load_config(write_toy_config(tmp_path, **sections), registry)
-    return execute_run(cfg, registry, tmp_path / name)
+    return execute_run(cfg, registry, tmp_path / name, signals=signals)
 
 
 REALTIME = dict(vehicle={"type": "toy-realtime"}, depth={"type": "toy-slow-truth"}, map={"type": "toy-recording-points"},
@@ -214,7 +214,10 @@ def test_a_worker_fault_is_raised_in_the_loop_lands_and_saves(tmp_path, registry
 
 
 def test_ctrl_c_and_a_vehicle_failure_end_the_worker(tmp_path, registry, trace):
-    summary, run = fly(tmp_path, registry, "ctrl-c", **realtime(vehicle={"interrupt_after_steps": 12}))
+    from mononav_core.signals import SignalGuard
+
+    with SignalGuard() as signals:  # as `mononav run` flies (see test_core_loop's Ctrl-C test)
+        summary, run = fly(tmp_path, registry, "ctrl-c", signals=signals, **realtime(vehicle={"interrupt_after_steps": 12}))
     assert summary["outcome"] == "interrupted" and summary["landing"]["landed"]
     assert_worker_gone(summary, run)
     summary, run = fly(tmp_path, registry, "camera", **realtime(vehicle={"fail_after_frames": 6}))
