@@ -20,6 +20,17 @@ def run_cli(*args, toy=True, cwd=None, timeout=300):
                           text=True, cwd=cwd, env=env, timeout=timeout)
 
 
+def run_in_child_pytest(test_file: str, function: str, tmp_path: Path, timeout: int = 600) -> None:
+    """Run ``function`` of ``test_file`` (a test body with the usual fixtures, not named test_*)
+    in a child pytest process and fail with its output unless it passes. For tests that send a
+    real SIGINT to their own process: in a pytest-xdist worker that ended the worker under load."""
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider",
+                           "-o", f"python_functions={function}", "--basetemp", str(tmp_path / "child"),
+                           f"{test_file}::{function}"], capture_output=True, text=True, cwd=REPO, timeout=timeout)
+    assert done.returncode == 0, (done.returncode, done.stdout[-4000:], done.stderr[-2000:])
+    assert "1 passed" in done.stdout, done.stdout[-2000:]
+
+
 def write_toy_config(folder: Path, **sections) -> Path:
     """A toy config file in ``folder``; keyword sections override the defaults."""
     import yaml

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from core_helpers import run_cli, write_toy_config
+from core_helpers import run_in_child_pytest, run_cli, write_toy_config
 from mononav_core.config import load_config
 from mononav_core.errors import ConfigError
 from mononav_core.runner import execute_run
@@ -163,16 +163,21 @@ def test_multiple_views_are_fused_with_their_own_pose(tmp_path, registry):
     assert np.mean(on_side | on_end) > 0.98
 
 
-def test_ctrl_c_lands_and_saves(tmp_path, registry):
+def ctrl_c_in_this_process(tmp_path, registry):
+    """test_ctrl_c_lands_and_saves's in-process flight, run by it in a child pytest process."""
     from mononav_core.signals import SignalGuard
 
-    # Under the guard `mononav run` flies with: without it, the SIGINT's KeyboardInterrupt lands
-    # wherever Python next checks for signals, and one that escaped the run ended the xdist worker.
-    with SignalGuard() as signals:
+    with SignalGuard() as signals:  # the guard `mononav run` flies under
         summary, run = fly(tmp_path, registry, signals=signals, vehicle={"interrupt_after_steps": 12})
     assert summary["outcome"] == "interrupted" and summary["steps"] == 12
     assert run.components.vehicle.landed
     assert (tmp_path / "run" / "summary.json").exists()
+
+
+def test_ctrl_c_lands_and_saves(tmp_path):
+    # The toy sends a real SIGINT to its own process; in a pytest-xdist worker that ended the worker
+    # under load (3 crashes in 2 loaded runs of the suite, 2026-12-22), so it flies in a child pytest.
+    run_in_child_pytest(__file__, "ctrl_c_in_this_process", tmp_path)
     (tmp_path / "cli").mkdir()
     res = run_cli("run", write_toy_config(tmp_path / "cli", vehicle={"interrupt_after_steps": 5}), "--output", tmp_path / "int")
     assert res.returncode == 130

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from core_helpers import write_toy_config
+from core_helpers import run_in_child_pytest, write_toy_config
 from mononav_core.config import load_config
 from mononav_core.errors import ConfigError
 from mononav_core.runner import execute_run
@@ -213,13 +213,19 @@ def test_a_worker_fault_is_raised_in_the_loop_lands_and_saves(tmp_path, registry
     assert_worker_gone(summary, run)
 
 
-def test_ctrl_c_and_a_vehicle_failure_end_the_worker(tmp_path, registry, trace):
+def ctrl_c_ends_the_worker(tmp_path, registry, trace):
+    """test_ctrl_c_and_a_vehicle_failure_end_the_worker's Ctrl-C, run by it in a child pytest."""
     from mononav_core.signals import SignalGuard
 
-    with SignalGuard() as signals:  # as `mononav run` flies (see test_core_loop's Ctrl-C test)
+    with SignalGuard() as signals:  # the guard `mononav run` flies under
         summary, run = fly(tmp_path, registry, "ctrl-c", signals=signals, **realtime(vehicle={"interrupt_after_steps": 12}))
     assert summary["outcome"] == "interrupted" and summary["landing"]["landed"]
     assert_worker_gone(summary, run)
+
+
+def test_ctrl_c_and_a_vehicle_failure_end_the_worker(tmp_path, registry, trace):
+    # A real SIGINT to its own process: in a child pytest (see test_core_loop's Ctrl-C test).
+    run_in_child_pytest(__file__, "ctrl_c_ends_the_worker", tmp_path)
     summary, run = fly(tmp_path, registry, "camera", **realtime(vehicle={"fail_after_frames": 6}))
     assert summary["outcome"] == "error" and "toy camera failure" in summary["reason"]
     assert_worker_gone(summary, run)
