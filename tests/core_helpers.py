@@ -24,9 +24,11 @@ def run_in_child_pytest(test_file: str, function: str, tmp_path: Path, timeout: 
     """Run ``function`` of ``test_file`` (a test body with the usual fixtures, not named test_*)
     in a child pytest process and fail with its output unless it passes. For tests that send a
     real SIGINT to their own process: in a pytest-xdist worker that ended the worker under load."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTEST_ADDOPTS"}  # e.g. -n 2 would need xdist
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider",
                            "-o", f"python_functions={function}", "--basetemp", str(tmp_path / "child"),
-                           f"{test_file}::{function}"], capture_output=True, text=True, cwd=REPO, timeout=timeout)
+                           f"{test_file}::{function}"], capture_output=True, text=True, cwd=REPO, env=env,
+                          timeout=timeout)
     assert done.returncode == 0, (done.returncode, done.stdout[-4000:], done.stderr[-2000:])
     assert "1 passed" in done.stdout, done.stdout[-2000:]
 

@@ -176,7 +176,7 @@ def ctrl_c_in_this_process(tmp_path, registry):
 
 def test_ctrl_c_lands_and_saves(tmp_path):
     # The toy sends a real SIGINT to its own process; in a pytest-xdist worker that ended the worker
-    # under load (3 crashes in 2 loaded runs of the suite, 2026-12-22), so it flies in a child pytest.
+    # under load (5 crashes of this and the pipelined one in 3 loaded runs, 2026-12-22): a child pytest.
     run_in_child_pytest(__file__, "ctrl_c_in_this_process", tmp_path)
     (tmp_path / "cli").mkdir()
     res = run_cli("run", write_toy_config(tmp_path / "cli", vehicle={"interrupt_after_steps": 5}), "--output", tmp_path / "int")
