@@ -270,9 +270,16 @@ class CollisionMonitor:
         for source, free in free_stop.items():
             if free is not None and free < stop_len:
                 scales[source] = affordable(free)
+        def slowed(free_m: float) -> float:
+            if s.slowdown_profile == "constant":
+                return s.slowdown_scale
+            # The share of the full-speed budget (reaction distance and the slowdown reach) still free.
+            share = (free_m - own_m) / (v * R + s.slowdown_distance_m)
+            return min(s.slowdown_scale, max(s.min_scale, share))
+
         for source, free in free_slow.items():
             if free is not None and free < slow_len:
-                scales[source] = min(scales.get(source, 1.0), s.slowdown_scale)
+                scales[source] = min(scales.get(source, 1.0), slowed(free))
         seen_m = None
         if s.slow_unseen_turns and abs(setpoint.yaw_rate_rad_s) > _TURNING_RAD_S:
             unseen = np.nonzero(~seen[: np.searchsorted(lengths, stop_len, side="right")])[0]

@@ -4,7 +4,7 @@ setpoint, and the run line's sentence for its summary section (:mod:`mononav_cor
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -36,6 +36,11 @@ class CollisionMonitorSettings(BaseModel):
         0.75, gt=0, le=1.0, description="Setpoint scale in the slowdown zone (the stop zone is checked at the "
         "scaled speed either way; 0.5 cost the default 3 of 18 goals on standard-3 in timeouts, 0.75 none: "
         "docs/results.md).")
+    slowdown_profile: Literal["constant", "approach"] = Field(
+        "constant", description="constant: every setpoint in the slowdown zone flies at slowdown_scale; approach: the "
+        "scale also falls with the free length left, (free - own arc) / (speed x reaction + slowdown_distance_m), "
+        "between slowdown_scale and min_scale (as Nav2's approach zone keeps a time to collision), so that the body "
+        "is already slow when the stop zone could take it and the stop zone then affords a creep instead of a stop.")
     slowdown_closing_rate: float = Field(
         0.35, ge=0, le=1.0, description="The slowdown zone's wider margin counts only the part of the sweep that "
         "closes on what it meets: a path sample whose distance is at least this x 0.1 m lower than over the 0.1 m of path "
@@ -80,7 +85,11 @@ class CollisionMonitorSettings(BaseModel):
     odometry_check: bool = Field(
         True, description="Also place the body by the odometry's relative motion since each frame, beside the commanded "
         "arcs (these ignore the velocity lag); a second placement can only add conflicts, never remove one.")
-    hover_s: float = Field(0.5, gt=0, le=10.0, description="Hover this long after a stop, before the recoveries.")
+    hover_s: float = Field(0.5, gt=0, le=10.0, description="Hover this long after a stop, before the fresh plan or the recoveries.")
+    fresh_plans: int = Field(
+        1, ge=0, le=20, description="Monitor stops of a blocked spell answered by a fresh plan on the newest map before "
+        "the recoveries take over (0: the recoveries at once); a spell ends as a planner stop's does "
+        "(run.recovery_reset_distance_m of progress).")
     crawl_s: Optional[float] = Field(
         10.0, gt=0, le=600.0, description="A planner's flight the monitor keeps slowing that gets no crawl_progress_m "
         "nearer the goal (without a goal: that far from where the crawl began) in this long is stopped (source "

@@ -86,16 +86,19 @@ class LiveNavigation:
 
     def _hover_after_monitor_stop(self, run: "Run", decision: MonitorDecision, state: VehicleState) -> None:
         """Hover (recorded with the stop's decision), dropping the rest of the plan. The first
-        monitor stop of a blocked spell gets the planner a fresh plan on the newest map (the
-        stopped plan may predate the frames that show the obstacle); any later one in the spell
-        goes to the recoveries (code ``collision_monitor``). A spell ends as after a planner stop:
+        ``fresh_plans`` monitor stops of a blocked spell get the planner a fresh plan on the newest
+        map (the stopped plan may predate the frames that show the obstacle); any later one in the
+        spell goes to the recoveries (code ``collision_monitor``). A spell ends as after a planner stop:
         once planner plans have brought the vehicle ``recovery_reset_distance_m`` closer to the goal."""
-        hover_s = min(run.config.run.collision_monitor.hover_s, float(run.components.vehicle.setpoint_limits.max_duration_s))
+        settings = run.config.run.collision_monitor
+        hover_s = min(settings.hover_s, float(run.components.vehicle.setpoint_limits.max_duration_s))
         hold = Setpoint(0.0, 0.0, 0.0, float(decision.setpoint.height_m), hover_s)
-        told = run.recovery.spell is not None and run.recovery.spell.monitor_replanned
+        replans = run.recovery.spell.monitor_replans if run.recovery.spell is not None else 0
+        told = replans >= settings.fresh_plans
         run.story.monitor_stop(run, state.time_s, decision, "the recoveries" if told else "a fresh plan on the newest map")
         run.fly(hold, state, "monitor", noted=decision)
         spell = run.recovery.begin_spell(state, run.goal_world_m)
-        if spell.monitor_replanned:
+        if told:
             self._monitor_stop = Stop(decision.reason, StopCode.COLLISION_MONITOR)
-        spell.monitor_replanned = True
+        else:
+            spell.monitor_replans += 1

@@ -96,7 +96,7 @@ class BlockedSpell:
     goal_distance_m: Optional[float] = None  # distance to the goal where the spell began
     attempts: dict[str, Any] = field(default_factory=dict)
     tried: list[Any] = field(default_factory=list)
-    monitor_replanned: bool = False  # a collision-monitor stop of this spell already got a fresh plan
+    monitor_replans: int = 0  # collision-monitor stops of this spell that got a fresh plan
 
 
 class RecoveryPolicy:

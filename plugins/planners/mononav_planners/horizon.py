@@ -78,6 +78,10 @@ class HorizonParams(Params):
     arrived_m: float = Field(0.5, gt=0, description="With no reachable frontier, stop (no_progress) this close to the "
                              "reachable observed point nearest the goal.")
     body_radius_m: float = Field(0.25, ge=0, description="Space this close to the start and flown path counts as observed.")
+    yaw_reversal_cost_m: float = Field(
+        0.0, ge=0, description="Extra cost of a sequence whose first segment yaws in place back against the yaw in place "
+        "the previous plan flew: the receding-horizon choice otherwise dithers left and right on the spot when the body "
+        "lags the planned yaw (seen on the standard suite: 10 s of alternating yaw segments).")
     stall_replans: int = Field(15, ge=1, description="Stop (no_progress) after this many replans without getting stall_progress_m closer.")
     stall_progress_m: float = Field(0.25, gt=0, description="What counts as getting closer to the goal (straight distance).")
     exploration_distance_m: float = Field(3.0, gt=0, description="Without a goal, aim this far ahead of the start heading.")
@@ -131,6 +135,10 @@ class HorizonPlanner(Planner[HorizonParams]):
         self._route_goal: Optional[np.ndarray] = None
         self._routes_computed = 0
         self._unreachable = False  # the last fresh route said the goal cannot be reached
+        # Sign of the yaw rate of the previous plan's yaw-in-place first segment (0: it moved).
+        self._last_yaw_sign = 0.0
+        yaw = np.asarray(self.library.yaw_rates_rad_s)[:, 0]
+        self._in_place_sign = np.where(self._moving, 0.0, np.sign(yaw))
 
     @property
     def required_clearance_m(self) -> float:
@@ -243,6 +251,7 @@ class HorizonPlanner(Planner[HorizonParams]):
         if self._last_time_s is not None and t < self._last_time_s:  # a new run
             self._best_distance_m, self._stalled_replans = np.inf, 0
             self._route, self._route_age, self._unreachable = None, 0, False
+            self._last_yaw_sign = 0.0
         self._last_time_s = t
         d = float(np.linalg.norm(state.position_m[:2] - goal[:2]))
         if d < self._best_distance_m - self.params.stall_progress_m or not np.isfinite(self._best_distance_m):
@@ -385,8 +394,11 @@ class HorizonPlanner(Planner[HorizonParams]):
                         f"{float(self.required_m.max()):.3f} m to an occupied cell (start clearance {start_clear:.3f} m)",
                         code=StopCode.NO_VALID_PATH, candidates=candidates, feasible=first_feasible, info=info)
         leaf_level, score, first, leaf_clear = leaves
+        if self._last_yaw_sign != 0 and p.yaw_reversal_cost_m > 0:
+            score = score + p.yaw_reversal_cost_m * (self._in_place_sign[first] == -self._last_yaw_sign)
         best = int(np.lexsort((np.arange(len(score)), score))[0])
         k = int(first[best])
+        self._last_yaw_sign = float(self._in_place_sign[k])
         path, sequence = self._sequence_path(levels[: leaf_level + 1], best, state)
         info.update(segment=self.library.label(k), sequence=sequence, score=float(score[best]), sequence_clearance_m=float(leaf_clear[best]),
                     depth_searched=leaf_level + 1, feasible_first_segments=int(first_feasible.sum()))
