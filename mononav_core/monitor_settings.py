@@ -37,7 +37,7 @@ class CollisionMonitorSettings(BaseModel):
         "scaled speed either way; 0.5 cost the default 3 of 18 goals on standard-3 in timeouts, 0.75 none: "
         "docs/results.md).")
     slowdown_profile: Literal["constant", "approach"] = Field(
-        "constant", description="constant: every setpoint in the slowdown zone flies at slowdown_scale; approach: the "
+        "approach", description="constant: every setpoint in the slowdown zone flies at slowdown_scale; approach: the "
         "scale also falls with the free length left, (free - own arc) / (speed x reaction + slowdown_distance_m), "
         "between slowdown_scale and min_scale (as Nav2's approach zone keeps a time to collision), so that the body "
         "is already slow when the stop zone could take it and the stop zone then affords a creep instead of a stop.")
@@ -85,9 +85,10 @@ class CollisionMonitorSettings(BaseModel):
     odometry_check: bool = Field(
         True, description="Also place the body by the odometry's relative motion since each frame, beside the commanded "
         "arcs (these ignore the velocity lag); a second placement can only add conflicts, never remove one.")
-    hover_s: float = Field(0.5, gt=0, le=10.0, description="Hover this long after a stop, before the fresh plan or the recoveries.")
+    hover_s: float = Field(1.5, gt=0, le=10.0, description="Hover this long after a stop, before the fresh plan or the "
+                           "recoveries (1.5: max_frame_age_s, so the next check sees only frames taken in the hover).")
     fresh_plans: int = Field(
-        1, ge=0, le=20, description="Monitor stops of a blocked spell answered by a fresh plan on the newest map before "
+        3, ge=0, le=20, description="Monitor stops of a blocked spell answered by a fresh plan on the newest map before "
         "the recoveries take over (0: the recoveries at once); a spell ends as a planner stop's does "
         "(run.recovery_reset_distance_m of progress).")
     crawl_s: Optional[float] = Field(

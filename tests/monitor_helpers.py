@@ -66,7 +66,7 @@ def register(registry) -> None:
 
 
 def wall_episode(family: str, monitor=True, seed: int = 0, drift: bool = True, artifacts: bool = True,
-                 max_time_s: float = 14.0, planner=None, recoveries=(), world=None, **run) -> dict:
+                 max_time_s: float = 30.0, planner=None, recoveries=(), world=None, **run) -> dict:
     """A config: the into-walls planner in a short world of ``family``; ``drift`` multiplies the
     simulator's odometry drift (scale error, gyro bias) by 5, ``artifacts`` turns on the analog
     video-link artifacts (blobs, overexposure, line glitches)."""

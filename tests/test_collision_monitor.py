@@ -128,6 +128,28 @@ def test_the_monitor_slows_by_that_scaling():
     assert d.setpoint.duration_s == pytest.approx(0.1 / s) and d.setpoint.height_m == HEIGHT
 
 
+def test_the_approach_profile_slows_more_the_nearer_the_conflict():
+    """slowdown_profile approach: in the slowdown zone the scale falls with the free length left
+    (between slowdown_scale and min_scale), so the body is slow before the stop zone; the constant
+    profile flies every such setpoint at slowdown_scale. Neither stops outside the stop zone."""
+    sp = Setpoint(0.5, 0.0, 0.0, HEIGHT, 0.1)
+    scales = {"constant": [], "approach": []}
+    for wall_x in np.linspace(0.52, 0.78, 8):  # inside the slowdown zone (0.81 m), outside the stop zone (0.46 m)
+        wall, T = render_walls([((wall_x, -3.0), (wall_x, 3.0))])
+        for profile in scales:
+            monitor = exact_monitor(slowdown_profile=profile)
+            monitor.add_frame(frame_record(wall, T), 0.0)
+            d = monitor.check(sp, state_at(), 0.0)
+            assert d.zone == SLOWDOWN, (profile, wall_x, d.reason)
+            scales[profile].append(d.scale)
+    s = CollisionMonitorSettings()
+    assert scales["constant"] == pytest.approx([s.slowdown_scale] * 8)
+    approach = np.array(scales["approach"])
+    assert np.all(np.diff(approach) >= -1e-12), approach  # farther walls: never slower
+    assert approach[0] < 0.6 * s.slowdown_scale and approach[-1] == pytest.approx(s.slowdown_scale)
+    assert np.all((approach >= s.min_scale) & (approach <= s.slowdown_scale))
+
+
 # -- the swept check against brute force -------------------------------------------------------------
 def test_segment_distances_match_brute_force():
     rng = np.random.default_rng(2)

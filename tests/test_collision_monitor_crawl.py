@@ -182,7 +182,9 @@ def test_a_circling_crawl_ends_in_a_stop_not_a_timeout(tmp_path, registry):
                   world={"length_m": 12.0, "width_m": 6.0})  # walls 3 m away: only the unseen turns slow it
     # slowdown_scale 0.5 (the default before 2026-12-22): at 0.75 this circle on seed 2 meets a
     # depth conflict and the stop zone ends it first, which is safe but not the crawl watch's case.
-    slow = {"slowdown_scale": 0.5}
+    # One fresh plan after a short hover (the defaults before 2026-12-22's 3 after 1.5 s): each
+    # crawl stop of the spell counts, and the 20 s limit is sized for two windows of 4 s.
+    slow = {"slowdown_scale": 0.5, "slowdown_profile": "constant", "fresh_plans": 1, "hover_s": 0.5}
     summary, _ = fly(tmp_path, registry, wall_episode("straight-hallway", monitor={"crawl_s": 4.0, **slow}, **common))
     assert summary["collisions"] == 0 and summary["outcome"] == "stopped", summary["reason"]
     assert summary["stop_code"] == "collision_monitor" and "slowed for" in summary["reason"], summary["reason"]

@@ -89,6 +89,19 @@ def test_a_monitor_stop_goes_to_the_recoveries_and_is_recorded(tmp_path, monitor
     assert on_disk["collision_monitor"]["stops"] == report["stops"]
 
 
+@pytest.mark.parametrize("fresh_plans", [0, 3])
+def test_monitor_stops_get_fresh_plans_before_the_recoveries(tmp_path, monitor_registry, fresh_plans):
+    """The first ``fresh_plans`` monitor stops of a blocked spell hover and ask the planner again;
+    the next one goes to the recoveries (none here: the vehicle lands). The crashing planner asks
+    for the same straight flight every time, so it is stopped fresh_plans + 1 times."""
+    monitor = {"fresh_plans": fresh_plans, "hover_s": 0.5}
+    summary, _ = fly(tmp_path, monitor_registry, wall_episode("straight-hallway", monitor=monitor, seed=3))
+    assert summary["collisions"] == 0 and summary["outcome"] == "stopped", summary["reason"]
+    assert summary["stop_code"] == "collision_monitor"
+    report = summary["collision_monitor"]
+    assert report["stops"] == fresh_plans + 1, report["log"]
+
+
 def test_the_toy_planner_without_margin_is_stopped_before_the_wall(tmp_path, registry):
     """tests/test_core_loop.py::test_collision_ends_the_episode, with the monitor on."""
     from core_helpers import write_toy_config

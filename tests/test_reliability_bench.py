@@ -417,15 +417,13 @@ def test_sigterm_with_workers_0_lands_the_episode_in_flight(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known defect in Ray, issue 24 N20 on Ray (open): under load the driver's core worker can abort in "
-    "task_manager.cc ('Check failed: it != submissible_tasks_.end()' in CompletePendingTask) when an episode "
-    "cancelled without force returns its landed result, and the bench exits 1 with Ray's stack dump instead of "
-    "128+N; seen once at load ~10 on 2026-12-22 (SIGHUP). --workers 0 holds (test_sigterm_with_workers_0_...)"))
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, sig):
+    """The driver stops the episode through its stop flag (24 N20 on Ray: ``ray.cancel`` without
+    force once aborted Ray's driver core worker under load, in task_manager.cc, when the
+    cancelled episode returned its landed result); only unfinished episodes are force-cancelled."""
     out = tmp_path / "out"
-    # In flight, not blocked: a Ray cancel interrupts Python code, not a call blocked in the kernel.
+    # In flight, not blocked: the episode reaches its safe points (a blocked one is forced later).
     proc = subprocess.Popen([sys.executable, "-m", "mononav_core.cli", "bench", str(signal_suite(tmp_path, "slow")),
                              "--workers", "1", "--out", str(out), "--keep-runs", "--no-progress", "--no-png"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ray_env())
@@ -439,9 +437,63 @@ def test_a_signal_on_ray_lands_the_episode_and_ends_every_ray_process(tmp_path, 
     assert proc.returncode == 128 + getattr(signal, sig), (proc.returncode, err)
     assert "Traceback" not in err and f"{sig} received at time" not in err, err  # no native stack dump
     wait_for(lambda: not still_running(ray_processes), timeout_s=60)
-    saved = check_safe_ending(run_dir, frame_in_flight=True)  # the worker's loop landed and saved on the cancel
-    assert saved["outcome"] == "interrupted"
+    saved = check_safe_ending(run_dir, frame_in_flight=True)  # the worker's loop landed and saved on the stop flag
+    assert saved["outcome"] == "interrupted" and sig in saved["reason"], saved  # named by the driver's signal
     assert [r["case"] for r in jsonl_is_whole_rows(out / "episodes.jsonl")] == ["quick"]
+
+
+def watcher_threads() -> list:
+    import threading
+
+    return [t for t in threading.enumerate() if t.name == "mononav-stop-flag"]
+
+
+def test_the_stop_flag_ends_the_episode_at_its_next_safe_point_naming_the_drivers_signal():
+    """24 N20 on Ray: the driver stops its episodes through a flag they poll (a StopFlag actor),
+    not ``ray.cancel`` without force. The worker's watcher thread, once the flag names a signal,
+    has the episode's guard end it at its next safe point with that signal, and stops with the
+    episode. Here the flag is a plain callable (no Ray). No signal is sent: in this process."""
+    from mononav_core.bench.ray_flight import StopWatcher
+    from mononav_core.signals import RunInterrupted
+
+    flag, asked, done = {"signal": None}, [], []
+
+    def poll():
+        asked.append(time.monotonic())
+        return flag["signal"]
+
+    with execute.CancelGuard(safe_point_s=60) as guard:
+        points = execute.SafePoints(guard)
+        with pytest.raises(RunInterrupted) as info:
+            with StopWatcher(guard, poll, interval_s=0.02) as watcher:
+                for i in range(2000):
+                    time.sleep(0.005)  # work between safe points
+                    done.append(i)
+                    if i == 10:
+                        flag["signal"] = "SIGHUP"  # the driver got SIGHUP
+                    points.mononav_step(None, None)
+        assert not watcher.thread.is_alive() and not watcher_threads()
+    assert info.value.signal_name == "SIGHUP" and guard.received == ["SIGHUP"], (info.value, guard.received)
+    assert 10 < len(done) < 2000 and asked
+
+    # Not set: the episode flies to its end and the watcher stops with it (a worker flies several
+    # episodes); a flag that fails (its driver gone) ends the watching quietly, the episode flies on.
+    for failing in (False, True):
+        def quiet():
+            if failing:
+                raise ConnectionError("the driver is gone")
+            return None
+
+        with execute.CancelGuard(safe_point_s=60) as guard:
+            points = execute.SafePoints(guard)
+            with StopWatcher(guard, quiet, interval_s=0.02) as watcher:
+                for _ in range(20):
+                    time.sleep(0.005)
+                    points.mononav_step(None, None)
+            assert not watcher.thread.is_alive() and guard.pending is None and not guard.received
+        assert not watcher_threads()
+    guard.request_stop("SIGTERM")  # after the episode: ignored
+    assert guard.pending is None
 
 
 CANCEL_AT_SAFE_POINT = """
@@ -452,7 +504,7 @@ done = []
 with CancelGuard(safe_point_s=float(sys.argv[1])) as guard:
     points = SafePoints(guard)
     try:
-        os.kill(os.getpid(), signal.SIGINT)  # what ray.cancel delivers to the worker's main thread
+        os.kill(os.getpid(), signal.SIGINT)  # a signal in the worker's main thread (Ctrl-C at a terminal)
         for i in range(40):
             time.sleep(0.05)  # work between safe points: never cut by the cancel
             done.append(i)
@@ -466,10 +518,10 @@ with CancelGuard(safe_point_s=float(sys.argv[1])) as guard:
 
 @pytest.mark.parametrize("steps, expected", [("steps", "interrupted SIGINT 1"), ("blocked", "interrupted SIGINT")])
 def test_a_ray_cancel_ends_the_episode_at_its_next_safe_point(steps, expected):
-    """24 N20: on Ray a cancel reaches the worker at any Python instruction; the episode's guard
-    notes it and ends the flight after the next step's or frame's hooks (its files consistent),
-    or, when none comes in time (a plugin blocked in one call), where it is. In a child process:
-    it signals itself."""
+    """24 N20: on Ray a signal reaches the worker at any Python instruction; the episode's guard
+    notes it (as it notes the driver's stop flag) and ends the flight after the next step's or
+    frame's hooks (its files consistent), or, when none comes in time (a plugin blocked in one
+    call), where it is. In a child process: it signals itself."""
     done = subprocess.run([sys.executable, "-c", CANCEL_AT_SAFE_POINT, "0.5", steps], capture_output=True, text=True,
                           timeout=120, env=cli_env())
     out = done.stdout.strip()

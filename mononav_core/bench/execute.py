@@ -17,12 +17,14 @@ What the results folder survives (issue 24 N6 N8 N16 N20 N22):
   that died, so a stale lock is simply taken over.
 - Run folders (``--keep-runs``) are built from checked names and must lie inside ``DIR/runs``.
 - SIGINT / SIGTERM / SIGHUP: episodes in flight are landed and saved (in this process through
-  the run's signal guard; on Ray by cancelling their tasks, which the loop ends the safe way),
+  the run's signal guard; on Ray through a stop flag the episodes poll, on which the loop ends
+  them the safe way; those not landed within the grace period are then cancelled),
   the finished rows stay, and the command exits 130 / 143 / 129.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -37,6 +39,7 @@ from .suite import Episode, Suite, is_safe_name
 # (issue 25 item 1); their names stay importable from here, as they always were.
 from .ray_flight import (  # noqa: F401
     RAY_CANCEL_SAFE_POINT_S, CancelGuard, SafePoints, RAY_EPISODES_PER_WORKER, RAY_LANDING_GRACE_S, _connect, _failed_row, _land_in_flight, _run_on_ray, _suppress_any,
+    StopWatcher, ray_flag_poll,
 )
 from .results import (  # noqa: F401
     EPISODES_FILE, LOCK_FILE, MANIFEST_FILE, MANIFEST_TYPES, ROW_TYPES, _SIGNALS, BenchWriteError, OutLock, RowLog,
@@ -190,17 +193,20 @@ def run_episode(task: EpisodeTask) -> EpisodeRow:
     }
 
 
-def _ray_episode(task: EpisodeTask) -> EpisodeRow:
-    """One episode in a Ray worker, under a signal guard as ``mononav run``: a cancel or a signal
-    (SIGINT / SIGTERM) ends its flight the safe way at its next step or frame (``CancelGuard``),
-    and the landing is shielded from the next one."""
+def _ray_episode(task: EpisodeTask, stop_flag: Any = None) -> EpisodeRow:
+    """One episode in a Ray worker, under a signal guard as ``mononav run``: the driver's stop
+    flag (``stop_flag``, a :class:`StopFlag` actor handle, watched by a :class:`StopWatcher`
+    thread) or a signal (SIGINT / SIGTERM) ends its flight the safe way at its next step or
+    frame (``CancelGuard``), and the landing is shielded from the next one."""
     import ray
 
     global _local_signals
     with CancelGuard() as guard:
         _local_signals = guard
         try:
-            row = run_episode(task)
+            watcher = StopWatcher(guard, ray_flag_poll(stop_flag)) if stop_flag is not None else None
+            with watcher if watcher is not None else contextlib.nullcontext():
+                row = run_episode(task)
         finally:
             _local_signals = None
     row["node"] = ray.get_runtime_context().get_node_id()
@@ -334,7 +340,7 @@ def _run_locked(suite: Suite, out_dir: Path, target: Target, resume: bool, keep_
                 record(run_episode(task))
         elif tasks:
             assert ray is not None  # connected above for every target but this process
-            _run_on_ray(ray, tasks, record)
+            _run_on_ray(ray, tasks, record, signals)
     except KeyboardInterrupt:
         interrupted = True
     finally:

@@ -109,6 +109,24 @@ def test_boxed_in_yaws_in_place_or_stops_without_yaw():
     np.testing.assert_allclose(plan.path_world_m[:, :2], 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("cost, expected", [(0.0, [1.0, -1.0]), (1.0, [1.0, 1.0])])
+def test_a_yaw_in_place_is_not_reversed_at_once(cost, expected):
+    """yaw_reversal_cost_m: boxed in (only yaw in place is feasible), the goal straight ahead. From
+    -0.1 rad the left turn ends nearer the goal's heading; the body lags and ends at +0.1 rad, from
+    where the right turn scores better: without the cost the next plan turns back (the dither
+    seen on the standard suite), with it the turn goes on the way it began."""
+    h = 0.6
+    corners = [(-h, -h), (h, -h), (h, h), (-h, h), (-h, -h)]
+    m = PointSetMap(np.concatenate([wall_points(a, b) for a, b in zip(corners[:-1], corners[1:])]))
+    planner = make(min_clearance_m=0.5, route=False, depth=1, yaw_reversal_cost_m=cost)
+    signs = []
+    for t, yaw in ((0.0, -0.1), (1.0, 0.1)):
+        plan = planner.plan(VehicleState(t, pose_2d(0.0, 0.0, 0.4, yaw)), np.array([5.0, 0.0, 0.4]), m)
+        assert isinstance(plan, Plan) and all(sp.vx_m_s == 0.0 for sp in plan.setpoints)
+        signs.append(float(np.sign(plan.setpoints[0].yaw_rate_rad_s)))
+    assert signs == expected
+
+
 def test_no_progress_stops_after_stall_replans():
     planner = make(stall_replans=4, route=False)
     h = 0.6
