@@ -30,8 +30,9 @@ Before each setpoint is flown, the body's swept volume over a horizon is checked
   Outside the camera's field of view and beyond ``max_range_m`` only the map speaks.
 - **What the camera cannot see**: a turning setpoint whose path leaves every recent frame's
   view within the horizon is slowed until the part it would fly before it could stop stays in
-  view (never below ``min_scale``; the rest then relies on the map); one whose own arc leaves
-  it is stopped. Straight and backward setpoints out of view rely on the map.
+  view (never below ``min_scale``; the rest then relies on the map); one that could not stop
+  within what was seen even at ``min_scale`` (its own arc and the reaction distance at that
+  scale) is stopped. Straight and backward setpoints out of view rely on the map.
 
 Actions: a **slowdown** scales the setpoint by s in (0, 1): (s vx, s vy, s yaw rate, height,
 duration / s). Constant speed and yaw rate trace an arc fixed by its curvature (yaw rate /
@@ -285,8 +286,12 @@ class CollisionMonitor:
             unseen = np.nonzero(~seen[: np.searchsorted(lengths, stop_len, side="right")])[0]
             if len(unseen):
                 seen_m = float(lengths[unseen[0] - 1]) if unseen[0] > 0 else 0.0
-                if seen_m < own_m:
-                    scales["unseen"] = -1.0  # its own arc leaves what was seen: nothing slow enough is checked
+                if seen_m < own_m + s.min_scale * v * R:
+                    # Even at min_scale it could not stop within what was seen: stopped. (Slowed to
+                    # min_scale and left to the map, a sideways turn crept 5 cm a setpoint, each
+                    # time into the body's own space, into an end wall the drifted map placed
+                    # 0.46 m away: rrtstar, dead end seed 4, 2026-12-22.)
+                    scales["unseen"] = -1.0
                 else:
                     scales["unseen"] = max(s.min_scale, affordable(seen_m))
         if not scales or min(scales.values()) >= 1.0:

@@ -273,9 +273,16 @@ def test_a_turn_out_of_view_is_slowed_to_what_was_seen():
     assert straight.zone is None
     sharp = monitor.check(Setpoint(0.5, 0.0, 2.0, HEIGHT, 0.1), state_at(), 0.0)  # radius 0.25 m: leaves the 62 deg view
     assert sharp.zone == SLOWDOWN and sharp.source == "unseen" and sharp.scale < 1
-    blind = exact_monitor()  # no frame at all: only the body's own space is known
+    blind = exact_monitor()  # no frame at all: only the body's own space (0.1 m) is known
+    # 5 cm of own arc and, at min_scale, 0.2 x 0.5 m/s x 0.5 s of reaction: it stops within the body's space.
     d = blind.check(Setpoint(0.5, 0.0, 0.5, HEIGHT, 0.1), state_at(), 0.0)
     assert d.source == "unseen" and d.scale == pytest.approx(blind.settings.min_scale)
+    # A sideways turn (rrtstar's follower at a sharp corner), 0.73 s of reaction: at min_scale it
+    # would still end 2 cm beyond what anything saw, so it is stopped (slowed, it crept into an
+    # unseen wall 5 cm a setpoint).
+    late = exact_monitor(latency_s=0.23)
+    d = late.check(Setpoint(0.0, -0.5, -1.0, HEIGHT, 0.1), state_at(), 0.0)
+    assert d.zone == STOP and d.source == "unseen", d.reason
     d = blind.check(Setpoint(0.5, 0.0, 0.5, HEIGHT, 1.0), state_at(), 0.0)  # its own arc leaves the body's space
     assert d.zone == STOP and d.source == "unseen"
 
