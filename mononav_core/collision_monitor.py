@@ -271,12 +271,10 @@ class CollisionMonitor:
         for source, free in free_stop.items():
             if free is not None and free < stop_len:
                 scales[source] = affordable(free)
-        def slowed(free_m: float) -> float:
+        def slowed(free_m: float) -> float:  # approach: the share of the full-speed budget still free
             if s.slowdown_profile == "constant":
                 return s.slowdown_scale
-            # The share of the full-speed budget (reaction distance and the slowdown reach) still free.
-            share = (free_m - own_m) / (v * R + s.slowdown_distance_m)
-            return min(s.slowdown_scale, max(s.min_scale, share))
+            return min(s.slowdown_scale, max(s.min_scale, (free_m - own_m) / (v * R + s.slowdown_distance_m)))
 
         for source, free in free_slow.items():
             if free is not None and free < slow_len:
@@ -287,10 +285,8 @@ class CollisionMonitor:
             if len(unseen):
                 seen_m = float(lengths[unseen[0] - 1]) if unseen[0] > 0 else 0.0
                 if seen_m < own_m + s.min_scale * v * R:
-                    # Even at min_scale it could not stop within what was seen: stopped. (Slowed to
-                    # min_scale and left to the map, a sideways turn crept 5 cm a setpoint, each
-                    # time into the body's own space, into an end wall the drifted map placed
-                    # 0.46 m away: rrtstar, dead end seed 4, 2026-12-22.)
+                    # Not even min_scale stops within what was seen (left to the map, such turns crept into a
+                    # wall the drifted map misplaced: rrtstar, dead end seed 4, docs/results.md).
                     scales["unseen"] = -1.0
                 else:
                     scales["unseen"] = max(s.min_scale, affordable(seen_m))

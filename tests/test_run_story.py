@@ -25,7 +25,10 @@ from mononav_core.cli import _configure_logging, main
 
 DEAD_END = {
     "vehicle": {"type": "toy-corridor", "end_x_m": 4.0},
-    "run": {"goal_m": [10.0, 0.0, 0.5], "max_time_s": 30, "warm_start_plans": 1},
+    # The constant slowdown: the toy meets the end wall at 0.75 of its speed and the monitor stops
+    # it, a stop the story must tell (the default approach profile slows it to the planner's stop).
+    "run": {"goal_m": [10.0, 0.0, 0.5], "max_time_s": 30, "warm_start_plans": 1,
+            "collision_monitor": {"slowdown_profile": "constant"}},
     "recoveries": [{"type": "yaw-scan"}, {"type": "back-off"}],
     "output": {"progress": "off"},
 }
