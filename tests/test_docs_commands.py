@@ -178,6 +178,8 @@ NOT_RUN.update({
         "reads the episodes.jsonl of the suite run above, which only that run (minutes of flying) makes",
     "python bench/bench_monitor_summary.py runs/bench-standard-monitor-2842c8a/episodes.jsonl --pair monitor-off default":
         "reads the episodes.jsonl of the suite run above, which only that run (an hour of flying) makes",
+    "python bench/bench_monitor_summary.py runs/bench-standard-6af292a/episodes.jsonl --pair monitor-off default":
+        "reads the episodes.jsonl of the suite run above, which only that run (an hour of flying) makes",
 })
 # Every `mononav bench` suite line of docs/results.md: the record of how each table was made.
 NOT_RUN.update({command: SUITE_RUN for command in (
@@ -208,6 +210,10 @@ NOT_RUN.update({command: SUITE_RUN for command in (
     "mononav bench benchmarks/standard.yaml --out runs/bench-standard-monitor-2842c8a --workers 2 "
     '--variant default --variant "monitor-off:run.collision_monitor=off"',
     "mononav bench benchmarks/dead-end.yaml --out runs/bench-dead-end-2842c8a --workers 2 --variant horizon "
+    "--variant primitives --variant rrtstar",
+    "mononav bench benchmarks/standard.yaml --out runs/bench-standard-6af292a --workers 2 "
+    '--variant default --variant "monitor-off:run.collision_monitor=off"',
+    "mononav bench benchmarks/dead-end.yaml --out runs/bench-dead-end-6af292a --workers 2 --variant horizon "
     "--variant primitives --variant rrtstar",
     "mononav bench benchmarks/standard.yaml --out runs/bench-1220-cone --workers 2 "
     '--variant "cone20:map.recent_obstacles_path_m=2.0;map.recent_obstacles_cone_deg=20;map.recent_obstacles_min_z_m=0.25"',
