@@ -79,11 +79,16 @@ def follow_path(
     max_yaw_rate_rad_s: float,
     lookahead_m: float,
     fixed_height_m: float | None = None,
+    turn_in_place_rad: float | None = None,
 ) -> FollowedPath:
     """Setpoints that fly ``path_world_m`` (starting at its first point) for up to ``duration_s``.
 
     The schedule is cut short when the path ends earlier. ``fixed_height_m``: the setpoint
     height (2D planning); None takes each boundary point's z (3D planning).
+    ``turn_in_place_rad``: where the next step's direction of motion is more than this off the
+    heading, yaw in place toward it first (setpoints without velocity, boundary points repeated),
+    so the camera looks where the body goes instead of it sliding sideways out of view; the path
+    flown is the same. None: never (the capped yaw rate is made up by lateral velocity).
     """
     path = PolylinePath(path_world_m)
     count = max(1, int(round(duration_s * rate_hz)))
@@ -93,11 +98,21 @@ def follow_path(
     position = path.at(0.0)
     psi = float(start_yaw_rad)
     boundary = [position.copy()]
-    setpoints = []
+    setpoints: list[Setpoint] = []
     s = 0.0
-    for _ in range(count):
+    while len(setpoints) < count:
         s_next = min(s + step, path.length_m)
         target = path.at(s_next)
+        motion = target[:2] - position[:2]
+        if turn_in_place_rad is not None and np.linalg.norm(motion) > 1e-9:
+            error = _wrap(float(np.arctan2(motion[1], motion[0])) - psi)
+            if abs(error) > turn_in_place_rad:
+                w = float(np.clip(error / dt, -max_yaw_rate_rad_s, max_yaw_rate_rad_s))
+                height = float(fixed_height_m) if fixed_height_m is not None else float(position[2])
+                setpoints.append(Setpoint(0.0, 0.0, w, height, float(dt)))
+                psi += w * dt
+                boundary.append(position.copy())
+                continue
         ahead = path.at(s_next + lookahead_m)
         direction = ahead[:2] - target[:2]
         if np.linalg.norm(direction) < 1e-9:  # at the end: face the last motion direction

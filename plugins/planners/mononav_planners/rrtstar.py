@@ -68,6 +68,10 @@ class RRTStarParams(Params):
     setpoint_rate_hz: float = Field(10.0, gt=0, le=100)
     max_yaw_rate_rad_s: float = Field(1.0, gt=0, description="Yaw-rate limit of the path follower.")
     lookahead_m: float = Field(0.3, ge=0, description="The follower turns toward the path point this far ahead.")
+    turn_in_place_rad: Optional[float] = Field(
+        0.5, gt=0, description="Where the path turns more than this from the heading, the follower yaws in place first "
+        "(null: it slides sideways while its yaw rate is capped, out of the camera's view, which the collision monitor "
+        "stops: dead end seed 4, docs/results.md).")
     height_m: Optional[float] = Field(None, gt=0, description="Flight height (2D); null holds the state's height.")
     z_range_m: tuple[float, float] = Field((0.2, 2.0), description="Height bounds of the 3D search [low, high].")
     bounds_margin_m: float = Field(2.0, gt=0, description="The search box extends this far around start and goal.")
@@ -134,7 +138,7 @@ class RRTStarPlanner(Planner[RRTStarParams]):
         fixed = height if p.dimensions == 2 else None
         followed = follow_path(
             path_world, state.yaw_rad, p.speed_m_s, p.replan_period_s, p.setpoint_rate_hz,
-            p.max_yaw_rate_rad_s, p.lookahead_m, fixed_height_m=fixed,
+            p.max_yaw_rate_rad_s, p.lookahead_m, fixed_height_m=fixed, turn_in_place_rad=p.turn_in_place_rad,
         )
         rest = PolylinePath(path_world).remainder_after(followed.arc_length_m)
         full = np.concatenate([followed.boundary_points_world_m, rest]) if len(rest) else followed.boundary_points_world_m

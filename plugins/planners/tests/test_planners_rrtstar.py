@@ -27,9 +27,37 @@ class TestRRTStarContract(PlannerContract):
     wall_distance_m = 1.2
     wall_overlap_m = 0.4
 
+    # The contract's one-plan checks (a goal to the left gives a leftward flown end) are about
+    # the tree and the follower's motion; the default's yaw in place first (turn_in_place_rad) can
+    # spend a whole plan turning: test_a_sharp_turn_yaws_in_place_first covers it.
     @pytest.fixture
     def make_planner(self):
-        return lambda seed=0: make(seed)
+        return lambda seed=0: make(seed, turn_in_place_rad=None)
+
+
+def test_a_sharp_turn_yaws_in_place_first():
+    """turn_in_place_rad (default 0.5): a goal 83 degrees to the left is first turned toward in
+    place (no velocity while the path's direction is more than 0.5 rad off), then flown with the
+    motion within the camera's view; without it the follower slides sideways at once."""
+    from mononav_core.testing.planners import empty_map, fly_setpoints, state_at
+
+    state = state_at(z_m=0.4)
+    goal = np.array([1.0, 8.0, 0.4])
+    turned = make(0).plan(state, goal, empty_map())
+    sliding = make(0, turn_in_place_rad=None).plan(state, goal, empty_map())
+    assert isinstance(turned, Plan) and isinstance(sliding, Plan)
+    assert turned.setpoints[0].vx_m_s == turned.setpoints[0].vy_m_s == 0.0 and turned.setpoints[0].yaw_rate_rad_s > 0
+    assert abs(sliding.setpoints[0].vy_m_s) > 0.1  # sideways, out of the 62 degree view
+    # Every moving setpoint of the turned plan goes within 0.5 rad of where the body faces.
+    psi = 0.0
+    for sp in turned.setpoints:
+        if abs(sp.vx_m_s) + abs(sp.vy_m_s) > 1e-9:
+            assert abs(np.arctan2(sp.vy_m_s, sp.vx_m_s)) <= 0.5 + abs(sp.yaw_rate_rad_s) * sp.duration_s
+        psi += sp.yaw_rate_rad_s * sp.duration_s
+    assert psi > 0.4
+    # What is flown is still the checked path: the boundary points, yaw steps repeating theirs.
+    end, _ = fly_setpoints(turned.setpoints)
+    np.testing.assert_allclose(end[-1], turned.path_world_m[turned.flown_points - 1, :2] - state.position_m[:2], atol=1e-6)
 
 
 def _segment_clearance(path: np.ndarray, m: PointSetMap, step=0.01) -> float:
