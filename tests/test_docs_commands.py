@@ -215,6 +215,9 @@ NOT_RUN.update({command: SUITE_RUN for command in (
     '--variant default --variant "monitor-off:run.collision_monitor=off"',
     "mononav bench benchmarks/dead-end.yaml --out runs/bench-dead-end-6af292a --workers 2 --variant horizon "
     "--variant primitives --variant rrtstar",
+    "mononav bench benchmarks/standard.yaml --out runs/bench-rrtstar-77212b1 --workers 2 "
+    '--variant "rrtstar:planner={type: rrtstar}" '
+    '--variant "rrtstar-monitor-off:planner={type: rrtstar};run.collision_monitor=off"',
     "mononav bench benchmarks/standard.yaml --out runs/bench-1220-cone --workers 2 "
     '--variant "cone20:map.recent_obstacles_path_m=2.0;map.recent_obstacles_cone_deg=20;map.recent_obstacles_min_z_m=0.25"',
     'mononav bench benchmarks/standard.yaml --out runs/bench-1220b --workers 2 --variant default '
