@@ -267,15 +267,15 @@ class CollisionMonitor:
                 return -1.0
             return budget / (v * R) if R > 0 else 1.0
 
-        scales = {}
-        for source, free in free_stop.items():
-            if free is not None and free < stop_len:
-                scales[source] = affordable(free)
         def slowed(free_m: float) -> float:  # approach: the share of the full-speed budget still free
             if s.slowdown_profile == "constant":
                 return s.slowdown_scale
             return min(s.slowdown_scale, max(s.min_scale, (free_m - own_m) / (v * R + s.slowdown_distance_m)))
 
+        scales = {}
+        for source, free in free_stop.items():
+            if free is not None and free < stop_len:
+                scales[source] = affordable(free)
         for source, free in free_slow.items():
             if free is not None and free < slow_len:
                 scales[source] = min(scales.get(source, 1.0), slowed(free))
