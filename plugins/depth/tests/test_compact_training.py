@@ -33,6 +33,12 @@ def _train(tmp_path, name="out", resume=False, append="", **replace):
     return train_depth(load_train_config(cfg), tmp_path, resume=resume, echo=quiet)
 
 
+def _train_on(root, out, **replace):
+    """Train on the recordings under ``root`` into ``out`` (a folder outside root)."""
+    cfg = write_config(out.with_suffix(".yaml"), root / "data", out, **replace)
+    return train_depth(load_train_config(cfg), out.parent, echo=quiet)
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("compact")
@@ -141,6 +147,37 @@ def test_weights_that_do_not_match_their_hash_or_network_are_refused(trained, tm
     (folder / META_FILE).write_text("{broken")
     with pytest.raises(InputError, match="unreadable"):
         read_model_folder(folder)
+
+
+def test_fine_tuning_starts_from_the_given_model_and_says_so(trained, tmp_path):
+    root, result = trained
+    start = read_model_folder(result.model_dir)
+    # A learning rate too small to move the weights: what comes out is what went in.
+    tuned = _train_on(root, tmp_path / "tuned", **{"lr: 0.01": f"lr: 1.0e-9\n  max_steps: 1\n  init_from: '{result.model_dir}'"})
+    a = start.load_network().state_dict()
+    b = torch.load(str(tuned.out_dir / CHECKPOINT_FILE), weights_only=True)["model"]
+    convs = [k for k in a if k.endswith("weight") and a[k].ndim == 4]
+    for k in convs:
+        np.testing.assert_allclose(b[k].numpy(), a[k].numpy(), atol=1e-6, err_msg=k)
+    fresh = _train_on(root, tmp_path / "fresh", **{"lr: 0.01": "lr: 1.0e-9\n  max_steps: 1"})
+    c = torch.load(str(fresh.out_dir / CHECKPOINT_FILE), weights_only=True)["model"]
+    assert any(not np.allclose(c[k].numpy(), a[k].numpy(), atol=1e-3) for k in convs)  # random start differs
+    meta = json.loads((tuned.model_dir / META_FILE).read_text())
+    assert meta["training"]["init_from"] == {"name": start.name, "weights_sha256": start.weights_sha256}
+    assert start.weights_sha256 in (tuned.model_dir / "MODEL_CARD.md").read_text()
+    # The starting weights are part of what a resume must agree on.
+    cfg = write_config(tmp_path / "again.yaml", root / "data", tuned.out_dir, **{"lr: 0.01": "lr: 1.0e-9"})
+    with pytest.raises(InputError, match="other train"):
+        train_depth(load_train_config(cfg), tmp_path, resume=True, echo=quiet)
+
+
+def test_fine_tuning_from_another_network_or_camera_is_one_line(trained, tmp_path):
+    root, result = trained
+    wider = {"[8, 8, 16, 16, 16]": "[8, 8, 16, 16, 24]", "lr: 0.01": f"lr: 0.01\n  init_from: '{result.model_dir}'"}
+    with pytest.raises(InputError, match=r"train\.init_from: .*model\.json holds network"):
+        _train_on(root, tmp_path / "wider", **wider)
+    with pytest.raises(InputError, match=r"train\.init_from: .*does not exist"):
+        _train_on(root, tmp_path / "missing", **{"lr: 0.01": f"lr: 0.01\n  init_from: '{tmp_path / 'nowhere'}'"})
 
 
 def test_a_recording_without_depth_needs_a_teacher(tmp_path):

@@ -81,6 +81,10 @@ class TrainSettings(_Strict):
     checkpoint_every_steps: PositiveInt = Field(200, description="Write the resumable checkpoint this often (and at each epoch end).")
     log_every_steps: PositiveInt = 20
     max_steps: Optional[PositiveInt] = Field(None, description="Stop after this many steps in all (a short or timed run).")
+    init_from: Optional[ConfigPath] = Field(
+        None, description="A model folder (train-depth's OUT/model, or a shipped one) whose weights start this run "
+        "instead of random ones: fine-tuning. Its network and input camera must be this config's model section.",
+    )
     loss: LossSettings = LossSettings()
     augment: AugmentSettings = AugmentSettings()
 

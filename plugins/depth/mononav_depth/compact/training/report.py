@@ -72,6 +72,13 @@ def _stopped(config) -> str:
     return f" (stopped at step {config.train.max_steps}: train.max_steps)" if config.train.max_steps else ""
 
 
+def _initialised(training: dict) -> str:
+    init = training.get("init_from")
+    if not init:
+        return "Initial weights: random (from the seed).\n"
+    return f"Initial weights: {init['name']} (fine-tuned; weights sha256 {init['weights_sha256']}).\n"
+
+
 def model_card(config, meta: dict, train_dirs, val_dirs) -> str:
     cam = config.input_camera
     v = meta["validation"]
@@ -98,7 +105,7 @@ Input camera: {cam.width}x{cam.height}, fx={cam.fx:g}, fy={cam.fy:g}, cx={cam.cx
 Seed {config.train.seed}; {config.train.epochs} epochs of batch {config.train.batch_size}{_stopped(config)}, AdamW, one-cycle learning
 rate peaking at {config.train.lr}; losses: silog x{config.train.loss.silog}, L1(log) x{config.train.loss.l1_log},
 gradient matching x{config.train.loss.gradient}; best validation at epoch {tr['epoch']} (step {tr['step']}).
-
+{_initialised(tr)}
 Command: `{tr['command'] or 'mononav train-depth CONFIG'}`
 
 ## Validation (ground truth up to 10 m, mean over {v['images']} images)

@@ -51,11 +51,13 @@ class TrainResult:
     last_val: Optional[dict]
 
 
-def _identity(config: TrainDepthConfig, train_names: list[str], val_names: list[str]) -> dict:
+def _identity(config: TrainDepthConfig, train_names: list[str], val_names: list[str],
+              init_sha256: Optional[str]) -> dict:
     """What a checkpoint must agree on to be resumed with this config (max_steps may change)."""
     train = config.train.model_dump()
     train.pop("max_steps", None)
     train.pop("threads", None)
+    train["init_from"] = init_sha256  # the starting weights, not where they were read from
     return {"model": config.model.model_dump(), "train": train, "train_recordings": train_names,
             "val_recordings": val_names, "data": {k: v for k, v in config.data.model_dump(mode="json").items() if k != "recordings"}}
 
@@ -224,12 +226,15 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
             teacher.close()
     if len(train) < t.batch_size:
         raise InputError(f"data: the training split has {len(train)} frames, fewer than train.batch_size {t.batch_size}")
-    identity = _identity(config, [str(p) for p in train_dirs], [str(p) for p in val_dirs])
-
     m = config.model
     net_config = NetworkConfig(tuple(m.encoder_channels), tuple(m.decoder_channels), m.min_depth_m, m.max_depth_m)
     torch.manual_seed(t.seed)
     net = CompactDepthNet(net_config)
+    init = _initial_weights(net, t.init_from, camera) if t.init_from is not None else None
+    identity = _identity(config, [str(p) for p in train_dirs], [str(p) for p in val_dirs],
+                         init.weights_sha256 if init is not None else None)
+    if init is not None:
+        echo(f"train-depth: starting from {init.name} ({init.folder}, weights sha256 {init.weights_sha256[:12]}...)")
     steps_per_epoch = len(train) // t.batch_size
     total_steps = steps_per_epoch * t.epochs
     optimizer = torch.optim.AdamW(net.parameters(), lr=t.lr, weight_decay=t.weight_decay)
@@ -281,7 +286,9 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
             meta = {"name": config.output.name, "training": {
                 "command": command_line, "train_recordings": len(train_dirs), "val_recordings": len(val_dirs),
                 "train_frames": len(train), "val_frames": len(val), "seed": t.seed, "epoch": epoch + 1, "step": global_step,
-                "parameters": count_parameters(net)}, "validation": best,
+                "parameters": count_parameters(net),
+                "init_from": None if init is None else {"name": init.name, "weights_sha256": init.weights_sha256}},
+                "validation": best,
                 # Which worlds the model saw: evaluation claims rest on seeds outside both lists.
                 "world_seeds": {"train": world_seeds(train_dirs), "validation": world_seeds(val_dirs)}}
             if math.isfinite(best["log_sigma_p99"]):
@@ -336,6 +343,29 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
         bar.close()
     model_dir = out / "model" if (out / "model").exists() else None
     return TrainResult(out, model_dir, global_step, best, last_val)
+
+
+def _initial_weights(net, folder, camera):
+    """Load a model folder's weights into ``net`` (fine-tuning); one line if it is another network."""
+    from ..artifact import META_FILE, read_model_folder
+    from .data import describe_camera, same_camera
+
+    try:
+        model = read_model_folder(folder)
+    except InputError as exc:
+        raise InputError(f"train.init_from: {exc}") from None
+    where = f"train.init_from: {model.folder / META_FILE}"
+    if model.network != net.config:
+        raise InputError(f"{where} holds network {model.network.as_dict()}, not this config's model section "
+                         f"{net.config.as_dict()}; set model to the starting model's network")
+    if not same_camera(model.input_camera, camera):
+        raise InputError(f"{where} sees {describe_camera(model.input_camera)}, not this config's model.input_camera "
+                         f"{describe_camera(camera)}")
+    state = model.load_network().state_dict()
+    from ..artifact import load_state_checked
+
+    load_state_checked(net, state, str(model.weights_path))
+    return model
 
 
 def _fmt(v) -> str:
