@@ -151,9 +151,14 @@ def test_weights_that_do_not_match_their_hash_or_network_are_refused(trained, tm
 
 def test_fine_tuning_starts_from_the_given_model_and_says_so(trained, tmp_path):
     root, result = trained
-    start = read_model_folder(result.model_dir)
+    folder = tmp_path / "start"
+    shutil.copytree(result.model_dir, folder)
+    meta = json.loads((folder / META_FILE).read_text())
+    meta["world_seeds"]["train"] = [777]  # as if the start had been trained on other worlds
+    (folder / META_FILE).write_text(json.dumps(meta))
+    start = read_model_folder(folder)
     # A learning rate too small to move the weights: what comes out is what went in.
-    tuned = _train_on(root, tmp_path / "tuned", **{"lr: 0.01": f"lr: 1.0e-9\n  max_steps: 1\n  init_from: '{result.model_dir}'"})
+    tuned = _train_on(root, tmp_path / "tuned", **{"lr: 0.01": f"lr: 1.0e-9\n  max_steps: 1\n  init_from: '{folder}'"})
     a = start.load_network().state_dict()
     b = torch.load(str(tuned.out_dir / CHECKPOINT_FILE), weights_only=True)["model"]
     convs = [k for k in a if k.endswith("weight") and a[k].ndim == 4]
@@ -165,6 +170,8 @@ def test_fine_tuning_starts_from_the_given_model_and_says_so(trained, tmp_path):
     meta = json.loads((tuned.model_dir / META_FILE).read_text())
     assert meta["training"]["init_from"] == {"name": start.name, "weights_sha256": start.weights_sha256}
     assert start.weights_sha256 in (tuned.model_dir / "MODEL_CARD.md").read_text()
+    # Its worlds include the ones its start was trained on.
+    assert 777 in meta["world_seeds"]["train"] and set(meta["world_seeds"]["train"]) > {777}
     # The starting weights are part of what a resume must agree on.
     cfg = write_config(tmp_path / "again.yaml", root / "data", tuned.out_dir, **{"lr: 0.01": "lr: 1.0e-9"})
     with pytest.raises(InputError, match="other train"):

@@ -233,6 +233,8 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
     init = _initial_weights(net, t.init_from, camera) if t.init_from is not None else None
     identity = _identity(config, [str(p) for p in train_dirs], [str(p) for p in val_dirs],
                          init.weights_sha256 if init is not None else None)
+    # A fine-tuned model has seen every world its start was trained on too.
+    inherited = set((init.meta.get("world_seeds") or {}).get("train") or []) if init is not None else set()
     if init is not None:
         echo(f"train-depth: starting from {init.name} ({init.folder}, weights sha256 {init.weights_sha256[:12]}...)")
     steps_per_epoch = len(train) // t.batch_size
@@ -290,7 +292,7 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
                 "init_from": None if init is None else {"name": init.name, "weights_sha256": init.weights_sha256}},
                 "validation": best,
                 # Which worlds the model saw: evaluation claims rest on seeds outside both lists.
-                "world_seeds": {"train": world_seeds(train_dirs), "validation": world_seeds(val_dirs)}}
+                "world_seeds": {"train": sorted(set(world_seeds(train_dirs)) | inherited), "validation": world_seeds(val_dirs)}}
             if math.isfinite(best["log_sigma_p99"]):
                 meta["error_envelope"] = {
                     "log_sigma": round(best["log_sigma_p99"], 4),
