@@ -41,7 +41,8 @@ def detect_format(folder: str | os.PathLike[str]) -> str:
 
 def read_recording(folder: str | os.PathLike[str], format: str = "auto", lenient: bool = False,
                    **kwargs: Any) -> Recording:
-    """Read a recording of any layout (``format``: mononav | tum | rosbag | auto)."""
+    """Read a recording of any layout (``format``: mononav | tum | rosbag | auto). ``pose_track=False``
+    reads independent views (training data): poses are checked one by one, not as a flown track."""
     if format == "auto":
         format = detect_format(folder)
     if format == "mononav":

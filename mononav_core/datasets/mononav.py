@@ -285,6 +285,7 @@ def read_mononav(
     camera: Optional[CameraModel] = None,
     frame_period_s: float = DEFAULT_FRAME_PERIOD_S,
     check_images: Optional[bool] = None,
+    pose_track: bool = True,
 ) -> Recording:
     """Read a MonoNav-layout folder.
 
@@ -356,7 +357,7 @@ def read_mononav(
             )
         )
     frames = _check_time_order(frames, folder / TIMESTAMPS, lenient, skipped)
-    frames = check_pose_track(frames, lambda f: str(poses[f.index]), lenient, skipped)
+    frames = check_pose_track(frames, lambda f: str(poses[f.index]), lenient, skipped, track=pose_track)
     if not frames:
         raise InputError(f"{folder}: no usable frames" + (f" ({len(skipped)} skipped)" if skipped else ""))
     gaps = [b for a, b in zip(frames, frames[1:]) if b.index != a.index + 1]

@@ -167,10 +167,12 @@ class Recording:
         return replace(self, frames=tuple(self.frames[start:stop:stride]))
 
 
-def check_pose_track(frames: Iterable[RecordedFrame], where: Callable[[RecordedFrame], str], lenient: bool, skipped: list[str]) -> list[Any]:
+def check_pose_track(frames: Iterable[RecordedFrame], where: Callable[[RecordedFrame], str], lenient: bool, skipped: list[str],
+                     track: bool = True) -> list[Any]:
     """The frames (in time order) whose camera poses are plausible: finite, within MAX_POSITION_M
     of the world's origin, and moved at most POSE_STEP_SLACK_M + MAX_SPEED_M_S x dt from the
-    previous kept frame. Others are an error naming ``where(frame)`` (the file) and the frame
+    previous kept frame (``track``; False for independent views, such as training data, whose
+    poses are not a flight). Others are an error naming ``where(frame)`` (the file) and the frame
     (lenient: dropped, and the next frame is compared with the last kept one)."""
     kept: list[Any] = []
     for f in frames:
@@ -183,7 +185,7 @@ def check_pose_track(frames: Iterable[RecordedFrame], where: Callable[[RecordedF
             if distance > MAX_POSITION_M:
                 problem = (f"the camera is {distance:.3g} m from the world's origin, beyond the bound of "
                            f"{MAX_POSITION_M:g} m (a broken pose)")
-            elif kept:
+            elif kept and track:
                 previous = kept[-1]
                 dt = max(0.0, float(f.timestamp_s) - float(previous.timestamp_s))
                 step = float(np.linalg.norm(T[:3, 3] - np.asarray(previous.T_world_camera)[:3, 3]))

@@ -72,6 +72,7 @@ def read_rosbag(
     options: Optional[RosbagOptions] = None,
     T_body_camera: Optional[np.ndarray] = None,
     check_images: Optional[bool] = None,
+    pose_track: bool = True,
 ) -> Recording:
     """Index a ROS bag into a :class:`Recording` whose frames load lazily from it.
 
@@ -201,7 +202,7 @@ def read_rosbag(
                 skip_or_raise(str(exc), lenient, skipped)
                 continue
         frames.append(frame)
-    plausible = check_pose_track(frames, lambda f: f"{path}: {pose_source}", lenient, skipped)
+    plausible = check_pose_track(frames, lambda f: f"{path}: {pose_source}", lenient, skipped, track=pose_track)
     if frames and not plausible:
         raise InputError(f"{path}: no camera frame with a plausible pose ({len(skipped)} skipped)")
     frames = plausible

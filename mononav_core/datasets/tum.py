@@ -165,6 +165,7 @@ def read_tum(
     max_difference_s: float = DEFAULT_MAX_DIFFERENCE_S,
     world: str = "first_camera",
     check_images: Optional[bool] = None,
+    pose_track: bool = True,
 ) -> Recording:
     """Read a TUM RGB-D sequence folder (rgb.txt, depth.txt, groundtruth.txt).
 
@@ -272,7 +273,7 @@ def read_tum(
 
     frames = [replace(f, timestamp_s=f.timestamp_s - t0) for f in frames]
     frames = check_pose_track(frames, lambda f: f"{folder / 'groundtruth.txt'} (the pose at t={f.timestamp_s + t0:.6f})",
-                              lenient, skipped)
+                              lenient, skipped, track=pose_track)
     if not frames:
         raise InputError(f"{folder}: no frame with a plausible pose ({len(skipped)} skipped)")
     depth_camera = camera if any(f.has_depth for f in frames) else None

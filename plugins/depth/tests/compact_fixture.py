@@ -57,8 +57,9 @@ def pair(rng: np.random.Generator, camera: PinholeCamera = CAMERA) -> tuple[np.n
 
 
 def write_recordings(root: Path, seeds=(1, 2, 3), frames: int = 8, camera: PinholeCamera = CAMERA,
-                     with_depth: bool = True) -> list[Path]:
-    """One recording per seed, named ``corridor-seedNNNN`` like record-training-data's."""
+                     with_depth: bool = True, step_m: float = 0.2) -> list[Path]:
+    """One recording per seed, named ``corridor-seedNNNN`` like record-training-data's; the
+    camera moves ``step_m`` between frames 0.1 s apart."""
     folders = []
     for seed in seeds:
         rng = np.random.default_rng(seed)
@@ -67,7 +68,7 @@ def write_recordings(root: Path, seeds=(1, 2, 3), frames: int = 8, camera: Pinho
         writer.write_intrinsics(camera)
         for i in range(frames):
             image, depth = pair(rng, camera)
-            T = pose_2d(0.2 * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
+            T = pose_2d(step_m * i, 0.0, 1.0, 0.0) @ T_BODY_CAMERA_FORWARD
             writer.write_frame(i, image, T, timestamp_s=0.1 * i)
             if with_depth:
                 writer.write_kinect(i, image, depth, camera=camera)

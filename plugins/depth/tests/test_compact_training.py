@@ -207,6 +207,18 @@ def test_the_same_field_of_view_at_another_resolution_is_resampled(tmp_path):
     assert result.steps == 2
 
 
+def test_training_views_need_not_be_a_flight(tmp_path):
+    """record-training-data draws each frame's pose anywhere in the world: 15 m between frames is
+    no broken pose for training (a flight reader refuses it, as it should)."""
+    from mononav_core.datasets import read_recording
+
+    folders = write_recordings(tmp_path / "data", frames=4, step_m=15.0)
+    with pytest.raises(InputError, match="the camera jumps"):
+        read_recording(folders[0])
+    result = _train(tmp_path, **{"epochs: 3": "epochs: 1"})
+    assert result.steps == 2
+
+
 def test_one_world_seed_cannot_be_split(tmp_path):
     write_recordings(tmp_path / "data", seeds=(5,))
     with pytest.raises(InputError, match="at least 2 world seeds"):

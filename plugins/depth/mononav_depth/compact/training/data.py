@@ -148,7 +148,7 @@ def load_pairs(folders: list[Path], camera: PinholeCamera, min_depth_m: float, m
     images, depths, source = [], [], []
     names = []
     for r, folder in enumerate(folders):
-        recording = read_recording(folder)
+        recording = read_recording(folder, pose_track=False)  # training views need not be a flight
         names.append(str(folder))
         if recording.has_depth:
             rec_images, rec_depths = _own_pairs(recording, camera, max_frames)
