@@ -39,8 +39,9 @@ duration / s). Constant speed and yaw rate trace an arc fixed by its curvature (
 speed) and its length (speed x duration); both are unchanged, so the scaled setpoint flies
 exactly the arc that was checked (and that the planner checked), only slower, and the rest of
 the plan still starts where the planner expects. A **stop** (no safe scale, or s below
-``min_scale``) makes the loop hover; the first stop of a blocked spell asks the planner afresh,
-a later one hands over to the recoveries, as after a planner Stop (``StopCode.COLLISION_MONITOR``).
+``min_scale``) makes the loop hover; the first ``fresh_plans`` stops of a blocked spell ask the
+planner afresh (``check_fresh_plans``: until the spell ends it hears which first setpoints
+:meth:`would_stop`), a later one hands over to the recoveries (``StopCode.COLLISION_MONITOR``).
 
 Modules: this one holds :class:`CollisionMonitor` (the inputs it keeps, the check and its
 decision, the bookkeeping); :mod:`.monitor_settings` the settings, the decision record and the
@@ -213,10 +214,15 @@ class CollisionMonitor:
                     setpoint, "crawl", decision.free_m,
                     f"slowed for {crawl_s:.1f} s without getting {self.settings.crawl_progress_m:g} m {toward}")
         if decision.zone is None:
-            self._end_spell()
+            self._spell = None
         else:
             self._record(decision, now_s, own_m)
         return decision
+
+    def would_stop(self, setpoint: Setpoint, state: VehicleState, now_s: float,
+                   map_clearance: Optional[MapClearance] = None) -> bool:
+        """Whether the zones would stop ``setpoint`` now (nothing recorded): a planner's question after a stop."""
+        return self.active and self._zones(setpoint, state, now_s, map_clearance)[0].zone == STOP
 
     def _zones(self, setpoint: Setpoint, state: VehicleState, now_s: float,
                map_clearance: Optional[MapClearance]) -> tuple[MonitorDecision, float]:
@@ -388,7 +394,7 @@ class CollisionMonitor:
             if d.free_m is not None:
                 spell["min_free_m"] = round(min(spell["min_free_m"] if spell["min_free_m"] is not None else d.free_m, d.free_m), 4)
             return
-        self._end_spell()
+        self._spell = None
         entry = {"time_s": round(now_s, 4), "zone": d.zone, "source": d.source, "setpoints": 1,
                  "min_scale": round(d.scale, 3), "distance_m": round(own_m if d.zone == SLOWDOWN else 0.0, 4),
                  "min_free_m": None if d.free_m is None else round(d.free_m, 4)}
@@ -396,20 +402,14 @@ class CollisionMonitor:
             self.log.append(entry)
         self._spell = entry if d.zone == SLOWDOWN else None
 
-    def _end_spell(self) -> None:
-        self._spell = None
-
     def report(self) -> dict[str, Any]:
         """The summary's ``collision_monitor`` section."""
         if not self.active:
             return {"enabled": False, "why_off": self.off_reason}
         return {
-            "enabled": True,
-            "checked": self.counts["checked"],
+            "enabled": True, "checked": self.counts["checked"],
             "interventions": self.counts[SLOWDOWN] + self.counts[STOP],
-            "slowdowns": self.counts[SLOWDOWN],
-            "stops": self.counts[STOP],
-            "by_source": dict(self.by_source),
+            "slowdowns": self.counts[SLOWDOWN], "stops": self.counts[STOP], "by_source": dict(self.by_source),
             "slowed_distance_m": round(self.slowed_distance_m, 4),
             "min_free_m": None if self.min_free_m is None else round(self.min_free_m, 4),
             "reaction_s": round(self.reaction_s(), 4),

@@ -227,7 +227,9 @@ class Planner(Component[P]):
              deadline: Optional[Deadline] = None) -> Plan | Stop:
         """The next plan from ``state`` (estimated) using ``map``; answer before ``deadline``
         when one is given (the loop passes ``run.plan_deadline_s``; a planner whose signature has
-        no ``deadline`` is called without it)."""
+        no ``deadline`` is called without it). One with ``admissible`` gets, from a collision-monitor
+        stop until its blocked spell ends, ``admissible(setpoint) -> bool``: False for a first setpoint
+        the monitor would stop; it then chooses among candidates whose first setpoint is admissible."""
 
     def straight_plan(self, state: VehicleState) -> Optional[Plan]:
         """A plan that flies straight ahead, used for the warm start; None when the planner has

@@ -118,7 +118,8 @@ class Run:
                                             watch.moving_speed_m_s, watch.pose_jump_m,
                                             float(vehicle.setpoint_limits.max_speed_m_s))
         self.ending_log = CallLog()
-        self._planner_takes_deadline = "deadline" in inspect.signature(components.planner.plan).parameters
+        takes = inspect.signature(components.planner.plan).parameters
+        self._planner_takes_deadline, self._planner_takes_admissible = "deadline" in takes, "admissible" in takes
         # Depth on a worker thread (run.pipelined_depth): a real-time vehicle keeps being commanded
         # while a slow estimate runs; simulated and playback runs stay sequential (deterministic).
         mode = settings.pipelined_depth
@@ -210,12 +211,16 @@ class Run:
         if warm is not None:
             result = warm
         else:
+            kwargs: dict[str, Any] = {}
+            if self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
+                kwargs["deadline"] = Deadline.after(self.config.run.plan_deadline_s)
+            spell = self.recovery.spell  # after a monitor stop, until the spell ends: plans hear what it would stop
+            if (self._planner_takes_admissible and spell is not None and spell.monitor_replans > 0
+                    and self.config.run.collision_monitor.check_fresh_plans and self.monitor.active):
+                now_s = self.components.vehicle.clock_s()
+                kwargs["admissible"] = lambda sp: not self.monitor.would_stop(sp, state, now_s, self._map_clearance)
             with plugin_call("planner", name, self.current_frame_index):
-                if self._planner_takes_deadline and self.config.run.plan_deadline_s is not None:
-                    result = planner.plan(state, self.goal_world_m, self.components.map,
-                                          deadline=Deadline.after(self.config.run.plan_deadline_s))
-                else:
-                    result = planner.plan(state, self.goal_world_m, self.components.map)
+                result = planner.plan(state, self.goal_world_m, self.components.map, **kwargs)
         self.timer.add({"plan_ms": (time.perf_counter() - t0) * 1e3})
         if not isinstance(result, (Plan, Stop)):
             raise PluginFailure(f"planner plugin {name!r} returned {type(result).__name__}, expected Plan or Stop")

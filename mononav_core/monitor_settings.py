@@ -91,6 +91,9 @@ class CollisionMonitorSettings(BaseModel):
         3, ge=0, le=20, description="Monitor stops of a blocked spell answered by a fresh plan on the newest map before "
         "the recoveries take over (0: the recoveries at once); a spell ends as a planner stop's does "
         "(run.recovery_reset_distance_m of progress).")
+    check_fresh_plans: bool = Field(
+        True, description="From a monitor stop until its blocked spell ends, tell the planner which first setpoints "
+        "this monitor would stop (Planner.plan's `admissible`, for planners that take it), so that it chooses another.")
     crawl_s: Optional[float] = Field(
         10.0, gt=0, le=600.0, description="A planner's flight the monitor keeps slowing that gets no crawl_progress_m "
         "nearer the goal (without a goal: that far from where the crawl began) in this long is stopped (source "

@@ -57,8 +57,17 @@ class IntoWallsPlanner(Planner):
     def straight_plan(self, state):
         return self._plan(state)
 
-    def plan(self, state, goal, map, deadline=None):
-        return self._plan(state)
+    # What the loop's ``admissible`` said, per plan it was passed to (the fresh plans after a
+    # monitor stop): (its verdict on this planner's setpoint, on a yaw in place). Class-level so
+    # that a test reads it after the run; tests clear it first.
+    told: list[tuple[bool, bool]] = []
+
+    def plan(self, state, goal, map, deadline=None, admissible=None):
+        plan = self._plan(state)
+        if admissible is not None:
+            yaw = Setpoint(0.0, 0.0, 0.5, state.height_m, plan.setpoints[0].duration_s)
+            IntoWallsPlanner.told.append((bool(admissible(plan.setpoints[0])), bool(admissible(yaw))))
+        return plan
 
 
 def register(registry) -> None:

@@ -94,12 +94,27 @@ def test_monitor_stops_get_fresh_plans_before_the_recoveries(tmp_path, monitor_r
     """The first ``fresh_plans`` monitor stops of a blocked spell hover and ask the planner again;
     the next one goes to the recoveries (none here: the vehicle lands). The crashing planner asks
     for the same straight flight every time, so it is stopped fresh_plans + 1 times."""
+    from monitor_helpers import IntoWallsPlanner
+
     monitor = {"fresh_plans": fresh_plans, "hover_s": 0.5}
+    IntoWallsPlanner.told.clear()
     summary, _ = fly(tmp_path, monitor_registry, wall_episode("straight-hallway", monitor=monitor, seed=3))
     assert summary["collisions"] == 0 and summary["outcome"] == "stopped", summary["reason"]
     assert summary["stop_code"] == "collision_monitor"
     report = summary["collision_monitor"]
     assert report["stops"] == fresh_plans + 1, report["log"]
+    # Each fresh plan was told which first setpoints the monitor would stop: the straight one it
+    # then stopped (the verdict was right), not a yaw in place.
+    assert IntoWallsPlanner.told == [(False, True)] * fresh_plans
+
+
+def test_the_fresh_plans_are_not_told_when_check_fresh_plans_is_off(tmp_path, monitor_registry):
+    from monitor_helpers import IntoWallsPlanner
+
+    IntoWallsPlanner.told.clear()
+    monitor = {"fresh_plans": 2, "hover_s": 0.5, "check_fresh_plans": False}
+    summary, _ = fly(tmp_path, monitor_registry, wall_episode("straight-hallway", monitor=monitor, seed=3))
+    assert summary["collision_monitor"]["stops"] == 3 and IntoWallsPlanner.told == []
 
 
 def test_the_toy_planner_without_margin_is_stopped_before_the_wall(tmp_path, registry):

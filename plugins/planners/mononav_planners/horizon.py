@@ -19,7 +19,7 @@ checked-but-not-flown points.
 from __future__ import annotations
 
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
@@ -277,7 +277,8 @@ class HorizonPlanner(Planner[HorizonParams]):
                     info={"warm_start": True, "segment": lib.label(k)})
 
     def plan(self, state: VehicleState, goal_world_m: Optional[np.ndarray], map: MapBackend,
-             deadline: Optional[Deadline] = None) -> Plan | Stop:
+             deadline: Optional[Deadline] = None,
+             admissible: Optional[Callable[[Setpoint], bool]] = None) -> Plan | Stop:
         t0 = time.perf_counter()
         p = self.params
         goal = checked_goal(goal_world_m)
@@ -368,6 +369,12 @@ class HorizonPlanner(Planner[HorizonParams]):
                     ok = seen.reshape(cand.shape[:2]).all(axis=1)
                     idx = np.argwhere(moving)
                     feasible[idx[~ok, 0], idx[~ok, 1]] = False
+            if level == 0 and admissible is not None:
+                # After a collision-monitor stop: a first segment whose first setpoint the monitor
+                # would stop again is no candidate (a yaw in place or a slower one may be).
+                vetoed = [k for k in np.flatnonzero(feasible[0]) if not admissible(self._setpoints(int(k), height)[0])]
+                feasible[0, vetoed] = False
+                info["monitor_vetoed_first_segments"] = len(vetoed)
             node_clear = np.minimum(seg_clear, parent_clear[:, None])
             first = np.where(parent_first[:, None] >= 0, parent_first[:, None], np.arange(K)[None, :])
             levels.append([pts, feasible, None, ext])
@@ -390,8 +397,10 @@ class HorizonPlanner(Planner[HorizonParams]):
         candidates = first_pts.copy()
         candidates[:, 0] = state.position_m
         if leaves is None or leaves[0] + 1 < len(levels):
+            vetoed = info.get("monitor_vetoed_first_segments")
             return Stop(f"no feasible sequence: every sequence of {len(levels)} segments comes closer than "
-                        f"{float(self.required_m.max()):.3f} m to an occupied cell (start clearance {start_clear:.3f} m)",
+                        f"{float(self.required_m.max()):.3f} m to an occupied cell (start clearance {start_clear:.3f} m)"
+                        + (f" or starts with a setpoint the collision monitor would stop ({vetoed} such)" if vetoed else ""),
                         code=StopCode.NO_VALID_PATH, candidates=candidates, feasible=first_feasible, info=info)
         leaf_level, score, first, leaf_clear = leaves
         if self._last_yaw_sign != 0 and p.yaw_reversal_cost_m > 0:

@@ -127,6 +127,28 @@ def test_a_yaw_in_place_is_not_reversed_at_once(cost, expected):
     assert signs == expected
 
 
+def test_first_segments_the_monitor_would_stop_are_no_candidates():
+    """``admissible`` (the loop passes it for the fresh plan after a collision-monitor stop): the
+    plan's first setpoint is one it admits; when it admits no moving one, the plan yaws in place."""
+    m = empty_map()
+    goal = np.array([10.0, 0.0, 0.4])
+    free = make(route=False).plan(state_at(), goal, m)
+    assert isinstance(free, Plan) and free.setpoints[0].vx_m_s == 0.5  # full speed ahead when nothing is vetoed
+    asked = []
+
+    def slow_only(sp):
+        asked.append(sp)
+        return sp.vx_m_s <= 0.25
+
+    plan = make(route=False).plan(state_at(), goal, m, admissible=slow_only)
+    assert isinstance(plan, Plan) and 0 < plan.setpoints[0].vx_m_s <= 0.25
+    assert plan.info["monitor_vetoed_first_segments"] == sum(sp.vx_m_s > 0.25 for sp in asked) > 0
+    still = make(route=False).plan(state_at(), goal, m, admissible=lambda sp: sp.vx_m_s == 0.0)
+    assert isinstance(still, Plan) and all(sp.vx_m_s == 0.0 for sp in still.setpoints)
+    none = make(route=False, yaw_in_place_rate_rad_s=0.0).plan(state_at(), goal, m, admissible=lambda sp: False)
+    assert isinstance(none, Stop) and "collision monitor would stop" in none.reason
+
+
 def test_no_progress_stops_after_stall_replans():
     planner = make(stall_replans=4, route=False)
     h = 0.6
