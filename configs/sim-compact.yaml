@@ -1,5 +1,5 @@
 # The default simulator run with depth from the camera's pixels: the compact network shipped with
-# mononav-depth (compact-hallway-v1, trained on simulated worlds none of the suites use).
+# mononav-depth (compact-hallway-v2, trained on simulated worlds none of the suites use).
 #
 #   mononav run configs/sim-compact.yaml
 #   mononav eval-depth configs/sim-compact.yaml --frames 40
@@ -40,7 +40,7 @@ retarget:
 
 run:
   # The collision monitor and map carving take this network's error from its declared envelope
-  # (model.json error_envelope: log sigma 0.215 measured on held-out worlds, no near-field law;
+  # (model.json error_envelope: log sigma 0.160 measured on held-out worlds, no near-field law;
   # docs/perception.md). Looks unlike its training (randomised worlds, real frames) read worse
   # than it declares: widen it there with run.collision_monitor.depth_near_factor.
   goal_m: vehicle

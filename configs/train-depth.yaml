@@ -1,5 +1,6 @@
-# Training config of the shipped compact depth model (plugins/depth/mononav_depth/models/compact-hallway-v1,
-# its MODEL_CARD.md has the figures). Reproduce it on a 2-core machine (docs/training.md):
+# Training config of compact-hallway-v1 (plugins/depth/mononav_depth/models/compact-hallway-v1, its
+# MODEL_CARD.md has the figures): the start that configs/train-depth-v2.yaml fine-tunes into the shipped
+# compact-hallway-v2. Reproduce it on a 2-core machine (docs/training.md):
 #
 #   CAM='{"width": 160, "height": 120, "fx": 131.25, "fy": 131.25, "cx": 79.5, "cy": 59.5, "model": "pinhole"}'
 #   mononav record-training-data configs/training-data.yaml --out runs/training-data --seeds 200-359 \

@@ -14,7 +14,7 @@ from mononav_depth.compact.artifact import read_model_folder, sha256_file, shipp
 
 # The weights measured in docs/results.md and docs/perception.md. A retrained model changes this
 # line in the same commit as the figures (docs/training.md: "Shipping a new model").
-SHIPPED_WEIGHTS_SHA256 = "1ee7a252596522d0ef986f64d304a1837cfaff4a8c212c5095f520c4c4c88e89"
+SHIPPED_WEIGHTS_SHA256 = "79045b6b05614b29e76b65c44c3f6698d2374acbd0c5a341560fbb224a590ca2"
 HELD_OUT_SEED_START = 1000  # every seed from here up is for evaluation only (docs/training.md)
 
 

@@ -31,7 +31,7 @@ FORMAT = "mononav-compact-depth/1"
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
 CARD_FILE = "MODEL_CARD.md"
-SHIPPED_NAME = "compact-hallway-v1"
+SHIPPED_NAME = "compact-hallway-v2"
 
 
 def shipped_model_dir() -> Path:

@@ -1,6 +1,6 @@
 """``compact``: metric depth from one image with the compact network trained by train-depth.
 
-By default it loads the model shipped in this distribution (``models/compact-hallway-v1``,
+By default it loads the model shipped in this distribution (``models/compact-hallway-v2``,
 its MODEL_CARD.md says on what it was trained and what it measured); ``checkpoint`` takes any
 model folder that ``mononav train-depth`` wrote (``OUT/model``). The input camera is the one
 the model was trained for (read from its model.json), so ``retarget.camera: auto`` renders the
@@ -42,7 +42,7 @@ __all__ = ["CompactParams", "CompactDepthEstimator", "resolve_backend"]
 class CompactParams(Params):
     checkpoint: Optional[str] = Field(
         None, description="Model folder written by `mononav train-depth` (OUT/model), relative to the config file; "
-        "default: the model shipped with mononav-depth (compact-hallway-v1).",
+        "default: the model shipped with mononav-depth (compact-hallway-v2; v1, its start, ships beside it).",
     )
     backend: Literal["auto", "torch", "onnxruntime", "openvino"] = Field(
         "auto", description="Where the network runs; auto: openvino if installed, else onnxruntime, else torch."
