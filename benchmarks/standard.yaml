@@ -12,7 +12,7 @@
 #       --variant "compact-artifacts:depth={type: compact};vehicle.camera.artifacts={noise_std: 6, blobs_per_frame: 0.5, overexposure_probability: 0.05, line_glitch_probability: 0.05}"
 #
 # From pixels (issue 23): `compact` is depth from the camera's image (the compact network shipped
-# with mononav-depth, trained on world seeds 200-479, none of this suite's); `compact-artifacts`
+# with mononav-depth, trained on world seeds 200-719, none of this suite's); `compact-artifacts`
 # the same with the analog camera's artifacts turned up. They are --variant lines, not entries
 # below, so that the plain command still flies the 65 default episodes (docs/results.md).
 name: standard

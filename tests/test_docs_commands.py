@@ -160,6 +160,16 @@ NOT_RUN.update({
     '--frames-per-world 15 --view-camera "$CAM" --set vehicle.world.appearance.randomize=false '
     "--set vehicle.world.random_obstacles=2 --workers 2":
         "hours: 80 worlds (the record of how the shipped model's data was made)",
+    "mononav record-training-data configs/training-data.yaml --out runs/training-data-standard-480 --seeds 480-599 "
+    '--frames-per-world 15 --view-camera "$CAM" --set vehicle.world.appearance.randomize=false '
+    "--set vehicle.world.random_obstacles=2":
+        "minutes: 120 x 7 worlds (the record of how compact-hallway-v2's data was made)",
+    "mononav record-training-data configs/training-data.yaml --out runs/training-data-random-600 --seeds 600-719 "
+    '--frames-per-world 15 --view-camera "$CAM"':
+        "minutes: 120 x 7 worlds (the record of how compact-hallway-v2's data was made)",
+    "mononav train-depth configs/train-depth-v2.yaml":
+        "half an hour, and needs the recordings of the two lines above in runs/ (plugins/depth/tests trains "
+        "and fine-tunes a small network end to end through the same code)",
     "mononav train-depth configs/train-depth.yaml [--set KEY=VALUE ...] [--out DIR] [--resume] [--teacher DEPTH_PLUGIN]":
         "the synopsis of train-depth: many minutes (plugins/depth/tests/test_compact_training.py trains a small "
         "network end to end through the same code)",
