@@ -173,6 +173,13 @@ NOT_RUN.update({
     "mononav train-depth configs/train-depth.yaml [--set KEY=VALUE ...] [--out DIR] [--resume] [--teacher DEPTH_PLUGIN]":
         "the synopsis of train-depth: many minutes (plugins/depth/tests/test_compact_training.py trains a small "
         "network end to end through the same code)",
+    'mononav bench benchmarks/standard.yaml --out runs/bench-compact-v2 --workers 2 --variant "compact:depth={type: compact}"':
+        "an hour on 2 cores: the standard suite with the compact network (tests/test_bench_run.py flies a small suite)",
+    "python bench/bench_monitor_summary.py runs/bench-compact-v1/episodes.jsonl runs/bench-compact-v2/episodes.jsonl "
+    "--pair v2 v1":
+        "needs the two suite runs of the lines around it (a measurement, bench/)",
+    "mononav bench benchmarks/standard.yaml --out runs/bench-check --workers 2":
+        "many minutes: the standard suite is 65 episodes on Ray (tests/test_bench_run.py flies a small suite)",
     # docs/planners.md
     "OMP_NUM_THREADS=1 python bench/bench_planners.py --route-only --route-repeats 40": BENCH_SCRIPT,
     "python bench/bench_route_growth.py": BENCH_SCRIPT,
