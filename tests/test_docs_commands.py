@@ -175,6 +175,10 @@ NOT_RUN.update({
         "network end to end through the same code)",
     'mononav bench benchmarks/standard.yaml --out runs/bench-compact-v2 --workers 2 --variant "compact:depth={type: compact}"':
         "an hour on 2 cores: the standard suite with the compact network (tests/test_bench_run.py flies a small suite)",
+    'mononav bench benchmarks/standard.yaml --out runs/bench-compact-v2-artifacts --workers 2 --variant '
+    '"compact-artifacts:depth={type: compact};vehicle.camera.artifacts={noise_std: 6, blobs_per_frame: 0.5, '
+    'overexposure_probability: 0.05, line_glitch_probability: 0.05}"':
+        "an hour on 2 cores: the standard suite with the compact network and camera artifacts",
     "python bench/bench_monitor_summary.py runs/bench-compact-v1/episodes.jsonl runs/bench-compact-v2/episodes.jsonl "
     "--pair v2 v1":
         "needs the two suite runs of the lines around it (a measurement, bench/)",
