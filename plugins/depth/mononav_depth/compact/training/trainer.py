@@ -24,9 +24,9 @@ import numpy as np
 from mononav_core.atomic import write_bytes_atomic
 from mononav_core.errors import ConfigError, InputError
 
-from ..artifact import camera_to_dict, write_model_folder
+from ..artifact import META_FILE, camera_to_dict, read_model_folder, write_model_folder
 from .config import TrainDepthConfig
-from .data import PairSet, find_recordings, load_pairs, split_recordings
+from .data import PairSet, describe_camera, find_recordings, load_pairs, same_camera, split_recordings
 from .losses import LossWeights, depth_loss
 
 __all__ = ["CHECKPOINT_FILE", "TrainResult", "train_depth", "evaluate_pairs", "EVAL_MAX_DEPTH_M"]
@@ -186,8 +186,6 @@ def _build_teacher(config: TrainDepthConfig, config_dir: Path):
     params = validate_model(cls.Params, body, "teacher", config_dir)
     teacher = cls(params, Context(seed=config.train.seed, config_dir=config_dir))
     camera = teacher.input_camera
-    from .data import describe_camera, same_camera
-
     if camera is not None and not same_camera(camera.pinhole(), config.input_camera):
         raise ConfigError(f"teacher: its input camera {describe_camera(camera)} is not the model's "
                           f"{describe_camera(config.input_camera)}; leave teacher.input_camera unset")
@@ -349,9 +347,6 @@ def train_depth(config: TrainDepthConfig, config_dir: Path, resume: bool = False
 
 def _initial_weights(net, folder, camera):
     """Load a model folder's weights into ``net`` (fine-tuning); one line if it is another network."""
-    from ..artifact import META_FILE, read_model_folder
-    from .data import describe_camera, same_camera
-
     try:
         model = read_model_folder(folder)
     except InputError as exc:
@@ -363,10 +358,7 @@ def _initial_weights(net, folder, camera):
     if not same_camera(model.input_camera, camera):
         raise InputError(f"{where} sees {describe_camera(model.input_camera)}, not this config's model.input_camera "
                          f"{describe_camera(camera)}")
-    state = model.load_network().state_dict()
-    from ..artifact import load_state_checked
-
-    load_state_checked(net, state, str(model.weights_path))
+    net.load_state_dict(model.load_network().state_dict())  # the same network: checked above and by load_network
     return model
 
 
